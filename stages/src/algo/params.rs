@@ -1,0 +1,433 @@
+//! Hyperparameters of every algorithm, with the paper's defaults, so `- algo: bcq` alone
+//! is a complete AH pair. YAML names are the field names.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+fn hidden_64() -> Vec<usize> {
+    vec![64, 64]
+}
+fn lr_default() -> f64 {
+    1e-3
+}
+fn batch_64() -> usize {
+    64
+}
+
+/// Behaviour cloning (paper grid: hidden [32,32]/[64,64]/[128,128], epochs 15/20/25,
+/// safety 0/0.01/0.05).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BcParams {
+    /// Hidden layer widths.
+    #[serde(default = "hidden_64")]
+    pub hidden: Vec<usize>,
+    /// Passes over the data.
+    #[serde(default = "BcParams::epochs_default")]
+    pub epochs: usize,
+    /// Actions whose behaviour probability is below this are masked out.
+    #[serde(default = "BcParams::safety_default")]
+    pub safety: f64,
+    /// Adam learning rate.
+    #[serde(default = "lr_default")]
+    pub lr: f64,
+    /// Minibatch size in transitions.
+    #[serde(default = "batch_64")]
+    pub batch: usize,
+}
+impl BcParams {
+    fn epochs_default() -> usize {
+        20
+    }
+    fn safety_default() -> f64 {
+        0.01
+    }
+}
+
+/// Discrete BCQ (paper grid: hidden 32/64/128, epochs 15/20/25, threshold 0.1/0.3/0.5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BcqParams {
+    /// Hidden layer widths of the Q and imitation networks.
+    #[serde(default = "hidden_64")]
+    pub hidden: Vec<usize>,
+    /// Passes over the data.
+    #[serde(default = "BcqParams::epochs_default")]
+    pub epochs: usize,
+    /// BCQ threshold: actions with relative behaviour probability below it are not maxed over.
+    #[serde(default = "BcqParams::threshold_default")]
+    pub threshold: f64,
+    /// Adam learning rate.
+    #[serde(default = "lr_default")]
+    pub lr: f64,
+    /// Minibatch size in transitions.
+    #[serde(default = "batch_64")]
+    pub batch: usize,
+}
+impl BcqParams {
+    fn epochs_default() -> usize {
+        20
+    }
+    fn threshold_default() -> f64 {
+        0.3
+    }
+}
+
+/// MBS-QI: BCQ plus state clipping (paper grid: BCQ's x beta 1/2/4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MbsqiParams {
+    /// Hidden layer widths.
+    #[serde(default = "hidden_64")]
+    pub hidden: Vec<usize>,
+    /// Passes over the data.
+    #[serde(default = "BcqParams::epochs_default")]
+    pub epochs: usize,
+    /// BCQ threshold.
+    #[serde(default = "BcqParams::threshold_default")]
+    pub threshold: f64,
+    /// State-clipping threshold on the estimated density.
+    #[serde(default = "MbsqiParams::beta_default")]
+    pub beta: f64,
+    /// Adam learning rate.
+    #[serde(default = "lr_default")]
+    pub lr: f64,
+    /// Minibatch size in transitions.
+    #[serde(default = "batch_64")]
+    pub batch: usize,
+}
+impl MbsqiParams {
+    fn beta_default() -> f64 {
+        2.0
+    }
+}
+
+/// POIS and its BC-initialised variants (paper grid: hidden x epochs x safety x
+/// ess_penalty 0/0.01/0.05). `batch` counts trajectories; 0 means the whole train set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoisParams {
+    /// Hidden layer widths.
+    #[serde(default = "hidden_64")]
+    pub hidden: Vec<usize>,
+    /// Passes over the data.
+    #[serde(default = "BcParams::epochs_default")]
+    pub epochs: usize,
+    /// Behaviour probabilities below this are zeroed and the rest renormalised.
+    #[serde(default = "BcParams::safety_default")]
+    pub safety: f64,
+    /// Weight of the 1/ESS penalty.
+    #[serde(default = "PoisParams::ess_default")]
+    pub ess_penalty: f64,
+    /// Adam learning rate.
+    #[serde(default = "lr_default")]
+    pub lr: f64,
+    /// Trajectories per gradient step; 0 = all (POIS, BC+POIS), 4 for BC+mini-POIS.
+    #[serde(default)]
+    pub batch: usize,
+}
+impl PoisParams {
+    fn ess_default() -> f64 {
+        0.01
+    }
+}
+
+/// Pessimistic ensemble of tabular MLE MDPs (paper grid: iterations 1000/5000/10000,
+/// beta 0/0.1/0.5, ensembles 3/5/7, temperature 0.05/0.1/0.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PmdpParams {
+    /// Planning iterations.
+    #[serde(default = "PmdpParams::iterations_default")]
+    pub iterations: usize,
+    /// Hoeffding penalty coefficient.
+    #[serde(default = "PmdpParams::beta_default")]
+    pub beta: f64,
+    /// Number of MDP models.
+    #[serde(default = "PmdpParams::ensembles_default")]
+    pub ensembles: usize,
+    /// Softmax temperature of the final policy.
+    #[serde(default = "PmdpParams::temperature_default")]
+    pub temperature: f64,
+}
+impl PmdpParams {
+    fn iterations_default() -> usize {
+        5000
+    }
+    fn beta_default() -> f64 {
+        0.1
+    }
+    fn ensembles_default() -> usize {
+        5
+    }
+    fn temperature_default() -> f64 {
+        0.1
+    }
+}
+
+/// MOPO (paper grid: hidden [32,32]/[64,64]/[128,128], iterations 1000/2000/3000,
+/// lambda 0/0.1/0.2, ensembles 3/4/5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MopoParams {
+    /// Hidden layer widths of the policy and dynamics networks.
+    #[serde(default = "hidden_64")]
+    pub hidden: Vec<usize>,
+    /// Policy-optimisation iterations.
+    #[serde(default = "MopoParams::iterations_default")]
+    pub iterations: usize,
+    /// Uncertainty penalty.
+    #[serde(default = "MopoParams::lambda_default")]
+    pub lambda: f64,
+    /// Dynamics models in the ensemble.
+    #[serde(default = "MopoParams::ensembles_default")]
+    pub ensembles: usize,
+    /// Adam learning rate.
+    #[serde(default = "lr_default")]
+    pub lr: f64,
+    /// Minibatch size in transitions.
+    #[serde(default = "batch_64")]
+    pub batch: usize,
+}
+impl MopoParams {
+    fn iterations_default() -> usize {
+        2000
+    }
+    fn lambda_default() -> f64 {
+        0.1
+    }
+    fn ensembles_default() -> usize {
+        4
+    }
+}
+
+/// The chain MDP's horizon-h MLE planner A_h of Theorem 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HorizonParams {
+    /// Planning horizon, 1..=6.
+    #[serde(default = "HorizonParams::h_default")]
+    pub h: usize,
+}
+impl HorizonParams {
+    fn h_default() -> usize {
+        6
+    }
+}
+
+/// A user's own training program. `command` is a template: `{train}` and `{policy}` are
+/// the input and output files, every other `{name}` is a parameter of this AH pair.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CommandParams {
+    /// The command line template, run by `sh -c`.
+    pub command: String,
+    /// The remaining parameters, substituted into the template by name.
+    #[serde(flatten)]
+    pub vars: std::collections::BTreeMap<String, serde_json::Value>,
+}
+
+/// One algorithm with complete, checked hyperparameters: an AH pair.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "algo", rename_all = "snake_case")]
+pub enum AlgoConfig {
+    /// Behaviour cloning.
+    Bc(BcParams),
+    /// Discrete batch-constrained Q-learning.
+    Bcq(BcqParams),
+    /// BCQ with state clipping.
+    Mbsqi(MbsqiParams),
+    /// Policy optimisation through importance sampling.
+    Pois(PoisParams),
+    /// BC initialisation, then POIS.
+    BcPois(PoisParams),
+    /// BC initialisation, then POIS on minibatches of trajectories.
+    BcMiniPois(PoisParams),
+    /// Pessimistic ensemble MDP.
+    Pmdp(PmdpParams),
+    /// Model-based offline policy optimisation.
+    Mopo(MopoParams),
+    /// Chain MDP horizon planner.
+    Horizon(HorizonParams),
+    /// External program.
+    Command(CommandParams),
+}
+
+/// Every algorithm name users may write.
+pub const ALGORITHMS: &[&str] = &[
+    "bc",
+    "bcq",
+    "mbsqi",
+    "pois",
+    "bc_pois",
+    "bc_mini_pois",
+    "pmdp",
+    "mopo",
+    "horizon",
+    "command",
+];
+
+impl AlgoConfig {
+    /// The YAML name of the algorithm.
+    pub fn name(&self) -> &'static str {
+        match self {
+            AlgoConfig::Bc(_) => "bc",
+            AlgoConfig::Bcq(_) => "bcq",
+            AlgoConfig::Mbsqi(_) => "mbsqi",
+            AlgoConfig::Pois(_) => "pois",
+            AlgoConfig::BcPois(_) => "bc_pois",
+            AlgoConfig::BcMiniPois(_) => "bc_mini_pois",
+            AlgoConfig::Pmdp(_) => "pmdp",
+            AlgoConfig::Mopo(_) => "mopo",
+            AlgoConfig::Horizon(_) => "horizon",
+            AlgoConfig::Command(_) => "command",
+        }
+    }
+
+    /// Builds a complete configuration from an algorithm name and its (partial) parameter
+    /// object, filling defaults. An integer `hidden: n` means two layers of width n, as the
+    /// paper's BCQ grid writes it. Errors name the offending field.
+    pub fn from_params(
+        algo: &str,
+        params: &serde_json::Map<String, serde_json::Value>,
+    ) -> Result<AlgoConfig> {
+        let mut params = params.clone();
+        if let Some(serde_json::Value::Number(n)) = params.get("hidden") {
+            let n = n.clone();
+            params.insert("hidden".into(), serde_json::json!([n, n]));
+        }
+        if algo == "bc_mini_pois" && !params.contains_key("batch") {
+            params.insert("batch".into(), serde_json::json!(4));
+        }
+        let mut obj = serde_json::Map::new();
+        obj.insert("algo".into(), serde_json::Value::String(algo.into()));
+        obj.extend(params);
+        let cfg: AlgoConfig =
+            serde_json::from_value(serde_json::Value::Object(obj)).map_err(|e| Error::Param {
+                field: algo.to_string(),
+                msg: e.to_string(),
+            })?;
+        cfg.check()?;
+        Ok(cfg)
+    }
+
+    /// The canonical parameter object (every field, defaults filled), as hashed into keys.
+    pub fn canonical_params(&self) -> serde_json::Value {
+        let mut v = serde_json::to_value(self).unwrap_or(serde_json::Value::Null);
+        if let Some(o) = v.as_object_mut() {
+            o.remove("algo");
+        }
+        v
+    }
+
+    /// Range checks.
+    pub fn check(&self) -> Result<()> {
+        fn pos(field: &str, ok: bool, msg: &str) -> Result<()> {
+            if ok {
+                Ok(())
+            } else {
+                Err(Error::Param {
+                    field: field.into(),
+                    msg: msg.into(),
+                })
+            }
+        }
+        fn hidden(h: &[usize]) -> Result<()> {
+            pos(
+                "hidden",
+                !h.is_empty() && h.iter().all(|&w| w > 0 && w <= 4096),
+                "needs 1+ widths in 1..=4096",
+            )
+        }
+        fn prob(field: &str, x: f64) -> Result<()> {
+            pos(field, (0.0..1.0).contains(&x), "must be in [0, 1)")
+        }
+        match self {
+            AlgoConfig::Bc(p) => {
+                hidden(&p.hidden)?;
+                pos("epochs", p.epochs > 0, "must be positive")?;
+                prob("safety", p.safety)?;
+                pos("lr", p.lr > 0.0, "must be positive")?;
+                pos("batch", p.batch > 0, "must be positive")
+            }
+            AlgoConfig::Bcq(p) => {
+                hidden(&p.hidden)?;
+                pos("epochs", p.epochs > 0, "must be positive")?;
+                prob("threshold", p.threshold)?;
+                pos("lr", p.lr > 0.0, "must be positive")?;
+                pos("batch", p.batch > 0, "must be positive")
+            }
+            AlgoConfig::Mbsqi(p) => {
+                hidden(&p.hidden)?;
+                pos("epochs", p.epochs > 0, "must be positive")?;
+                prob("threshold", p.threshold)?;
+                pos("beta", p.beta >= 0.0, "must be non-negative")?;
+                pos("lr", p.lr > 0.0, "must be positive")?;
+                pos("batch", p.batch > 0, "must be positive")
+            }
+            AlgoConfig::Pois(p) | AlgoConfig::BcPois(p) | AlgoConfig::BcMiniPois(p) => {
+                hidden(&p.hidden)?;
+                pos("epochs", p.epochs > 0, "must be positive")?;
+                prob("safety", p.safety)?;
+                pos("ess_penalty", p.ess_penalty >= 0.0, "must be non-negative")?;
+                pos("lr", p.lr > 0.0, "must be positive")
+            }
+            AlgoConfig::Pmdp(p) => {
+                pos("iterations", p.iterations > 0, "must be positive")?;
+                pos("beta", p.beta >= 0.0, "must be non-negative")?;
+                pos("ensembles", p.ensembles > 0, "must be positive")?;
+                pos("temperature", p.temperature > 0.0, "must be positive")
+            }
+            AlgoConfig::Mopo(p) => {
+                hidden(&p.hidden)?;
+                pos("iterations", p.iterations > 0, "must be positive")?;
+                pos("lambda", p.lambda >= 0.0, "must be non-negative")?;
+                pos("ensembles", p.ensembles > 0, "must be positive")?;
+                pos("lr", p.lr > 0.0, "must be positive")?;
+                pos("batch", p.batch > 0, "must be positive")
+            }
+            AlgoConfig::Horizon(p) => pos("h", (1..=6).contains(&p.h), "must be in 1..=6"),
+            AlgoConfig::Command(p) => {
+                pos("command", !p.command.trim().is_empty(), "must not be empty")
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bare_algorithm_is_complete_and_canonical() {
+        let a = AlgoConfig::from_params("bcq", &Default::default()).unwrap();
+        let mut m = serde_json::Map::new();
+        m.insert("epochs".into(), serde_json::json!(20));
+        let b = AlgoConfig::from_params("bcq", &m).unwrap();
+        assert_eq!(a.canonical_params(), b.canonical_params());
+        for name in ALGORITHMS.iter().filter(|n| **n != "command") {
+            AlgoConfig::from_params(name, &Default::default()).unwrap();
+        }
+    }
+
+    #[test]
+    fn unknown_field_and_range_are_errors() {
+        let mut m = serde_json::Map::new();
+        m.insert("epoch".into(), serde_json::json!(20));
+        let e = AlgoConfig::from_params("bc", &m).unwrap_err().to_string();
+        assert!(e.contains("epoch"), "{e}");
+        let mut m = serde_json::Map::new();
+        m.insert("safety".into(), serde_json::json!(2.0));
+        assert!(AlgoConfig::from_params("bc", &m).is_err());
+    }
+
+    #[test]
+    fn integer_hidden_means_two_layers() {
+        let mut m = serde_json::Map::new();
+        m.insert("hidden".into(), serde_json::json!(32));
+        let AlgoConfig::Bcq(p) = AlgoConfig::from_params("bcq", &m).unwrap() else {
+            panic!()
+        };
+        assert_eq!(p.hidden, vec![32, 32]);
+    }
+}

@@ -1,0 +1,10 @@
+//! Logged offline-RL data and policies: the plain types every numeric module shares.
+//!
+//! A [`Dataset`] is a list of [`Trajectory`]s of [`Step`]s; a [`Policy`] gives action
+//! probabilities for any observation. Both serialise to JSON artifacts.
+
+mod dataset;
+mod policy;
+
+pub use dataset::{Dataset, DomainKind, Step, Trajectory};
+pub use policy::{Activation, DenseLayer, NetworkPolicy, Policy, PolicyError};

@@ -1,0 +1,2 @@
+//! Small neural networks on ndarray: dense layers, activations, softmax, Adam.
+//! Not implemented yet.

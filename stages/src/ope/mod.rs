@@ -1,0 +1,1 @@
+//! Off-policy estimators and the BCa bootstrap. Not implemented yet.

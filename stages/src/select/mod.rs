@@ -1,0 +1,1 @@
+//! Selection procedures over score tables and their quality measures. Not implemented yet.

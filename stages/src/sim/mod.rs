@@ -1,0 +1,2 @@
+//! Simulators (Sepsis, TutorBot, chain), exact true values and data import/export.
+//! Not implemented yet.

@@ -1,0 +1,15 @@
+//! Test helpers shared by the numeric modules.
+
+use std::path::PathBuf;
+
+/// `../shared/reference/ssr-data/` next to the checkout, or `None` (with a line saying the
+/// test skipped) on a user's fresh clone that has no `shared/`.
+pub(crate) fn ssr_data(test: &str) -> Option<PathBuf> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/reference/ssr-data");
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        println!("skipped {test}: {} is absent", dir.display());
+        None
+    }
+}
