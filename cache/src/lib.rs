@@ -1,1 +1,35 @@
-//! cache
+//! Content-addressed artifact storage plus an SQLite index of task results.
+//!
+//! # Brief overview
+//! - [`TaskKey`] and [`ContentHash`] are blake3 digests: a task's identity and an
+//!   artifact's identity.
+//! - [`Store`] keeps artifacts under `objects/ab/<hash>`; a write goes to `tmp/`, is synced,
+//!   renamed into place and the directory synced, so a crash never leaves a half-written
+//!   object under its final name. Reads rehash and refuse corrupt bytes.
+//! - [`Index`] is the SQLite database: task fingerprints (so any process can run a task
+//!   given only its key), results (artifact hash, size, timings, host) and claims (which
+//!   live process is computing a task right now).
+//! - [`Cache`] bundles both under one directory.
+//!
+//! ```
+//! let dir = tempfile::tempdir().unwrap();
+//! let cache = flow_cache::Cache::open(dir.path()).unwrap();
+//! let hash = cache.store().put(b"hello").unwrap();
+//! assert_eq!(cache.store().get(&hash).unwrap(), b"hello");
+//! ```
+
+#![warn(missing_docs)]
+
+mod cache;
+mod error;
+mod hash;
+mod index;
+mod owner;
+mod store;
+
+pub use cache::Cache;
+pub use error::{Error, Result};
+pub use hash::{ContentHash, TaskKey};
+pub use index::{Claim, Index, ResultRow, TaskRow};
+pub use owner::Owner;
+pub use store::Store;

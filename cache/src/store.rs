@@ -1,0 +1,200 @@
+use std::fs::{self, File};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use crate::error::{Error, Result, io};
+use crate::{ContentHash, Owner};
+
+/// Content-addressed artifact files under `<root>/objects/ab/<hash>`.
+///
+/// Writes follow write-sync-rename-sync: bytes go to `<root>/tmp/<owner>-<n>.part`, the file
+/// is synced, renamed to its final name and the shard directory synced. Only then may the
+/// caller record the artifact in the index, so a crash at any point leaves either nothing
+/// or a complete object under its final name, never a torn one.
+#[derive(Debug)]
+pub struct Store {
+    root: PathBuf,
+    owner_tag: String,
+    counter: AtomicU64,
+}
+
+impl Store {
+    /// Opens (creating) the store under `root` and sweeps temporary files left by dead
+    /// processes.
+    pub fn open(root: &Path) -> Result<Store> {
+        for d in ["objects", "tmp"] {
+            let p = root.join(d);
+            fs::create_dir_all(&p).map_err(io(&p))?;
+        }
+        let me = Owner::current();
+        let store = Store {
+            root: root.to_path_buf(),
+            owner_tag: format!("{}-{}", me.pid, me.start),
+            counter: AtomicU64::new(0),
+        };
+        store.sweep_tmp();
+        Ok(store)
+    }
+
+    /// Removes `tmp/` files whose writer is no longer running. A live writer's file is
+    /// left alone: another `flow` process may be mid-write.
+    fn sweep_tmp(&self) {
+        let Ok(entries) = fs::read_dir(self.root.join("tmp")) else {
+            return;
+        };
+        let host = crate::owner::hostname();
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            let mut parts = name.split('-');
+            let (Some(pid), Some(start)) = (parts.next(), parts.next()) else {
+                continue;
+            };
+            let (Ok(pid), Ok(start)) = (pid.parse::<u32>(), start.parse::<u64>()) else {
+                continue;
+            };
+            let owner = Owner {
+                host: host.clone(),
+                pid,
+                start,
+            };
+            if owner.is_dead_locally() {
+                let _ = fs::remove_file(e.path());
+            }
+        }
+    }
+
+    /// The path an object of this hash lives at.
+    pub fn path_of(&self, hash: &ContentHash) -> PathBuf {
+        self.root
+            .join("objects")
+            .join(hash.prefix())
+            .join(hash.to_hex())
+    }
+
+    /// Whether an object file exists (without checking its bytes).
+    pub fn contains(&self, hash: &ContentHash) -> bool {
+        self.path_of(hash).is_file()
+    }
+
+    /// Stores bytes and returns their hash. Storing bytes that are already present is a
+    /// no-op.
+    pub fn put(&self, bytes: &[u8]) -> Result<ContentHash> {
+        let hash = ContentHash::of(bytes);
+        let dest = self.path_of(&hash);
+        if dest.is_file() {
+            return Ok(hash);
+        }
+        let n = self.counter.fetch_add(1, Ordering::Relaxed);
+        let tmp = self
+            .root
+            .join("tmp")
+            .join(format!("{}-{n}.part", self.owner_tag));
+        let mut f = File::create(&tmp).map_err(io(&tmp))?;
+        f.write_all(bytes).map_err(io(&tmp))?;
+        f.sync_all().map_err(io(&tmp))?;
+        drop(f);
+        let shard = dest
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| self.root.join("objects"));
+        fs::create_dir_all(&shard).map_err(io(&shard))?;
+        fs::rename(&tmp, &dest).map_err(io(&dest))?;
+        File::open(&shard)
+            .and_then(|d| d.sync_all())
+            .map_err(io(&shard))?;
+        Ok(hash)
+    }
+
+    /// Reads an object and checks that its bytes still hash to its name.
+    pub fn get(&self, hash: &ContentHash) -> Result<Vec<u8>> {
+        let path = self.path_of(hash);
+        let bytes = match fs::read(&path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(Error::Missing(*hash));
+            }
+            Err(e) => return Err(Error::Io { path, source: e }),
+        };
+        let actual = ContentHash::of(&bytes);
+        if actual != *hash {
+            return Err(Error::Corrupt {
+                expected: *hash,
+                actual,
+            });
+        }
+        Ok(bytes)
+    }
+
+    /// Deletes an object (a corrupt one, or one no pipeline reaches). Missing is fine.
+    pub fn remove(&self, hash: &ContentHash) -> Result<()> {
+        let path = self.path_of(hash);
+        match fs::remove_file(&path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                Err(Error::Io { path, source: e })
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Every object hash in the store and its size in bytes.
+    pub fn list(&self) -> Result<Vec<(ContentHash, u64)>> {
+        let mut out = Vec::new();
+        let objects = self.root.join("objects");
+        for shard in fs::read_dir(&objects).map_err(io(&objects))?.flatten() {
+            let Ok(files) = fs::read_dir(shard.path()) else {
+                continue;
+            };
+            for f in files.flatten() {
+                if let Ok(h) = f.file_name().to_string_lossy().parse::<ContentHash>() {
+                    out.push((h, f.metadata().map(|m| m.len()).unwrap_or(0)));
+                }
+            }
+        }
+        out.sort();
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn put_get_and_detect_corruption() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = Store::open(dir.path()).unwrap();
+        let h = s.put(b"abc").unwrap();
+        assert_eq!(s.put(b"abc").unwrap(), h);
+        assert_eq!(s.get(&h).unwrap(), b"abc");
+        let mut bytes = fs::read(s.path_of(&h)).unwrap();
+        bytes[0] ^= 1;
+        fs::write(s.path_of(&h), bytes).unwrap();
+        assert!(matches!(s.get(&h), Err(Error::Corrupt { .. })));
+        s.remove(&h).unwrap();
+        assert!(matches!(s.get(&h), Err(Error::Missing(_))));
+        assert!(
+            fs::read_dir(dir.path().join("tmp"))
+                .unwrap()
+                .next()
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn sweeps_tmp_of_dead_writers_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let tmp = dir.path().join("tmp");
+        fs::create_dir_all(&tmp).unwrap();
+        let me = Owner::current();
+        fs::write(tmp.join(format!("{}-{}-0.part", u32::MAX - 1, 5)), b"torn").unwrap();
+        fs::write(tmp.join(format!("{}-{}-0.part", me.pid, me.start)), b"mine").unwrap();
+        Store::open(dir.path()).unwrap();
+        let left: Vec<_> = fs::read_dir(&tmp)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name())
+            .collect();
+        assert_eq!(left.len(), 1);
+    }
+}
