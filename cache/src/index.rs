@@ -186,7 +186,7 @@ impl Index {
     }
 
     fn results_where(&self, clause: &str, args: &[&dyn rusqlite::ToSql]) -> Result<Vec<ResultRow>> {
-        let raw: Vec<(String, String, String, String, i64, f64, f64, String, i64)> = self.with(|c| {
+        let raw: Vec<RawResult> = self.with(|c| {
             let mut st = c.prepare(&format!(
                 "SELECT key, stage, label, artifact, size, started, finished, host, pid FROM results {clause}"
             ))?;
@@ -335,6 +335,9 @@ impl Index {
             .collect()
     }
 }
+
+/// A results row as SQLite returns it, before parsing keys.
+type RawResult = (String, String, String, String, i64, f64, f64, String, i64);
 
 fn parse_key(s: &str) -> Result<TaskKey> {
     s.parse().map_err(|_| Error::Metadata {

@@ -82,7 +82,9 @@ impl Store {
     pub fn put(&self, bytes: &[u8]) -> Result<ContentHash> {
         let hash = ContentHash::of(bytes);
         let dest = self.path_of(&hash);
-        if dest.is_file() {
+        // An existing object is trusted only if it still hashes right; a corrupt one is
+        // overwritten, or the task that found it corrupt would loop forever.
+        if dest.is_file() && self.get(&hash).is_ok() {
             return Ok(hash);
         }
         let n = self.counter.fetch_add(1, Ordering::Relaxed);

@@ -1,0 +1,156 @@
+use flow_cache::TaskKey;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+/// Everything that determines a task's output, and nothing else.
+///
+/// `inputs` are positional (a stage reads input 0, input 1, ...), so their order is part of
+/// the identity and is not sorted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Fingerprint {
+    /// Stage kind, e.g. `train`.
+    pub stage: String,
+    /// The stage implementation's version string; bump it when outputs change.
+    pub version: String,
+    /// Canonical parameters.
+    pub params: Value,
+    /// Keys of the input tasks, in the order the stage reads them.
+    pub inputs: Vec<TaskKey>,
+}
+
+impl Fingerprint {
+    /// A fingerprint.
+    pub fn new(
+        stage: impl Into<String>,
+        version: impl Into<String>,
+        params: Value,
+        inputs: Vec<TaskKey>,
+    ) -> Self {
+        Fingerprint {
+            stage: stage.into(),
+            version: version.into(),
+            params,
+            inputs,
+        }
+    }
+
+    /// The task key: blake3 over the canonical encoding of all four parts.
+    pub fn key(&self) -> TaskKey {
+        let mut bytes = Vec::new();
+        crate::canon::encode(&Value::String(self.stage.clone()), &mut bytes);
+        crate::canon::encode(&Value::String(self.version.clone()), &mut bytes);
+        crate::canon::encode(&self.params, &mut bytes);
+        bytes.extend_from_slice(&(self.inputs.len() as u64).to_le_bytes());
+        for k in &self.inputs {
+            bytes.extend_from_slice(&k.0);
+        }
+        TaskKey::of(&bytes)
+    }
+}
+
+/// A planned task: its fingerprint plus presentation (label, AH pair) that is not part of
+/// its identity.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskSpec {
+    /// What determines the output.
+    pub fingerprint: Fingerprint,
+    /// Readable label, e.g. `train bc{epochs=15} on rrs-3/train`.
+    pub label: String,
+    /// The id of the AH pair the task belongs to, if exactly one.
+    pub ah: Option<String>,
+    key: TaskKey,
+}
+
+impl TaskSpec {
+    /// A task with no AH pair.
+    pub fn new(fingerprint: Fingerprint, label: impl Into<String>) -> TaskSpec {
+        let key = fingerprint.key();
+        TaskSpec {
+            fingerprint,
+            label: label.into(),
+            ah: None,
+            key,
+        }
+    }
+
+    /// Sets the AH pair.
+    pub fn with_ah(mut self, ah: impl Into<String>) -> TaskSpec {
+        self.ah = Some(ah.into());
+        self
+    }
+
+    /// The task key (computed once).
+    pub fn key(&self) -> TaskKey {
+        self.key
+    }
+
+    /// The stage kind.
+    pub fn stage(&self) -> &str {
+        &self.fingerprint.stage
+    }
+
+    /// The index row that lets any process run this task later.
+    pub fn to_row(&self) -> flow_cache::TaskRow {
+        flow_cache::TaskRow {
+            key: self.key,
+            stage: self.fingerprint.stage.clone(),
+            label: self.label.clone(),
+            ah: self.ah.clone(),
+            fingerprint: serde_json::to_string(&self.fingerprint).unwrap_or_default(),
+        }
+    }
+
+    /// Rebuilds a task from its index row.
+    pub fn from_row(row: &flow_cache::TaskRow) -> crate::Result<TaskSpec> {
+        let fingerprint: Fingerprint =
+            serde_json::from_str(&row.fingerprint).map_err(|e| crate::Error::Fingerprint {
+                key: row.key.short(),
+                msg: e.to_string(),
+            })?;
+        let spec = TaskSpec {
+            key: fingerprint.key(),
+            fingerprint,
+            label: row.label.clone(),
+            ah: row.ah.clone(),
+        };
+        if spec.key != row.key {
+            return Err(crate::Error::Fingerprint {
+                key: row.key.short(),
+                msg: "does not hash to its key".into(),
+            });
+        }
+        Ok(spec)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn every_part_changes_the_key() {
+        let base = Fingerprint::new("train", "1", json!({"a": 1}), vec![TaskKey::of(b"x")]);
+        let k = base.key();
+        let mut f = base.clone();
+        f.stage = "eval".into();
+        assert_ne!(f.key(), k);
+        let mut f = base.clone();
+        f.version = "2".into();
+        assert_ne!(f.key(), k);
+        let mut f = base.clone();
+        f.params = json!({"a": 2});
+        assert_ne!(f.key(), k);
+        let mut f = base.clone();
+        f.inputs = vec![TaskKey::of(b"y")];
+        assert_ne!(f.key(), k);
+        assert_eq!(base.clone().key(), k);
+    }
+
+    #[test]
+    fn row_round_trip() {
+        let t =
+            TaskSpec::new(Fingerprint::new("s", "1", json!([1, 2.5]), vec![]), "l").with_ah("ah1");
+        assert_eq!(TaskSpec::from_row(&t.to_row()).unwrap(), t);
+    }
+}

@@ -1,0 +1,300 @@
+use std::collections::{BTreeMap, HashSet};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use flow_cache::{Cache, Claim, Owner, ResultRow, TaskKey};
+
+use crate::error::{Error, Result};
+use crate::events::{Event, Reporter};
+use crate::executor::StageCounts;
+use crate::fingerprint::TaskSpec;
+use crate::stage::{StageRegistry, TaskContext};
+
+/// How a task's artifact was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Read from the cache (possibly after waiting for another process to finish it).
+    Cached,
+    /// Computed by this process.
+    Executed,
+}
+
+/// Computes single tasks against a cache: the piece every executor shares, and all a
+/// `flow worker` process needs.
+pub struct Runner {
+    cache: Arc<Cache>,
+    registry: Arc<StageRegistry>,
+    owner: Owner,
+    cancel: Arc<AtomicBool>,
+    reporter: Arc<dyn Reporter>,
+    counts: Mutex<Counts>,
+}
+
+#[derive(Default)]
+struct Counts {
+    seen: HashSet<TaskKey>,
+    per_stage: BTreeMap<String, StageCounts>,
+}
+
+impl std::fmt::Debug for Runner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Runner")
+            .field("cache", &self.cache.root())
+            .field("owner", &self.owner)
+            .finish()
+    }
+}
+
+/// How often a waiting process polls for a task another process is computing.
+const POLL: Duration = Duration::from_millis(100);
+
+impl Runner {
+    /// A runner for this process.
+    pub fn new(
+        cache: Arc<Cache>,
+        registry: Arc<StageRegistry>,
+        reporter: Arc<dyn Reporter>,
+    ) -> Runner {
+        Runner {
+            cache,
+            registry,
+            owner: Owner::current(),
+            cancel: Arc::new(AtomicBool::new(false)),
+            reporter,
+            counts: Mutex::new(Counts::default()),
+        }
+    }
+
+    /// Uses an external cancellation flag (set by a Ctrl-C handler).
+    pub fn with_cancel(mut self, cancel: Arc<AtomicBool>) -> Runner {
+        self.cancel = cancel;
+        self
+    }
+
+    /// Uses another claim identity (tests simulate a second process with it).
+    pub fn with_owner(mut self, owner: Owner) -> Runner {
+        self.owner = owner;
+        self
+    }
+
+    /// The cache.
+    pub fn cache(&self) -> &Cache {
+        &self.cache
+    }
+
+    /// The registry.
+    pub fn registry(&self) -> &StageRegistry {
+        &self.registry
+    }
+
+    /// The process identity used for claims.
+    pub fn owner(&self) -> &Owner {
+        &self.owner
+    }
+
+    /// Whether cancellation was requested.
+    pub fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::SeqCst)
+    }
+
+    pub(crate) fn reporter(&self) -> &dyn Reporter {
+        self.reporter.as_ref()
+    }
+
+    pub(crate) fn count(&self, key: TaskKey, stage: &str, f: impl FnOnce(&mut StageCounts)) {
+        let mut c = self.counts.lock().unwrap_or_else(|p| p.into_inner());
+        if c.seen.insert(key) {
+            f(c.per_stage.entry(stage.to_string()).or_default());
+        }
+    }
+
+    pub(crate) fn counts(&self) -> BTreeMap<String, StageCounts> {
+        self.counts
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .per_stage
+            .clone()
+    }
+
+    /// Runs the task registered under `key` in the index: what `flow worker KEY` does.
+    pub fn run_key(&self, key: &TaskKey) -> Result<Outcome> {
+        let row = self
+            .cache
+            .index()
+            .task(key)?
+            .ok_or_else(|| Error::UnknownTask(key.short()))?;
+        let spec = TaskSpec::from_row(&row)?;
+        self.ensure(&spec).map(|(_, o)| o)
+    }
+
+    /// A task a stage asked for at run time: registered, reported, then ensured.
+    pub(crate) fn ensure_dynamic(&self, spec: &TaskSpec) -> Result<(Arc<Vec<u8>>, Outcome)> {
+        self.cache.index().register(&[spec.to_row()])?;
+        self.reporter.event(&Event::Discovered { key: spec.key() });
+        self.ensure(spec)
+    }
+
+    /// The artifact of a finished task, verified. `None` if there is no result, or if the
+    /// artifact is corrupt or missing (then the result is forgotten so it is recomputed).
+    pub fn cached_artifact(&self, key: &TaskKey, label: &str) -> Result<Option<Vec<u8>>> {
+        let Some(row) = self.cache.index().result(key)? else {
+            return Ok(None);
+        };
+        match self.cache.store().get(&row.artifact) {
+            Ok(bytes) => Ok(Some(bytes)),
+            Err(e @ (flow_cache::Error::Corrupt { .. } | flow_cache::Error::Missing(_))) => {
+                tracing::warn!(task = %key.short(), %label, "{e}; recomputing");
+                self.reporter.event(&Event::Corrupt {
+                    key: *key,
+                    label: label.to_string(),
+                });
+                self.cache.index().forget(key)?;
+                self.cache.store().remove(&row.artifact)?;
+                Ok(None)
+            }
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// Returns the task's artifact, computing it if needed. Safe to call from several
+    /// threads and processes at once: exactly one computes, the others wait for its result.
+    pub fn ensure(&self, spec: &TaskSpec) -> Result<(Arc<Vec<u8>>, Outcome)> {
+        let key = spec.key();
+        let mut waited = false;
+        loop {
+            if let Some(bytes) = self.cached_artifact(&key, &spec.label)? {
+                self.count(key, spec.stage(), |c| c.cached += 1);
+                if waited {
+                    self.reporter.event(&Event::Cached {
+                        key,
+                        stage: spec.stage().to_string(),
+                        label: spec.label.clone(),
+                    });
+                }
+                return Ok((Arc::new(bytes), Outcome::Cached));
+            }
+            if self.cancelled() {
+                return Err(Error::Interrupted);
+            }
+            match self.cache.index().claim(&key, &self.owner)? {
+                Claim::Done => continue,
+                Claim::HeldBy(holder) => {
+                    if !waited {
+                        tracing::debug!(task = %key.short(), ?holder, "waiting for another process");
+                    }
+                    waited = true;
+                    std::thread::sleep(POLL);
+                }
+                Claim::Acquired => {
+                    let result = self.compute(spec);
+                    if result.is_err() {
+                        self.cache.index().release(&key, &self.owner)?;
+                    }
+                    return result.map(|b| (b, Outcome::Executed));
+                }
+            }
+        }
+    }
+
+    fn input_bytes(&self, key: &TaskKey, consumer: &TaskSpec) -> Result<Arc<Vec<u8>>> {
+        if let Some(bytes) = self.cached_artifact(key, &consumer.label)? {
+            return Ok(Arc::new(bytes));
+        }
+        // The input vanished or was corrupt: recompute it from its registered fingerprint.
+        let row = self
+            .cache
+            .index()
+            .task(key)?
+            .ok_or_else(|| Error::UnknownInput {
+                task: consumer.label.clone(),
+                input: key.short(),
+            })?;
+        let spec = TaskSpec::from_row(&row)?;
+        self.ensure(&spec).map(|(b, _)| b)
+    }
+
+    fn compute(&self, spec: &TaskSpec) -> Result<Arc<Vec<u8>>> {
+        let key = spec.key();
+        let stage = self.registry.get(spec.stage())?;
+        if stage.version() != spec.fingerprint.version {
+            return Err(Error::VersionMismatch {
+                key: key.short(),
+                stage: spec.stage().to_string(),
+                planned: spec.fingerprint.version.clone(),
+                have: stage.version().to_string(),
+            });
+        }
+        let inputs = spec
+            .fingerprint
+            .inputs
+            .iter()
+            .map(|k| self.input_bytes(k, spec))
+            .collect::<Result<Vec<_>>>()?;
+        let span = tracing::info_span!("task", key = %key.short(), stage = spec.stage());
+        let _guard = span.enter();
+        self.reporter.event(&Event::Started {
+            key,
+            stage: spec.stage().to_string(),
+            label: spec.label.clone(),
+        });
+        let started_wall = flow_cache_now();
+        let t0 = Instant::now();
+        let ctx = TaskContext {
+            spec,
+            inputs,
+            runner: self,
+            scratch: Default::default(),
+        };
+        let out = catch_unwind(AssertUnwindSafe(|| stage.run(&ctx))).unwrap_or_else(|p| {
+            Err(crate::StageError::msg(format!(
+                "stage panicked: {}",
+                panic_message(&p)
+            )))
+        });
+        if let Some(dir) = ctx.scratch.get() {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+        let bytes = out.map_err(|source| Error::Stage {
+            label: spec.label.clone(),
+            source,
+        })?;
+        let seconds = t0.elapsed().as_secs_f64();
+        let artifact = self.cache.store().put(&bytes)?;
+        self.cache.index().record(&ResultRow {
+            key,
+            stage: spec.stage().to_string(),
+            label: spec.label.clone(),
+            artifact,
+            size: bytes.len() as u64,
+            started: started_wall,
+            finished: started_wall + seconds,
+            host: self.owner.host.clone(),
+            pid: self.owner.pid,
+        })?;
+        tracing::debug!(seconds, "finished");
+        self.count(key, spec.stage(), |c| c.executed += 1);
+        self.reporter.event(&Event::Finished {
+            key,
+            stage: spec.stage().to_string(),
+            label: spec.label.clone(),
+            seconds,
+        });
+        Ok(Arc::new(bytes))
+    }
+}
+
+fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}
+
+fn flow_cache_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}

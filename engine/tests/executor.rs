@@ -1,0 +1,274 @@
+//! The executor on toy stages: caching, determinism across job counts and orders,
+//! failure handling, corruption recovery, concurrent runners and run-time tasks.
+
+use std::sync::{Arc, Mutex};
+
+use flow_engine::{
+    Cache, Dag, Event, Executor, Fingerprint, LocalExecutor, Reporter, Runner, Stage, StageError,
+    StageRegistry, TaskContext, TaskKey, TaskSpec,
+};
+use rand::Rng;
+use serde_json::json;
+
+/// Emits its `value` parameter.
+struct Const;
+impl Stage for Const {
+    fn kind(&self) -> &'static str {
+        "const"
+    }
+    fn version(&self) -> &'static str {
+        "1"
+    }
+    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        Ok(ctx.params_value()["value"].to_string().into_bytes())
+    }
+}
+
+/// Sums its inputs and adds a number from the task's random stream; sleeps a little so
+/// runs overlap.
+struct Mix;
+impl Stage for Mix {
+    fn kind(&self) -> &'static str {
+        "mix"
+    }
+    fn version(&self) -> &'static str {
+        "1"
+    }
+    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        let mut sum: u64 = 0;
+        for i in 0..ctx.n_inputs() {
+            let v: u64 = ctx.input_json(i)?;
+            sum = sum.wrapping_add(v);
+        }
+        if ctx.params_value()["fail"] == json!(true) {
+            return Err(StageError::msg("asked to fail"));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        let noise: u64 = ctx.rng().random_range(0..1000);
+        Ok(serde_json::to_vec(&(sum + noise)).unwrap())
+    }
+}
+
+/// Asks at run time for a `mix` task over its input.
+struct Dynamic;
+impl Stage for Dynamic {
+    fn kind(&self) -> &'static str {
+        "dynamic"
+    }
+    fn version(&self) -> &'static str {
+        "1"
+    }
+    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        let input: TaskKey = serde_json::from_value(ctx.params_value()["of"].clone()).unwrap();
+        let child = TaskSpec::new(
+            Fingerprint::new("mix", "1", json!({"dyn": true}), vec![input]),
+            "dyn child",
+        );
+        Ok(ctx.require(child)?.to_vec())
+    }
+}
+
+fn registry() -> Arc<StageRegistry> {
+    let mut r = StageRegistry::new();
+    r.register(Const).register(Mix).register(Dynamic);
+    Arc::new(r)
+}
+
+#[derive(Default)]
+struct Recorder(Mutex<Vec<Event>>);
+impl Reporter for Recorder {
+    fn event(&self, e: &Event) {
+        self.0.lock().unwrap().push(e.clone());
+    }
+}
+
+/// A diamond-rich graph: 6 constants, 3 layers of mixes over pairs.
+fn graph(fail_at: Option<usize>) -> Dag {
+    let mut dag = Dag::new();
+    let mut layer: Vec<TaskKey> = (0..6)
+        .map(|i| {
+            dag.add(TaskSpec::new(
+                Fingerprint::new("const", "1", json!({"value": i}), vec![]),
+                format!("c{i}"),
+            ))
+            .unwrap()
+        })
+        .collect();
+    let mut n = 0;
+    for depth in 0..3 {
+        let mut next = Vec::new();
+        for (i, w) in layer.windows(2).enumerate() {
+            let fail = fail_at == Some(n);
+            n += 1;
+            let f = Fingerprint::new(
+                "mix",
+                "1",
+                json!({"d": depth, "i": i, "fail": fail}),
+                w.to_vec(),
+            );
+            next.push(
+                dag.add(TaskSpec::new(f, format!("mix d{depth} i{i}")))
+                    .unwrap(),
+            );
+        }
+        layer = next;
+    }
+    dag
+}
+
+fn run(dir: &std::path::Path, dag: &Dag, exec: LocalExecutor) -> flow_engine::RunSummary {
+    let cache = Arc::new(Cache::open(dir).unwrap());
+    let runner = Runner::new(cache, registry(), Arc::new(Recorder::default()));
+    exec.execute(dag, &runner).unwrap()
+}
+
+fn artifacts(dir: &std::path::Path, dag: &Dag) -> Vec<(TaskKey, String)> {
+    let cache = Cache::open(dir).unwrap();
+    dag.tasks()
+        .map(|t| {
+            (
+                t.key(),
+                cache
+                    .index()
+                    .result(&t.key())
+                    .unwrap()
+                    .expect("result")
+                    .artifact
+                    .to_hex(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn second_run_executes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let dag = graph(None);
+    let first = run(dir.path(), &dag, LocalExecutor::builder().jobs(2).build());
+    assert_eq!(first.total().executed, dag.len());
+    let second = run(dir.path(), &dag, LocalExecutor::builder().jobs(2).build());
+    assert_eq!(second.total().executed, 0);
+    assert_eq!(second.total().cached, dag.len());
+    assert_eq!(
+        second.line(),
+        format!("{} tasks: {} cached, 0 run, 0 failed", dag.len(), dag.len())
+    );
+}
+
+#[test]
+fn outputs_do_not_depend_on_jobs_or_order() {
+    let dag = graph(None);
+    let runs: Vec<_> = [(1, false), (4, false), (3, true)]
+        .into_iter()
+        .map(|(jobs, rev)| {
+            let dir = tempfile::tempdir().unwrap();
+            run(
+                dir.path(),
+                &dag,
+                LocalExecutor::builder()
+                    .jobs(jobs)
+                    .reverse_ready(rev)
+                    .build(),
+            );
+            artifacts(dir.path(), &dag)
+        })
+        .collect();
+    assert_eq!(runs[0], runs[1]);
+    assert_eq!(runs[0], runs[2]);
+}
+
+#[test]
+fn failure_skips_dependents_and_keep_going_runs_the_rest() {
+    let dag = graph(Some(0)); // mix d0 i0 fails
+    let dir = tempfile::tempdir().unwrap();
+    let s = run(
+        dir.path(),
+        &dag,
+        LocalExecutor::builder().jobs(1).keep_going(true).build(),
+    );
+    assert_eq!(s.failures.len(), 1);
+    assert!(s.failures[0].0.contains("mix d0 i0") && s.failures[0].1.contains("asked to fail"));
+    // d0 i0 feeds d1 i0, which feeds d2 i0 (and d2 i0 is the only d2 using d1 i0... plus d2 i0 only)
+    let t = s.total();
+    assert_eq!(t.failed, 3, "{s:?}");
+    assert_eq!(t.executed, dag.len() - 3);
+
+    let dir = tempfile::tempdir().unwrap();
+    let s = run(dir.path(), &dag, LocalExecutor::builder().jobs(1).build());
+    assert!(
+        s.total().executed < dag.len() - 3,
+        "without keep-going the run stops early: {s:?}"
+    );
+    assert!(s.not_run > 0);
+}
+
+#[test]
+fn corrupt_artifact_is_detected_and_recomputed() {
+    let dir = tempfile::tempdir().unwrap();
+    let dag = graph(None);
+    run(dir.path(), &dag, LocalExecutor::builder().jobs(2).build());
+    let before = artifacts(dir.path(), &dag);
+    let cache = Cache::open(dir.path()).unwrap();
+    let victim = dag.tasks().nth(7).unwrap().key();
+    let hash: flow_engine::TaskKey = victim;
+    let row = cache.index().result(&hash).unwrap().unwrap();
+    let path = cache.store().path_of(&row.artifact);
+    let mut bytes = std::fs::read(&path).unwrap();
+    bytes[0] ^= 0x01;
+    std::fs::write(&path, bytes).unwrap();
+    drop(cache);
+    let s = run(dir.path(), &dag, LocalExecutor::builder().jobs(2).build());
+    assert_eq!(s.total().executed, 1, "{s:?}");
+    assert_eq!(artifacts(dir.path(), &dag), before);
+}
+
+#[test]
+fn concurrent_runners_compute_each_task_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let dag = graph(None);
+    let mut other = flow_cache::Owner::current();
+    other.host = "simulated-second-host".into();
+    std::thread::scope(|s| {
+        for owner in [flow_cache::Owner::current(), other] {
+            let dag = &dag;
+            let path = dir.path();
+            s.spawn(move || {
+                let cache = Arc::new(Cache::open(path).unwrap());
+                let runner =
+                    Runner::new(cache, registry(), Arc::new(Recorder::default())).with_owner(owner);
+                let s = LocalExecutor::builder()
+                    .jobs(2)
+                    .build()
+                    .execute(dag, &runner)
+                    .unwrap();
+                assert_eq!(s.total().failed, 0);
+            });
+        }
+    });
+    let cache = Cache::open(dir.path()).unwrap();
+    let counts = cache.index().execution_counts().unwrap();
+    assert_eq!(counts.len(), dag.len());
+    assert!(counts.iter().all(|(_, n)| *n == 1), "{counts:?}");
+}
+
+#[test]
+fn stages_can_require_tasks_at_run_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut dag = Dag::new();
+    let c = dag
+        .add(TaskSpec::new(
+            Fingerprint::new("const", "1", json!({"value": 5}), vec![]),
+            "c",
+        ))
+        .unwrap();
+    dag.add(TaskSpec::new(
+        Fingerprint::new("dynamic", "1", json!({"of": c}), vec![c]),
+        "d",
+    ))
+    .unwrap();
+    let s = run(dir.path(), &dag, LocalExecutor::builder().jobs(1).build());
+    assert_eq!(s.tasks, 3, "{s:?}");
+    assert_eq!(s.total().executed, 3);
+    let s = run(dir.path(), &dag, LocalExecutor::builder().jobs(1).build());
+    assert_eq!(s.total().executed, 0);
+}
