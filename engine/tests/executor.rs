@@ -1,4 +1,5 @@
 //! The executor on toy stages: caching, determinism across job counts and orders,
+#![allow(clippy::unwrap_used)]
 //! failure handling, corruption recovery, concurrent runners and run-time tasks.
 
 use std::sync::{Arc, Mutex};
