@@ -1,1 +1,24 @@
-//! Off-policy estimators and the BCa bootstrap. Not implemented yet.
+//! Off-policy estimators and the BCa bootstrap.
+//!
+//! Brief overview: [`contributions`] runs an evaluation [`Policy`](crate::data::Policy) once
+//! over a [`Dataset`](crate::data::Dataset) and keeps per-trajectory quantities
+//! ([`Contributions`]); [`Contributions::estimate`] gives the estimate and
+//! [`Contributions::estimate_on`] the estimate on any resample of trajectories, which is all
+//! the BCa bootstrap needs. One file per estimator, named as users type it.
+//!
+//! Weights follow the authors' code (see `weights.rs`): cumulative products clipped
+//! element-wise to `[1e-16, 1e3]`, the last weight carried past a trajectory's end.
+
+mod contributions;
+mod cwpdis;
+mod estimator;
+mod fqe;
+mod is;
+mod pdis;
+mod wdr;
+mod weights;
+mod wis;
+
+pub use contributions::{Contributions, Terms};
+pub use estimator::{Estimator, OpeConfig, contributions};
+pub use weights::{Clip, DEFAULT_CLIP};

@@ -1,0 +1,173 @@
+//! The estimator names users type, the shared configuration, and the one entry point
+//! [`contributions`].
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use super::weights::{Clip, DEFAULT_CLIP, policy_pass};
+use super::{Contributions, cwpdis, fqe, is, pdis, wdr, wis};
+use crate::data::{Dataset, Policy};
+use crate::{Error, Result};
+
+/// An off-policy estimator, by the name users type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Estimator {
+    /// Trajectory-wise importance sampling.
+    Is,
+    /// Weighted (self-normalised) importance sampling; the paper's default.
+    Wis,
+    /// Per-decision importance sampling.
+    Pdis,
+    /// Consistent weighted per-decision importance sampling.
+    Cwpdis,
+    /// Weighted per-decision doubly robust with an FQE model.
+    Wdr,
+    /// Fitted Q evaluation.
+    Fqe,
+}
+
+impl Estimator {
+    /// Every estimator, in a fixed order.
+    pub const ALL: [Estimator; 6] = [
+        Estimator::Is,
+        Estimator::Wis,
+        Estimator::Pdis,
+        Estimator::Cwpdis,
+        Estimator::Wdr,
+        Estimator::Fqe,
+    ];
+
+    /// The name users type.
+    pub fn name(self) -> &'static str {
+        match self {
+            Estimator::Is => "is",
+            Estimator::Wis => "wis",
+            Estimator::Pdis => "pdis",
+            Estimator::Cwpdis => "cwpdis",
+            Estimator::Wdr => "wdr",
+            Estimator::Fqe => "fqe",
+        }
+    }
+}
+
+impl fmt::Display for Estimator {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Estimator {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Self> {
+        Estimator::ALL
+            .into_iter()
+            .find(|e| e.name() == s)
+            .ok_or_else(|| Error::Param {
+                field: "estimator".into(),
+                msg: format!(
+                    "unknown estimator `{s}`; expected one of is, wis, pdis, cwpdis, wdr, fqe"
+                ),
+            })
+    }
+}
+
+/// Settings shared by the estimators.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OpeConfig {
+    /// Discount of the estimated return. 1.0: the paper reports undiscounted returns.
+    pub gamma: f64,
+    /// Bounds of the cumulative importance weights, `(lo, hi)`; the authors' `[1e-16, 1e3]`.
+    pub clip: Clip,
+    /// Maximum sweeps of fitted Q evaluation (FQE and WDR).
+    pub fqe_iterations: usize,
+    /// FQE stops early once no Q value moves by more than this.
+    pub fqe_tolerance: f64,
+    /// Ridge penalty of linear FQE on continuous features (TutorBot).
+    pub fqe_ridge: f64,
+}
+
+impl Default for OpeConfig {
+    fn default() -> Self {
+        OpeConfig {
+            gamma: 1.0,
+            clip: DEFAULT_CLIP,
+            fqe_iterations: 200,
+            fqe_tolerance: 1e-10,
+            fqe_ridge: 1e-3,
+        }
+    }
+}
+
+impl OpeConfig {
+    fn validate(&self) -> Result<()> {
+        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
+            return Err(Error::Param {
+                field: "gamma".into(),
+                msg: format!("must lie in (0, 1], got {}", self.gamma),
+            });
+        }
+        if self.fqe_iterations == 0 {
+            return Err(Error::Param {
+                field: "fqe_iterations".into(),
+                msg: "must be at least 1".into(),
+            });
+        }
+        if !(self.fqe_ridge >= 0.0 && self.fqe_tolerance >= 0.0) {
+            return Err(Error::Param {
+                field: "fqe_ridge".into(),
+                msg: "ridge and tolerance must be non-negative".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Runs `policy` once over `data` and returns the per-trajectory quantities of `est`, from
+/// which [`Contributions::estimate`] and the estimate on any resample follow.
+///
+/// Shapes: `data` has `n >= 1` non-empty trajectories whose steps carry `n_actions`
+/// behaviour probabilities; `policy` answers with `n_actions` probabilities. The result
+/// has `len() == n`, in `data`'s order.
+pub fn contributions(
+    est: Estimator,
+    data: &Dataset,
+    policy: &Policy,
+    cfg: &OpeConfig,
+) -> Result<Contributions> {
+    cfg.validate()?;
+    let pass = policy_pass(data, policy, cfg.clip)?;
+    let terms = match est {
+        Estimator::Is => is::terms(&pass, cfg.gamma),
+        Estimator::Wis => wis::terms(&pass, cfg.gamma),
+        Estimator::Pdis => pdis::terms(&pass, cfg.gamma),
+        Estimator::Cwpdis => cwpdis::terms(pass, cfg.gamma),
+        Estimator::Wdr => wdr::terms(data, policy, pass, cfg)?,
+        Estimator::Fqe => fqe::terms(data, policy, &pass, cfg)?,
+    };
+    Ok(Contributions {
+        estimator: est,
+        terms,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip() {
+        for e in Estimator::ALL {
+            assert_eq!(e.to_string().parse::<Estimator>().unwrap(), e);
+        }
+        assert!("WIS".parse::<Estimator>().is_err());
+        assert_eq!(
+            serde_json::to_string(&Estimator::Cwpdis).unwrap(),
+            "\"cwpdis\""
+        );
+    }
+}
