@@ -1,0 +1,381 @@
+//! The selection procedures, by the names users type, and the choice they make.
+//!
+//! Every selector turns a row of the [`ScoreTable`] into one number and picks the AH pair
+//! with the highest. Ties go to the lexicographically smallest [`AhId`]; a NaN number
+//! (missing or failed evaluation, or a mean containing one) never wins.
+
+use std::cmp::Ordering;
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use super::{AhId, AhScores, Evaluation, ScoreTable};
+use crate::{Error, Result};
+
+/// A selection procedure (paper appendix "Experiment Detail Summary").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Selector {
+    /// `one-split`: the score of RRS split 0.
+    OneSplit,
+    /// `bca`: the BCa lower bound of the score on split 0.
+    Bca,
+    /// `cv-2`: mean of split 0 and its swap.
+    Cv2,
+    /// `cv-M`, `M >= 3`: mean over the folds of the `M`-fold partition.
+    CvFold(usize),
+    /// `nested-cv-K`: mean over the first `K` splits of `s_i = (split i + swap i) / 2`.
+    NestedCv(usize),
+    /// `rrs-K` (SSR): mean over the first `K` splits.
+    Rrs(usize),
+    /// `oracle`: the best true value.
+    Oracle,
+}
+
+impl fmt::Display for Selector {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Selector::OneSplit => f.write_str("one-split"),
+            Selector::Bca => f.write_str("bca"),
+            Selector::Cv2 => f.write_str("cv-2"),
+            Selector::CvFold(m) => write!(f, "cv-{m}"),
+            Selector::NestedCv(k) => write!(f, "nested-cv-{k}"),
+            Selector::Rrs(k) => write!(f, "rrs-{k}"),
+            Selector::Oracle => f.write_str("oracle"),
+        }
+    }
+}
+
+fn bad(s: &str, why: &str) -> Error {
+    Error::Param {
+        field: "selector".into(),
+        msg: format!(
+            "`{s}`: {why}; expected one-split, bca, cv-M (M >= 2), nested-cv-K, rrs-K (K >= 1) or oracle"
+        ),
+    }
+}
+
+impl FromStr for Selector {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Self> {
+        let count = |tail: &str, min: usize| -> Result<usize> {
+            let n: usize = tail
+                .parse()
+                .map_err(|_| bad(s, "the count is not a whole number"))?;
+            if n < min {
+                return Err(bad(s, &format!("the count must be at least {min}")));
+            }
+            Ok(n)
+        };
+        match s {
+            "one-split" => Ok(Selector::OneSplit),
+            "bca" => Ok(Selector::Bca),
+            "oracle" => Ok(Selector::Oracle),
+            _ => {
+                if let Some(k) = s.strip_prefix("nested-cv-") {
+                    Ok(Selector::NestedCv(count(k, 1)?))
+                } else if let Some(m) = s.strip_prefix("cv-") {
+                    match count(m, 2)? {
+                        2 => Ok(Selector::Cv2),
+                        m => Ok(Selector::CvFold(m)),
+                    }
+                } else if let Some(k) = s.strip_prefix("rrs-") {
+                    Ok(Selector::Rrs(count(k, 1)?))
+                } else {
+                    Err(bad(s, "unknown selector"))
+                }
+            }
+        }
+    }
+}
+
+impl Serialize for Selector {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for Selector {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// The pair a selector picked.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Choice {
+    /// The chosen pair.
+    pub ah: AhId,
+    /// Its selection score (for `oracle`, its true value).
+    pub score: f64,
+    /// Its true value, when the table has one.
+    pub true_value: Option<f64>,
+}
+
+impl Selector {
+    /// How many RRS splits the selector averages over (`None`: it uses no choice among
+    /// splits, e.g. `cv-5`, `bca`, `oracle`). `one-split` and `cv-2` use one.
+    pub fn rrs_splits_used(self) -> Option<usize> {
+        match self {
+            Selector::OneSplit | Selector::Cv2 => Some(1),
+            Selector::NestedCv(k) | Selector::Rrs(k) => Some(k),
+            Selector::Bca | Selector::CvFold(_) | Selector::Oracle => None,
+        }
+    }
+
+    /// Whether the selector needs the swap of each split it uses.
+    pub fn needs_swaps(self) -> bool {
+        matches!(self, Selector::Cv2 | Selector::NestedCv(_))
+    }
+
+    /// The evaluations the selector reads, for its default splits `0..K`. The pipeline
+    /// rejects a selector whose evaluations its file does not build. `bca` reads the
+    /// bootstrap of split 0 (its policy is trained on `train_0`).
+    pub fn required(self) -> Vec<Evaluation> {
+        match self {
+            Selector::Bca => vec![Evaluation::Bca],
+            Selector::CvFold(m) => (0..m).map(|j| Evaluation::Fold { m, j }).collect(),
+            Selector::Oracle => vec![Evaluation::TrueValue],
+            _ => {
+                let k = self.rrs_splits_used().unwrap_or(0);
+                let mut v: Vec<Evaluation> = (0..k).map(Evaluation::Split).collect();
+                if self.needs_swaps() {
+                    v.extend((0..k).map(Evaluation::Swap));
+                }
+                v
+            }
+        }
+    }
+
+    /// Errors naming the first evaluation the table lacks.
+    pub fn check(self, table: &ScoreTable) -> Result<()> {
+        if table.rows.is_empty() {
+            return Err(Error::Data("the score table has no AH pairs".into()));
+        }
+        match table.first_missing(&self.required()) {
+            None => Ok(()),
+            Some((e, ah)) => Err(Error::Data(format!(
+                "selector `{self}` needs the {e}, which AH pair `{ah}` lacks"
+            ))),
+        }
+    }
+
+    /// The selection score of one row using RRS splits `splits` (ignored by selectors that
+    /// use none). NaN when an evaluation is missing or NaN.
+    pub fn score_with(self, row: &AhScores, splits: &[usize]) -> f64 {
+        let get = |e| row.get(e).unwrap_or(f64::NAN);
+        let mean = |xs: &mut dyn Iterator<Item = f64>| {
+            let (mut sum, mut n) = (0.0, 0usize);
+            for x in xs {
+                sum += x;
+                n += 1;
+            }
+            if n == 0 { f64::NAN } else { sum / n as f64 }
+        };
+        match self {
+            Selector::Bca => get(Evaluation::Bca),
+            Selector::Oracle => get(Evaluation::TrueValue),
+            Selector::CvFold(m) => mean(&mut (0..m).map(|j| get(Evaluation::Fold { m, j }))),
+            Selector::OneSplit | Selector::Rrs(_) => {
+                mean(&mut splits.iter().map(|&k| get(Evaluation::Split(k))))
+            }
+            Selector::Cv2 | Selector::NestedCv(_) => mean(
+                &mut splits
+                    .iter()
+                    .map(|&k| (get(Evaluation::Split(k)) + get(Evaluation::Swap(k))) / 2.0),
+            ),
+        }
+    }
+
+    /// The default splits: `0..K` for selectors that use `K` RRS splits, else none.
+    pub fn default_splits(self) -> Vec<usize> {
+        (0..self.rrs_splits_used().unwrap_or(0)).collect()
+    }
+
+    /// Picks the pair with the highest score on the default splits. Shapes: any number of
+    /// rows; errors if the table lacks an evaluation the selector needs or no row scores
+    /// a number.
+    pub fn select(self, table: &ScoreTable) -> Result<Choice> {
+        self.check(table)?;
+        self.select_with(table, &self.default_splits())
+    }
+
+    /// Picks the pair with the highest score on the given RRS splits (the figure
+    /// procedure's resampled splits). Does not check the table; missing scores are NaN.
+    pub fn select_with(self, table: &ScoreTable, splits: &[usize]) -> Result<Choice> {
+        let mut best: Option<(&AhScores, f64)> = None;
+        for row in &table.rows {
+            let s = self.score_with(row, splits);
+            if s.is_nan() {
+                continue;
+            }
+            let better = match best {
+                None => true,
+                Some((b, bs)) => beats(s, &row.id, bs, &b.id),
+            };
+            if better {
+                best = Some((row, s));
+            }
+        }
+        let (row, score) =
+            best.ok_or_else(|| Error::Data(format!("selector `{self}`: no AH pair has a score")))?;
+        Ok(Choice {
+            ah: row.id.clone(),
+            score,
+            true_value: row.true_value,
+        })
+    }
+
+    /// Every row's score on the default splits, in the table's row order.
+    pub fn scores(self, table: &ScoreTable) -> Vec<f64> {
+        let splits = self.default_splits();
+        table
+            .rows
+            .iter()
+            .map(|r| self.score_with(r, &splits))
+            .collect()
+    }
+}
+
+/// The ranking order: higher score first, then smaller id. Scores are not NaN.
+pub(crate) fn beats(s: f64, id: &AhId, other: f64, other_id: &AhId) -> bool {
+    match s.partial_cmp(&other) {
+        Some(Ordering::Greater) => true,
+        Some(Ordering::Less) => false,
+        _ => id < other_id,
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// Four pairs, 3 RRS splits with swaps, a 5-fold partition, BCa and true values:
+    ///
+    /// | ah | splits        | swaps         | cv-5 mean | bca  | true |
+    /// |----|---------------|---------------|-----------|------|------|
+    /// | a  | 5, 0, 0       | 0, 0, 0       | 1         | 0.5  | 1    |
+    /// | b  | 1, 2, 3       | 3, 2, 1       | 2         | 0.1  | 3    |
+    /// | c  | 0, 4, 4       | 0, 4, 4       | 3         | NaN  | 2    |
+    /// | d  | 1, 1, 1       | 1, 1, 1       | NaN       | 0.5  | 4    |
+    pub(crate) fn table() -> ScoreTable {
+        let row = |id: &str, splits: [f64; 3], swaps: [f64; 3], cv: f64, bca: f64, t: f64| {
+            let mut r = AhScores::new(id);
+            r.splits = splits.to_vec();
+            r.swaps = swaps.to_vec();
+            r.folds.insert(5, vec![cv; 5]);
+            r.bca = Some(bca);
+            r.true_value = Some(t);
+            r
+        };
+        ScoreTable {
+            rows: vec![
+                row("d", [1.0; 3], [1.0; 3], f64::NAN, 0.5, 4.0),
+                row("c", [0.0, 4.0, 4.0], [0.0, 4.0, 4.0], 3.0, f64::NAN, 2.0),
+                row("b", [1.0, 2.0, 3.0], [3.0, 2.0, 1.0], 2.0, 0.1, 3.0),
+                row("a", [5.0, 0.0, 0.0], [0.0; 3], 1.0, 0.5, 1.0),
+            ],
+        }
+    }
+
+    fn pick(s: &str) -> (String, f64) {
+        let c = s.parse::<Selector>().unwrap().select(&table()).unwrap();
+        (c.ah.0, c.score)
+    }
+
+    #[test]
+    fn parse_and_display() {
+        for s in [
+            "one-split",
+            "bca",
+            "cv-2",
+            "cv-5",
+            "nested-cv-3",
+            "rrs-10",
+            "oracle",
+        ] {
+            assert_eq!(s.parse::<Selector>().unwrap().to_string(), s);
+        }
+        assert_eq!("cv-5".parse::<Selector>().unwrap(), Selector::CvFold(5));
+        assert_eq!("cv-2".parse::<Selector>().unwrap(), Selector::Cv2);
+        for s in [
+            "cv-1",
+            "rrs-0",
+            "rrs-x",
+            "rrs",
+            "cv",
+            "k-fold",
+            "nested-cv-0",
+        ] {
+            assert!(s.parse::<Selector>().is_err(), "{s}");
+        }
+        let j = serde_json::to_string(&Selector::Rrs(5)).unwrap();
+        assert_eq!(j, "\"rrs-5\"");
+        assert_eq!(
+            serde_json::from_str::<Selector>(&j).unwrap(),
+            Selector::Rrs(5)
+        );
+    }
+
+    #[test]
+    fn each_selector_on_the_table() {
+        // one-split: split 0 = a 5, b 1, c 0, d 1 -> a.
+        assert_eq!(pick("one-split"), ("a".into(), 5.0));
+        // bca: a 0.5 and d 0.5 tie, c NaN never wins -> a (smaller id).
+        assert_eq!(pick("bca"), ("a".into(), 0.5));
+        // cv-2: (split0 + swap0)/2 = a 2.5, b 2, c 0, d 1 -> a.
+        assert_eq!(pick("cv-2"), ("a".into(), 2.5));
+        // cv-5: a 1, b 2, c 3, d NaN -> c.
+        assert_eq!(pick("cv-5"), ("c".into(), 3.0));
+        // nested-cv-2: s_0, s_1 = a 2.5, 0; b 2, 2; c 0, 4; d 1, 1 -> b and c tie at 2 -> b.
+        assert_eq!(pick("nested-cv-2"), ("b".into(), 2.0));
+        // nested-cv-3: a 5/6, b 2, c 8/3, d 1 -> c.
+        assert_eq!(pick("nested-cv-3").0, "c");
+        // rrs-2: a 2.5, b 1.5, c 2, d 1 -> a.  rrs-3: a 5/3, b 2, c 8/3, d 1 -> c.
+        assert_eq!(pick("rrs-2"), ("a".into(), 2.5));
+        assert_eq!(pick("rrs-3").0, "c");
+        assert_eq!(pick("oracle"), ("d".into(), 4.0));
+    }
+
+    #[test]
+    fn missing_evaluations_are_rejected() {
+        let t = table();
+        let err = Selector::Rrs(5).check(&t).unwrap_err().to_string();
+        assert!(err.contains("rrs split 3"), "{err}");
+        assert!(Selector::CvFold(3).select(&t).is_err());
+        assert!(Selector::NestedCv(4).select(&t).is_err());
+        let mut t = t;
+        t.rows[0].swaps.clear();
+        assert!(Selector::Cv2.select(&t).is_err());
+        assert!(Selector::Rrs(3).select(&t).is_ok());
+        assert_eq!(
+            Selector::NestedCv(2).required(),
+            vec![
+                Evaluation::Split(0),
+                Evaluation::Split(1),
+                Evaluation::Swap(0),
+                Evaluation::Swap(1)
+            ]
+        );
+    }
+
+    #[test]
+    fn nan_never_wins_and_all_nan_is_an_error() {
+        let mut t = table();
+        for r in &mut t.rows {
+            r.splits[0] = f64::NAN;
+        }
+        assert!(Selector::OneSplit.select(&t).is_err());
+        t.rows[2].splits[0] = -100.0; // b
+        assert_eq!(Selector::OneSplit.select(&t).unwrap().ah.0, "b");
+        // Row order does not matter.
+        let mut r = table();
+        r.rows.reverse();
+        for s in ["one-split", "bca", "cv-2", "cv-5", "nested-cv-2", "rrs-3"] {
+            let s: Selector = s.parse().unwrap();
+            assert_eq!(s.select(&r).unwrap(), s.select(&table()).unwrap());
+        }
+    }
+}
