@@ -1,15 +1,430 @@
-//! `bc`: not implemented yet.
+//! `bc`: behaviour cloning with the paper's safety threshold.
+//!
+//! The network predicts the behaviour policy's action distribution. Following the paper
+//! (appendix "Sepsis-POMDP and Sepsis-MDP Experiment Details", BC), actions with
+//! `pi_b(a|s) < safety` are masked out of the target, which is renormalised. We fit the
+//! masked distribution with the soft-target cross-entropy rather than the paper's squared
+//! error: both are minimised by the same target distribution, and cross-entropy through a
+//! softmax does not saturate. For tabular domains the trained network is tabulated over
+//! every observation and the mask is applied again per observation, using the mean
+//! behaviour probabilities logged at that observation (unseen observations keep the
+//! unmasked network output). TutorBot gets the unmasked network.
 
+use ndarray::{Array2, ArrayView1, ArrayViewMut1};
 use rand_chacha::ChaCha20Rng;
 
 use super::params::BcParams;
-use crate::data::{Dataset, Policy};
-use crate::error::{Error, Result};
+use crate::data::{Activation, Dataset, Policy};
+use crate::error::Result;
+use crate::nn::{
+    Adam, Mlp, Scratch, Transitions, cross_entropy, gather_rows, obs_feature_matrix, shuffle,
+    table_policy, tabulate_probs,
+};
+
+/// Activation of every network this crate trains (the paper's PyTorch MLPs use ReLU).
+pub(crate) const ACTIVATION: Activation = Activation::Relu;
+
+/// Whether action probability `p` survives the safety threshold.
+pub(crate) fn allowed(p: f64, safety: f64) -> bool {
+    p > 0.0 && p >= safety
+}
+
+/// The behaviour row with actions below `safety` zeroed and the rest renormalised, into
+/// `out` (same length). If nothing survives (cannot happen for `safety <= 1/n_actions`),
+/// the unmasked row is used.
+pub(crate) fn safe_behavior(b: ArrayView1<f64>, safety: f64, mut out: ArrayViewMut1<f64>) {
+    let kept: f64 = b.iter().filter(|&&p| allowed(p, safety)).sum();
+    if kept > 0.0 {
+        for (o, &p) in out.iter_mut().zip(b) {
+            *o = if allowed(p, safety) { p / kept } else { 0.0 };
+        }
+    } else {
+        let total: f64 = b.sum();
+        for (o, &p) in out.iter_mut().zip(b) {
+            *o = p / total;
+        }
+    }
+}
+
+/// Trains a BC network on `tr`: `epochs` passes of minibatches of `batch` transitions in
+/// an order shuffled by `rng`, Adam at `lr`, cross-entropy to the safety-masked behaviour
+/// distribution. Output: logits over actions.
+pub(crate) fn fit(
+    hidden: &[usize],
+    epochs: usize,
+    safety: f64,
+    lr: f64,
+    batch: usize,
+    tr: &Transitions,
+    rng: &mut ChaCha20Rng,
+) -> Mlp {
+    let n = tr.len();
+    let na = tr.n_actions;
+    let mut targets = Array2::zeros((n, na));
+    for (b, t) in tr.behavior.rows().into_iter().zip(targets.rows_mut()) {
+        safe_behavior(b, safety, t);
+    }
+    let mut net = Mlp::new(tr.dim(), hidden, na, ACTIVATION, rng);
+    let bs = batch.clamp(1, n);
+    let mut sc = Scratch::new(&net, bs);
+    let mut tb = Array2::zeros((bs, na));
+    let mut adam = Adam::new(&net, lr);
+    let mut idx: Vec<usize> = (0..n).collect();
+    for _ in 0..epochs {
+        shuffle(&mut idx, rng);
+        for chunk in idx.chunks(bs) {
+            let m = chunk.len();
+            gather_rows(tr.x.view(), chunk, sc.input_mut(m));
+            gather_rows(targets.view(), chunk, tb.view_mut());
+            net.forward(&mut sc, m);
+            let (out, grad) = sc.output_and_grad(m);
+            cross_entropy(
+                out,
+                tb.slice_axis(ndarray::Axis(0), ndarray::Slice::from(..m)),
+                grad,
+            );
+            net.backward(&mut sc, m);
+            adam.step(&mut net, &sc.grads);
+        }
+    }
+    net
+}
+
+/// Mean logged behaviour row per tabular observation, `(n_obs, n_actions)`, and whether
+/// each observation was seen.
+pub(crate) fn observed_behavior(tr: &Transitions, n_obs: usize) -> (Array2<f64>, Vec<bool>) {
+    let mut sum = Array2::zeros((n_obs, tr.n_actions));
+    let mut count = vec![0usize; n_obs];
+    for (i, &o) in tr.obs.iter().enumerate() {
+        let mut row = sum.row_mut(o as usize);
+        row += &tr.behavior.row(i);
+        count[o as usize] += 1;
+    }
+    for (mut row, &c) in sum.rows_mut().into_iter().zip(&count) {
+        if c > 0 {
+            row /= c as f64;
+        }
+    }
+    (sum, count.iter().map(|&c| c > 0).collect())
+}
+
+/// The final policy of a softmax network trained under a safety mask: tabular domains
+/// get the tabulated softmax with, at every observation seen in `tr`, actions whose mean
+/// logged behaviour probability is below `safety` removed and the rest renormalised;
+/// continuous domains get the network itself.
+pub(crate) fn masked_policy(
+    net: &Mlp,
+    data: &Dataset,
+    tr: &Transitions,
+    safety: f64,
+) -> Result<Policy> {
+    let Some(n_obs) = data.n_obs() else {
+        return Ok(Policy::Network(net.to_network_policy(1.0)));
+    };
+    let x = obs_feature_matrix(data.domain)?;
+    let mut probs = tabulate_probs(net, x.view(), 1.0)?;
+    let (beh, seen) = observed_behavior(tr, n_obs);
+    for ((mut p, b), &s) in probs.rows_mut().into_iter().zip(beh.rows()).zip(&seen) {
+        if !s {
+            continue;
+        }
+        let keep = |k: usize| allowed(b[k], safety);
+        let kept: f64 = (0..p.len()).filter(|&k| keep(k)).map(|k| p[k]).sum();
+        let n_keep = (0..p.len()).filter(|&k| keep(k)).count();
+        if n_keep == 0 {
+            continue;
+        }
+        for k in 0..p.len() {
+            p[k] = match (keep(k), kept > 0.0) {
+                (false, _) => 0.0,
+                (true, true) => p[k] / kept,
+                (true, false) => 1.0 / n_keep as f64,
+            };
+        }
+    }
+    Ok(table_policy(probs))
+}
 
 /// Trains `bc` on `data`.
-pub(crate) fn train(_p: &BcParams, _data: &Dataset, _rng: &mut ChaCha20Rng) -> Result<Policy> {
-    Err(Error::Algo {
-        algo: "bc",
-        msg: "not implemented yet".into(),
-    })
+pub(crate) fn train(p: &BcParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+    let tr = Transitions::from_dataset(data, "bc")?;
+    let net = fit(&p.hidden, p.epochs, p.safety, p.lr, p.batch, &tr, rng);
+    masked_policy(&net, data, &tr, p.safety)
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::data::{DomainKind, Step, Trajectory};
+    use rand::{Rng, SeedableRng};
+
+    /// Behaviour of the synthetic two-state problem: state 0 prefers action 0 (0.7),
+    /// state 1 prefers action 1 (0.8) and rarely takes action 0 (0.005).
+    pub(crate) fn chain_behavior(obs: u32) -> Vec<f64> {
+        if obs == 0 {
+            vec![0.7, 0.3]
+        } else {
+            vec![0.005, 0.995]
+        }
+    }
+
+    /// Synthetic chain-domain data over observations 0 and 1: each trajectory starts in
+    /// 0 or 1 (fair coin), takes `len` steps moving to the other state, acts with
+    /// `behavior(obs)`; the last step pays `reward(action)`.
+    pub(crate) fn synthetic(
+        n: usize,
+        len: usize,
+        behavior: impl Fn(u32) -> Vec<f64>,
+        reward: impl Fn(u32, u32) -> f64,
+        seed: u64,
+    ) -> Dataset {
+        let mut rng = ChaCha20Rng::seed_from_u64(seed);
+        let trajectories = (0..n as u32)
+            .map(|id| {
+                let mut obs: u32 = rng.random_range(0..2);
+                let steps = (0..len)
+                    .map(|t| {
+                        let b = behavior(obs);
+                        let u: f64 = rng.random();
+                        let action = if u < b[0] { 0 } else { 1 };
+                        let s = Step {
+                            obs,
+                            features: crate::nn::obs_features(DomainKind::Chain, obs),
+                            action,
+                            reward: if t + 1 == len {
+                                reward(obs, action)
+                            } else {
+                                0.0
+                            },
+                            behavior: b,
+                            full_state: None,
+                        };
+                        obs = 1 - obs;
+                        s
+                    })
+                    .collect();
+                Trajectory { id, steps }
+            })
+            .collect();
+        Dataset {
+            domain: DomainKind::Chain,
+            trajectories,
+        }
+    }
+
+    fn row(p: &Policy, o: u32) -> Vec<f64> {
+        p.probs(o, &[], 2).unwrap()
+    }
+
+    #[test]
+    fn clones_the_behaviour_probabilities() {
+        let data = synthetic(300, 4, chain_behavior, |_, _| 0.0, 1);
+        let p = BcParams {
+            hidden: vec![16, 16],
+            epochs: 30,
+            safety: 0.0,
+            lr: 3e-3,
+            batch: 32,
+        };
+        let pol = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(2)).unwrap();
+        pol.validate(2).unwrap();
+        let r0 = row(&pol, 0);
+        let r1 = row(&pol, 1);
+        assert!((r0[0] - 0.7).abs() < 0.03, "state 0: {r0:?}");
+        assert!((r1[1] - 0.995).abs() < 0.01, "state 1: {r1:?}");
+        // With a safety threshold of 0.01 the rare action at state 1 is masked out.
+        let safe = train(
+            &BcParams {
+                safety: 0.01,
+                ..p.clone()
+            },
+            &data,
+            &mut ChaCha20Rng::seed_from_u64(2),
+        )
+        .unwrap();
+        assert_eq!(row(&safe, 1), vec![0.0, 1.0]);
+        assert!((row(&safe, 0)[0] - 0.7).abs() < 0.03);
+        // Unseen observations are rows of the unmasked network.
+        let unseen = row(&safe, 4);
+        assert!(unseen.iter().all(|&q| q > 0.0), "{unseen:?}");
+    }
+
+    #[test]
+    fn same_seed_gives_identical_policy() {
+        let data = synthetic(50, 4, chain_behavior, |_, _| 0.0, 5);
+        let p = BcParams {
+            hidden: vec![8, 8],
+            epochs: 3,
+            safety: 0.01,
+            lr: 1e-3,
+            batch: 16,
+        };
+        let a = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(9)).unwrap();
+        let b = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(9)).unwrap();
+        let c = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(10)).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+    }
+
+    /// Synthetic data of Sepsis-POMDP shape: `n` trajectories of `len` steps over random
+    /// observations, 8 actions, a random behaviour row per observation, reward +-1 at the
+    /// end favouring action 3 at the last step.
+    pub(crate) fn sepsis_like(n: usize, len: usize, seed: u64) -> Dataset {
+        let mut rng = ChaCha20Rng::seed_from_u64(seed);
+        let beh: Vec<Vec<f64>> = (0..144)
+            .map(|_| {
+                let raw: Vec<f64> = (0..8).map(|_| rng.random::<f64>().powi(3)).collect();
+                let s: f64 = raw.iter().sum();
+                raw.iter().map(|v| v / s).collect()
+            })
+            .collect();
+        let trajectories = (0..n as u32)
+            .map(|id| {
+                let steps = (0..len)
+                    .map(|t| {
+                        let obs: u32 = rng.random_range(0..144);
+                        let b = beh[obs as usize].clone();
+                        let u: f64 = rng.random();
+                        let mut acc = 0.0;
+                        let action = b
+                            .iter()
+                            .position(|p| {
+                                acc += p;
+                                u < acc
+                            })
+                            .unwrap_or(7) as u32;
+                        Step {
+                            obs,
+                            features: crate::nn::obs_features(DomainKind::SepsisPomdp, obs),
+                            action,
+                            reward: if t + 1 == len {
+                                if action == 3 { 1.0 } else { -0.2 }
+                            } else {
+                                0.0
+                            },
+                            behavior: b,
+                            full_state: None,
+                        }
+                    })
+                    .collect();
+                Trajectory { id, steps }
+            })
+            .collect();
+        Dataset {
+            domain: DomainKind::SepsisPomdp,
+            trajectories,
+        }
+    }
+
+    #[test]
+    fn timing_on_sepsis_shaped_data() {
+        let data = sepsis_like(500, 13, 3);
+        let p = crate::algo::AlgoConfig::from_params("bc", &Default::default()).unwrap();
+        let crate::algo::AlgoConfig::Bc(p) = p else {
+            panic!()
+        };
+        let t = std::time::Instant::now();
+        let pol = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
+        println!(
+            "bc default params on {} transitions: {:.3} s",
+            data.transitions(),
+            t.elapsed().as_secs_f64()
+        );
+        pol.validate(8).unwrap();
+    }
+
+    /// Reads the Sepsis-POMDP behaviour CSV's needed columns (test-only parser).
+    pub(crate) fn read_sepsis_csv(path: &std::path::Path) -> Dataset {
+        let mut rdr = csv::Reader::from_path(path).unwrap();
+        let head = rdr.headers().unwrap().clone();
+        let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+        let levels: Vec<usize> = [
+            "hr_state",
+            "sysbp_state",
+            "oxygen_state",
+            "antibiotic_state",
+            "vaso_state",
+            "vent_state",
+        ]
+        .iter()
+        .map(|c| col(c))
+        .collect();
+        let (ct, ca, cr) = (col("Trajectory"), col("Action_taken"), col("Reward"));
+        let cb: Vec<usize> = (0..8).map(|k| col(&format!("beh_p_{k}"))).collect();
+        let mut trajs: Vec<Trajectory> = Vec::new();
+        for rec in rdr.records() {
+            let rec = rec.unwrap();
+            let action: i64 = rec[ca].parse::<f64>().unwrap() as i64;
+            if action < 0 {
+                continue;
+            }
+            let id: u32 = rec[ct].parse::<f64>().unwrap() as u32;
+            let f: Vec<f64> = levels.iter().map(|&c| rec[c].parse().unwrap()).collect();
+            let obs =
+                (f[0] * 48.0 + f[1] * 16.0 + f[2] * 8.0 + f[3] * 4.0 + f[4] * 2.0 + f[5]) as u32;
+            let step = Step {
+                obs,
+                features: f,
+                action: action as u32,
+                reward: rec[cr].parse().unwrap(),
+                behavior: cb.iter().map(|&c| rec[c].parse().unwrap()).collect(),
+                full_state: None,
+            };
+            match trajs.last_mut() {
+                Some(t) if t.id == id => t.steps.push(step),
+                _ => trajs.push(Trajectory {
+                    id,
+                    steps: vec![step],
+                }),
+            }
+        }
+        Dataset {
+            domain: DomainKind::SepsisPomdp,
+            trajectories: trajs,
+        }
+    }
+
+    #[test]
+    fn clones_the_shipped_sepsis_behaviour() {
+        let Some(dir) = crate::testutil::ssr_data("clones_the_shipped_sepsis_behaviour") else {
+            return;
+        };
+        let data = read_sepsis_csv(&dir.join("marginalized_sepsis_200_w_noise_05.csv"));
+        assert_eq!(data.transitions(), 2571);
+        let p = BcParams {
+            hidden: vec![64, 64],
+            epochs: 20,
+            safety: 0.01,
+            lr: 1e-3,
+            batch: 64,
+        };
+        let pol = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(0)).unwrap();
+        pol.validate(8).unwrap();
+        // Mean over logged transitions of the total-variation distance between the policy
+        // and the safety-masked logged behaviour row.
+        let mut tv = 0.0;
+        let mut tv_uniform = 0.0;
+        let mut target = ndarray::Array1::zeros(8);
+        for s in data.trajectories.iter().flat_map(|t| &t.steps) {
+            safe_behavior(
+                ndarray::ArrayView1::from(&s.behavior),
+                0.01,
+                target.view_mut(),
+            );
+            let q = pol.probs(s.obs, &s.features, 8).unwrap();
+            tv += 0.5
+                * q.iter()
+                    .zip(&target)
+                    .map(|(a, b)| (a - b).abs())
+                    .sum::<f64>();
+            tv_uniform += 0.5 * target.iter().map(|b| (0.125 - b).abs()).sum::<f64>();
+        }
+        let n = data.transitions() as f64;
+        println!(
+            "bc on sepsis N=200: mean TV {:.4} (uniform {:.4})",
+            tv / n,
+            tv_uniform / n
+        );
+        assert!(tv / n < 0.05, "mean TV {}", tv / n);
+    }
 }
