@@ -46,13 +46,13 @@ pub(crate) fn safe_behavior(b: ArrayView1<f64>, safety: f64, mut out: ArrayViewM
     }
 }
 
-/// Trains a BC network on `tr`: `epochs` passes of minibatches of `batch` transitions in
-/// an order shuffled by `rng`, Adam at `lr`, cross-entropy to the safety-masked behaviour
-/// distribution. Output: logits over actions.
-pub(crate) fn fit(
+/// Trains a softmax network on `tr` towards soft targets `targets (n, n_actions)`:
+/// `epochs` passes of minibatches of `batch` rows in an order shuffled by `rng`, Adam at
+/// `lr`, mean cross-entropy. Output: logits over actions.
+pub(crate) fn fit_softmax(
+    targets: &Array2<f64>,
     hidden: &[usize],
     epochs: usize,
-    safety: f64,
     lr: f64,
     batch: usize,
     tr: &Transitions,
@@ -60,10 +60,7 @@ pub(crate) fn fit(
 ) -> Mlp {
     let n = tr.len();
     let na = tr.n_actions;
-    let mut targets = Array2::zeros((n, na));
-    for (b, t) in tr.behavior.rows().into_iter().zip(targets.rows_mut()) {
-        safe_behavior(b, safety, t);
-    }
+    debug_assert_eq!(targets.dim(), (n, na));
     let mut net = Mlp::new(tr.dim(), hidden, na, ACTIVATION, rng);
     let bs = batch.clamp(1, n);
     let mut sc = Scratch::new(&net, bs);
@@ -88,6 +85,24 @@ pub(crate) fn fit(
         }
     }
     net
+}
+
+/// Trains a BC network on `tr`: [`fit_softmax`] towards the safety-masked behaviour
+/// distribution of every row.
+pub(crate) fn fit(
+    hidden: &[usize],
+    epochs: usize,
+    safety: f64,
+    lr: f64,
+    batch: usize,
+    tr: &Transitions,
+    rng: &mut ChaCha20Rng,
+) -> Mlp {
+    let mut targets = Array2::zeros((tr.len(), tr.n_actions));
+    for (b, t) in tr.behavior.rows().into_iter().zip(targets.rows_mut()) {
+        safe_behavior(b, safety, t);
+    }
+    fit_softmax(&targets, hidden, epochs, lr, batch, tr, rng)
 }
 
 /// Mean logged behaviour row per tabular observation, `(n_obs, n_actions)`, and whether
@@ -170,12 +185,12 @@ pub(crate) mod tests {
 
     /// Synthetic chain-domain data over observations 0 and 1: each trajectory starts in
     /// 0 or 1 (fair coin), takes `len` steps moving to the other state, acts with
-    /// `behavior(obs)`; the last step pays `reward(action)`.
+    /// `behavior(obs)`; step `t` pays `reward(is_last, obs, action)`.
     pub(crate) fn synthetic(
         n: usize,
         len: usize,
         behavior: impl Fn(u32) -> Vec<f64>,
-        reward: impl Fn(u32, u32) -> f64,
+        reward: impl Fn(bool, u32, u32) -> f64,
         seed: u64,
     ) -> Dataset {
         let mut rng = ChaCha20Rng::seed_from_u64(seed);
@@ -191,11 +206,7 @@ pub(crate) mod tests {
                             obs,
                             features: crate::nn::obs_features(DomainKind::Chain, obs),
                             action,
-                            reward: if t + 1 == len {
-                                reward(obs, action)
-                            } else {
-                                0.0
-                            },
+                            reward: reward(t + 1 == len, obs, action),
                             behavior: b,
                             full_state: None,
                         };
@@ -218,7 +229,7 @@ pub(crate) mod tests {
 
     #[test]
     fn clones_the_behaviour_probabilities() {
-        let data = synthetic(300, 4, chain_behavior, |_, _| 0.0, 1);
+        let data = synthetic(300, 4, chain_behavior, |_, _, _| 0.0, 1);
         let p = BcParams {
             hidden: vec![16, 16],
             epochs: 30,
@@ -251,7 +262,7 @@ pub(crate) mod tests {
 
     #[test]
     fn same_seed_gives_identical_policy() {
-        let data = synthetic(50, 4, chain_behavior, |_, _| 0.0, 5);
+        let data = synthetic(50, 4, chain_behavior, |_, _, _| 0.0, 5);
         let p = BcParams {
             hidden: vec![8, 8],
             epochs: 3,

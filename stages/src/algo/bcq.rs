@@ -1,15 +1,343 @@
-//! `bcq`: not implemented yet.
+//! `bcq`: discrete batch-constrained Q-learning (Fujimoto et al. 2019, discrete version),
+//! and the Q-fitting core that `mbsqi` reuses with state clipping.
+//!
+//! Two networks: an imitation network G(a|s) (softmax, cross-entropy on the logged
+//! actions) and a Q network. G is trained first; an action `a` is *allowed* at `s` when
+//! `G(a|s) / max_a' G(a'|s) > threshold`. Q is then trained by TD regression,
+//! `Q(s,a) <- r + gamma * max_{a' allowed at s'} Q'(s', a')` (0 after the episode's last
+//! step), minimising `0.5 (Q(s,a) - y)^2` on minibatches. The target network Q' is a hard
+//! copy of Q refreshed at the start of every epoch, so each epoch is one fitted-Q
+//! iteration done with one SGD pass; the 15-25 epochs of the paper's grid then cover the
+//! Sepsis horizon (at most 20 steps). Because Q' = Q when the targets are computed, the
+//! double-Q action choice of discrete BCQ coincides with the max and is not separate.
+//!
+//! `gamma = 0.99`: the Sepsis reward comes only at the end, so an undiscounted target would
+//! do, but like the authors we keep `gamma < 1` for planning.
+//!
+//! Final policy: greedy over the allowed actions (ties: lowest index), tabulated as a
+//! one-hot [`Policy::Table`] for tabular domains. For TutorBot a greedy constrained policy
+//! is not a softmax network; we export the Q network as a [`Policy::Network`] whose
+//! softmax temperature is [`GREEDY_TEMPERATURE`] (near-greedy over Q, without the BCQ
+//! constraint at deployment).
 
+use ndarray::{Array2, ArrayView1};
 use rand_chacha::ChaCha20Rng;
 
+use super::bc::{ACTIVATION, fit_softmax};
 use super::params::BcqParams;
 use crate::data::{Dataset, Policy};
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::nn::{
+    Adam, Mlp, Scratch, Transitions, gather_rows, obs_feature_matrix, shuffle, softmax_rows,
+    table_policy,
+};
+
+/// Discount of the TD targets.
+pub(crate) const GAMMA: f64 = 0.99;
+
+/// Softmax temperature of exported Q networks (continuous domains only).
+pub(crate) const GREEDY_TEMPERATURE: f64 = 1e-3;
+
+/// The hyperparameters BCQ and MBS-QI share.
+#[derive(Debug, Clone)]
+pub(crate) struct QParams {
+    /// Hidden widths of both networks.
+    pub hidden: Vec<usize>,
+    /// Passes over the data for G and for Q.
+    pub epochs: usize,
+    /// Relative-probability threshold of the allowed actions.
+    pub threshold: f64,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Minibatch size in transitions.
+    pub batch: usize,
+}
+
+/// The trained networks: Q-values and imitation logits, both `(n, in) -> (n, n_actions)`.
+#[derive(Debug, Clone)]
+pub(crate) struct QNets {
+    /// The Q network.
+    pub q: Mlp,
+    /// The imitation network G (logits).
+    pub g: Mlp,
+}
+
+/// `allowed[i, a] = probs[i, a] / max_a' probs[i, a'] > threshold` for `probs (n, k)`.
+pub(crate) fn allowed_actions(probs: &Array2<f64>, threshold: f64) -> Array2<bool> {
+    let mut out = Array2::from_elem(probs.dim(), false);
+    for (p, mut o) in probs.rows().into_iter().zip(out.rows_mut()) {
+        let max = p.iter().cloned().fold(0.0, f64::max);
+        for (ok, &v) in o.iter_mut().zip(p) {
+            *ok = max > 0.0 && v / max > threshold;
+        }
+    }
+    out
+}
+
+/// `max_a allowed[a] ? clip[a] * q[a]` with `clip = 1` when absent; 0 if nothing is allowed.
+fn bootstrap(q: ArrayView1<f64>, allowed: ArrayView1<bool>, clip: Option<ArrayView1<f64>>) -> f64 {
+    let mut best = f64::NEG_INFINITY;
+    for a in 0..q.len() {
+        if allowed[a] {
+            let v = clip.as_ref().map_or(q[a], |c| c[a] * q[a]);
+            best = best.max(v);
+        }
+    }
+    if best.is_finite() { best } else { 0.0 }
+}
+
+/// Greedy action per row over the actions with `mask` true (ties: lowest index); rows with
+/// no allowed action fall back to all actions. `q (n, k)`, `mask (n, k)` -> `(n, k)` one-hot.
+pub(crate) fn greedy_table(q: &Array2<f64>, mask: &Array2<bool>) -> Array2<f64> {
+    let mut out = Array2::zeros(q.dim());
+    for ((qr, mr), mut o) in q.rows().into_iter().zip(mask.rows()).zip(out.rows_mut()) {
+        let any = mr.iter().any(|&m| m);
+        let mut best: Option<usize> = None;
+        for a in 0..qr.len() {
+            if (!any || mr[a]) && best.is_none_or(|b| qr[a] > qr[b]) {
+                best = Some(a);
+            }
+        }
+        o[best.unwrap_or(0)] = 1.0;
+    }
+    out
+}
+
+/// Trains G and Q on `tr`. `clip (n, n_actions)`, when given, multiplies the bootstrap
+/// value at each row's state: the target of a row whose next row is `j` uses
+/// `max_{a' allowed} clip[j, a'] * Q'(s_j, a')` (MBS-QI's zeta).
+pub(crate) fn fit_q(
+    p: &QParams,
+    tr: &Transitions,
+    clip: Option<&Array2<f64>>,
+    rng: &mut ChaCha20Rng,
+) -> Result<QNets> {
+    let n = tr.len();
+    let na = tr.n_actions;
+    let mut onehot = Array2::zeros((n, na));
+    for (i, &a) in tr.actions.iter().enumerate() {
+        onehot[[i, a]] = 1.0;
+    }
+    let g = fit_softmax(&onehot, &p.hidden, p.epochs, p.lr, p.batch, tr, rng);
+    let mut gp = Array2::zeros((n, na));
+    softmax_rows(g.predict(tr.x.view())?.view(), gp.view_mut());
+    let allowed = allowed_actions(&gp, p.threshold);
+
+    let mut q = Mlp::new(tr.dim(), &p.hidden, na, ACTIVATION, rng);
+    let mut qt = q.clone();
+    let bs = p.batch.clamp(1, n);
+    let mut sc = Scratch::new(&q, bs);
+    let mut sc_all = Scratch::new(&q, n);
+    sc_all.input_mut(n).assign(&tr.x);
+    let mut adam = Adam::new(&q, p.lr);
+    let mut y = vec![0.0; n];
+    let mut idx: Vec<usize> = (0..n).collect();
+    for _ in 0..p.epochs {
+        qt.assign(&q);
+        qt.forward(&mut sc_all, n);
+        let qa = sc_all.output(n);
+        for (i, yi) in y.iter_mut().enumerate() {
+            *yi = tr.rewards[i]
+                + tr.next[i].map_or(0.0, |j| {
+                    GAMMA * bootstrap(qa.row(j), allowed.row(j), clip.map(|c| c.row(j)))
+                });
+        }
+        shuffle(&mut idx, rng);
+        for chunk in idx.chunks(bs) {
+            let m = chunk.len();
+            gather_rows(tr.x.view(), chunk, sc.input_mut(m));
+            q.forward(&mut sc, m);
+            let (out, mut grad) = sc.output_and_grad(m);
+            grad.fill(0.0);
+            for (k, &i) in chunk.iter().enumerate() {
+                let a = tr.actions[i];
+                grad[[k, a]] = (out[[k, a]] - y[i]) / m as f64;
+            }
+            q.backward(&mut sc, m);
+            adam.step(&mut q, &sc.grads);
+        }
+    }
+    Ok(QNets { q, g })
+}
+
+/// The final policy of trained Q networks: for tabular domains the greedy table over the
+/// allowed actions at every observation, further restricted to `familiar (n_obs,
+/// n_actions)` where that leaves an action; for continuous domains the Q network at
+/// [`GREEDY_TEMPERATURE`].
+pub(crate) fn q_policy(
+    nets: &QNets,
+    data: &Dataset,
+    threshold: f64,
+    familiar: Option<&Array2<bool>>,
+) -> Result<Policy> {
+    if data.n_obs().is_none() {
+        return Ok(Policy::Network(
+            nets.q.to_network_policy(GREEDY_TEMPERATURE),
+        ));
+    }
+    let x = obs_feature_matrix(data.domain)?;
+    let qv = nets.q.predict(x.view())?;
+    let mut gp = Array2::zeros(qv.dim());
+    softmax_rows(nets.g.predict(x.view())?.view(), gp.view_mut());
+    let mut mask = allowed_actions(&gp, threshold);
+    if let Some(f) = familiar {
+        for (mut m, fr) in mask.rows_mut().into_iter().zip(f.rows()) {
+            if m.iter().zip(fr).any(|(&a, &b)| a && b) {
+                m.zip_mut_with(&fr, |a, &b| *a = *a && b);
+            }
+        }
+    }
+    Ok(table_policy(greedy_table(&qv, &mask)))
+}
 
 /// Trains `bcq` on `data`.
-pub(crate) fn train(_p: &BcqParams, _data: &Dataset, _rng: &mut ChaCha20Rng) -> Result<Policy> {
-    Err(Error::Algo {
-        algo: "bcq",
-        msg: "not implemented yet".into(),
-    })
+pub(crate) fn train(p: &BcqParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+    let tr = Transitions::from_dataset(data, "bcq")?;
+    let qp = QParams {
+        hidden: p.hidden.clone(),
+        epochs: p.epochs,
+        threshold: p.threshold,
+        lr: p.lr,
+        batch: p.batch,
+    };
+    let nets = fit_q(&qp, &tr, None, rng)?;
+    q_policy(&nets, data, p.threshold, None)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::bc::tests::{sepsis_like, synthetic};
+    use ndarray::array;
+    use rand::SeedableRng;
+
+    fn params() -> BcqParams {
+        BcqParams {
+            hidden: vec![16, 16],
+            epochs: 20,
+            threshold: 0.3,
+            lr: 3e-3,
+            batch: 32,
+        }
+    }
+
+    /// Per step: action 1 pays 1 at state 0, action 0 pays 1 at state 1 (else 0).
+    fn reward(_last: bool, obs: u32, action: u32) -> f64 {
+        if (obs == 0 && action == 1) || (obs == 1 && action == 0) {
+            1.0
+        } else {
+            0.0
+        }
+    }
+
+    fn greedy(p: &Policy, o: u32) -> Vec<f64> {
+        p.probs(o, &[], 2).unwrap()
+    }
+
+    #[test]
+    fn picks_the_better_action_within_the_support() {
+        let data = synthetic(200, 5, |_| vec![0.5, 0.5], reward, 1);
+        let pol = train(&params(), &data, &mut ChaCha20Rng::seed_from_u64(3)).unwrap();
+        pol.validate(2).unwrap();
+        assert_eq!(greedy(&pol, 0), vec![0.0, 1.0]);
+        assert_eq!(greedy(&pol, 1), vec![1.0, 0.0]);
+        // When the behaviour rarely takes the better action at state 1, its relative
+        // probability (about 0.05 / 0.95) is under the threshold and BCQ stays in support.
+        let rare = |o: u32| {
+            if o == 0 {
+                vec![0.5, 0.5]
+            } else {
+                vec![0.05, 0.95]
+            }
+        };
+        let data = synthetic(300, 5, rare, reward, 2);
+        let pol = train(&params(), &data, &mut ChaCha20Rng::seed_from_u64(3)).unwrap();
+        assert_eq!(greedy(&pol, 1), vec![0.0, 1.0]);
+        assert_eq!(greedy(&pol, 0), vec![0.0, 1.0]);
+        // Without the constraint (threshold 0) the better action is taken.
+        let free = BcqParams {
+            threshold: 0.0,
+            ..params()
+        };
+        let pol = train(&free, &data, &mut ChaCha20Rng::seed_from_u64(3)).unwrap();
+        assert_eq!(greedy(&pol, 1), vec![1.0, 0.0]);
+    }
+
+    #[test]
+    fn q_values_reach_the_bellman_fixed_point() {
+        // Two-step episodes 0 -> 1 under a uniform behaviour, per-step reward 1 for the
+        // better action: Q(1, good) = 1, Q(1, bad) = 0, Q(0, good) = 1 + gamma,
+        // Q(0, bad) = gamma.
+        let mut data = synthetic(400, 2, |_| vec![0.5, 0.5], reward, 4);
+        data.trajectories.retain(|t| t.steps[0].obs == 0);
+        let tr = Transitions::from_dataset(&data, "bcq").unwrap();
+        let p = params();
+        let qp = QParams {
+            hidden: p.hidden.clone(),
+            epochs: 40,
+            threshold: p.threshold,
+            lr: p.lr,
+            batch: p.batch,
+        };
+        let nets = fit_q(&qp, &tr, None, &mut ChaCha20Rng::seed_from_u64(5)).unwrap();
+        let q = nets
+            .q
+            .predict(crate::nn::obs_feature_matrix(data.domain).unwrap().view())
+            .unwrap();
+        let expected = [[GAMMA, 1.0 + GAMMA], [1.0, 0.0]];
+        for o in 0..2 {
+            for a in 0..2 {
+                let err = (q[[o, a]] - expected[o][a]).abs();
+                assert!(
+                    err < 0.05,
+                    "Q({o},{a}) = {} vs {}",
+                    q[[o, a]],
+                    expected[o][a]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn allowed_and_greedy_helpers() {
+        let p = array![[0.5, 0.1, 0.4], [0.0, 0.0, 1.0]];
+        let a = allowed_actions(&p, 0.3);
+        assert_eq!(a, array![[true, false, true], [false, false, true]]);
+        let q = array![[1.0, 5.0, 1.0], [2.0, 2.0, 0.0]];
+        let all = Array2::from_elem((2, 3), true);
+        assert_eq!(
+            greedy_table(&q, &a),
+            array![[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+        );
+        assert_eq!(
+            greedy_table(&q, &all),
+            array![[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]
+        );
+    }
+
+    #[test]
+    fn deterministic_and_timed() {
+        let data = sepsis_like(500, 13, 3);
+        let crate::algo::AlgoConfig::Bcq(p) =
+            crate::algo::AlgoConfig::from_params("bcq", &Default::default()).unwrap()
+        else {
+            panic!()
+        };
+        let t = std::time::Instant::now();
+        let a = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
+        println!(
+            "bcq default params on {} transitions: {:.3} s",
+            data.transitions(),
+            t.elapsed().as_secs_f64()
+        );
+        a.validate(8).unwrap();
+        let small = synthetic(40, 4, |_| vec![0.5, 0.5], reward, 9);
+        let short = BcqParams {
+            epochs: 3,
+            ..params()
+        };
+        let x = train(&short, &small, &mut ChaCha20Rng::seed_from_u64(2)).unwrap();
+        let y = train(&short, &small, &mut ChaCha20Rng::seed_from_u64(2)).unwrap();
+        assert_eq!(x, y);
+    }
 }
