@@ -1,15 +1,212 @@
-//! `mbsqi`: not implemented yet.
+//! `mbsqi`: MBS-QI (Liu et al. 2020) as the paper ran it, BCQ plus state clipping.
+//!
+//! The bootstrap value at a next state is `max_{a' allowed} zeta(s', a') Q'(s', a')` with
+//! `zeta(s, a) = 1(mu_hat(s, a) >= beta)` (paper appendix, MBS-QI), where the BCQ
+//! constraint (`threshold`) decides the allowed actions as in `bcq`.
+//!
+//! Density `mu_hat`, in units of logged visits so one `beta` scale serves every domain:
+//! - tabular domains: the number of logged transitions with observation `s` and action
+//!   `a` (the empirical visitation count). `beta = 1` clips only never-seen pairs, `2` and
+//!   `4` (the paper's grid) also clip pairs seen once or up to three times, which matters
+//!   at N = 200 where most of the 144 x 8 pairs are seen a handful of times;
+//! - continuous domains (TutorBot): a Gaussian-kernel visit count, `mu_hat(s, a) =
+//!   sum_j 1(a_j = a) exp(-|z(s) - z(s_j)|^2 / (2 h^2))` over logged steps `j`, with
+//!   features standardised per column (`z`) and bandwidth `h` = [`BANDWIDTH`]. An exact
+//!   match counts 1, so it reduces to the tabular count as `h -> 0`. (The authors used a
+//!   VAE's reconstruction error; a kernel count needs no extra training and keeps `beta`
+//!   in visit units.)
+//!
+//! The final tabular policy is greedy over the actions that are allowed and familiar
+//! (`mu_hat >= beta`) at each observation, or over the allowed ones where none is
+//! familiar. TutorBot exports the Q network as `bcq` does.
 
+use ndarray::Array2;
 use rand_chacha::ChaCha20Rng;
 
+use super::bcq::{QParams, fit_q, q_policy};
 use super::params::MbsqiParams;
 use crate::data::{Dataset, Policy};
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::nn::Transitions;
+
+/// Kernel bandwidth in standard deviations of each feature (continuous domains).
+pub(crate) const BANDWIDTH: f64 = 0.5;
+
+/// Logged visit counts per (observation, action), `(n_obs, n_actions)`.
+pub(crate) fn visit_counts(tr: &Transitions, n_obs: usize) -> Array2<f64> {
+    let mut c = Array2::zeros((n_obs, tr.n_actions));
+    for (&o, &a) in tr.obs.iter().zip(&tr.actions) {
+        c[[o as usize, a]] += 1.0;
+    }
+    c
+}
+
+/// Kernel visit counts at every logged row's state, `(n, n_actions)`.
+pub(crate) fn kernel_counts(tr: &Transitions) -> Array2<f64> {
+    let n = tr.len();
+    let d = tr.dim();
+    let mut z = tr.x.clone();
+    for k in 0..d {
+        let col = tr.x.column(k);
+        let mean = col.sum() / n as f64;
+        let var = col.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n as f64;
+        let sd = if var > 0.0 { var.sqrt() } else { 1.0 };
+        z.column_mut(k).mapv_inplace(|v| (v - mean) / sd);
+    }
+    let mut mu = Array2::zeros((n, tr.n_actions));
+    let inv = 1.0 / (2.0 * BANDWIDTH * BANDWIDTH);
+    for i in 0..n {
+        let zi = z.row(i);
+        for j in 0..n {
+            let d2: f64 = zi
+                .iter()
+                .zip(z.row(j))
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum();
+            mu[[i, tr.actions[j]]] += (-d2 * inv).exp();
+        }
+    }
+    mu
+}
 
 /// Trains `mbsqi` on `data`.
-pub(crate) fn train(_p: &MbsqiParams, _data: &Dataset, _rng: &mut ChaCha20Rng) -> Result<Policy> {
-    Err(Error::Algo {
-        algo: "mbsqi",
-        msg: "not implemented yet".into(),
-    })
+pub(crate) fn train(p: &MbsqiParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+    let tr = Transitions::from_dataset(data, "mbsqi")?;
+    let qp = QParams {
+        hidden: p.hidden.clone(),
+        epochs: p.epochs,
+        threshold: p.threshold,
+        lr: p.lr,
+        batch: p.batch,
+    };
+    let (row_mu, obs_familiar) = match data.n_obs() {
+        Some(n_obs) => {
+            let counts = visit_counts(&tr, n_obs);
+            let mut row_mu = Array2::zeros((tr.len(), tr.n_actions));
+            for (i, &o) in tr.obs.iter().enumerate() {
+                row_mu.row_mut(i).assign(&counts.row(o as usize));
+            }
+            (row_mu, Some(counts.mapv(|c| c >= p.beta)))
+        }
+        None => (kernel_counts(&tr), None),
+    };
+    let zeta = row_mu.mapv(|m| if m >= p.beta { 1.0 } else { 0.0 });
+    let nets = fit_q(&qp, &tr, Some(&zeta), rng)?;
+    q_policy(&nets, data, p.threshold, obs_familiar.as_ref())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::bc::tests::{sepsis_like, synthetic};
+    use crate::data::{DomainKind, Step, Trajectory};
+    use rand::SeedableRng;
+
+    fn params(beta: f64) -> MbsqiParams {
+        MbsqiParams {
+            hidden: vec![16, 16],
+            epochs: 20,
+            threshold: 0.0,
+            beta,
+            lr: 3e-3,
+            batch: 32,
+        }
+    }
+
+    /// Per step: action 0 pays 1 at state 1, action 1 pays 0.5 anywhere.
+    fn reward(_last: bool, obs: u32, action: u32) -> f64 {
+        match (obs, action) {
+            (1, 0) => 1.0,
+            (_, 1) => 0.5,
+            _ => 0.0,
+        }
+    }
+
+    #[test]
+    fn rarely_seen_actions_are_clipped() {
+        // Action 0 at state 1 is better but logged rarely (about 2% of ~300 visits).
+        let beh = |o: u32| {
+            if o == 0 {
+                vec![0.5, 0.5]
+            } else {
+                vec![0.02, 0.98]
+            }
+        };
+        let data = synthetic(200, 3, beh, reward, 1);
+        let tr = Transitions::from_dataset(&data, "mbsqi").unwrap();
+        let c = visit_counts(&tr, 6);
+        let rare = c[[1, 0]];
+        assert!((1.0..30.0).contains(&rare), "count {rare}");
+        assert_eq!(c.sum(), tr.len() as f64);
+        let row1 = |p: &Policy| p.probs(1, &[], 2).unwrap();
+        // beta 1 (seen at least once) behaves like unconstrained BCQ: the better action.
+        let low = train(&params(1.0), &data, &mut ChaCha20Rng::seed_from_u64(2)).unwrap();
+        low.validate(2).unwrap();
+        assert_eq!(row1(&low), vec![1.0, 0.0]);
+        // A beta above the rare count keeps the policy on the well-covered action.
+        let high = train(
+            &params(rare + 1.0),
+            &data,
+            &mut ChaCha20Rng::seed_from_u64(2),
+        )
+        .unwrap();
+        assert_eq!(row1(&high), vec![0.0, 1.0]);
+    }
+
+    #[test]
+    fn kernel_counts_reduce_to_visit_counts_for_distinct_points() {
+        // Three far-apart TutorBot states: each row sees only itself (exp(-large) ~ 0).
+        let step = |f: Vec<f64>, a: u32| Step {
+            obs: 0,
+            features: f,
+            action: a,
+            reward: 0.0,
+            behavior: vec![1.0 / 3.0; 3],
+            full_state: None,
+        };
+        let data = Dataset {
+            domain: DomainKind::Tutorbot,
+            trajectories: vec![Trajectory {
+                id: 0,
+                steps: vec![
+                    step(vec![0.0, 0.0, 0.0, 0.0], 0),
+                    step(vec![0.0, 0.0, 0.0, 0.0], 2),
+                    step(vec![8.0, -1.0, 1.0, 1.0], 1),
+                ],
+            }],
+        };
+        let tr = Transitions::from_dataset(&data, "mbsqi").unwrap();
+        let mu = kernel_counts(&tr);
+        assert!((mu[[0, 0]] - 1.0).abs() < 1e-12 && (mu[[0, 2]] - 1.0).abs() < 1e-12);
+        assert!(mu[[0, 1]] < 1e-6 && (mu[[2, 1]] - 1.0).abs() < 1e-6);
+        let pol = train(&params(1.0), &data, &mut ChaCha20Rng::seed_from_u64(0)).unwrap();
+        pol.validate(3).unwrap();
+        assert!(matches!(pol, Policy::Network(_)));
+    }
+
+    #[test]
+    fn deterministic_and_timed() {
+        let data = sepsis_like(500, 13, 3);
+        let crate::algo::AlgoConfig::Mbsqi(p) =
+            crate::algo::AlgoConfig::from_params("mbsqi", &Default::default()).unwrap()
+        else {
+            panic!()
+        };
+        let t = std::time::Instant::now();
+        let a = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
+        println!(
+            "mbsqi default params on {} transitions: {:.3} s",
+            data.transitions(),
+            t.elapsed().as_secs_f64()
+        );
+        a.validate(8).unwrap();
+        let small = synthetic(40, 4, |_| vec![0.5, 0.5], reward, 9);
+        let short = MbsqiParams {
+            epochs: 3,
+            ..params(2.0)
+        };
+        let x = train(&short, &small, &mut ChaCha20Rng::seed_from_u64(2)).unwrap();
+        let y = train(&short, &small, &mut ChaCha20Rng::seed_from_u64(2)).unwrap();
+        assert_eq!(x, y);
+    }
 }
