@@ -157,6 +157,29 @@ impl Index {
         .transpose()
     }
 
+    /// Every registered task.
+    pub fn all_tasks(&self) -> Result<Vec<TaskRow>> {
+        let raw: Vec<(String, String, String, Option<String>, String)> = self.with(|c| {
+            let mut st =
+                c.prepare("SELECT key, stage, label, ah, fingerprint FROM tasks ORDER BY key")?;
+            st.query_map([], |r| {
+                Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
+            })?
+            .collect()
+        })?;
+        raw.into_iter()
+            .map(|(k, stage, label, ah, fingerprint)| {
+                Ok(TaskRow {
+                    key: parse_key(&k)?,
+                    stage,
+                    label,
+                    ah,
+                    fingerprint,
+                })
+            })
+            .collect()
+    }
+
     /// Resolves a key prefix (at least 6 hex digits) to the unique registered task key.
     pub fn resolve_prefix(&self, prefix: &str) -> Result<TaskKey> {
         let p = prefix.to_ascii_lowercase();

@@ -44,7 +44,12 @@ impl Plan {
     /// Builds the plan of `dag` against `cache`'s index.
     pub fn new(dag: &Dag, cache: &Cache) -> Result<Plan> {
         let keys: Vec<TaskKey> = dag.tasks().map(|t| t.key()).collect();
-        let done = cache.index().done_among(&keys)?;
+        Ok(Plan::with_done(dag, &cache.index().done_among(&keys)?))
+    }
+
+    /// The plan of `dag` when exactly the tasks in `done` are cached (none, for a cache
+    /// that does not exist yet).
+    pub fn with_done(dag: &Dag, done: &std::collections::HashSet<TaskKey>) -> Plan {
         let tasks: Vec<PlanEntry> = dag
             .tasks()
             .map(|t| PlanEntry {
@@ -80,6 +85,6 @@ impl Plan {
             .map(|(s, (c, p))| (s, serde_json::json!({"cached": c, "pending": p})))
             .collect();
         counts.insert("stages".into(), serde_json::Value::Object(stages));
-        Ok(Plan { tasks, counts })
+        Plan { tasks, counts }
     }
 }

@@ -106,6 +106,11 @@ impl TaskContext<'_> {
         })
     }
 
+    /// The key of input `i`.
+    pub fn input_key(&self, i: usize) -> Option<TaskKey> {
+        self.spec.fingerprint.inputs.get(i).copied()
+    }
+
     /// Input `i` decoded from JSON.
     pub fn input_json<T: DeserializeOwned>(&self, i: usize) -> Result<T, StageError> {
         serde_json::from_slice(self.input(i)?)

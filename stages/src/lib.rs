@@ -12,8 +12,10 @@ pub mod data;
 mod error;
 pub mod nn;
 pub mod ope;
+pub mod pipeline;
 pub mod select;
 pub mod sim;
+pub mod stage;
 #[cfg(test)]
 pub(crate) mod testutil;
 

@@ -1,0 +1,211 @@
+//! Command-line definition. Validated into plain values before any engine code runs.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// Declarative, content-hashed, caching workflows for offline-RL model selection.
+#[derive(Debug, Parser)]
+#[command(name = "flow", version, about, propagate_version = true)]
+pub struct Cli {
+    /// More log output (repeat for more).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    /// Only errors.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Where the cache lives.
+#[derive(Debug, Clone, Args)]
+pub struct CacheArgs {
+    /// Cache directory.
+    #[arg(long, env = "FLOW_CACHE", default_value = ".flow")]
+    pub cache: PathBuf,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a pipeline: plan its tasks, compute what is not cached, write results/<name>/.
+    Run(RunArgs),
+    /// Show every task of a pipeline and whether it is cached, without running anything.
+    Plan(PlanArgs),
+    /// Print a pipeline's task graph.
+    Dag(DagArgs),
+    /// Show a task's provenance: parameters, inputs, artifact, timings.
+    Show(ShowArgs),
+    /// Cache size and entries per stage.
+    Status(CacheOnly),
+    /// Rehash every artifact; corrupt ones are forgotten so the next run recomputes them.
+    Verify(CacheOnly),
+    /// Drop cached results and artifacts that none of the given pipelines reach.
+    Gc(GcArgs),
+    /// Run one task given only its key and the cache directory (used by cluster executors).
+    Worker(WorkerArgs),
+    /// Simulators: exact values, samples, dataset statistics.
+    #[command(subcommand)]
+    Env(EnvCommand),
+}
+
+/// `flow run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The pipeline file.
+    pub pipeline: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(short, long, env = "FLOW_JOBS", visible_alias = "jobs")]
+    pub jobs: Option<usize>,
+    #[command(flatten)]
+    pub cache: CacheArgs,
+    /// Results go to DIR/<name>/.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// Keep running independent tasks after a failure.
+    #[arg(long)]
+    pub keep_going: bool,
+}
+
+/// `flow plan`.
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// The pipeline file.
+    pub pipeline: PathBuf,
+    #[command(flatten)]
+    pub cache: CacheArgs,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Graph output formats.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum DagFormat {
+    /// Graphviz.
+    Dot,
+    /// Mermaid flowchart.
+    Mermaid,
+}
+
+/// `flow dag`.
+#[derive(Debug, Args)]
+pub struct DagArgs {
+    /// The pipeline file.
+    pub pipeline: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "dot")]
+    pub format: DagFormat,
+}
+
+/// `flow show`.
+#[derive(Debug, Args)]
+pub struct ShowArgs {
+    /// A task key or a unique prefix of at least 6 hex digits.
+    pub key: String,
+    #[command(flatten)]
+    pub cache: CacheArgs,
+}
+
+/// Commands that need only the cache.
+#[derive(Debug, Args)]
+pub struct CacheOnly {
+    #[command(flatten)]
+    pub cache: CacheArgs,
+}
+
+/// `flow gc`.
+#[derive(Debug, Args)]
+pub struct GcArgs {
+    /// Pipelines whose tasks to keep.
+    #[arg(required = true)]
+    pub pipelines: Vec<PathBuf>,
+    #[command(flatten)]
+    pub cache: CacheArgs,
+}
+
+/// `flow worker`.
+#[derive(Debug, Args)]
+pub struct WorkerArgs {
+    /// The task key.
+    pub key: String,
+    #[command(flatten)]
+    pub cache: CacheArgs,
+}
+
+/// Simulator environments users name on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum EnvName {
+    /// Sepsis, 144 observations.
+    SepsisPomdp,
+    /// Sepsis, 1440 full states.
+    SepsisMdp,
+    /// TutorBot.
+    Tutorbot,
+    /// Theorem 1's chain.
+    Chain,
+}
+
+/// Named policies of a simulator.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum NamedPolicyArg {
+    /// The optimal policy (policy iteration on the full MDP).
+    Optimal,
+    /// The behaviour policy of the paper's data.
+    Behavior,
+    /// Uniform random.
+    Uniform,
+}
+
+/// `flow env ...`.
+#[derive(Debug, Subcommand)]
+pub enum EnvCommand {
+    /// Print a policy's true value (exact, or by rollouts for TutorBot).
+    Value {
+        /// Environment.
+        #[arg(value_enum)]
+        env: EnvName,
+        /// Policy.
+        #[arg(long, value_enum, default_value = "behavior")]
+        policy: NamedPolicyArg,
+        /// Noise of the behaviour policy.
+        #[arg(long, default_value_t = 0.05)]
+        epsilon: f64,
+        /// Rollouts (TutorBot).
+        #[arg(long)]
+        rollouts: Option<usize>,
+        /// Seed of the rollouts.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Simulate trajectories and write them in the matching SSR CSV format.
+    Sample {
+        /// Environment.
+        #[arg(value_enum)]
+        env: EnvName,
+        /// Policy.
+        #[arg(long, value_enum, default_value = "behavior")]
+        policy: NamedPolicyArg,
+        /// Noise of the behaviour policy.
+        #[arg(long, default_value_t = 0.05)]
+        epsilon: f64,
+        /// Number of trajectories.
+        #[arg(long)]
+        trajectories: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output CSV.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Statistics of a dataset file.
+    Stats {
+        /// The CSV file.
+        file: PathBuf,
+        /// Its format (default: guessed from the header).
+        #[arg(long)]
+        format: Option<String>,
+    },
+}

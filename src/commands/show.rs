@@ -1,0 +1,61 @@
+use anyhow::Context;
+
+use super::{Failure, Outcome, open_existing_cache};
+use crate::cli::ShowArgs;
+
+/// `flow show KEY`: a task's provenance.
+pub fn show(a: ShowArgs) -> Outcome {
+    let cache = open_existing_cache(&a.cache.cache)?.ok_or_else(|| {
+        Failure::BadInput(format!("error: no cache at {}", a.cache.cache.display()))
+    })?;
+    let key = cache.index().resolve_prefix(&a.key).map_err(|_| {
+        Failure::BadInput(format!(
+            "error: `{}` is not the key (or a unique prefix of 6+ digits) of a task in this cache",
+            a.key
+        ))
+    })?;
+    let row = cache
+        .index()
+        .task(&key)
+        .map_err(anyhow::Error::from)?
+        .context("task vanished")?;
+    let spec = flow_engine::TaskSpec::from_row(&row).map_err(anyhow::Error::from)?;
+    println!("key:      {key}");
+    println!(
+        "stage:    {} (version {})",
+        spec.stage(),
+        spec.fingerprint.version
+    );
+    println!("label:    {}", spec.label);
+    if let Some(ah) = &spec.ah {
+        println!("ah:       {ah}");
+    }
+    println!(
+        "params:   {}",
+        serde_json::to_string(&spec.fingerprint.params).unwrap_or_default()
+    );
+    for (i, k) in spec.fingerprint.inputs.iter().enumerate() {
+        let label = cache
+            .index()
+            .task(k)
+            .ok()
+            .flatten()
+            .map(|r| r.label)
+            .unwrap_or_else(|| "?".into());
+        println!("input {i}:  {}  {label}", k.short());
+    }
+    match cache.index().result(&key).map_err(anyhow::Error::from)? {
+        Some(r) => {
+            println!("artifact: {} ({} bytes)", r.artifact, r.size);
+            println!(
+                "computed: {:.3}s on {} (pid {}), finished at unix {:.0}",
+                r.finished - r.started,
+                r.host,
+                r.pid,
+                r.finished
+            );
+        }
+        None => println!("artifact: none (pending)"),
+    }
+    Ok(crate::exit_code::OK)
+}

@@ -1,0 +1,509 @@
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use flow_engine::spec::{SourceMap, SpecError, load_yaml};
+
+use super::selector::SelectorName;
+use super::spec::{BcaSpec, PipelineFile, Truth};
+use crate::algo::{ALGORITHMS, AlgoConfig};
+use crate::data::DomainKind;
+
+/// Estimator names users may write.
+pub const ESTIMATORS: &[&str] = &["is", "wis", "pdis", "cwpdis", "wdr", "fqe"];
+
+/// Where a checked pipeline's data come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Source {
+    /// Simulated by `flow` itself.
+    Simulated {
+        /// Domain.
+        domain: DomainKind,
+        /// Number of trajectories.
+        trajectories: usize,
+        /// `optimal` or `uniform`.
+        policy: String,
+        /// Noise of the optimal behaviour policy.
+        epsilon: f64,
+    },
+    /// A logged-data file.
+    Csv {
+        /// Resolved path (relative paths are relative to the pipeline file).
+        path: PathBuf,
+        /// `ssr-sepsis`, `ssr-sepsis-full` or `ssr-tutorbot`.
+        format: String,
+        /// Its bytes, read at planning time: the file's content is part of every key.
+        bytes: Vec<u8>,
+    },
+}
+
+/// One AH pair.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ah {
+    /// Readable id, unique in the pipeline: `algo{param=value,...}` over non-default params.
+    pub id: String,
+    /// Complete configuration.
+    pub config: AlgoConfig,
+}
+
+/// A checked pipeline: every name resolved, every default filled.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    /// Results directory name.
+    pub name: String,
+    /// The file it came from.
+    pub file: PathBuf,
+    /// Root seed.
+    pub seed: u64,
+    /// Domain of the data.
+    pub domain: DomainKind,
+    /// Data source.
+    pub source: Source,
+    /// RRS repeats and validation fraction.
+    pub rrs: Option<(usize, f64)>,
+    /// M-fold partitions (never 2: `cv-2` uses the first RRS split and its swap).
+    pub cv: Vec<usize>,
+    /// AH pairs in file order, without duplicates.
+    pub ahs: Vec<Ah>,
+    /// OPE estimator.
+    pub ope: String,
+    /// Selectors in file order.
+    pub selectors: Vec<SelectorName>,
+    /// True-value computation.
+    pub truth: Truth,
+    /// BCa settings.
+    pub bca: BcaSpec,
+}
+
+impl Pipeline {
+    /// Whether any selector reads swap evaluations.
+    pub fn needs_swaps(&self) -> bool {
+        self.selectors.iter().any(|s| s.needs_swaps())
+    }
+}
+
+/// Reads and checks a pipeline file. Every error names the file, line, column and field.
+pub fn load(path: &Path) -> Result<Pipeline, SpecError> {
+    let (file, map): (PipelineFile, SourceMap) = load_yaml(path)?;
+    check(path, file, &map)
+}
+
+fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, SpecError> {
+    let err = |field: &str, msg: String| map.error(field, msg);
+    if f.name.trim().is_empty() || f.name.contains(['/', '\\']) || f.name.starts_with('.') {
+        return Err(err(
+            "name",
+            "must be a plain, non-empty directory name".into(),
+        ));
+    }
+
+    // dataset
+    let d = &f.dataset;
+    let (domain, source) = match (&d.env, &d.csv) {
+        (Some(_), Some(_)) => {
+            return Err(err(
+                "dataset.csv",
+                "give either `env` or `csv`, not both".into(),
+            ));
+        }
+        (None, None) => {
+            return Err(err(
+                "dataset",
+                "needs `env` (a simulator) or `csv` (a data file)".into(),
+            ));
+        }
+        (Some(env), None) => {
+            let domain = parse_domain(env).ok_or_else(|| {
+                err(
+                    "dataset.env",
+                    format!(
+                        "unknown env `{env}`, expected sepsis-pomdp, sepsis-mdp, tutorbot or chain"
+                    ),
+                )
+            })?;
+            if d.format.is_some() {
+                return Err(err(
+                    "dataset.format",
+                    "`format` goes with `csv`, not `env`".into(),
+                ));
+            }
+            let n = d
+                .trajectories
+                .ok_or_else(|| err("dataset", "a simulated dataset needs `trajectories`".into()))?;
+            if n < 2 {
+                return Err(err(
+                    "dataset.trajectories",
+                    "needs at least 2 trajectories".into(),
+                ));
+            }
+            let b = d.behavior.clone().unwrap_or_default();
+            if !["optimal", "uniform"].contains(&b.policy.as_str()) {
+                return Err(err(
+                    "dataset.behavior.policy",
+                    format!("unknown policy `{}`, expected optimal or uniform", b.policy),
+                ));
+            }
+            if !(0.0..=1.0).contains(&b.epsilon) {
+                return Err(err("dataset.behavior.epsilon", "must be in [0, 1]".into()));
+            }
+            (
+                domain,
+                Source::Simulated {
+                    domain,
+                    trajectories: n,
+                    policy: b.policy,
+                    epsilon: b.epsilon,
+                },
+            )
+        }
+        (None, Some(csv)) => {
+            for (field, set) in [
+                ("trajectories", d.trajectories.is_some()),
+                ("behavior", d.behavior.is_some()),
+            ] {
+                if set {
+                    return Err(err(
+                        &format!("dataset.{field}"),
+                        format!("`{field}` goes with `env`, not `csv`"),
+                    ));
+                }
+            }
+            let format = d
+                .format
+                .clone()
+                .ok_or_else(|| err("dataset", "a csv dataset needs `format`".into()))?;
+            let domain = match format.as_str() {
+                "ssr-sepsis" => DomainKind::SepsisPomdp,
+                "ssr-sepsis-full" => DomainKind::SepsisMdp,
+                "ssr-tutorbot" => DomainKind::Tutorbot,
+                other => {
+                    return Err(err(
+                        "dataset.format",
+                        format!(
+                            "unknown format `{other}`, expected ssr-sepsis, ssr-sepsis-full or ssr-tutorbot"
+                        ),
+                    ));
+                }
+            };
+            let resolved = if csv.is_absolute() {
+                csv.clone()
+            } else {
+                path.parent().unwrap_or(Path::new(".")).join(csv)
+            };
+            let bytes = std::fs::read(&resolved).map_err(|e| {
+                err(
+                    "dataset.csv",
+                    format!("cannot read {}: {e}", resolved.display()),
+                )
+            })?;
+            (
+                domain,
+                Source::Csv {
+                    path: resolved,
+                    format,
+                    bytes,
+                },
+            )
+        }
+    };
+
+    // splits
+    let rrs = match &f.splits.rrs {
+        None => None,
+        Some(r) => {
+            if r.repeats == 0 {
+                return Err(err("splits.rrs.repeats", "must be at least 1".into()));
+            }
+            if !(r.valid_fraction > 0.0 && r.valid_fraction < 1.0) {
+                return Err(err(
+                    "splits.rrs.valid_fraction",
+                    "must be strictly between 0 and 1".into(),
+                ));
+            }
+            Some((r.repeats, r.valid_fraction))
+        }
+    };
+    let mut cv = Vec::new();
+    for (i, &m) in f.splits.cv.iter().enumerate() {
+        if m < 2 {
+            return Err(err(
+                &format!("splits.cv[{i}]"),
+                format!("{m}-fold CV needs at least 2 folds"),
+            ));
+        }
+        if m == 2 && rrs.is_none() {
+            return Err(err(
+                &format!("splits.cv[{i}]"),
+                "2-fold CV uses the first RRS split and its swap: add `rrs`".into(),
+            ));
+        }
+        if m != 2 && !cv.contains(&m) {
+            cv.push(m);
+        }
+    }
+
+    // algorithms
+    if f.algorithms.is_empty() {
+        return Err(err("algorithms", "lists no algorithm".into()));
+    }
+    let mut ahs: Vec<Ah> = Vec::new();
+    for (i, entry) in f.algorithms.iter().enumerate() {
+        let at = format!("algorithms[{i}]");
+        if !ALGORITHMS.contains(&entry.algo.as_str()) {
+            return Err(err(
+                &format!("{at}.algo"),
+                format!(
+                    "unknown algorithm `{}`, expected one of {}",
+                    entry.algo,
+                    ALGORITHMS.join(", ")
+                ),
+            ));
+        }
+        for (k, values) in &entry.grid {
+            if values.is_empty() {
+                return Err(err(
+                    &format!("{at}.grid.{k}"),
+                    format!("grid for `{k}` is empty"),
+                ));
+            }
+            if entry.params.contains_key(k) {
+                return Err(err(
+                    &format!("{at}.params.{k}"),
+                    format!("`{k}` is both in `grid` and in `params`"),
+                ));
+            }
+        }
+        for point in grid_points(&entry.grid) {
+            let mut params: serde_json::Map<String, serde_json::Value> = entry
+                .params
+                .iter()
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect();
+            params.extend(point.iter().map(|(k, v)| (k.clone(), v.clone())));
+            let config = AlgoConfig::from_params(&entry.algo, &params).map_err(|e| {
+                let (field, msg) = match &e {
+                    crate::Error::Param { field, msg } if field != &entry.algo => {
+                        (field.clone(), msg.clone())
+                    }
+                    crate::Error::Param { msg, .. } => {
+                        (unknown_field(msg).unwrap_or_default(), msg.clone())
+                    }
+                    other => (String::new(), other.to_string()),
+                };
+                let where_ = if field.is_empty() {
+                    at.clone()
+                } else if entry.grid.contains_key(&field) {
+                    format!("{at}.grid.{field}")
+                } else {
+                    format!("{at}.params.{field}")
+                };
+                err(&where_, format!("{}: {msg}", entry.algo))
+            })?;
+            if entry.algo == "command" && domain.n_obs().is_none() {
+                return Err(err(
+                    &at,
+                    "`command` algorithms need a tabular domain".into(),
+                ));
+            }
+            let id = super::expand::ah_id(&config);
+            if !ahs.iter().any(|a| a.id == id) {
+                ahs.push(Ah { id, config });
+            }
+        }
+    }
+
+    if !ESTIMATORS.contains(&f.ope.as_str()) {
+        return Err(err(
+            "ope",
+            format!(
+                "unknown estimator `{}`, expected one of {}",
+                f.ope,
+                ESTIMATORS.join(", ")
+            ),
+        ));
+    }
+
+    let truth = match f.truth {
+        Some(t) => t,
+        None => match source {
+            Source::Csv { .. } => Truth::None,
+            Source::Simulated {
+                domain: DomainKind::Tutorbot,
+                ..
+            } => Truth::Rollouts(1000),
+            Source::Simulated { .. } => Truth::Exact,
+        },
+    };
+    if truth == Truth::Exact && domain == DomainKind::Tutorbot {
+        return Err(err(
+            "truth",
+            "TutorBot has no exact model: use `truth: {rollouts: N}`".into(),
+        ));
+    }
+
+    if f.selectors.is_empty() {
+        return Err(err("selectors", "lists no selector".into()));
+    }
+    let mut selectors = Vec::new();
+    for (i, s) in f.selectors.iter().enumerate() {
+        let at = format!("selectors[{i}]");
+        let sel: SelectorName = s.parse().map_err(|m: String| err(&at, m))?;
+        let have = rrs.map(|r| r.0).unwrap_or(0);
+        if sel.rrs_needed() > have {
+            return Err(err(
+                &at,
+                format!(
+                    "`{sel}` needs {} RRS split(s), the file builds {have}",
+                    sel.rrs_needed()
+                ),
+            ));
+        }
+        if let Some(m) = sel.folds_needed()
+            && !cv.contains(&m)
+        {
+            return Err(err(
+                &at,
+                format!("`{sel}` needs a {m}-fold partition: add {m} to `splits.cv`"),
+            ));
+        }
+        if sel == SelectorName::Oracle && truth == Truth::None {
+            return Err(err(
+                &at,
+                "`oracle` needs true values, but `truth` is none".into(),
+            ));
+        }
+        if !selectors.contains(&sel) {
+            selectors.push(sel);
+        }
+    }
+
+    if f.bca.resamples < 2 {
+        return Err(err("bca.resamples", "needs at least 2 resamples".into()));
+    }
+    if !(f.bca.alpha > 0.0 && f.bca.alpha < 0.5) {
+        return Err(err("bca.alpha", "must be in (0, 0.5)".into()));
+    }
+
+    Ok(Pipeline {
+        name: f.name,
+        file: path.to_path_buf(),
+        seed: f.seed,
+        domain,
+        source,
+        rrs,
+        cv,
+        ahs,
+        ope: f.ope,
+        selectors,
+        truth,
+        bca: f.bca,
+    })
+}
+
+fn parse_domain(s: &str) -> Option<DomainKind> {
+    [
+        DomainKind::SepsisPomdp,
+        DomainKind::SepsisMdp,
+        DomainKind::Tutorbot,
+        DomainKind::Chain,
+    ]
+    .into_iter()
+    .find(|d| d.name() == s)
+}
+
+/// The field name inside serde's "unknown field `x`" message.
+fn unknown_field(msg: &str) -> Option<String> {
+    let rest = msg.strip_prefix("unknown field `")?;
+    Some(rest[..rest.find('`')?].to_string())
+}
+
+/// The cross product of a grid, in a fixed order (keys sorted, values in file order).
+fn grid_points(
+    grid: &BTreeMap<String, Vec<serde_json::Value>>,
+) -> Vec<Vec<(String, serde_json::Value)>> {
+    let mut points = vec![Vec::new()];
+    for (k, values) in grid {
+        points = points
+            .into_iter()
+            .flat_map(|p| {
+                values.iter().map(move |v| {
+                    let mut q = p.clone();
+                    q.push((k.clone(), v.clone()));
+                    q
+                })
+            })
+            .collect();
+    }
+    points
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(text: &str) -> (tempfile::TempDir, PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("p.yaml");
+        std::fs::write(&p, text).unwrap();
+        (dir, p)
+    }
+
+    const GOOD: &str = "name: t
+seed: 7
+dataset:
+  env: sepsis-pomdp
+  trajectories: 200
+  behavior: {policy: optimal, epsilon: 0.05}
+splits:
+  rrs: {repeats: 5, valid_fraction: 0.5}
+  cv: [2, 5]
+algorithms:
+  - algo: bc
+    grid: {hidden: [[32, 32], [64, 64]], epochs: [15, 25]}
+    params: {safety: 0.01}
+  - algo: pmdp
+    grid: {beta: [0, 0.1]}
+ope: wis
+selectors: [one-split, bca, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
+truth: exact
+";
+
+    #[test]
+    fn the_issue_example_loads() {
+        let (_d, p) = write(GOOD);
+        let pl = load(&p).unwrap();
+        assert_eq!(pl.ahs.len(), 6);
+        assert_eq!(pl.cv, vec![5]);
+        assert_eq!(pl.selectors.len(), 8);
+        assert_eq!(pl.truth, Truth::Exact);
+    }
+
+    fn bad(edit: (&str, &str), line: usize, needle: &str) {
+        let (_d, p) = write(&GOOD.replace(edit.0, edit.1));
+        let e = load(&p).unwrap_err();
+        assert_eq!(e.line, line, "{e}");
+        assert!(e.to_string().contains(needle), "{e}");
+    }
+
+    #[test]
+    fn errors_are_located() {
+        bad(("algo: pmdp", "algo: dqn"), 14, "unknown algorithm `dqn`");
+        bad(("epochs: [15, 25]", "epochs: []"), 12, "empty");
+        bad(
+            ("params: {safety: 0.01}", "params: {safety: 2}"),
+            13,
+            "safety",
+        );
+        bad(
+            ("params: {safety: 0.01}", "params: {saftey: 0.01}"),
+            13,
+            "saftey",
+        );
+        bad(("ope: wis", "ope: magic"), 16, "unknown estimator");
+        bad(("rrs-5, oracle", "rrs-9, oracle"), 17, "needs 9 RRS");
+        bad(("cv: [2, 5]", "cv: [2]"), 17, "5-fold");
+        bad(("seed: 7", "seed: seven"), 2, "seed");
+        bad(("seed: 7", "seed: 7\ncolour: red"), 3, "colour");
+        bad(("env: sepsis-pomdp", "env: atari"), 4, "unknown env");
+        bad(("truth: exact", "truth: {rolouts: 3}"), 18, "rolouts");
+    }
+}

@@ -1,0 +1,98 @@
+//! The JSON shapes stages hand to each other.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::select::ScoreTable;
+
+/// An RRS split (`train`, `valid`) or an M-fold partition (`folds`), as sorted trajectory ids.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SplitArtifact {
+    /// Random halves.
+    Rrs {
+        /// Training ids.
+        train: Vec<u32>,
+        /// Validation ids.
+        valid: Vec<u32>,
+    },
+    /// Folds of a partition.
+    Cv {
+        /// `folds[j]`: ids of fold j.
+        folds: Vec<Vec<u32>>,
+    },
+}
+
+/// One AH pair on one (train, evaluation) subset pair.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScoreRow {
+    /// AH id.
+    pub ah: String,
+    /// Algorithm name.
+    pub algo: String,
+    /// Training subset label.
+    pub train: String,
+    /// Evaluation subset label (none for trainings on all data).
+    pub eval: Option<String>,
+    /// OPE estimate.
+    pub estimate: Option<f64>,
+    /// BCa lower bound, on the first RRS split.
+    pub bca: Option<f64>,
+    /// True value of the policy trained on `train`.
+    pub true_value: Option<f64>,
+}
+
+/// The `scores` stage's output: the selector table plus every per-subset row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScoresArtifact {
+    /// Estimator name.
+    pub estimator: String,
+    /// What selectors read.
+    pub table: ScoreTable,
+    /// One row per AH x subset, in plan order.
+    pub rows: Vec<ScoreRow>,
+    /// AH id -> `{algo, params}` (complete configuration).
+    pub configs: BTreeMap<String, serde_json::Value>,
+}
+
+/// One selector's choice.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SelectArtifact {
+    /// Selector name.
+    pub selector: String,
+    /// Chosen AH id.
+    pub ah: String,
+    /// Its algorithm.
+    pub algo: String,
+    /// Its complete parameters.
+    pub params: serde_json::Value,
+    /// Its selection score.
+    pub score: f64,
+}
+
+/// A selector's choice retrained on all data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RetrainResult {
+    /// Selector name.
+    pub selector: String,
+    /// Chosen AH id.
+    pub ah: String,
+    /// Algorithm.
+    pub algo: String,
+    /// Parameters.
+    pub params: serde_json::Value,
+    /// Selection score.
+    pub score: f64,
+    /// True value of the retrained policy (`None` without truth).
+    pub true_value: Option<f64>,
+    /// Key of the train task on all data.
+    pub policy_task: String,
+}
+
+/// The report: file name -> content.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReportFiles {
+    /// Files of `results/<name>/`.
+    pub files: BTreeMap<String, String>,
+}

@@ -1,0 +1,243 @@
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use flow_engine::{Stage, StageError, TaskContext};
+use serde::Deserialize;
+use serde_json::json;
+
+use super::artifact::{ReportFiles, RetrainResult, ScoresArtifact};
+use crate::pipeline::Truth;
+use crate::select::{Selector, kendall_tau_b, spearman_rho};
+
+/// The files of `results/<name>/`: `scores.csv`, `selection.json`, `ah.csv`, `summary.md`.
+/// Built from artifacts only, so they are byte-identical for any `--jobs` or machine.
+pub(crate) struct ReportStage;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Params {
+    selectors: Vec<String>,
+    truth: Truth,
+    estimator: String,
+}
+
+fn num(x: Option<f64>) -> String {
+    match x {
+        Some(v) if v.is_finite() => format!("{v}"),
+        _ => String::new(),
+    }
+}
+
+fn csv_bytes(header: &[&str], rows: &[Vec<String>]) -> Result<String, StageError> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(header)
+        .map_err(|e| StageError::wrap("writing csv", e))?;
+    for r in rows {
+        w.write_record(r)
+            .map_err(|e| StageError::wrap("writing csv", e))?;
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| StageError::msg(format!("writing csv: {e}")))?;
+    String::from_utf8(bytes).map_err(|e| StageError::wrap("writing csv", e))
+}
+
+fn mean_sd(xs: &[f64]) -> (Option<f64>, Option<f64>) {
+    let v: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return (None, None);
+    }
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    let sd = if v.len() > 1 {
+        Some((v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt())
+    } else {
+        None
+    };
+    (Some(m), sd)
+}
+
+impl Stage for ReportStage {
+    fn kind(&self) -> &'static str {
+        super::kinds::REPORT.0
+    }
+    fn version(&self) -> &'static str {
+        super::kinds::REPORT.1
+    }
+    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        let p: Params = ctx.params()?;
+        let scores: ScoresArtifact = ctx.input_json(0)?;
+        let retrains: Vec<RetrainResult> = (1..ctx.n_inputs())
+            .map(|i| ctx.input_json::<RetrainResult>(i))
+            .collect::<Result<_, _>>()?;
+        let mut files = BTreeMap::new();
+
+        // scores.csv
+        let rows: Vec<Vec<String>> = scores
+            .rows
+            .iter()
+            .map(|r| {
+                vec![
+                    r.ah.clone(),
+                    r.algo.clone(),
+                    r.train.clone(),
+                    r.eval.clone().unwrap_or_default(),
+                    num(r.estimate),
+                    num(r.bca),
+                    num(r.true_value),
+                ]
+            })
+            .collect();
+        files.insert(
+            "scores.csv".to_string(),
+            csv_bytes(
+                &[
+                    "ah",
+                    "algo",
+                    "train",
+                    "eval",
+                    "estimate",
+                    "bca_lower",
+                    "true_value",
+                ],
+                &rows,
+            )?,
+        );
+
+        // selection.json
+        let selection: serde_json::Map<String, serde_json::Value> = retrains
+            .iter()
+            .map(|r| {
+                (
+                    r.selector.clone(),
+                    json!({"ah": r.ah, "algo": r.algo, "params": r.params, "score": r.score, "true_value": r.true_value}),
+                )
+            })
+            .collect();
+        let mut sel_text = serde_json::to_string_pretty(&selection)
+            .map_err(|e| StageError::wrap("selection.json", e))?;
+        sel_text.push('\n');
+        files.insert("selection.json".to_string(), sel_text);
+
+        // ah.csv: per AH, mean/sd of each method's scores, and the true value on all data.
+        let retrained: BTreeMap<&str, Option<f64>> = retrains
+            .iter()
+            .map(|r| (r.ah.as_str(), r.true_value))
+            .collect();
+        let ah_rows: Vec<Vec<String>> = scores
+            .table
+            .rows
+            .iter()
+            .map(|row| {
+                let algo = scores
+                    .configs
+                    .get(&row.id.0)
+                    .and_then(|c| c["algo"].as_str())
+                    .unwrap_or_default();
+                let (rm, rsd) = mean_sd(&row.splits);
+                let pairs: Vec<f64> = row
+                    .splits
+                    .iter()
+                    .zip(&row.swaps)
+                    .map(|(a, b)| (a + b) / 2.0)
+                    .collect();
+                let (nm, nsd) = mean_sd(&pairs);
+                let cv: Vec<String> = row
+                    .folds
+                    .iter()
+                    .map(|(m, f)| format!("{m}:{}", num(mean_sd(f).0)))
+                    .collect();
+                let truth = row
+                    .true_value
+                    .or_else(|| retrained.get(row.id.0.as_str()).copied().flatten());
+                vec![
+                    row.id.0.clone(),
+                    algo.to_string(),
+                    num(rm),
+                    num(rsd),
+                    num(nm),
+                    num(nsd),
+                    cv.join(" "),
+                    num(row.bca),
+                    num(truth),
+                ]
+            })
+            .collect();
+        files.insert(
+            "ah.csv".to_string(),
+            csv_bytes(
+                &[
+                    "ah",
+                    "algo",
+                    "rrs_mean",
+                    "rrs_sd",
+                    "nested_cv_mean",
+                    "nested_cv_sd",
+                    "cv_means",
+                    "bca_lower",
+                    "true_value_all",
+                ],
+                &ah_rows,
+            )?,
+        );
+
+        // summary.md
+        let oracle = scores.table.oracle_value();
+        let truths: Vec<f64> = scores
+            .table
+            .rows
+            .iter()
+            .map(|r| r.true_value.unwrap_or(f64::NAN))
+            .collect();
+        let mut md = String::new();
+        let _ = writeln!(
+            md,
+            "| selector | chosen AH | score ({}) | true value | regret | kendall | spearman |",
+            p.estimator
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+        for name in &p.selectors {
+            let Some(r) = retrains.iter().find(|r| &r.selector == name) else {
+                continue;
+            };
+            let regret = match (oracle, r.true_value) {
+                (Some(o), Some(v)) => format!("{:.4}", o - v),
+                _ => "-".into(),
+            };
+            let (kt, sr) = match (name.parse::<Selector>(), oracle) {
+                (Ok(s), Some(_)) if name != "oracle" => {
+                    let sc = s.scores(&scores.table);
+                    (
+                        fmt_opt(kendall_tau_b(&sc, &truths)),
+                        fmt_opt(spearman_rho(&sc, &truths)),
+                    )
+                }
+                _ => ("-".into(), "-".into()),
+            };
+            let tv = r
+                .true_value
+                .map(|v| format!("{v:.4}"))
+                .unwrap_or_else(|| "-".into());
+            let _ = writeln!(
+                md,
+                "| {name} | `{}` | {:.4} | {tv} | {regret} | {kt} | {sr} |",
+                r.ah, r.score
+            );
+        }
+        if p.truth == Truth::None {
+            let _ = writeln!(
+                md,
+                "\nNo true values: the data are logged, not simulated (`truth: none`)."
+            );
+        }
+        files.insert("summary.md".to_string(), md);
+        super::to_json(&ReportFiles { files })
+    }
+}
+
+fn fmt_opt(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:.3}")
+    } else {
+        "-".into()
+    }
+}
