@@ -15,7 +15,7 @@ use rand_chacha::ChaCha20Rng;
 
 use super::params::BcParams;
 use crate::data::{Activation, Dataset, Policy};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::nn::{
     Adam, Mlp, Scratch, Transitions, cross_entropy, gather_rows, obs_feature_matrix, shuffle,
     table_policy, tabulate_probs,
@@ -160,11 +160,22 @@ pub(crate) fn masked_policy(
     Ok(table_policy(probs))
 }
 
+/// `policy` if it is a valid distribution for `data`'s domain, else an [`Error::Algo`]
+/// (a diverged training run, e.g. non-finite probabilities).
+pub(crate) fn checked(policy: Policy, data: &Dataset, algo: &'static str) -> Result<Policy> {
+    policy.validate(data.n_actions()).map_err(|e| Error::Algo {
+        algo,
+        msg: format!("training produced an invalid policy: {e}"),
+    })?;
+    Ok(policy)
+}
+
 /// Trains `bc` on `data`.
 pub(crate) fn train(p: &BcParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
     let tr = Transitions::from_dataset(data, "bc")?;
     let net = fit(&p.hidden, p.epochs, p.safety, p.lr, p.batch, &tr, rng);
-    masked_policy(&net, data, &tr, p.safety)
+    let policy = masked_policy(&net, data, &tr, p.safety)?;
+    checked(policy, data, "bc")
 }
 
 #[cfg(test)]

@@ -201,7 +201,8 @@ pub(crate) fn train(p: &BcqParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Res
         batch: p.batch,
     };
     let nets = fit_q(&qp, &tr, None, rng)?;
-    q_policy(&nets, data, p.threshold, None)
+    let policy = q_policy(&nets, data, p.threshold, None)?;
+    super::bc::checked(policy, data, "bcq")
 }
 
 #[cfg(test)]

@@ -92,7 +92,8 @@ pub(crate) fn train(p: &MbsqiParams, data: &Dataset, rng: &mut ChaCha20Rng) -> R
     };
     let zeta = row_mu.mapv(|m| if m >= p.beta { 1.0 } else { 0.0 });
     let nets = fit_q(&qp, &tr, Some(&zeta), rng)?;
-    q_policy(&nets, data, p.threshold, obs_familiar.as_ref())
+    let policy = q_policy(&nets, data, p.threshold, obs_familiar.as_ref())?;
+    super::bc::checked(policy, data, "mbsqi")
 }
 
 #[cfg(test)]

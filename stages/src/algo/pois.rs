@@ -221,7 +221,8 @@ pub(crate) fn train(
 ) -> Result<Policy> {
     let tr = Transitions::from_dataset(data, "pois")?;
     let net = fit_pois(p, init, &tr, rng);
-    masked_policy(&net, data, &tr, p.safety)
+    let policy = masked_policy(&net, data, &tr, p.safety)?;
+    super::bc::checked(policy, data, "pois")
 }
 
 /// The POIS training loop on `tr`; returns the policy network (logits).

@@ -76,6 +76,13 @@ impl Transitions {
                         got: s.behavior.len().to_string(),
                     });
                 }
+                let bsum: f64 = s.behavior.iter().sum();
+                if s.behavior.iter().any(|p| !p.is_finite() || *p < 0.0) || bsum <= 0.0 {
+                    return Err(Error::Data(format!(
+                        "trajectory {}: behaviour probabilities {:?} are not a distribution",
+                        t.id, s.behavior
+                    )));
+                }
                 match n_obs {
                     Some(no) => {
                         if s.obs as usize >= no {
@@ -195,6 +202,14 @@ mod tests {
         let mut bad = data.clone();
         bad.trajectories[0].steps[0].obs = 6;
         assert!(Transitions::from_dataset(&bad, "test").is_err());
+        let mut bad = data.clone();
+        bad.trajectories[1].steps[0].behavior = vec![0.0, 0.0];
+        assert!(Transitions::from_dataset(&bad, "test").is_err());
+        let empty = Dataset {
+            domain: DomainKind::Chain,
+            trajectories: vec![],
+        };
+        assert!(Transitions::from_dataset(&empty, "test").is_err());
     }
 
     #[test]
