@@ -356,7 +356,9 @@ pub(crate) mod tests {
     }
 
     /// Reads the Sepsis-POMDP behaviour CSV's needed columns (test-only parser).
-    pub(crate) fn read_sepsis_csv(path: &std::path::Path) -> Dataset {
+    /// `full`: the `_full_states` file, read as Sepsis-MDP (observation = `State_id`, the
+    /// 1440-state index, features with glucose and diabetes appended).
+    pub(crate) fn read_sepsis_csv(path: &std::path::Path, full: bool) -> Dataset {
         let mut rdr = csv::Reader::from_path(path).unwrap();
         let head = rdr.headers().unwrap().clone();
         let col = |name: &str| head.iter().position(|h| h == name).unwrap();
@@ -371,6 +373,12 @@ pub(crate) mod tests {
         .iter()
         .map(|c| col(c))
         .collect();
+        let extra: Vec<usize> = if full {
+            vec![col("glucose_state"), col("diabetes_idx")]
+        } else {
+            vec![]
+        };
+        let cs = col("State_id");
         let (ct, ca, cr) = (col("Trajectory"), col("Action_taken"), col("Reward"));
         let cb: Vec<usize> = (0..8).map(|k| col(&format!("beh_p_{k}"))).collect();
         let mut trajs: Vec<Trajectory> = Vec::new();
@@ -381,9 +389,16 @@ pub(crate) mod tests {
                 continue;
             }
             let id: u32 = rec[ct].parse::<f64>().unwrap() as u32;
-            let f: Vec<f64> = levels.iter().map(|&c| rec[c].parse().unwrap()).collect();
-            let obs =
-                (f[0] * 48.0 + f[1] * 16.0 + f[2] * 8.0 + f[3] * 4.0 + f[4] * 2.0 + f[5]) as u32;
+            let f: Vec<f64> = levels
+                .iter()
+                .chain(&extra)
+                .map(|&c| rec[c].parse().unwrap())
+                .collect();
+            let obs = if full {
+                rec[cs].parse::<f64>().unwrap() as u32
+            } else {
+                (f[0] * 48.0 + f[1] * 16.0 + f[2] * 8.0 + f[3] * 4.0 + f[4] * 2.0 + f[5]) as u32
+            };
             let step = Step {
                 obs,
                 features: f,
@@ -401,7 +416,11 @@ pub(crate) mod tests {
             }
         }
         Dataset {
-            domain: DomainKind::SepsisPomdp,
+            domain: if full {
+                DomainKind::SepsisMdp
+            } else {
+                DomainKind::SepsisPomdp
+            },
             trajectories: trajs,
         }
     }
@@ -411,7 +430,7 @@ pub(crate) mod tests {
         let Some(dir) = crate::testutil::ssr_data("clones_the_shipped_sepsis_behaviour") else {
             return;
         };
-        let data = read_sepsis_csv(&dir.join("marginalized_sepsis_200_w_noise_05.csv"));
+        let data = read_sepsis_csv(&dir.join("marginalized_sepsis_200_w_noise_05.csv"), false);
         assert_eq!(data.transitions(), 2571);
         let p = BcParams {
             hidden: vec![64, 64],
@@ -448,5 +467,80 @@ pub(crate) mod tests {
             tv_uniform / n
         );
         assert!(tv / n < 0.05, "mean TV {}", tv / n);
+    }
+
+    #[test]
+    fn every_algorithm_trains_on_the_shipped_sepsis_data() {
+        let Some(dir) =
+            crate::testutil::ssr_data("every_algorithm_trains_on_the_shipped_sepsis_data")
+        else {
+            return;
+        };
+        for (file, full, n_obs) in [
+            ("marginalized_sepsis_200_w_noise_05.csv", false, 144),
+            (
+                "marginalized_sepsis_200_w_noise_05_full_states.csv",
+                true,
+                1440,
+            ),
+        ] {
+            let data = read_sepsis_csv(&dir.join(file), full);
+            assert_eq!(data.transitions(), 2571);
+            let tr = Transitions::from_dataset(&data, "test").unwrap();
+            let (beh, seen) = observed_behavior(&tr, n_obs);
+            for name in ["bc", "bcq", "mbsqi", "pois", "bc_pois", "bc_mini_pois"] {
+                let cfg = crate::algo::AlgoConfig::from_params(name, &Default::default()).unwrap();
+                let pol =
+                    crate::algo::train(&cfg, &data, &mut ChaCha20Rng::seed_from_u64(0)).unwrap();
+                let Policy::Table {
+                    n_obs: rows, probs, ..
+                } = &pol
+                else {
+                    panic!("{name}: not a table")
+                };
+                assert_eq!(*rows, n_obs);
+                // Mass the policy puts on actions the behaviour takes with probability
+                // >= 0.01, averaged over the observations in the data.
+                let (mut inside, mut count) = (0.0, 0.0);
+                for o in (0..n_obs).filter(|&o| seen[o]) {
+                    inside += (0..8)
+                        .filter(|&a| beh[[o, a]] >= 0.01)
+                        .map(|a| probs[o * 8 + a])
+                        .sum::<f64>();
+                    count += 1.0;
+                }
+                // Training-set WIS of the policy (weights clipped to [1e-16, 1e3]).
+                let (mut sw, mut swg) = (0.0, 0.0);
+                for traj in &data.trajectories {
+                    let lw: f64 = traj
+                        .steps
+                        .iter()
+                        .map(|s| {
+                            let pe = probs[s.obs as usize * 8 + s.action as usize];
+                            (pe / s.behavior[s.action as usize]).ln()
+                        })
+                        .sum();
+                    let w = lw.clamp(1e-16f64.ln(), 1e3f64.ln()).exp();
+                    sw += w;
+                    swg += w * traj.ret();
+                }
+                let wis = swg / sw;
+                let mean_ret = data.trajectories.iter().map(|t| t.ret()).sum::<f64>()
+                    / data.trajectories.len() as f64;
+                println!(
+                    "{file} {name}: mean in-support mass {:.4}, train WIS {wis:.3} (behaviour {mean_ret:.3})",
+                    inside / count
+                );
+                // The BC-initialised POIS variants improve their own training objective.
+                if name.starts_with("bc_") {
+                    assert!(wis > mean_ret, "{name} on {file}: WIS {wis}");
+                }
+                assert!(
+                    inside / count > 0.95,
+                    "{name} on {file}: {}",
+                    inside / count
+                );
+            }
+        }
     }
 }
