@@ -61,6 +61,9 @@ impl Transitions {
         };
         let mut row = 0;
         for t in &data.trajectories {
+            if t.steps.is_empty() {
+                return Err(Error::Data(format!("trajectory {} has no steps", t.id)));
+            }
             let start = row;
             for (k, s) in t.steps.iter().enumerate() {
                 if s.action as usize >= na {
@@ -210,6 +213,12 @@ mod tests {
             trajectories: vec![],
         };
         assert!(Transitions::from_dataset(&empty, "test").is_err());
+        let mut bad = data.clone();
+        bad.trajectories.push(Trajectory {
+            id: 2,
+            steps: vec![],
+        });
+        assert!(Transitions::from_dataset(&bad, "test").is_err());
     }
 
     #[test]
