@@ -1,15 +1,478 @@
-//! `mopo`: not implemented yet.
+//! `mopo`: Model-based Offline Policy Optimisation (Yu et al. 2020), adapted to tabular
+//! domains without neural networks.
+//!
+//! What MOPO does, and what this file does instead:
+//!
+//! 1. **Dynamics ensemble.** MOPO trains `ensembles` probabilistic networks, each
+//!    predicting `(s', r)` as a Gaussian `N(mu_i(s,a), Sigma_i(s,a))`, on bootstrap
+//!    resamples of the transitions. Here member `i` is fitted on its own bootstrap resample
+//!    (as many draws with replacement as there are transitions) *per (observation,
+//!    action)*: its Gaussian over the target `y = [next features, done, reward]` (next
+//!    features are zeros after the last step) has the sample mean and a diagonal variance
+//!    shrunk towards the pooled variance `v0` of all transitions with one pseudo-count,
+//!    `var_j = (sum (y_j - mean_j)^2 + v0_j) / (n + 1)`, so pairs with few samples look
+//!    uncertain (as a network's variance head does off the data) and a member that drew no
+//!    sample of `(s,a)` has `var = v0`. To *generate* transitions, member `i` draws one of
+//!    its own samples of `(s,a)` (its empirical joint law of next observation and reward,
+//!    the maximum-likelihood model for discrete outcomes) rather than drawing Gaussian
+//!    features and snapping them to an observation; a member with no sample of `(s,a)`
+//!    draws from all logged samples of it.
+//! 2. **Penalty.** As in MOPO, `r~ = r - lambda * max_i ||Sigma_i(s,a)||_F` (Frobenius
+//!    norm of the diagonal covariance). An `(s,a)` never logged has no model at all: it
+//!    halts the rollout with reward `r_min - lambda * ||diag(v0)||_F`, `r_min` the
+//!    smallest logged reward.
+//! 3. **Policy optimisation.** MOPO runs SAC on short model rollouts (length 1-5) started
+//!    from dataset states, mixing 5% real data into each batch. Here each of the
+//!    `iterations` updates (a) runs `batch` rollouts of [`ROLLOUT_LEN`] steps from the
+//!    observations of uniformly drawn logged transitions, acting with the current policy
+//!    `softmax(Q / alpha)` and drawing a member uniformly at every step (as MOPO does),
+//!    adding every model transition to a buffer of counts; the buffer starts with the real
+//!    transitions (unpenalised rewards) once, about 1% of it at the defaults; then
+//!    (b) does one Bellman sweep `Q(s,a) = r_buf(s,a) + gamma sum_s' p_buf(s'|s,a)
+//!    max_a' Q(s',a')` over the buffer's empirical model, gamma 0.99. The acting and the
+//!    trained policy is `softmax(Q / alpha)`, `alpha` = [`ALPHA`], over every observation
+//!    (never-logged observations get the uniform row). SAC's entropy bonus is left out of
+//!    the backup: with a fixed temperature it pays `alpha log A` per step survived, which in
+//!    these terminating domains (Sepsis ends at death or discharge) rewards *delaying* the
+//!    end and, in tests, turned the optimal action around.
+//!
+//! `hidden` and `lr` have no role in this tabular version (they still enter the AH pair's
+//! identity); `batch` is the number of rollouts per iteration. Continuous domains
+//! (TutorBot) are not supported and return [`Error::Algo`].
 
+use rand::Rng;
 use rand_chacha::ChaCha20Rng;
 
 use super::params::MopoParams;
+use super::pmdp::{check_indices, softmax_table};
 use crate::data::{Dataset, Policy};
 use crate::error::{Error, Result};
 
-/// Trains `mopo` on `data`.
-pub(crate) fn train(_p: &MopoParams, _data: &Dataset, _rng: &mut ChaCha20Rng) -> Result<Policy> {
-    Err(Error::Algo {
-        algo: "mopo",
-        msg: "not implemented yet".into(),
-    })
+/// Model rollout length (MOPO uses 1 or 5).
+pub(crate) const ROLLOUT_LEN: usize = 5;
+/// Temperature of the acting and final softmax policy.
+pub(crate) const ALPHA: f64 = 0.1;
+/// Discount of the policy optimisation.
+const GAMMA: f64 = 0.99;
+
+/// One logged transition as the dynamics models see it.
+struct Transition {
+    /// Row-major pair index `obs * n_actions + action`.
+    pair: usize,
+    /// Next observation, `n_obs` for the episode end.
+    next: u32,
+    reward: f64,
+    /// Regression target `[next features, done, reward]`, length `dim`.
+    target: Vec<f64>,
+}
+
+/// Empirical model built from rollouts: per pair the weight, the reward sum and the
+/// sorted sparse successor weights (terminal = `n_obs`).
+struct Buffer {
+    weight: Vec<f64>,
+    reward_sum: Vec<f64>,
+    next: Vec<Vec<(u32, f64)>>,
+}
+
+impl Buffer {
+    fn add(&mut self, pair: usize, reward: f64, next: u32) {
+        self.weight[pair] += 1.0;
+        self.reward_sum[pair] += reward;
+        let list = &mut self.next[pair];
+        match list.binary_search_by_key(&next, |e| e.0) {
+            Ok(k) => list[k].1 += 1.0,
+            Err(k) => list.insert(k, (next, 1.0)),
+        }
+    }
+}
+
+/// Trains `mopo` on `data`: a [`Policy::Table`] of `(n_obs, n_actions)`.
+pub(crate) fn train(p: &MopoParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+    let Some(n_obs) = data.n_obs() else {
+        return Err(Error::Algo {
+            algo: "mopo",
+            msg: format!(
+                "domain {} has continuous observations; this MOPO is tabular only",
+                data.domain.name()
+            ),
+        });
+    };
+    if p.ensembles == 0 {
+        return Err(Error::Param {
+            field: "ensembles".into(),
+            msg: "must be positive".into(),
+        });
+    }
+    let n_actions = data.n_actions();
+    let pairs = n_obs * n_actions;
+    check_indices(data, n_obs, n_actions)?;
+    let trans = transitions(data, n_obs, n_actions)?;
+    let dim = trans[0].target.len();
+
+    // Pooled per-pair sample lists and the pooled target variance v0.
+    let mut pooled: Vec<Vec<u32>> = vec![Vec::new(); pairs];
+    for (k, t) in trans.iter().enumerate() {
+        pooled[t.pair].push(k as u32);
+    }
+    let v0 = variance(
+        trans.iter().map(|t| t.target.as_slice()),
+        dim,
+        &vec![0.0; dim],
+        0.0,
+    );
+
+    // Ensemble: bootstrap resamples, per-pair sample lists and uncertainty.
+    let mut members: Vec<Vec<Vec<u32>>> = Vec::with_capacity(p.ensembles);
+    let mut uncertainty = vec![0.0f64; pairs];
+    for _ in 0..p.ensembles {
+        let mut lists: Vec<Vec<u32>> = vec![Vec::new(); pairs];
+        for _ in 0..trans.len() {
+            let k = rng.random_range(0..trans.len());
+            lists[trans[k].pair].push(k as u32);
+        }
+        for (pair, list) in lists.iter().enumerate() {
+            if pooled[pair].is_empty() {
+                continue;
+            }
+            let var = variance(
+                list.iter().map(|&k| trans[k as usize].target.as_slice()),
+                dim,
+                &v0,
+                1.0,
+            );
+            let frob = var.iter().map(|v| v * v).sum::<f64>().sqrt();
+            uncertainty[pair] = uncertainty[pair].max(frob);
+        }
+        members.push(lists);
+    }
+    let r_min = trans.iter().map(|t| t.reward).fold(f64::INFINITY, f64::min);
+    let halt = r_min - p.lambda * v0.iter().map(|v| v * v).sum::<f64>().sqrt();
+
+    // Q: never-logged pairs are fixed at the halting value.
+    let mut q: Vec<f64> = (0..pairs)
+        .map(|pair| if pooled[pair].is_empty() { halt } else { 0.0 })
+        .collect();
+    let mut buf = Buffer {
+        weight: vec![0.0; pairs],
+        reward_sum: vec![0.0; pairs],
+        next: vec![Vec::new(); pairs],
+    };
+    for t in &trans {
+        buf.add(t.pair, t.reward, t.next);
+    }
+    let logged: Vec<usize> = (0..pairs).filter(|&i| !pooled[i].is_empty()).collect();
+
+    let mut v = vec![0.0; n_obs];
+    let mut pi = vec![0.0; n_actions];
+    for _ in 0..p.iterations {
+        for _ in 0..p.batch {
+            let mut s = data_obs(&trans, rng, n_actions);
+            for _ in 0..ROLLOUT_LEN {
+                policy_row(&q[s * n_actions..(s + 1) * n_actions], &mut pi);
+                let a = sample(&pi, rng);
+                let pair = s * n_actions + a;
+                if pooled[pair].is_empty() {
+                    break;
+                }
+                let member = &members[rng.random_range(0..members.len())][pair];
+                let list = if member.is_empty() {
+                    &pooled[pair]
+                } else {
+                    member
+                };
+                let t = &trans[list[rng.random_range(0..list.len())] as usize];
+                buf.add(pair, t.reward - p.lambda * uncertainty[pair], t.next);
+                if t.next as usize == n_obs {
+                    break;
+                }
+                s = t.next as usize;
+            }
+        }
+        for (row, vs) in q.chunks(n_actions).zip(v.iter_mut()) {
+            *vs = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        }
+        for &pair in &logged {
+            let w = buf.weight[pair];
+            let future: f64 = buf.next[pair]
+                .iter()
+                .filter(|(s2, _)| (*s2 as usize) < n_obs)
+                .map(|&(s2, c)| c * v[s2 as usize])
+                .sum();
+            q[pair] = (buf.reward_sum[pair] + GAMMA * future) / w;
+        }
+    }
+    Ok(softmax_table(&q, n_obs, n_actions, ALPHA))
+}
+
+/// The logged transitions with their regression targets. Errors if feature lengths differ.
+fn transitions(data: &Dataset, n_obs: usize, n_actions: usize) -> Result<Vec<Transition>> {
+    let d = data
+        .trajectories
+        .iter()
+        .flat_map(|t| t.steps.first())
+        .map(|s| s.features.len())
+        .next()
+        .unwrap_or(0);
+    let mut out = Vec::with_capacity(data.transitions());
+    for t in &data.trajectories {
+        for (k, s) in t.steps.iter().enumerate() {
+            if s.features.len() != d {
+                return Err(Error::Data(format!(
+                    "trajectory {} step {k} has {} features, expected {d}",
+                    t.id,
+                    s.features.len()
+                )));
+            }
+            let mut target = Vec::with_capacity(d + 2);
+            let next = match t.steps.get(k + 1) {
+                Some(n) => {
+                    target.extend_from_slice(&n.features);
+                    target.push(0.0);
+                    n.obs
+                }
+                None => {
+                    target.resize(d, 0.0);
+                    target.push(1.0);
+                    n_obs as u32
+                }
+            };
+            target.push(s.reward);
+            out.push(Transition {
+                pair: s.obs as usize * n_actions + s.action as usize,
+                next,
+                reward: s.reward,
+                target,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Diagonal variance of `rows` (each of length `dim`) shrunk towards `prior` with
+/// `prior_count` pseudo-samples: `(sum (y - mean)^2 + prior_count * prior) / (n +
+/// prior_count)`. With no rows it is `prior` (or zeros when `prior_count` is 0).
+fn variance<'a>(
+    rows: impl Iterator<Item = &'a [f64]> + Clone,
+    dim: usize,
+    prior: &[f64],
+    prior_count: f64,
+) -> Vec<f64> {
+    let mut mean = vec![0.0; dim];
+    let mut n = 0.0;
+    for r in rows.clone() {
+        n += 1.0;
+        for (m, x) in mean.iter_mut().zip(r) {
+            *m += x;
+        }
+    }
+    if n > 0.0 {
+        for m in &mut mean {
+            *m /= n;
+        }
+    }
+    let mut ss = vec![0.0; dim];
+    for r in rows {
+        for ((s, x), m) in ss.iter_mut().zip(r).zip(&mean) {
+            *s += (x - m) * (x - m);
+        }
+    }
+    let denom = n + prior_count;
+    ss.iter()
+        .zip(prior)
+        .map(|(s, p)| {
+            if denom > 0.0 {
+                (s + prior_count * p) / denom
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// The observation of a uniformly drawn logged transition (rollout start).
+fn data_obs(trans: &[Transition], rng: &mut ChaCha20Rng, n_actions: usize) -> usize {
+    trans[rng.random_range(0..trans.len())].pair / n_actions
+}
+
+/// `softmax(q / ALPHA)` into `out`; `q` and `out` have length `n_actions`.
+fn policy_row(q: &[f64], out: &mut [f64]) {
+    let max = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mut sum = 0.0;
+    for (o, x) in out.iter_mut().zip(q) {
+        *o = ((x - max) / ALPHA).exp();
+        sum += *o;
+    }
+    for o in out.iter_mut() {
+        *o /= sum;
+    }
+}
+
+/// Draws an index from the distribution `p` (sums to 1).
+fn sample(p: &[f64], rng: &mut ChaCha20Rng) -> usize {
+    let u: f64 = rng.random();
+    let mut acc = 0.0;
+    for (i, x) in p.iter().enumerate() {
+        acc += x;
+        if u < acc {
+            return i;
+        }
+    }
+    p.len() - 1
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+
+    use super::*;
+    use crate::algo::pmdp::tests::{sepsis_shaped, small_mdp_data, small_mdp_value, step};
+    use crate::data::{DomainKind, Trajectory};
+
+    fn params(lambda: f64, iterations: usize) -> MopoParams {
+        MopoParams {
+            hidden: vec![64, 64],
+            iterations,
+            lambda,
+            ensembles: 4,
+            lr: 1e-3,
+            batch: 64,
+        }
+    }
+
+    #[test]
+    fn beats_behaviour_on_a_known_mdp() {
+        let data = small_mdp_data(500, 1);
+        let policy = train(&params(0.0, 300), &data, &mut ChaCha20Rng::seed_from_u64(4)).unwrap();
+        policy.validate(2).unwrap();
+        let behaviour = small_mdp_value(&Policy::uniform_table(6, 2));
+        let learned = small_mdp_value(&policy);
+        for s in 0..5 {
+            let pr = policy.probs(s, &[], 2).unwrap();
+            assert!(pr[1] > 0.5, "state {s}: {pr:?}");
+        }
+        // Behaviour 0.18, optimal 1.0; the softmax policy (alpha 0.1) stays soft.
+        assert!(
+            learned > behaviour + 0.4,
+            "learned {learned}, behaviour {behaviour}"
+        );
+        assert_eq!(policy.probs(5, &[], 2).unwrap(), vec![0.5, 0.5]);
+    }
+
+    /// Observation 0: action 0 (40 times) pays 0.5; action 1 (4 times) pays 0 or 2.2,
+    /// mean 1.1 but uncertain. Both end the episode.
+    fn noisy_data() -> Dataset {
+        let mut trajectories = Vec::new();
+        for id in 0..44u32 {
+            let (a, r) = if id < 40 {
+                (0, 0.5)
+            } else {
+                (1, if id % 2 == 0 { 0.0 } else { 2.2 })
+            };
+            trajectories.push(Trajectory {
+                id,
+                steps: vec![step(0, a, r)],
+            });
+        }
+        Dataset {
+            domain: DomainKind::Chain,
+            trajectories,
+        }
+    }
+
+    #[test]
+    fn penalty_prefers_certain_actions() {
+        let data = noisy_data();
+        let bold = train(&params(0.0, 50), &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
+        let careful = train(&params(2.0, 50), &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
+        let b = bold.probs(0, &[], 2).unwrap();
+        let c = careful.probs(0, &[], 2).unwrap();
+        // lambda 0: Q(0,1) is a sample mean of 0 and 2.2 payoffs, near 1.1 > 0.5.
+        assert!(b[1] > 0.9, "{b:?}");
+        // lambda 2: the reward variance (about 1.2 at n = 4) costs more than 0.6.
+        assert!(c[0] > 0.9, "{c:?}");
+    }
+
+    #[test]
+    fn same_rng_gives_identical_policy_and_tutorbot_is_refused() {
+        let data = sepsis_shaped(100, 3);
+        let p = params(0.1, 30);
+        let a = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(9)).unwrap();
+        let b = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(9)).unwrap();
+        let c = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(10)).unwrap();
+        a.validate(8).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        let mut t = data;
+        t.domain = DomainKind::Tutorbot;
+        let e = train(&p, &t, &mut ChaCha20Rng::seed_from_u64(9)).unwrap_err();
+        assert!(matches!(e, Error::Algo { algo: "mopo", .. }), "{e}");
+    }
+
+    #[test]
+    fn variance_shrinks_towards_the_prior() {
+        let rows = [[1.0, 0.0], [3.0, 0.0]];
+        let v = variance(rows.iter().map(|r| r.as_slice()), 2, &[4.0, 1.0], 1.0);
+        // (sum of squares 2 + 4) / 3 and (0 + 1) / 3.
+        assert!(
+            (v[0] - 2.0).abs() < 1e-12 && (v[1] - 1.0 / 3.0).abs() < 1e-12,
+            "{v:?}"
+        );
+        let empty: [[f64; 2]; 0] = [];
+        let v = variance(empty.iter().map(|r| r.as_slice()), 2, &[4.0, 1.0], 1.0);
+        assert_eq!(v, vec![4.0, 1.0]);
+    }
+
+    /// Seconds per training at default parameters on a Sepsis-POMDP-shaped dataset. Run
+    /// with `cargo test --release -p flow-stages --lib timing -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "timing report, not a check"]
+    fn timing_at_defaults() {
+        let data = sepsis_shaped(470, 11);
+        println!("transitions: {}", data.transitions());
+        let mut rng = ChaCha20Rng::seed_from_u64(1);
+        let t = std::time::Instant::now();
+        let pm = crate::algo::pmdp::train(
+            &crate::algo::PmdpParams {
+                iterations: 5000,
+                beta: 0.1,
+                ensembles: 5,
+                temperature: 0.1,
+            },
+            &data,
+            &mut rng,
+        )
+        .unwrap();
+        println!("pmdp: {:.3} s", t.elapsed().as_secs_f64());
+        pm.validate(8).unwrap();
+        let t = std::time::Instant::now();
+        let mo = train(&params(0.1, 2000), &data, &mut rng).unwrap();
+        println!("mopo: {:.3} s", t.elapsed().as_secs_f64());
+        mo.validate(8).unwrap();
+        let t = std::time::Instant::now();
+        crate::algo::horizon::train(&crate::algo::HorizonParams { h: 6 }, &data, &mut rng).unwrap();
+        println!("horizon (h 6): {:.3} s", t.elapsed().as_secs_f64());
+        let dir = std::env::temp_dir().join(format!("flow-timing-{}", std::process::id()));
+        let script = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../examples/command/train.py");
+        let cp = crate::algo::CommandParams {
+            command: "python3 {script} --train {train} --policy {policy} --smoothing 1".into(),
+            vars: [(
+                "script".to_string(),
+                serde_json::json!(script.to_string_lossy()),
+            )]
+            .into_iter()
+            .collect(),
+        };
+        let ctx = crate::algo::CommandContext {
+            workdir: dir.clone(),
+            ah_label: "timing".into(),
+            seed: 0,
+        };
+        let t = std::time::Instant::now();
+        match crate::algo::train_command(&cp, &data, &ctx) {
+            Ok(_) => println!("command (train.py): {:.3} s", t.elapsed().as_secs_f64()),
+            Err(e) => println!("command skipped: {e}"),
+        }
+        let _ = std::fs::remove_dir_all(dir);
+    }
 }

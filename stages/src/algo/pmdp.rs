@@ -284,7 +284,7 @@ pub(crate) mod tests {
     }
 
     /// Exact 20-step expected return of a table policy on [`small_mdp`] from state 2.
-    fn small_mdp_value(policy: &Policy) -> f64 {
+    pub(crate) fn small_mdp_value(policy: &Policy) -> f64 {
         let mut v = [0.0; 6];
         for _ in 0..20 {
             let mut nv = [0.0; 6];
@@ -304,7 +304,7 @@ pub(crate) mod tests {
         v[2]
     }
 
-    fn small_mdp_data(n_traj: u32, seed: u64) -> Dataset {
+    pub(crate) fn small_mdp_data(n_traj: u32, seed: u64) -> Dataset {
         let mut rng = ChaCha20Rng::seed_from_u64(seed);
         let mut trajectories = Vec::new();
         for id in 0..n_traj {
