@@ -8,7 +8,8 @@
 //!    resamples of the transitions. Here member `i` is fitted on its own bootstrap resample
 //!    (as many draws with replacement as there are transitions) *per (observation,
 //!    action)*: its Gaussian over the target `y = [next features, done, reward]` (next
-//!    features are zeros after the last step) has the sample mean and a diagonal variance
+//!    features are zeros after the last step; targets keep their units, as MOPO's networks
+//!    normalise inputs but not outputs) has the sample mean and a diagonal variance
 //!    shrunk towards the pooled variance `v0` of all transitions with one pseudo-count,
 //!    `var_j = (sum (y_j - mean_j)^2 + v0_j) / (n + 1)`, so pairs with few samples look
 //!    uncertain (as a network's variance head does off the data) and a member that drew no
@@ -19,8 +20,10 @@
 //!    draws from all logged samples of it.
 //! 2. **Penalty.** As in MOPO, `r~ = r - lambda * max_i ||Sigma_i(s,a)||_F` (Frobenius
 //!    norm of the diagonal covariance). An `(s,a)` never logged has no model at all: it
-//!    halts the rollout with reward `r_min - lambda * ||diag(v0)||_F`, `r_min` the
-//!    smallest logged reward.
+//!    halts the rollout MoREL-style in an absorbing state that keeps paying the worst
+//!    penalised reward, `Q = (r_min - lambda * ||diag(v0)||_F) / (1 - gamma)`, `r_min` the
+//!    smallest logged reward. (A one-off halting reward made stopping early the cheapest
+//!    way to avoid per-step penalties: larger `lambda` then chose unlogged actions.)
 //! 3. **Policy optimisation.** MOPO runs SAC on short model rollouts (length 1-5) started
 //!    from dataset states, mixing 5% real data into each batch. Here each of the
 //!    `iterations` updates (a) runs `batch` rollouts of [`ROLLOUT_LEN`] steps from the
@@ -146,7 +149,7 @@ pub(crate) fn train(p: &MopoParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Re
         members.push(lists);
     }
     let r_min = trans.iter().map(|t| t.reward).fold(f64::INFINITY, f64::min);
-    let halt = r_min - p.lambda * v0.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let halt = (r_min - p.lambda * v0.iter().map(|v| v * v).sum::<f64>().sqrt()) / (1.0 - GAMMA);
 
     // Q: never-logged pairs are fixed at the halting value.
     let mut q: Vec<f64> = (0..pairs)
@@ -325,7 +328,9 @@ mod tests {
     use rand::SeedableRng;
 
     use super::*;
-    use crate::algo::pmdp::tests::{sepsis_shaped, small_mdp_data, small_mdp_value, step};
+    use crate::algo::pmdp::tests::{
+        good_action_rate, sepsis_good, sepsis_shaped, small_mdp_data, small_mdp_value, step,
+    };
     use crate::data::{DomainKind, Trajectory};
 
     fn params(lambda: f64, iterations: usize) -> MopoParams {
@@ -406,6 +411,30 @@ mod tests {
         t.domain = DomainKind::Tutorbot;
         let e = train(&p, &t, &mut ChaCha20Rng::seed_from_u64(9)).unwrap_err();
         assert!(matches!(e, Error::Algo { algo: "mopo", .. }), "{e}");
+    }
+
+    #[test]
+    fn penalty_steers_towards_the_rewarded_action_on_sepsis_shaped_data() {
+        // The logged 5% exploration leaves most non-behaviour actions with one sample,
+        // usually "reward 0, episode goes on", which the unpenalised MLE rates above the
+        // behaviour action (whose samples include the 5% chance of ending at -1/+1).
+        // Observed: lambda 0 -> 0.38, lambda 0.1 -> 0.89 (P-MDP: above 0.9).
+        let data = sepsis_shaped(470, 11);
+        let good = sepsis_good(11);
+        let rate = |lambda| {
+            let policy = train(
+                &params(lambda, 300),
+                &data,
+                &mut ChaCha20Rng::seed_from_u64(1),
+            )
+            .unwrap();
+            good_action_rate(&policy, &data, &good)
+        };
+        let (bare, penalised) = (rate(0.0), rate(0.1));
+        assert!(
+            bare < 0.6 && penalised > 0.8,
+            "good-action rate: lambda 0 {bare}, lambda 0.1 {penalised}"
+        );
     }
 
     #[test]

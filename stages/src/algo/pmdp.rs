@@ -352,7 +352,12 @@ pub(crate) mod tests {
                     (true, true) => 1.0,
                     (true, false) => -1.0,
                 };
-                let features = vec![f64::from(s / 24), f64::from(s % 24)];
+                // Sepsis-like digits: hr, bp (0..3), o2, abx, vaso, vent (0..2).
+                let features = [72, 24, 12, 4, 2, 1]
+                    .iter()
+                    .zip([3, 3, 2, 2, 2, 2])
+                    .map(|(div, base)| f64::from(s / div % base))
+                    .collect();
                 steps.push(Step {
                     obs: s,
                     features,
@@ -372,6 +377,55 @@ pub(crate) mod tests {
             domain: DomainKind::SepsisPomdp,
             trajectories,
         }
+    }
+
+    /// The per-observation "good" action [`sepsis_shaped`] draws first from its seed.
+    pub(crate) fn sepsis_good(seed: u64) -> Vec<u32> {
+        let mut rng = ChaCha20Rng::seed_from_u64(seed);
+        (0..144).map(|_| rng.random_range(0..8)).collect()
+    }
+
+    /// Fraction of observations whose good action was logged at least 10 times where
+    /// `policy`'s most likely action is the good one.
+    pub(crate) fn good_action_rate(policy: &Policy, data: &Dataset, good: &[u32]) -> f64 {
+        let mut n = vec![0u32; 144];
+        for t in &data.trajectories {
+            for s in &t.steps {
+                if s.action == good[s.obs as usize] {
+                    n[s.obs as usize] += 1;
+                }
+            }
+        }
+        let covered: Vec<usize> = (0..144).filter(|&o| n[o] >= 10).collect();
+        let hits = covered
+            .iter()
+            .filter(|&&o| {
+                let pr = policy.probs(o as u32, &[], 8).unwrap();
+                let best = (0..8).fold(0, |b, a| if pr[a] > pr[b] { a } else { b });
+                best == good[o] as usize
+            })
+            .count();
+        assert!(
+            covered.len() > 50,
+            "only {} covered observations",
+            covered.len()
+        );
+        hits as f64 / covered.len() as f64
+    }
+
+    #[test]
+    fn picks_the_rewarded_action_on_sepsis_shaped_data() {
+        // The good action ends well (+1), the others badly (-1); beta 0.1, 5 models.
+        let data = sepsis_shaped(470, 11);
+        let p = PmdpParams {
+            iterations: 5000,
+            beta: 0.1,
+            ensembles: 5,
+            temperature: 0.1,
+        };
+        let policy = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
+        let rate = good_action_rate(&policy, &data, &sepsis_good(11));
+        assert!(rate > 0.9, "good-action rate {rate}");
     }
 
     fn params(beta: f64, ensembles: usize) -> PmdpParams {
