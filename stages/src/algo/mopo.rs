@@ -456,7 +456,7 @@ mod tests {
     #[test]
     #[ignore = "timing report, not a check"]
     fn timing_at_defaults() {
-        let data = sepsis_shaped(470, 11);
+        let data = sepsis_shaped(510, 11);
         println!("transitions: {}", data.transitions());
         let mut rng = ChaCha20Rng::seed_from_u64(1);
         let t = std::time::Instant::now();
