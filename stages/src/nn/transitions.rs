@@ -61,6 +61,9 @@ impl Transitions {
         };
         let mut row = 0;
         for t in &data.trajectories {
+            if t.steps.is_empty() {
+                return Err(Error::Data(format!("trajectory {} has no steps", t.id)));
+            }
             let start = row;
             for (k, s) in t.steps.iter().enumerate() {
                 if s.action as usize >= na {
@@ -75,6 +78,13 @@ impl Transitions {
                         expected: na.to_string(),
                         got: s.behavior.len().to_string(),
                     });
+                }
+                let bsum: f64 = s.behavior.iter().sum();
+                if s.behavior.iter().any(|p| !p.is_finite() || *p < 0.0) || bsum <= 0.0 {
+                    return Err(Error::Data(format!(
+                        "trajectory {}: behaviour probabilities {:?} are not a distribution",
+                        t.id, s.behavior
+                    )));
                 }
                 match n_obs {
                     Some(no) => {
@@ -194,6 +204,20 @@ mod tests {
         assert!(Transitions::from_dataset(&bad, "test").is_err());
         let mut bad = data.clone();
         bad.trajectories[0].steps[0].obs = 6;
+        assert!(Transitions::from_dataset(&bad, "test").is_err());
+        let mut bad = data.clone();
+        bad.trajectories[1].steps[0].behavior = vec![0.0, 0.0];
+        assert!(Transitions::from_dataset(&bad, "test").is_err());
+        let empty = Dataset {
+            domain: DomainKind::Chain,
+            trajectories: vec![],
+        };
+        assert!(Transitions::from_dataset(&empty, "test").is_err());
+        let mut bad = data.clone();
+        bad.trajectories.push(Trajectory {
+            id: 2,
+            steps: vec![],
+        });
         assert!(Transitions::from_dataset(&bad, "test").is_err());
     }
 
