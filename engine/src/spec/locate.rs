@@ -13,6 +13,7 @@ pub struct SourceMap {
     file: PathBuf,
     text: String,
     spots: BTreeMap<String, (usize, usize, usize)>,
+    values: BTreeMap<String, (usize, usize, usize)>,
 }
 
 enum Frame {
@@ -30,6 +31,7 @@ enum Frame {
 struct Collector {
     stack: Vec<Frame>,
     spots: BTreeMap<String, (usize, usize, usize)>,
+    values: BTreeMap<String, (usize, usize, usize)>,
 }
 
 fn join(parent: &str, key: &str) -> String {
@@ -61,7 +63,9 @@ impl Collector {
                     None
                 } else {
                     *next_is_key = true;
-                    Some(join(path, key.as_deref().unwrap_or("?")))
+                    let p = join(path, key.as_deref().unwrap_or("?"));
+                    self.values.entry(p.clone()).or_insert(spot);
+                    Some(p)
                 }
             }
             Some(Frame::Seq { path, index }) => {
@@ -118,12 +122,14 @@ impl SourceMap {
         let mut c = Collector {
             stack: Vec::new(),
             spots: BTreeMap::new(),
+            values: BTreeMap::new(),
         };
         let _ = Parser::new_from_str(&text).load(&mut c, false);
         SourceMap {
             file: file.to_path_buf(),
             text,
             spots: c.spots,
+            values: c.values,
         }
     }
 
@@ -137,12 +143,12 @@ impl SourceMap {
         &self.text
     }
 
-    /// Line, column (1-based) and byte offset where `path` starts, falling back to the
-    /// nearest ancestor that exists in the document.
+    /// Line, column (1-based) and byte offset of the value at `path` (of its key when the
+    /// value is absent), falling back to the nearest ancestor that exists in the document.
     pub fn locate(&self, path: &str) -> (usize, usize, usize) {
         let mut p = path.to_string();
         loop {
-            if let Some(s) = self.spots.get(&p) {
+            if let Some(s) = self.values.get(&p).or_else(|| self.spots.get(&p)) {
                 return *s;
             }
             match p.rfind(['.', '[']) {

@@ -41,6 +41,9 @@ pub fn parse_yaml<T: DeserializeOwned>(
                 msg.truncate(i);
             }
             let field = if field == "." { String::new() } else { field };
+            if let Some(rest) = msg.strip_prefix(&format!("{field}: ")) {
+                msg = rest.to_string(); // serde_norway repeats the path the error already names
+            }
             Err(match inner.location() {
                 Some(loc) => map.error_at(&field, loc.line(), loc.column(), msg),
                 None => map.error(&field, msg),
@@ -94,7 +97,7 @@ mod tests {
     fn semantic_errors_are_located_by_path() {
         let (_, map) = parse("name: x\nitems:\n  - algo: bc\n  - algo: nope\n").unwrap();
         let e = map.error("items[1].algo", "unknown algorithm `nope`");
-        assert_eq!((e.line, e.column), (4, 5), "{e}");
+        assert_eq!((e.line, e.column), (4, 11), "{e}");
         let e = map.error("items[1].missing.deeper", "x");
         assert_eq!(e.line, 4, "falls back to the nearest located ancestor: {e}");
     }

@@ -1,0 +1,14 @@
+# expect: 13:6 unknown estimator
+name: bad
+seed: 1
+dataset:
+  env: sepsis-pomdp
+  trajectories: 40
+splits:
+  rrs: {repeats: 2, valid_fraction: 0.5}
+  cv: [5]
+algorithms:
+  - algo: pmdp
+    grid: {beta: [0, 0.1]}
+ope: magic
+selectors: [one-split, rrs-2, cv-5, oracle]

@@ -1,0 +1,4 @@
+//! Tests of the `flow` binary, each in a temporary directory with `FLOW_*` cleared.
+
+mod bad_yaml;
+mod util;
