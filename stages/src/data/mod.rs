@@ -3,8 +3,11 @@
 //! A [`Dataset`] is a list of [`Trajectory`]s of [`Step`]s; a [`Policy`] gives action
 //! probabilities for any observation. Both serialise to JSON artifacts.
 
+pub mod csv;
 mod dataset;
 mod policy;
+mod stats;
 
 pub use dataset::{Dataset, DomainKind, Step, Trajectory};
 pub use policy::{Activation, DenseLayer, NetworkPolicy, Policy, PolicyError};
+pub use stats::DatasetStats;

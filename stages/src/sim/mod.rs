@@ -1,2 +1,4 @@
-//! Simulators (Sepsis, TutorBot, chain), exact true values and data import/export.
-//! Not implemented yet.
+//! Simulators (Sepsis, TutorBot, chain), exact true values and data generation.
+
+pub mod sepsis;
+pub mod tutorbot;

@@ -1,0 +1,216 @@
+//! Reference numbers of FACTS.md section 2 for the exact values and the generated data.
+
+use super::*;
+use crate::data::{DomainKind, Policy};
+
+const TOL: f64 = 0.0015;
+
+fn check(name: &str, got: f64, want: f64) {
+    println!("{name}: {got:.5} (FACTS {want})");
+    assert!((got - want).abs() < TOL, "{name}: {got} vs {want}");
+}
+
+#[test]
+fn exact_values_match_facts() {
+    check(
+        "optimal",
+        exact_value(&full_state_behavior(0.0)).unwrap(),
+        0.413,
+    );
+    check(
+        "optimal 5%",
+        exact_value(&full_state_behavior(0.05)).unwrap(),
+        0.324,
+    );
+    // 56 full states have exactly tied optimal actions; the first index wins (as
+    // `numpy.argmax`). The FACTS number came from another tie-breaking, so this entry gets
+    // a wider tolerance (we compute -0.0819).
+    let v = exact_value(&pomdp_behavior(0.05)).unwrap();
+    println!("pomdp behaviour: {v:.5} (FACTS -0.084)");
+    assert!((v + 0.084).abs() < 0.0025, "pomdp behaviour {v}");
+    check(
+        "uniform",
+        exact_value(&Policy::uniform_table(N_OBS, N_ACTIONS)).unwrap(),
+        -0.760,
+    );
+    check(
+        "no treatment",
+        exact_value(&no_treatment()).unwrap(),
+        -0.809,
+    );
+}
+
+/// Policy iteration reaches a fixed point: no state's action can be improved by more
+/// than the evaluation error, and the optimal actions are cached.
+#[test]
+fn optimal_policy_is_greedy_for_its_own_value() {
+    let m = SepsisModel::cached();
+    let (pi, v) = policy_iteration(m);
+    assert_eq!(pi.as_slice(), optimal_actions());
+    for (s, &a_opt) in pi.iter().enumerate() {
+        let q = |a: usize| -> f64 {
+            let (next, prob) = m.row(s, a);
+            next.iter()
+                .zip(prob)
+                .map(|(&j, &p)| p * (m.reward[j as usize] + GAMMA * v[j as usize]))
+                .sum()
+        };
+        let best = (0..N_ACTIONS).map(q).fold(f64::NEG_INFINITY, f64::max);
+        assert!(q(a_opt) >= best - 1e-9, "state {s}");
+    }
+}
+
+/// Death rate, discharge rate, mean length and the length's standard deviation.
+fn outcome_stats(data: &crate::data::Dataset) -> (f64, f64, f64, f64) {
+    let n = data.trajectories.len() as f64;
+    let rets: Vec<f64> = data.trajectories.iter().map(|t| t.ret()).collect();
+    let lens: Vec<f64> = data
+        .trajectories
+        .iter()
+        .map(|t| t.steps.len() as f64)
+        .collect();
+    let death = rets.iter().filter(|&&r| r < 0.0).count() as f64 / n;
+    let disch = rets.iter().filter(|&&r| r > 0.0).count() as f64 / n;
+    let mean_len = lens.iter().sum::<f64>() / n;
+    let sd_len = (lens.iter().map(|l| (l - mean_len).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    (death, disch, mean_len, sd_len)
+}
+
+fn within_3se(name: &str, got: f64, want: f64, se: f64) {
+    println!(
+        "{name}: {got:.4} vs {want:.4} ({:.1} se)",
+        (got - want) / se
+    );
+    assert!(
+        (got - want).abs() < 3.0 * se,
+        "{name}: {got} vs {want}, se {se}"
+    );
+}
+
+/// Behaviour data at N = 5000 against the exact outcome probabilities of the same policy
+/// (death 0.3320, discharge 0.2501, length 12.75): each within 3 standard errors.
+///
+/// FACTS section 1 (data of the authors' Monte-Carlo-built policy: death 0.332,
+/// discharge 0.2316, length 13.04) is compared through the exact outcomes, which carry
+/// no sampling error: death agrees within 0.002; discharge is higher by 0.0185 and the
+/// length shorter by 0.29 (about 3 standard errors at N = 5000 each) because 11 observation
+/// rows of our exact-model policy differ from the shipped one, so those two are bounded at
+/// 0.025 and 0.35.
+#[test]
+fn generated_behaviour_data_match_exact_and_facts_stats() {
+    let policy = pomdp_behavior(EPSILON);
+    let data = generate(DomainKind::SepsisPomdp, &policy, 5000, 11).unwrap();
+    let n = data.trajectories.len() as f64;
+    let (death, disch, len, sd_len) = outcome_stats(&data);
+    let table = full_state_table(&policy).unwrap();
+    let (x_death, x_disch, x_len) = exact_outcomes(SepsisModel::cached(), &table, HORIZON);
+    let se = |p: f64| (p * (1.0 - p) / n).sqrt();
+    within_3se("death vs exact", death, x_death, se(x_death));
+    within_3se("discharge vs exact", disch, x_disch, se(x_disch));
+    within_3se("length vs exact", len, x_len, sd_len / n.sqrt());
+    println!(
+        "exact vs FACTS: death {x_death:.4}/0.332 discharge {x_disch:.4}/0.2316 length {x_len:.3}/13.04"
+    );
+    assert!((x_death - 0.332).abs() < 0.002);
+    assert!((x_disch - 0.2316).abs() < 0.025);
+    assert!((x_len - 13.04).abs() < 0.35);
+    // Every step carries the generating policy's row and the full state.
+    let s = &data.trajectories[0].steps[0];
+    assert_eq!(s.features.len(), 6);
+    assert!(s.full_state.is_some());
+    assert!((s.behavior.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+}
+
+/// N = 1000 behaviour data against the shipped N = 1000 file, each statistic within 3
+/// standard errors of the difference of two independent samples.
+#[test]
+fn generated_data_match_shipped_file_stats() {
+    let Some(dir) = crate::testutil::ssr_data("generated_data_match_shipped_file_stats") else {
+        return;
+    };
+    let shipped = crate::data::csv::read(
+        &dir.join("marginalized_sepsis_1000_w_noise_05.csv"),
+        crate::data::csv::Format::SsrSepsis,
+    )
+    .unwrap();
+    let ours = generate(DomainKind::SepsisPomdp, &pomdp_behavior(EPSILON), 1000, 23).unwrap();
+    let (a, b) = (outcome_stats(&ours), outcome_stats(&shipped));
+    let se = |p: f64, q: f64| ((p * (1.0 - p) + q * (1.0 - q)) / 1000.0).sqrt();
+    within_3se("death vs shipped", a.0, b.0, se(a.0, b.0));
+    within_3se("discharge vs shipped", a.1, b.1, se(a.1, b.1));
+    within_3se(
+        "length vs shipped",
+        a.2,
+        b.2,
+        ((a.3 * a.3 + b.3 * b.3) / 1000.0).sqrt(),
+    );
+}
+
+/// The data do not depend on the thread count: one ChaCha stream per trajectory.
+#[test]
+fn generation_is_thread_count_independent() {
+    let p = pomdp_behavior(EPSILON);
+    let a = generate(DomainKind::SepsisMdp, &p, 300, 5).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let b = pool.install(|| generate(DomainKind::SepsisMdp, &p, 300, 5).unwrap());
+    assert_eq!(a, b);
+    let c = generate(DomainKind::SepsisMdp, &p, 300, 6).unwrap();
+    assert_ne!(a, c);
+    assert_eq!(a.trajectories[3].steps[0].features.len(), 8);
+}
+
+/// Monte-Carlo rollouts agree with the exact value (uniform policy, 20,000 patients,
+/// standard error about 0.005).
+#[test]
+fn rollouts_agree_with_exact_value() {
+    let p = Policy::uniform_table(N_OBS, N_ACTIONS);
+    let mc = rollout_value(&p, 20_000, 3).unwrap();
+    let exact = exact_value(&p).unwrap();
+    println!("uniform: rollouts {mc:.4}, exact {exact:.4}");
+    assert!((mc - exact).abs() < 0.02);
+}
+
+/// Our POMDP behaviour against the `beh_p_*` columns of the shipped file: the original
+/// planned on a Monte-Carlo matrix, so some rows differ; 11 of the 80 observations seen.
+#[test]
+fn pomdp_behavior_matches_most_shipped_rows() {
+    let Some(dir) = crate::testutil::ssr_data("pomdp_behavior_matches_most_shipped_rows") else {
+        return;
+    };
+    let data = crate::data::csv::read(
+        &dir.join("marginalized_sepsis_1000_w_noise_05.csv"),
+        crate::data::csv::Format::SsrSepsis,
+    )
+    .unwrap();
+    let Policy::Table { probs, .. } = pomdp_behavior(0.05) else {
+        unreachable!()
+    };
+    let mut seen = std::collections::BTreeMap::new();
+    for t in &data.trajectories {
+        for s in &t.steps {
+            seen.insert(s.obs as usize, s.behavior.clone());
+        }
+    }
+    let mut differ = 0;
+    for (o, row) in &seen {
+        let ours = &probs[*o * N_ACTIONS..(*o + 1) * N_ACTIONS];
+        if row.iter().zip(ours).any(|(a, b)| (a - b).abs() > 1e-9) {
+            differ += 1;
+            let r = |v: &[f64]| {
+                v.iter()
+                    .map(|x| ((x - 0.00625) / 0.095).round() as i32)
+                    .collect::<Vec<_>>()
+            };
+            println!("obs {o}: shipped {:?} ours {:?}", r(row), r(ours));
+        }
+    }
+    println!(
+        "{differ} of {} observations differ from the shipped behaviour",
+        seen.len()
+    );
+    assert_eq!(seen.len(), 80);
+    assert!(differ <= 11, "{differ} rows differ");
+}

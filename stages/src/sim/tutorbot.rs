@@ -1,0 +1,330 @@
+//! TutorBot, the student simulator of the SSR paper (FACTS.md section 3; authors'
+//! `envs/tutorbot/tutor_env.py`).
+//!
+//! Observation features `[pre, anxiety, thinking, last_step]`, `Step.obs = 0`, 3 actions
+//! (encourage, hint, guided prompt). The only non-zero reward is the last step's.
+
+use std::collections::VecDeque;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha20Rng;
+use rayon::prelude::*;
+
+use crate::data::{Dataset, DomainKind, Policy, Step, Trajectory};
+use crate::error::{Error, Result};
+
+/// Number of actions.
+pub const N_ACTIONS: usize = 3;
+/// Number of observation features.
+pub const N_FEATURES: usize = 4;
+/// Probability of a "high" (pre-test 5..=8) student.
+const P_HIGH: f64 = 0.35;
+const PRE_HIGH: [f64; 4] = [
+    0.1,
+    0.216_666_666_666_666_67,
+    0.216_666_666_666_666_67,
+    0.466_666_666_666_666_7,
+];
+const PRE_LOW: [f64; 5] = [
+    0.036_036_036_036_036_036,
+    0.081_081_081_081_081_09,
+    0.207_207_207_207_207_2,
+    0.342_342_342_342_342_34,
+    0.333_333_333_333_333_3,
+];
+const HIGH_REWARD: [f64; 4] = [2.17, 1.75, 0.91, 0.0];
+const HIGH_SD: [f64; 4] = [0.5, 0.5, 0.44, 0.0];
+const RL_IMPROVE: [f64; 5] = [3.0, 2.11, 2.13, 2.39, 1.89];
+const BASE_IMPROVE: [f64; 5] = [0.67, 0.86, 1.24, 1.67, 1.65];
+const ANNOYANCE: f64 = 0.15;
+const ANXIETY_COEFF: [f64; 4] = [0.0, -0.05, -0.2, -0.5];
+const THINKING_COEFF: [f64; 4] = [0.5, 0.3, 0.2, 0.0];
+const JITTER: [f64; 3] = [-0.1, 0.0, 0.1];
+
+/// One simulated student.
+#[derive(Debug, Clone)]
+pub struct Student {
+    /// Pre-test score 0..=8.
+    pub pre: u8,
+    /// Anxiety (clipped to [-1, 0] after the first step).
+    pub anxiety: f64,
+    /// Thinking (clipped to [0, 1] after the first step).
+    pub thinking: f64,
+    /// Episode length `T` (2..=8).
+    pub length: usize,
+    /// Steps taken so far.
+    pub step: usize,
+    /// High students: the terminal reward's mean, lowered by each action.
+    final_reward: f64,
+    /// Low students: the last four actions, oldest first.
+    past: VecDeque<f64>,
+}
+
+fn categorical<R: Rng>(probs: &[f64], rng: &mut R) -> usize {
+    let u = rng.random::<f64>();
+    let mut acc = 0.0;
+    for (i, p) in probs.iter().enumerate() {
+        acc += p;
+        if u < acc {
+            return i;
+        }
+    }
+    probs.len() - 1
+}
+
+/// A standard normal draw (Box-Muller, two uniforms).
+fn normal<R: Rng>(rng: &mut R) -> f64 {
+    let u1 = 1.0 - rng.random::<f64>(); // in (0, 1]
+    let u2 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+impl Student {
+    /// Draws a new student.
+    pub fn sample<R: Rng>(rng: &mut R) -> Student {
+        let high = rng.random::<f64>() < P_HIGH;
+        let pre = if high {
+            5 + categorical(&PRE_HIGH, rng) as u8
+        } else {
+            categorical(&PRE_LOW, rng) as u8
+        };
+        let k = rng.random_range(-1i32..=1);
+        // 7 - 0.46 pre never ends in .5, so rounding ties do not arise.
+        let length = (7.0 - 0.46 * f64::from(pre) + f64::from(k)).round() as usize;
+        let (anxiety, thinking) = if high { (0.2, 0.5) } else { (0.3, 0.3) };
+        Student {
+            pre,
+            anxiety,
+            thinking,
+            length,
+            step: 0,
+            final_reward: if high {
+                HIGH_REWARD[pre as usize - 5]
+            } else {
+                0.0
+            },
+            past: VecDeque::with_capacity(4),
+        }
+    }
+
+    /// Features `[pre, anxiety, thinking, last_step]` of the current state.
+    pub fn features(&self) -> Vec<f64> {
+        let last = self.step + 1 == self.length;
+        vec![
+            f64::from(self.pre),
+            self.anxiety,
+            self.thinking,
+            f64::from(u8::from(last)),
+        ]
+    }
+
+    /// True once the episode is over.
+    pub fn done(&self) -> bool {
+        self.step >= self.length
+    }
+
+    /// Applies `action` (0..3) and returns the reward (non-zero only at the end).
+    pub fn act<R: Rng>(&mut self, action: usize, rng: &mut R) -> f64 {
+        let a = action as f64;
+        if self.past.len() == 4 {
+            self.past.pop_front();
+        }
+        self.past.push_back(a);
+        if self.pre >= 5 {
+            self.final_reward -= ANNOYANCE * a;
+            self.anxiety = (self.anxiety + JITTER[rng.random_range(0..3)]).max(0.0);
+            self.thinking = (self.anxiety + JITTER[rng.random_range(0..3)]).max(0.0);
+        } else if self.past.len() >= 4 {
+            self.anxiety = 0.0;
+            self.thinking = 0.0;
+            for (i, &p) in self.past.iter().enumerate() {
+                self.anxiety += ANXIETY_COEFF[i] * p;
+                self.thinking += THINKING_COEFF[i] * p;
+            }
+        } else {
+            for (i, &p) in self.past.iter().enumerate() {
+                self.anxiety += ANXIETY_COEFF[3 - i] * p;
+                self.thinking += THINKING_COEFF[3 - i] * p;
+            }
+        }
+        self.anxiety = self.anxiety.clamp(-1.0, 0.0);
+        self.thinking = self.thinking.clamp(0.0, 1.0);
+        self.step += 1;
+        if !self.done() {
+            return 0.0;
+        }
+        let pre = self.pre as usize;
+        if self.pre >= 5 {
+            if self.pre == 8 {
+                0.0
+            } else {
+                (self.final_reward + HIGH_SD[pre - 5] * normal(rng)).max(0.0)
+            }
+        } else if rng.random::<f64>() <= self.anxiety + self.thinking {
+            (RL_IMPROVE[pre] + normal(rng)).max(0.0)
+        } else {
+            (BASE_IMPROVE[pre] + 0.4 * normal(rng)).max(0.0)
+        }
+    }
+}
+
+/// The uniform behaviour policy of the shipped data: a one-row table (TutorBot steps
+/// have `obs = 0`).
+pub fn uniform_policy() -> Policy {
+    Policy::uniform_table(1, N_ACTIONS)
+}
+
+/// Simulates one student under `policy`, calling `visit(features, probs, action, reward)`.
+fn episode<R: Rng>(
+    policy: &Policy,
+    rng: &mut R,
+    mut visit: impl FnMut(Vec<f64>, &[f64], usize, f64),
+) -> Result<f64> {
+    let mut st = Student::sample(rng);
+    let mut probs = [0.0; N_ACTIONS];
+    let mut ret = 0.0;
+    while !st.done() {
+        let f = st.features();
+        policy.probs_into(0, &f, &mut probs)?;
+        let a = categorical(&probs, rng);
+        let r = st.act(a, rng);
+        ret += r;
+        visit(f, &probs, a, r);
+    }
+    Ok(ret)
+}
+
+fn stream(seed: u64, i: usize) -> ChaCha20Rng {
+    let mut rng = ChaCha20Rng::seed_from_u64(seed);
+    rng.set_stream(i as u64);
+    rng
+}
+
+/// `n` students under `policy` (a 1-row table or a 4-input network), one ChaCha stream
+/// per student (`seed`, stream `i`): identical for any thread count.
+pub fn generate(policy: &Policy, n: usize, seed: u64) -> Result<Dataset> {
+    policy.validate(N_ACTIONS)?;
+    let trajectories = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let mut rng = stream(seed, i);
+            let mut steps = Vec::new();
+            episode(policy, &mut rng, |features, probs, a, r| {
+                steps.push(Step {
+                    obs: 0,
+                    features,
+                    action: a as u32,
+                    reward: r,
+                    behavior: probs.to_vec(),
+                    full_state: None,
+                })
+            })?;
+            Ok(Trajectory {
+                id: i as u32,
+                steps,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Dataset {
+        domain: DomainKind::Tutorbot,
+        trajectories,
+    })
+}
+
+/// The true value as the authors measured it: the mean return of `n` simulated students.
+pub fn rollout_value(policy: &Policy, n: usize, seed: u64) -> Result<f64> {
+    policy.validate(N_ACTIONS)?;
+    if n == 0 {
+        return Err(Error::Param {
+            field: "n".into(),
+            msg: "need at least one rollout".into(),
+        });
+    }
+    let rets = (0..n)
+        .into_par_iter()
+        .map(|i| episode(policy, &mut stream(seed, i), |_, _, _, _| {}))
+        .collect::<Result<Vec<f64>>>()?;
+    Ok(rets.iter().sum::<f64>() / n as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::DatasetStats;
+    use crate::data::csv::{Format, read};
+
+    #[test]
+    fn dynamics_follow_the_shipped_first_student() {
+        // Shipped student 0: pre 3, actions 2, 2, 0 give (anxiety, thinking)
+        // (0.3, 0.3) -> (-0.7, 0.3) -> (-1.0, 0.7) -> (-1.0, 1.0).
+        let mut rng = ChaCha20Rng::seed_from_u64(0);
+        let mut st = Student {
+            pre: 3,
+            anxiety: 0.3,
+            thinking: 0.3,
+            length: 7,
+            step: 0,
+            final_reward: 0.0,
+            past: VecDeque::new(),
+        };
+        let mut seen = vec![];
+        for a in [2, 2, 0] {
+            st.act(a, &mut rng);
+            seen.push((st.anxiety, st.thinking));
+        }
+        let want = [(-0.7, 0.3), (-1.0, 0.7), (-1.0, 1.0)];
+        for (g, w) in seen.iter().zip(want) {
+            assert!(
+                (g.0 - w.0).abs() < 1e-12 && (g.1 - w.1).abs() < 1e-12,
+                "{seen:?}"
+            );
+        }
+        assert_eq!(st.features()[3], 0.0);
+    }
+
+    /// Uniform behaviour data against the shipped file's statistics: mean return 1.246
+    /// (within 3 standard errors of the mean of 4000 students) and lengths 2..=8.
+    #[test]
+    fn behaviour_data_match_shipped_stats() {
+        let d = generate(&uniform_policy(), 4000, 17).unwrap();
+        let st = DatasetStats::of(&d);
+        println!("simulated: {st}");
+        let se = st.sd_return / (st.trajectories as f64).sqrt();
+        let target = match crate::testutil::ssr_data("behaviour_data_match_shipped_stats") {
+            Some(dir) => {
+                let shipped = DatasetStats::of(
+                    &read(&dir.join("student_200_rand.csv"), Format::SsrTutorbot).unwrap(),
+                );
+                println!("shipped: {shipped}");
+                // Compare two sample means: combine both standard errors.
+                let se2 =
+                    (se * se + (shipped.sd_return.powi(2) / shipped.trajectories as f64)).sqrt();
+                assert!((st.mean_return - shipped.mean_return).abs() < 3.0 * se2);
+                shipped.mean_return
+            }
+            None => 1.246,
+        };
+        println!("mean return {:.4} vs {target}", st.mean_return);
+        assert_eq!((st.min_length, st.max_length), (2, 8));
+        assert!(
+            d.trajectories
+                .iter()
+                .all(|t| t.steps.last().unwrap().features[3] == 1.0)
+        );
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        assert_eq!(
+            pool.install(|| generate(&uniform_policy(), 50, 17).unwrap())
+                .trajectories[..],
+            d.trajectories[..50]
+        );
+    }
+
+    #[test]
+    fn rollout_value_of_uniform_policy() {
+        let v = rollout_value(&uniform_policy(), 4000, 1).unwrap();
+        assert!((v - 1.246).abs() < 0.1, "{v}");
+    }
+}
