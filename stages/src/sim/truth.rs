@@ -10,7 +10,8 @@ use crate::error::{Error, Result};
 #[serde(rename_all = "kebab-case")]
 pub enum NamedPolicy {
     /// Sepsis: the full-state optimal policy without noise (a 1440-row table). Chain:
-    /// always up. TutorBot: none known (an error).
+    /// always up. TutorBot: the authors' near-optimal rule as a small network
+    /// ([`tutorbot::near_optimal_policy`]).
     Optimal,
     /// The optimal policy mixed with noise: `(1 - eps) * pi + eps / n_actions`. Sepsis:
     /// the full-state behaviour policy (1440 rows).
@@ -74,7 +75,8 @@ fn unknown(env: DomainKind, policy: NamedPolicy) -> Error {
 }
 
 /// The named policy of a domain as a [`Policy`]. Shapes: Sepsis `Optimal`/`NoisyOptimal`
-/// `(1440, 8)`, other Sepsis policies `(144, 8)`; chain `(6, 2)`; TutorBot `(1, 3)`.
+/// `(1440, 8)`, other Sepsis policies `(144, 8)`; chain `(6, 2)`; TutorBot `(1, 3)`
+/// tables, or a 4-input network for TutorBot `Optimal`.
 pub fn named_policy(env: DomainKind, policy: NamedPolicy, epsilon: f64) -> Result<Policy> {
     check_epsilon(epsilon)?;
     use NamedPolicy::*;
@@ -111,6 +113,7 @@ pub fn named_policy(env: DomainKind, policy: NamedPolicy, epsilon: f64) -> Resul
             NoTreatment => Err(unknown(env, policy)),
         },
         DomainKind::Tutorbot => match policy {
+            Optimal => Ok(tutorbot::near_optimal_policy()),
             Behavior | Uniform => Ok(tutorbot::uniform_policy()),
             _ => Err(unknown(env, policy)),
         },
@@ -187,7 +190,8 @@ mod tests {
         let v = exact_value(DomainKind::Chain, NamedPolicy::Optimal, 0.0).unwrap();
         assert!((v - 201.0 - 1.0 / 6.0).abs() < 1e-9);
         assert!(exact_value(DomainKind::Tutorbot, NamedPolicy::Uniform, 0.0).is_err());
-        assert!(named_policy(DomainKind::Tutorbot, NamedPolicy::Optimal, 0.0).is_err());
+        assert!(named_policy(DomainKind::Tutorbot, NamedPolicy::NoisyOptimal, 0.0).is_err());
+        assert!(named_policy(DomainKind::Tutorbot, NamedPolicy::Optimal, 0.0).is_ok());
         assert!(named_policy(DomainKind::SepsisPomdp, NamedPolicy::Behavior, 1.5).is_err());
         assert_eq!(
             NamedPolicy::from_name("no-treatment"),

@@ -10,7 +10,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha20Rng;
 use rayon::prelude::*;
 
-use crate::data::{Dataset, DomainKind, Policy, Step, Trajectory};
+use crate::data::{
+    Activation, Dataset, DenseLayer, DomainKind, NetworkPolicy, Policy, Step, Trajectory,
+};
 use crate::error::{Error, Result};
 
 /// Number of actions.
@@ -174,6 +176,32 @@ pub fn uniform_policy() -> Policy {
     Policy::uniform_table(1, N_ACTIONS)
 }
 
+/// The authors' near-optimal rule (`NearOptimalPolicy_NoNoise` in `tutor_env.py`) as a
+/// small ReLU network over `[pre, anxiety, thinking, last_step]`: high students
+/// (pre >= 5) get action 0; low students get action 2, and action 0 on their last step.
+/// Hidden units `relu(pre - 4.5)` and `relu(last_step)`; logits
+/// `[200 h1 + 100 h2, -50, 50]`, so the softmax is one-hot to within 1e-20.
+pub fn near_optimal_policy() -> Policy {
+    Policy::Network(NetworkPolicy {
+        layers: vec![
+            DenseLayer {
+                inp: N_FEATURES,
+                out: 2,
+                w: vec![1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                b: vec![-4.5, 0.0],
+            },
+            DenseLayer {
+                inp: 2,
+                out: N_ACTIONS,
+                w: vec![200.0, 100.0, 0.0, 0.0, 0.0, 0.0],
+                b: vec![0.0, -50.0, 50.0],
+            },
+        ],
+        activation: Activation::Relu,
+        temperature: 1.0,
+    })
+}
+
 /// Simulates one student under `policy`, calling `visit(features, probs, action, reward)`.
 fn episode<R: Rng>(
     policy: &Policy,
@@ -326,5 +354,23 @@ mod tests {
     fn rollout_value_of_uniform_policy() {
         let v = rollout_value(&uniform_policy(), 4000, 1).unwrap();
         assert!((v - 1.246).abs() < 0.1, "{v}");
+    }
+
+    /// Rollouts of a network policy: the near-optimal rule gives about the paper's
+    /// "optimal" 1.43 (itself a mean of 1000 students, standard error about 0.03; ours
+    /// has about 0.015, so 0.1 is over 3 combined standard errors) and beats uniform.
+    #[test]
+    fn near_optimal_network_rollouts() {
+        let p = near_optimal_policy();
+        p.validate(N_ACTIONS).unwrap();
+        let probs = |f: [f64; 4]| p.probs(0, &f, 3).unwrap();
+        assert!(probs([3.0, -0.5, 0.5, 0.0])[2] > 1.0 - 1e-12);
+        assert!(probs([3.0, -0.5, 0.5, 1.0])[0] > 1.0 - 1e-12);
+        assert!(probs([5.0, 0.0, 0.1, 0.0])[0] > 1.0 - 1e-12);
+        let v = rollout_value(&p, 4000, 2).unwrap();
+        let u = rollout_value(&uniform_policy(), 4000, 2).unwrap();
+        println!("near-optimal {v:.4}, uniform {u:.4}");
+        assert!(v > u + 0.1);
+        assert!((v - 1.43).abs() < 0.1, "{v}");
     }
 }
