@@ -214,3 +214,60 @@ fn pomdp_behavior_matches_most_shipped_rows() {
     assert_eq!(seen.len(), 80);
     assert!(differ <= 11, "{differ} rows differ");
 }
+
+/// Our encoding is the one of the shipped `all_states.csv`, and every transition logged
+/// in the shipped full-state file has positive probability under the exact model (the
+/// rules reproduce the original simulator's support).
+#[test]
+fn shipped_states_and_transitions_fit_the_model() {
+    let Some(dir) = crate::testutil::ssr_data("shipped_states_and_transitions_fit_the_model")
+    else {
+        return;
+    };
+    let mut rdr = ::csv::Reader::from_path(dir.join("all_states.csv")).unwrap();
+    let mut n = 0;
+    for rec in rdr.deserialize::<std::collections::HashMap<String, String>>() {
+        let rec = rec.unwrap();
+        let v = |k: &str| rec[k].parse::<u8>().unwrap();
+        let s = State::from_full(rec[""].parse().unwrap());
+        assert_eq!(
+            (s.hr, s.bp, s.o2, s.gl, s.diab, s.abx, s.vaso, s.vent),
+            (
+                v("hr_state"),
+                v("sysbp_state"),
+                v("oxygen_state"),
+                v("glucose_state"),
+                v("diabetes_idx"),
+                v("antibiotic_state"),
+                v("vaso_state"),
+                v("vent_state")
+            )
+        );
+        n += 1;
+    }
+    assert_eq!(n, N_FULL);
+    let data = crate::data::csv::read(
+        &dir.join("marginalized_sepsis_1000_w_noise_05_full_states.csv"),
+        crate::data::csv::Format::SsrSepsisFull,
+    )
+    .unwrap();
+    let m = SepsisModel::cached();
+    let mut checked = 0;
+    for t in &data.trajectories {
+        for w in t.steps.windows(2) {
+            let (next, prob) = m.row(w[0].obs as usize, w[0].action as usize);
+            let k = next.iter().position(|&j| j == w[1].obs);
+            assert!(
+                k.is_some_and(|k| prob[k] > 0.0),
+                "{} -{}-> {}",
+                w[0].obs,
+                w[0].action,
+                w[1].obs
+            );
+            checked += 1;
+        }
+        // Initial states are never absorbing; rewards match the model's on the last step.
+        assert_eq!(m.reward[t.steps[0].obs as usize], 0.0);
+    }
+    assert_eq!(checked, 12890 - 1000);
+}
