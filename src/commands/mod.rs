@@ -53,6 +53,19 @@ pub fn render_spec_error(e: &SpecError) -> String {
     s
 }
 
+/// Prints to stdout; a closed pipe (`flow plan | head`) ends the process quietly instead
+/// of panicking.
+pub fn emit(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(crate::exit_code::OK);
+        }
+        eprintln!("error: writing to stdout: {e}");
+    }
+}
+
 /// Outcome of a command: the exit code.
 pub type Outcome = Result<i32, Failure>;
 

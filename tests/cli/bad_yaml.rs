@@ -7,13 +7,26 @@ use super::util::{Sandbox, text};
 #[test]
 fn every_bad_pipeline_is_refused_with_a_located_message() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad_yaml");
-    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).collect();
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
     files.sort();
-    assert!(files.len() >= 15, "expected the bad-YAML corpus, found {}", files.len());
+    assert!(
+        files.len() >= 15,
+        "expected the bad-YAML corpus, found {}",
+        files.len()
+    );
     let mut problems = Vec::new();
     for f in files {
         let body = std::fs::read_to_string(&f).unwrap();
-        let expect = body.lines().next().and_then(|l| l.strip_prefix("# expect: ")).unwrap().to_string();
+        let expect = body
+            .lines()
+            .next()
+            .and_then(|l| l.strip_prefix("# expect: "))
+            .unwrap()
+            .to_string();
         let (loc, needle) = expect.split_once(' ').unwrap();
         let name = f.file_name().unwrap().to_string_lossy().to_string();
         for cmd in ["run", "plan"] {
@@ -22,8 +35,15 @@ fn every_bad_pipeline_is_refused_with_a_located_message() {
             let out = sb.run(&[cmd, &name]);
             let (_, err) = text(&out);
             let want = format!("{name}:{loc}");
-            if out.status.code() != Some(2) || !err.contains(&want) || !err.contains(needle.trim()) || err.contains("panicked") {
-                problems.push(format!("flow {cmd} {name}: exit {:?}, wanted `{want}` and `{needle}` in:\n{err}", out.status.code()));
+            if out.status.code() != Some(2)
+                || !err.contains(&want)
+                || !err.contains(needle.trim())
+                || err.contains("panicked")
+            {
+                problems.push(format!(
+                    "flow {cmd} {name}: exit {:?}, wanted `{want}` and `{needle}` in:\n{err}",
+                    out.status.code()
+                ));
             }
             if sb.path().join(".flow").exists() || sb.path().join("results").exists() {
                 problems.push(format!("flow {cmd} {name}: wrote a cache or results"));
@@ -37,7 +57,10 @@ fn every_bad_pipeline_is_refused_with_a_located_message() {
 fn bad_flags_exit_2() {
     let sb = Sandbox::new();
     assert_eq!(sb.run(&["run"]).status.code(), Some(2));
-    assert_eq!(sb.run(&["run", "x.yaml", "--jobs", "many"]).status.code(), Some(2));
+    assert_eq!(
+        sb.run(&["run", "x.yaml", "--jobs", "many"]).status.code(),
+        Some(2)
+    );
     assert_eq!(sb.run(&["frobnicate"]).status.code(), Some(2));
     let out = sb.run(&["run", "missing.yaml"]);
     assert_eq!(out.status.code(), Some(2));

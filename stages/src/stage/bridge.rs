@@ -3,43 +3,57 @@
 
 use rand_chacha::ChaCha20Rng;
 
+use crate::data::csv::Format;
 use crate::data::{Dataset, DomainKind, Policy};
 use crate::error::{Error, Result};
 use crate::ope::Contributions;
+use crate::sim::{NamedPolicy, Truth};
 
-fn missing(what: &str) -> Error {
-    Error::Data(format!("{what} is not available in this build yet"))
-}
-
-/// Simulates `n` trajectories of `domain` under the named behaviour policy.
+/// Simulates `n` trajectories of `domain` under the pipeline's behaviour policy:
+/// `optimal` is the paper's behaviour (the optimal policy with `epsilon` noise,
+/// marginalised to observations for Sepsis), `uniform` is uniform random.
 pub(crate) fn sample(
-    _domain: DomainKind,
-    _policy: &str,
-    _epsilon: f64,
-    _n: usize,
-    _seed: u64,
+    domain: DomainKind,
+    policy: &str,
+    epsilon: f64,
+    n: usize,
+    seed: u64,
 ) -> Result<Dataset> {
-    Err(missing("simulation"))
+    let named = match policy {
+        "optimal" => NamedPolicy::Behavior,
+        "uniform" => NamedPolicy::Uniform,
+        other => {
+            return Err(Error::Param {
+                field: "behavior.policy".into(),
+                msg: format!("unknown policy `{other}`"),
+            });
+        }
+    };
+    crate::sim::sample(domain, named, epsilon, n, seed)
 }
 
-/// Parses a data file's bytes.
-pub fn read_csv_bytes(_bytes: &[u8], _format: &str, _name: &str) -> Result<Dataset> {
-    Err(missing("CSV import"))
+/// Parses a data file's bytes; `name` is the file name used in error messages.
+pub fn read_csv_bytes(bytes: &[u8], format: &str, name: &str) -> Result<Dataset> {
+    let f = Format::from_name(format).ok_or_else(|| Error::Param {
+        field: "format".into(),
+        msg: format!("unknown format `{format}`"),
+    })?;
+    crate::data::csv::read_from(bytes, std::path::Path::new(name), f)
 }
 
 /// Exact true value of a policy.
-pub(crate) fn exact_value(_domain: DomainKind, _policy: &Policy) -> Result<f64> {
-    Err(missing("exact value"))
+pub(crate) fn exact_value(domain: DomainKind, policy: &Policy) -> Result<f64> {
+    crate::sim::true_value(domain, policy, Truth::Exact, 0)
 }
 
 /// Mean return of `n` seeded rollouts.
 pub(crate) fn rollout_value(
-    _domain: DomainKind,
-    _policy: &Policy,
-    _n: usize,
-    _seed: u64,
+    domain: DomainKind,
+    policy: &Policy,
+    n: usize,
+    seed: u64,
 ) -> Result<f64> {
-    Err(missing("rollouts"))
+    crate::sim::true_value(domain, policy, Truth::Rollouts(n), seed)
 }
 
 /// BCa lower bound of an estimate from its contributions.
@@ -49,5 +63,5 @@ pub(crate) fn bca_lower_bound(
     _alpha: f64,
     _rng: &mut ChaCha20Rng,
 ) -> Result<f64> {
-    Err(missing("BCa"))
+    Err(Error::Data("BCa is not available in this build yet".into()))
 }
