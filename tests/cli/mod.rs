@@ -1,4 +1,5 @@
 //! Tests of the `flow` binary, each in a temporary directory with `FLOW_*` cleared.
 
 mod bad_yaml;
+mod env;
 mod util;

@@ -1,0 +1,1 @@
+//! `flow env` end to end.
