@@ -1,4 +1,4 @@
-# expect: 8:33 valid_fraction
+# expect: 8:37 strictly between
 name: bad
 seed: 1
 dataset:

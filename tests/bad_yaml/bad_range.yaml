@@ -1,4 +1,4 @@
-# expect: 12:13 beta
+# expect: 12:18 must be non-negative
 name: bad
 seed: 1
 dataset:

@@ -1,4 +1,4 @@
-# expect: 12:13 empty
+# expect: 12:18 is empty
 name: bad
 seed: 1
 dataset:

@@ -1,4 +1,4 @@
-# expect: 6:3 not both
+# expect: 7:8 not both
 name: bad
 seed: 1
 dataset:

@@ -1,4 +1,4 @@
-# expect: 6:8 cannot read
+# expect: 5:8 cannot read
 name: bad
 seed: 1
 dataset:

@@ -1,4 +1,4 @@
-# expect: 14:30 10-fold
+# expect: 14:37 10-fold partition
 name: bad
 seed: 1
 dataset:

@@ -1,4 +1,4 @@
-# expect: 14:23 needs 9 RRS
+# expect: 14:37 needs 9 RRS
 name: bad
 seed: 1
 dataset:

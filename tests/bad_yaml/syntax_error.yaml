@@ -1,4 +1,4 @@
-# expect: 11:5 
+# expect: 12:4 expected '-'
 name: bad
 seed: 1
 dataset:

@@ -1,4 +1,4 @@
-# expect: 5:8 unknown env
+# expect: 5:8 unknown env `atari`
 name: bad
 seed: 1
 dataset:

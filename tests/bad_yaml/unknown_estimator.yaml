@@ -1,4 +1,4 @@
-# expect: 13:6 unknown estimator
+# expect: 13:6 unknown estimator `magic`
 name: bad
 seed: 1
 dataset:

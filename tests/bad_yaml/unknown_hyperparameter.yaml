@@ -1,4 +1,4 @@
-# expect: 12:12 temprature
+# expect: 13:14 unknown field `temprature`
 name: bad
 seed: 1
 dataset:

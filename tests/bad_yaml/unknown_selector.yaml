@@ -1,4 +1,4 @@
-# expect: 14:23 unknown selector
+# expect: 14:37 unknown selector `best`
 name: bad
 seed: 1
 dataset:

@@ -1,4 +1,4 @@
-# expect: 3:1 colour
+# expect: 4:1 unknown field `colour`
 name: bad
 seed: 1
 colour: red

@@ -1,4 +1,4 @@
-# expect: 3:7 seed
+# expect: 3:7 invalid type
 name: bad
 seed: lots
 dataset:

@@ -67,3 +67,23 @@ fn bad_flags_exit_2() {
     assert!(text(&out).1.contains("missing.yaml"));
     assert!(!sb.path().join(".flow").exists());
 }
+
+#[test]
+fn a_malformed_data_file_is_refused_before_the_cache_is_touched() {
+    let sb = Sandbox::new();
+    let header = ",Trajectory,State_id,hr_state,sysbp_state,oxygen_state,antibiotic_state,vaso_state,vent_state,Reward,Action_taken,beh_p_0,beh_p_1,beh_p_2,beh_p_3,beh_p_4,beh_p_5,beh_p_6,beh_p_7,difficulty";
+    let row = "0,0,136,0,1,1,0,0,0,0.0,2,0.5,0.5,0.5,0,0,0,0,0,";
+    sb.write("data.csv", &format!("{header}\n{row}\n"));
+    sb.write(
+        "p.yaml",
+        "name: logged\ndataset: {csv: data.csv, format: ssr-sepsis}\nsplits: {rrs: {repeats: 2}}\n\
+         algorithms: [{algo: pmdp}]\nselectors: [rrs-2]\n",
+    );
+    for cmd in ["run", "plan"] {
+        let out = sb.run(&[cmd, "p.yaml"]);
+        let (_, err) = text(&out);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains("data.csv:2"), "names the file and row: {err}");
+        assert!(!sb.path().join(".flow").exists());
+    }
+}

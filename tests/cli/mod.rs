@@ -2,4 +2,6 @@
 
 mod bad_yaml;
 mod env;
+mod pipelines;
+mod run;
 mod util;

@@ -158,6 +158,17 @@ impl SourceMap {
         }
     }
 
+    /// A located error about the name of the field at `path` (an unknown key): points at
+    /// the key rather than its value.
+    pub fn key_error(&self, path: &str, msg: impl Into<String>) -> SpecError {
+        let (line, column, offset) = self
+            .spots
+            .get(path)
+            .copied()
+            .unwrap_or_else(|| self.locate(path));
+        self.make(path, line, column, offset, msg.into())
+    }
+
     /// A located error about the field at `path`.
     pub fn error(&self, path: &str, msg: impl Into<String>) -> SpecError {
         let (line, column, offset) = self.locate(path);

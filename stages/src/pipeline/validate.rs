@@ -296,7 +296,11 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                 } else {
                     format!("{at}.params.{field}")
                 };
-                err(&where_, format!("{}: {msg}", entry.algo))
+                if msg.starts_with("unknown field") {
+                    map.key_error(&where_, format!("{}: {msg}", entry.algo))
+                } else {
+                    err(&where_, format!("{}: {msg}", entry.algo))
+                }
             })?;
             if entry.algo == "command" && domain.n_obs().is_none() {
                 return Err(err(

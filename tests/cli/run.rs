@@ -1,0 +1,406 @@
+//! `flow run` and friends on a small Sepsis pipeline: caching, determinism across
+//! `--jobs`, resumption after SIGKILL, concurrent runs, corruption, incremental plans.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::Duration;
+
+use serde_json::Value;
+
+use super::pipelines::{SMALL, SMALL_AHS, SMALL_K, longer};
+use super::util::{Sandbox, text};
+
+/// Every file of `<sandbox>/results/<name>/` except `run.json`, by name.
+fn results(dir: &Path, name: &str) -> BTreeMap<String, Vec<u8>> {
+    results_in(&dir.join("results").join(name))
+}
+
+/// Every file of a results directory except `run.json`, by name.
+fn results_in(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let n = e.file_name().to_string_lossy().to_string();
+        if n != "run.json" {
+            out.insert(n, std::fs::read(e.path()).unwrap());
+        }
+    }
+    assert!(
+        out.contains_key("selection.json") && out.contains_key("scores.csv"),
+        "{:?}",
+        out.keys()
+    );
+    out
+}
+
+fn run_json(dir: &Path, name: &str) -> Value {
+    serde_json::from_slice(&std::fs::read(dir.join("results").join(name).join("run.json")).unwrap())
+        .unwrap()
+}
+
+fn total(v: &Value, field: &str) -> u64 {
+    v[field]
+        .as_object()
+        .map(|m| m.values().map(|n| n.as_u64().unwrap()).sum())
+        .unwrap_or(0)
+}
+
+fn ok_run(sb: &Sandbox, args: &[&str]) -> (String, String) {
+    let out = sb.run(args);
+    let t = text(&out);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "flow {args:?}\nstdout:\n{}\nstderr:\n{}",
+        t.0,
+        t.1
+    );
+    t
+}
+
+fn plan_json(sb: &Sandbox, file: &str) -> Value {
+    let (out, _) = ok_run(sb, &["plan", file, "--json"]);
+    serde_json::from_str(&out).unwrap()
+}
+
+#[test]
+fn second_run_executes_nothing_and_results_are_complete() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", SMALL);
+    let (out, _) = ok_run(&sb, &["run", "p.yaml", "-j", "2"]);
+    let first = run_json(sb.path(), "small");
+    let n = first["tasks"].as_u64().unwrap();
+    assert_eq!(total(&first, "executed"), n);
+    assert!(
+        out.contains("| rrs-3 |"),
+        "the summary table is printed:\n{out}"
+    );
+    let (out, _) = ok_run(&sb, &["run", "p.yaml", "-j", "2"]);
+    let second = run_json(sb.path(), "small");
+    assert_eq!(total(&second, "executed"), 0, "{second}");
+    assert!(
+        out.trim_end()
+            .ends_with(&format!("{n} tasks: {n} cached, 0 run, 0 failed")),
+        "{out}"
+    );
+
+    let sel: Value = serde_json::from_slice(
+        &std::fs::read(sb.path().join("results/small/selection.json")).unwrap(),
+    )
+    .unwrap();
+    for s in [
+        "one-split",
+        "cv-2",
+        "cv-5",
+        "nested-cv-3",
+        "rrs-2",
+        "rrs-3",
+        "oracle",
+    ] {
+        let e = &sel[s];
+        assert!(
+            e["ah"].is_string() && e["algo"].is_string() && e["params"].is_object(),
+            "{s}: {e}"
+        );
+        let tv = e["true_value"].as_f64().unwrap();
+        assert!((-1.0..=1.0).contains(&tv), "{s}: {tv}");
+        assert!(
+            tv <= sel["oracle"]["true_value"].as_f64().unwrap() + 1e-12,
+            "oracle is the best retrained policy"
+        );
+    }
+    let scores = std::fs::read_to_string(sb.path().join("results/small/scores.csv")).unwrap();
+    assert_eq!(
+        scores.lines().count(),
+        1 + SMALL_AHS * (2 * SMALL_K + 5 + 1),
+        "one row per AH x subset"
+    );
+}
+
+#[test]
+fn jobs_and_order_do_not_change_a_byte() {
+    let a = Sandbox::new();
+    a.write("p.yaml", SMALL);
+    ok_run(&a, &["run", "p.yaml", "--jobs", "1"]);
+    let b = Sandbox::new();
+    b.write("p.yaml", SMALL);
+    let out = b
+        .cmd(&["run", "p.yaml", "--jobs", "2"])
+        .env("FLOW_REVERSE_READY", "1")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0));
+    assert_eq!(results(a.path(), "small"), results(b.path(), "small"));
+}
+
+#[test]
+fn sigkill_at_any_point_resumes_to_the_same_results() {
+    let reference = Sandbox::new();
+    reference.write("p.yaml", &longer());
+    ok_run(&reference, &["run", "p.yaml", "-j", "2"]);
+    let want = results(reference.path(), "longer");
+
+    let sb = Sandbox::new();
+    sb.write("p.yaml", &longer());
+    let mut kills = 0;
+    for delay_ms in [150u64, 400, 700, 1000, 1300, 1700, 2200, 2800, 3500] {
+        let mut child = sb.cmd(&["run", "p.yaml", "-j", "2", "-q"]).spawn().unwrap();
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        kills += 1;
+        let out = sb.run(&["verify"]);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "no corrupt artifact after a kill:\n{}",
+            text(&out).0
+        );
+    }
+    assert!(
+        kills >= 2,
+        "the run should be long enough to be killed at least twice (killed {kills}x)"
+    );
+    ok_run(&sb, &["run", "p.yaml", "-j", "2"]);
+    assert_eq!(results(sb.path(), "longer"), want);
+    let again = run_json(sb.path(), "longer");
+    ok_run(&sb, &["run", "p.yaml"]);
+    assert_eq!(
+        total(&run_json(sb.path(), "longer"), "executed"),
+        0,
+        "{again}"
+    );
+}
+
+#[test]
+fn concurrent_runs_agree_and_compute_each_task_once() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", &longer());
+    let a = sb
+        .cmd(&["run", "p.yaml", "-j", "2", "--out", "ra", "-q"])
+        .spawn()
+        .unwrap();
+    let b = sb
+        .cmd(&["run", "p.yaml", "-j", "2", "--out", "rb", "-q"])
+        .spawn()
+        .unwrap();
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    assert_eq!(a.status.code(), Some(0), "{}", text(&a).1);
+    assert_eq!(b.status.code(), Some(0), "{}", text(&b).1);
+    let ra = results_in(&sb.path().join("ra/longer"));
+    let rb = results_in(&sb.path().join("rb/longer"));
+    assert_eq!(ra, rb);
+    let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
+    let counts = cache.index().execution_counts().unwrap();
+    let twice: Vec<_> = counts.iter().filter(|(_, n)| *n > 1).collect();
+    assert!(twice.is_empty(), "computed more than once: {twice:?}");
+    let ja = serde_json::from_slice::<Value>(
+        &std::fs::read(sb.path().join("ra/longer/run.json")).unwrap(),
+    )
+    .unwrap();
+    let jb = serde_json::from_slice::<Value>(
+        &std::fs::read(sb.path().join("rb/longer/run.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        total(&ja, "executed") + total(&jb, "executed"),
+        counts.len() as u64,
+        "{ja}\n{jb}"
+    );
+}
+
+#[test]
+fn a_flipped_byte_is_detected_and_recomputed() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", SMALL);
+    ok_run(&sb, &["run", "p.yaml"]);
+    let want = results(sb.path(), "small");
+    let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
+    let rows = cache.index().all_results().unwrap();
+    for stage in ["train", "report"] {
+        let row = rows.iter().find(|r| r.stage == stage).unwrap();
+        let path = cache.store().path_of(&row.artifact);
+        let mut bytes = std::fs::read(&path).unwrap();
+        let mid = bytes.len() / 2;
+        bytes[mid] ^= 0x20;
+        std::fs::write(&path, bytes).unwrap();
+    }
+    drop(cache);
+    let (_, err) = ok_run(&sb, &["run", "p.yaml", "-v"]);
+    assert!(err.contains("corrupt"), "{err}");
+    let j = run_json(sb.path(), "small");
+    assert_eq!(j["executed"]["train"], 1, "{j}");
+    assert_eq!(j["executed"]["report"], 1, "{j}");
+    assert_eq!(results(sb.path(), "small"), want);
+}
+
+#[test]
+fn plan_shares_every_training_and_adding_ahs_runs_only_new_work() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", SMALL);
+    let plan = plan_json(&sb, "p.yaml");
+    let tasks = plan["tasks"].as_array().unwrap();
+    let trains: Vec<&Value> = tasks.iter().filter(|t| t["stage"] == "train").collect();
+    assert_eq!(trains.len(), SMALL_AHS * (2 * SMALL_K + 5 + 1));
+    assert!(
+        trains
+            .iter()
+            .all(|t| t["status"] == "pending" && t["ah"].is_string())
+    );
+    assert!(
+        tasks
+            .iter()
+            .filter(|t| t["stage"] == "split")
+            .all(|t| t["ah"].is_null())
+    );
+    assert!(tasks.iter().any(|t| {
+        t["label"]
+            .as_str()
+            .unwrap()
+            .starts_with("train bc{epochs=1,hidden=[16,16]} on rrs-3/train")
+    }));
+    assert!(!sb.path().join(".flow").exists(), "plan writes no cache");
+
+    ok_run(&sb, &["run", "p.yaml"]);
+    let grown = SMALL.replace(
+        "ope: wis",
+        "  - algo: pmdp\n    grid: {beta: [0.2]}\nope: wis",
+    );
+    sb.write("p2.yaml", &grown);
+    let plan = plan_json(&sb, "p2.yaml");
+    let pending: Vec<&Value> = plan["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| t["status"] == "pending")
+        .collect();
+    let new_ah = "pmdp{beta=0.2}";
+    for t in &pending {
+        let stage = t["stage"].as_str().unwrap();
+        match stage {
+            "train" | "evaluate" | "truth" => assert_eq!(t["ah"], new_ah, "{t}"),
+            "scores" | "select" | "retrain" | "report" => {}
+            other => panic!("{other} should be cached: {t}"),
+        }
+    }
+    let n_train = pending.iter().filter(|t| t["stage"] == "train").count();
+    assert_eq!(n_train, 2 * SMALL_K + 5 + 1);
+    ok_run(&sb, &["run", "p2.yaml"]);
+    let j = run_json(sb.path(), "small");
+    assert_eq!(
+        j["executed"]["train"].as_u64().unwrap() as usize,
+        n_train,
+        "{j}"
+    );
+}
+
+#[test]
+fn a_failing_task_names_itself_and_keep_going_runs_the_rest() {
+    let sb = Sandbox::new();
+    let p = SMALL.replace(
+        "ope: wis",
+        "  - algo: command\n    params: {command: \"echo no model >&2; exit 3\"}\nope: wis",
+    );
+    sb.write("p.yaml", &p);
+    let out = sb.run(&["run", "p.yaml", "-j", "1"]);
+    let (_, err) = text(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("train command") && err.contains("no model"),
+        "{err}"
+    );
+    let out = sb.run(&["run", "p.yaml", "-j", "2", "--keep-going"]);
+    assert_eq!(out.status.code(), Some(1));
+    let j = run_json(sb.path(), "small");
+    assert!(j["failed"]["train"].as_u64().unwrap() >= 1, "{j}");
+    // Everything that does not depend on the broken pair ran.
+    let plan = plan_json(&sb, "p.yaml");
+    for t in plan["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| t["status"] == "pending")
+    {
+        let stage = t["stage"].as_str().unwrap();
+        let broken = t["ah"].as_str().is_some_and(|a| a.starts_with("command"));
+        assert!(
+            broken || ["scores", "select", "retrain", "report"].contains(&stage),
+            "should have run: {t}"
+        );
+    }
+}
+
+#[test]
+fn show_status_verify_gc_dag_and_worker() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", SMALL);
+    ok_run(&sb, &["run", "p.yaml"]);
+    let plan = plan_json(&sb, "p.yaml");
+    let train = plan["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["stage"] == "train")
+        .unwrap()
+        .clone();
+    let key = train["key"].as_str().unwrap().to_string();
+
+    let (show, _) = ok_run(&sb, &["show", &key[..10]]);
+    assert!(
+        show.contains(&key)
+            && show.contains("stage:    train")
+            && show.contains("artifact:")
+            && show.contains("input 0"),
+        "{show}"
+    );
+    let (status, _) = ok_run(&sb, &["status"]);
+    assert!(
+        status.contains("train") && status.contains("results"),
+        "{status}"
+    );
+    let (dot, _) = ok_run(&sb, &["dag", "p.yaml", "--format", "dot"]);
+    assert!(dot.starts_with("digraph") && dot.contains("->"));
+    let (mm, _) = ok_run(&sb, &["dag", "p.yaml", "--format", "mermaid"]);
+    assert!(mm.starts_with("flowchart") && mm.contains("-->"));
+
+    // A worker recomputes a task from its key alone, bit-identically.
+    let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
+    let k: flow_cache::TaskKey = key.parse().unwrap();
+    let before = cache.index().result(&k).unwrap().unwrap().artifact;
+    std::fs::write(cache.store().path_of(&before), b"garbage").unwrap();
+    drop(cache);
+    let out = sb.run(&["verify"]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "verify reports the corrupt artifact"
+    );
+    assert!(text(&out).0.contains("1 corrupt"));
+    let (w, _) = ok_run(&sb, &["worker", &key]);
+    assert!(w.starts_with("executed"), "{w}");
+    let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
+    assert_eq!(cache.index().result(&k).unwrap().unwrap().artifact, before);
+    drop(cache);
+    let (w, _) = ok_run(&sb, &["worker", &key]);
+    assert!(w.starts_with("cached"), "{w}");
+
+    // gc with a smaller pipeline drops what only the bigger one reached.
+    let smaller = SMALL.replace(
+        "  - algo: bcq\n    params: {hidden: [16, 16], epochs: 1}\n",
+        "",
+    );
+    assert_ne!(smaller, SMALL);
+    sb.write("small.yaml", &smaller);
+    ok_run(&sb, &["run", "small.yaml"]);
+    let (gc, _) = ok_run(&sb, &["gc", "small.yaml"]);
+    assert!(gc.contains("dropped"), "{gc}");
+    let plan = plan_json(&sb, "small.yaml");
+    assert_eq!(
+        plan["counts"]["pending"], 0,
+        "gc keeps everything the kept pipeline reaches"
+    );
+    let plan = plan_json(&sb, "p.yaml");
+    assert!(plan["counts"]["pending"].as_u64().unwrap() > 0);
+}
