@@ -3,6 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::process::Stdio;
 use std::time::Duration;
 
 use serde_json::Value;
@@ -143,7 +144,11 @@ fn sigkill_at_any_point_resumes_to_the_same_results() {
     sb.write("p.yaml", &longer());
     let mut kills = 0;
     for delay_ms in [150u64, 400, 700, 1000, 1300, 1700, 2200, 2800, 3500] {
-        let mut child = sb.cmd(&["run", "p.yaml", "-j", "2", "-q"]).spawn().unwrap();
+        let mut child = sb
+            .cmd(&["run", "p.yaml", "-j", "2", "-q"])
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap();
         std::thread::sleep(Duration::from_millis(delay_ms));
         if child.try_wait().unwrap().is_some() {
             break;
@@ -403,4 +408,87 @@ fn show_status_verify_gc_dag_and_worker() {
     );
     let plan = plan_json(&sb, "p.yaml");
     assert!(plan["counts"]["pending"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn ctrl_c_stops_cleanly_and_the_next_run_resumes() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", &longer());
+    let mut child = sb
+        .cmd(&["run", "p.yaml", "-j", "2", "-q"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(800));
+    let status = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    if out.status.code() == Some(0) {
+        println!("skipped: the run finished before Ctrl-C arrived");
+        return;
+    }
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupt"), "{err}");
+    let interrupted = run_json(sb.path(), "longer");
+    assert_eq!(interrupted["interrupted"], true);
+    let out = sb.run(&["verify"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out).0);
+    ok_run(&sb, &["run", "p.yaml", "-j", "2"]);
+    let resumed = run_json(sb.path(), "longer");
+    assert!(
+        total(&resumed, "cached") >= total(&interrupted, "executed"),
+        "finished work is kept: {interrupted} then {resumed}"
+    );
+}
+
+#[test]
+fn the_authors_sepsis_file_runs_end_to_end_with_every_selector() {
+    let data = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/reference/ssr-data/marginalized_sepsis_1000_w_noise_05.csv");
+    if !data.is_file() {
+        println!("skipped: {} is absent", data.display());
+        return;
+    }
+    let sb = Sandbox::new();
+    let p = SMALL.replace("name: small", "name: authors").replace(
+        "  env: sepsis-pomdp\n  trajectories: 120\n  behavior: {policy: optimal, epsilon: 0.05}",
+        &format!("  csv: {}\n  format: ssr-sepsis", data.display()),
+    );
+    assert!(p.contains("format: ssr-sepsis"));
+    sb.write("p.yaml", &p);
+    let (out, _) = ok_run(&sb, &["run", "p.yaml", "-j", "2"]);
+    assert!(out.contains("| oracle |"), "{out}");
+    let sel: Value = serde_json::from_slice(
+        &std::fs::read(sb.path().join("results/authors/selection.json")).unwrap(),
+    )
+    .unwrap();
+    for s in [
+        "one-split",
+        "cv-2",
+        "cv-5",
+        "nested-cv-3",
+        "rrs-2",
+        "rrs-3",
+        "oracle",
+    ] {
+        assert!(sel[s]["true_value"].is_f64(), "{s}: {sel}");
+    }
+    // Without truth, the same data run with `truth: none` and the report says so.
+    let none = p
+        .replace("truth: exact", "truth: none")
+        .replace(", oracle]", "]")
+        .replace("name: authors", "name: authors-none");
+    sb.write("none.yaml", &none);
+    let (out, _) = ok_run(&sb, &["run", "none.yaml", "-j", "2"]);
+    assert!(out.contains("No true values"), "{out}");
+    let sel: Value = serde_json::from_slice(
+        &std::fs::read(sb.path().join("results/authors-none/selection.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(sel["rrs-3"]["true_value"].is_null(), "{sel}");
 }
