@@ -9,16 +9,22 @@
 //! Weights follow the authors' code (see `weights.rs`): cumulative products clipped
 //! element-wise to `[1e-16, 1e3]`, the last weight carried past a trajectory's end.
 
+mod bca;
 mod contributions;
 mod cwpdis;
 mod estimator;
 mod fqe;
 mod is;
+mod normal;
 mod pdis;
 mod wdr;
 mod weights;
 mod wis;
 
+pub use bca::{
+    BcaBound, BcaConfig, Quantile, bca_bound, bca_lower_bound, bca_lower_bound_with, bca_parts,
+};
 pub use contributions::{Contributions, Terms};
 pub use estimator::{Estimator, OpeConfig, contributions};
+pub use normal::{norm_cdf, norm_ppf};
 pub use weights::{Clip, DEFAULT_CLIP};
