@@ -8,6 +8,12 @@
 //!
 //! Weights follow the authors' code (see `weights.rs`): cumulative products clipped
 //! element-wise to `[1e-16, 1e3]`, the last weight carried past a trajectory's end.
+//! FQE (`fqe.rs`) is tabular on tabular domains and linear on the features of continuous
+//! ones (TutorBot); WDR uses that model. Model-based contributions hold the values of a
+//! model fitted once on the full evaluation data, which every bootstrap resample reuses.
+//!
+//! [`bca_bound`] draws `B` resamples of trajectory indices from a passed ChaCha stream and
+//! applies the pure [`bca_lower_bound`] formula (documented in `bca.rs`).
 
 mod bca;
 mod contributions;
