@@ -155,9 +155,66 @@ pub fn contributions(
     })
 }
 
+/// The estimate of `est` on `data`: [`contributions`] followed by
+/// [`Contributions::estimate`].
+pub fn estimate(est: Estimator, data: &Dataset, policy: &Policy, cfg: &OpeConfig) -> Result<f64> {
+    Ok(contributions(est, data, policy, cfg)?.estimate())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ope::fqe::tests::three;
+    use crate::ope::weights::tests::pi_08;
+
+    #[test]
+    fn resample_without_repeats_equals_the_estimate_on_the_subset() {
+        // The model-free estimators need nothing but the per-trajectory quantities, so a
+        // resample equals running the estimator on that sub-dataset. (FQE and WDR differ:
+        // resamples reuse the model fitted on the full data.)
+        let data = three();
+        for cfg in [
+            OpeConfig::default(),
+            OpeConfig {
+                gamma: 0.7,
+                clip: (0.5, 1.5),
+                ..OpeConfig::default()
+            },
+        ] {
+            for est in [
+                Estimator::Is,
+                Estimator::Wis,
+                Estimator::Pdis,
+                Estimator::Cwpdis,
+            ] {
+                let c = contributions(est, &data, &pi_08(), &cfg).unwrap();
+                for ids in [vec![0u32, 2], vec![1, 2], vec![2]] {
+                    let idx: Vec<usize> = ids.iter().map(|&i| i as usize).collect();
+                    let sub = estimate(est, &data.subset(&ids), &pi_08(), &cfg).unwrap();
+                    assert!((c.estimate_on(&idx) - sub).abs() < 1e-12, "{est} {ids:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_configuration_and_data_are_errors() {
+        let data = three();
+        let bad = OpeConfig {
+            gamma: 0.0,
+            ..OpeConfig::default()
+        };
+        assert!(estimate(Estimator::Wis, &data, &pi_08(), &bad).is_err());
+        let empty = Dataset {
+            domain: data.domain,
+            trajectories: vec![],
+        };
+        assert!(estimate(Estimator::Wis, &empty, &pi_08(), &OpeConfig::default()).is_err());
+        let mut far = data.clone();
+        far.trajectories[0].steps[0].obs = 7; // chain has 6 observations
+        let wide = Policy::uniform_table(8, 2);
+        assert!(estimate(Estimator::Fqe, &far, &wide, &OpeConfig::default()).is_err());
+    }
 
     #[test]
     fn names_round_trip() {

@@ -65,7 +65,17 @@ pub(crate) fn fit(
     cfg: &OpeConfig,
 ) -> Result<QModel> {
     match (data.n_obs(), policy) {
-        (Some(n_obs), Policy::Table { .. }) => Ok(fit_table(data, pass, n_obs, cfg)),
+        (Some(n_obs), Policy::Table { .. }) => {
+            for t in &data.trajectories {
+                if let Some(s) = t.steps.iter().find(|s| s.obs as usize >= n_obs) {
+                    return Err(Error::Data(format!(
+                        "trajectory {}: observation {} outside the domain's {n_obs}",
+                        t.id, s.obs
+                    )));
+                }
+            }
+            Ok(fit_table(data, pass, n_obs, cfg))
+        }
         (Some(_), Policy::Network(_)) => Err(Error::Data(
             "fqe on a tabular domain needs a table policy (tabulate the network first)".into(),
         )),

@@ -31,6 +31,6 @@ pub use bca::{
     BcaBound, BcaConfig, Quantile, bca_bound, bca_lower_bound, bca_lower_bound_with, bca_parts,
 };
 pub use contributions::{Contributions, Terms};
-pub use estimator::{Estimator, OpeConfig, contributions};
+pub use estimator::{Estimator, OpeConfig, contributions, estimate};
 pub use normal::{norm_cdf, norm_ppf};
 pub use weights::{Clip, DEFAULT_CLIP};
