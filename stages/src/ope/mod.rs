@@ -14,6 +14,34 @@
 //!
 //! [`bca_bound`] draws `B` resamples of trajectory indices from a passed ChaCha stream and
 //! applies the pure [`bca_lower_bound`] formula (documented in `bca.rs`).
+//!
+//! ```
+//! use flow_stages::data::{Dataset, DomainKind, Policy, Step, Trajectory};
+//! use flow_stages::ope::{BcaConfig, Estimator, OpeConfig, bca_bound, contributions};
+//! use rand::SeedableRng;
+//!
+//! let step = |action, reward| Step {
+//!     obs: 0,
+//!     features: vec![],
+//!     action,
+//!     reward,
+//!     behavior: vec![0.5, 0.5],
+//!     full_state: None,
+//! };
+//! let data = Dataset {
+//!     domain: DomainKind::Chain,
+//!     trajectories: (0..10)
+//!         .map(|id| Trajectory { id, steps: vec![step(id % 2, f64::from(id % 3))] })
+//!         .collect(),
+//! };
+//! let pi = Policy::uniform_table(6, 2);
+//! let c = contributions(Estimator::Wis, &data, &pi, &OpeConfig::default())?;
+//! assert_eq!(c.estimate(), 0.9); // the behaviour policy: WIS is the mean return
+//! let mut rng = rand_chacha::ChaCha20Rng::seed_from_u64(0);
+//! let bound = bca_bound(&c, &BcaConfig::default(), &mut rng)?;
+//! assert!(bound.lower <= c.estimate());
+//! # Ok::<(), flow_stages::Error>(())
+//! ```
 
 mod bca;
 mod contributions;

@@ -8,6 +8,26 @@
 //! lexicographically smallest id, NaN never wins. [`regret`], [`top_k_regret`] and
 //! [`correlations`] measure the choice and the ranking against the true values;
 //! [`resampled_true_value`] is the paper's figure procedure.
+//!
+//! ```
+//! use flow_stages::select::{AhScores, ScoreTable, Selector, regret};
+//!
+//! let row = |id: &str, splits: Vec<f64>, truth: f64| AhScores {
+//!     splits,
+//!     true_value: Some(truth),
+//!     ..AhScores::new(id)
+//! };
+//! let table = ScoreTable {
+//!     rows: vec![row("bc", vec![0.9, 0.1], 0.2), row("bcq", vec![0.5, 0.6], 0.7)],
+//! };
+//! let sel: Selector = "rrs-2".parse()?;
+//! let choice = sel.select(&table)?; // means 0.5 and 0.55
+//! assert_eq!(choice.ah.0, "bcq");
+//! assert_eq!(regret(&table, &choice)?, 0.0);
+//! let one: Selector = "one-split".parse()?;
+//! assert!((regret(&table, &one.select(&table)?)? - 0.5).abs() < 1e-12);
+//! # Ok::<(), flow_stages::Error>(())
+//! ```
 
 mod measure;
 mod resample;
