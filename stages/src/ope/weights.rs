@@ -40,8 +40,9 @@ pub(crate) struct PolicyPass {
 }
 
 /// Runs the policy once over every step of `data` and forms the clipped cumulative weights.
-/// Errors on an empty dataset, an empty trajectory, behaviour probabilities of the wrong
-/// length, or a non-positive behaviour probability of a logged action.
+/// Errors on an invalid policy (wrong action count, rows not distributions), an empty
+/// dataset, an empty trajectory, behaviour probabilities of the wrong length, a non-finite
+/// reward, or a non-positive behaviour probability of a logged action.
 pub(crate) fn policy_pass(data: &Dataset, policy: &Policy, clip: Clip) -> Result<PolicyPass> {
     check_clip(clip)?;
     if data.trajectories.is_empty() {
@@ -50,6 +51,7 @@ pub(crate) fn policy_pass(data: &Dataset, policy: &Policy, clip: Clip) -> Result
         ));
     }
     let na = data.n_actions();
+    policy.validate(na)?;
     let horizon = data
         .trajectories
         .iter()
@@ -84,6 +86,12 @@ pub(crate) fn policy_pass(data: &Dataset, policy: &Policy, clip: Clip) -> Result
                         traj.id
                     ),
                 });
+            }
+            if !step.reward.is_finite() {
+                return Err(Error::Data(format!(
+                    "reward {} at trajectory {}, step {t}",
+                    step.reward, traj.id
+                )));
             }
             let pb = step.behavior[a];
             if !(pb > 0.0 && pb.is_finite()) {
@@ -253,5 +261,10 @@ pub(crate) mod tests {
             Err(Error::Data(_))
         ));
         assert!(policy_pass(&tiny(), &pi_08(), (1.0, 0.5)).is_err());
+        let mut d = tiny();
+        d.trajectories[0].steps[1].reward = f64::NAN;
+        assert!(policy_pass(&d, &pi_08(), DEFAULT_CLIP).is_err());
+        // A 3-action table on a 2-action domain.
+        assert!(policy_pass(&tiny(), &Policy::uniform_table(6, 3), DEFAULT_CLIP).is_err());
     }
 }
