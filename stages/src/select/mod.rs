@@ -35,6 +35,6 @@ mod selector;
 mod table;
 
 pub use measure::{Correlations, correlations, kendall_tau_b, regret, spearman_rho, top_k_regret};
-pub use resample::resampled_true_value;
-pub use selector::{Choice, Selector};
+pub use resample::{SplitPool, resampled_true_value};
+pub use selector::{Choice, Selector, SplitSet};
 pub use table::{AhId, AhScores, Evaluation, ScoreTable};

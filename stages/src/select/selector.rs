@@ -103,6 +103,19 @@ impl<'de> Deserialize<'de> for Selector {
     }
 }
 
+/// The RRS evaluations a split-based selector averages.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SplitSet {
+    /// Split indices: `one-split` and `rrs-K` read split `k`; `cv-2` and `nested-cv-K`
+    /// read `(split k + swap k) / 2`.
+    Splits(Vec<usize>),
+    /// Directed halves, each [`Evaluation::Split`] or [`Evaluation::Swap`] (train on one
+    /// half, score on the other): `one-split` and `rrs-K` average the named scores; `cv-2`
+    /// and `nested-cv-K` use the pair of each named split.
+    Halves(Vec<Evaluation>),
+}
+
 /// The pair a selector picked.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Choice {
@@ -162,9 +175,9 @@ impl Selector {
         }
     }
 
-    /// The selection score of one row using RRS splits `splits` (ignored by selectors that
-    /// use none). NaN when an evaluation is missing or NaN.
-    pub fn score_with(self, row: &AhScores, splits: &[usize]) -> f64 {
+    /// The selection score of one row on the given RRS evaluations (ignored by selectors
+    /// that use none). NaN when an evaluation is missing or NaN.
+    pub fn score_with(self, row: &AhScores, set: &SplitSet) -> f64 {
         let get = |e| row.get(e).unwrap_or(f64::NAN);
         let mean = |xs: &mut dyn Iterator<Item = f64>| {
             let (mut sum, mut n) = (0.0, 0usize);
@@ -174,24 +187,32 @@ impl Selector {
             }
             if n == 0 { f64::NAN } else { sum / n as f64 }
         };
-        match self {
-            Selector::Bca => get(Evaluation::Bca),
-            Selector::Oracle => get(Evaluation::TrueValue),
-            Selector::CvFold(m) => mean(&mut (0..m).map(|j| get(Evaluation::Fold { m, j }))),
-            Selector::OneSplit | Selector::Rrs(_) => {
-                mean(&mut splits.iter().map(|&k| get(Evaluation::Split(k))))
+        let pair = |k| (get(Evaluation::Split(k)) + get(Evaluation::Swap(k))) / 2.0;
+        match (self, set) {
+            (Selector::Bca, _) => get(Evaluation::Bca),
+            (Selector::Oracle, _) => get(Evaluation::TrueValue),
+            (Selector::CvFold(m), _) => mean(&mut (0..m).map(|j| get(Evaluation::Fold { m, j }))),
+            (Selector::OneSplit | Selector::Rrs(_), SplitSet::Splits(ks)) => {
+                mean(&mut ks.iter().map(|&k| get(Evaluation::Split(k))))
             }
-            Selector::Cv2 | Selector::NestedCv(_) => mean(
-                &mut splits
-                    .iter()
-                    .map(|&k| (get(Evaluation::Split(k)) + get(Evaluation::Swap(k))) / 2.0),
-            ),
+            (Selector::OneSplit | Selector::Rrs(_), SplitSet::Halves(es)) => {
+                mean(&mut es.iter().map(|&e| get(e)))
+            }
+            (Selector::Cv2 | Selector::NestedCv(_), SplitSet::Splits(ks)) => {
+                mean(&mut ks.iter().map(|&k| pair(k)))
+            }
+            (Selector::Cv2 | Selector::NestedCv(_), SplitSet::Halves(es)) => {
+                mean(&mut es.iter().map(|e| match e {
+                    Evaluation::Split(k) | Evaluation::Swap(k) => pair(*k),
+                    _ => f64::NAN,
+                }))
+            }
         }
     }
 
     /// The default splits: `0..K` for selectors that use `K` RRS splits, else none.
-    pub fn default_splits(self) -> Vec<usize> {
-        (0..self.rrs_splits_used().unwrap_or(0)).collect()
+    pub fn default_splits(self) -> SplitSet {
+        SplitSet::Splits((0..self.rrs_splits_used().unwrap_or(0)).collect())
     }
 
     /// Picks the pair with the highest score on the default splits. Shapes: any number of
@@ -202,12 +223,12 @@ impl Selector {
         self.select_with(table, &self.default_splits())
     }
 
-    /// Picks the pair with the highest score on the given RRS splits (the figure
-    /// procedure's resampled splits). Does not check the table; missing scores are NaN.
-    pub fn select_with(self, table: &ScoreTable, splits: &[usize]) -> Result<Choice> {
+    /// Picks the pair with the highest score on the given RRS evaluations (the figure
+    /// procedure's drawn splits). Does not check the table; missing scores are NaN.
+    pub fn select_with(self, table: &ScoreTable, set: &SplitSet) -> Result<Choice> {
         let mut best: Option<(&AhScores, f64)> = None;
         for row in &table.rows {
-            let s = self.score_with(row, splits);
+            let s = self.score_with(row, set);
             if s.is_nan() {
                 continue;
             }
