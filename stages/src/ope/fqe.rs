@@ -429,6 +429,61 @@ pub(crate) mod tests {
         assert!((fqe + 0.0587).abs() < 1e-3);
     }
 
+    /// `student_200_rand.csv` as a TutorBot dataset (features pre, anxiety, thinking,
+    /// last_step), or `None` when the shared data are absent.
+    fn tutorbot_200(test: &str) -> Option<Dataset> {
+        let dir = crate::testutil::ssr_data(test)?;
+        let mut rdr = csv::Reader::from_path(dir.join("student_200_rand.csv")).unwrap();
+        let mut trajectories: Vec<Trajectory> = Vec::new();
+        for rec in rdr.records() {
+            let rec = rec.unwrap();
+            let f: Vec<f64> = rec.iter().map(|x| x.parse().unwrap()).collect();
+            let id = f[0] as u32;
+            let step = Step {
+                obs: 0,
+                features: f[1..5].to_vec(),
+                action: f[5] as u32,
+                reward: f[6],
+                behavior: f[7..10].to_vec(),
+                full_state: None,
+            };
+            match trajectories.last_mut() {
+                Some(t) if t.id == id => t.steps.push(step),
+                _ => trajectories.push(Trajectory {
+                    id,
+                    steps: vec![step],
+                }),
+            }
+        }
+        Some(Dataset {
+            domain: DomainKind::Tutorbot,
+            trajectories,
+        })
+    }
+
+    #[test]
+    fn behaviour_policy_on_tutorbot_data() {
+        let Some(data) = tutorbot_200("fqe_behaviour_tutorbot") else {
+            return;
+        };
+        assert_eq!(data.trajectories.len(), 200);
+        assert_eq!(data.transitions(), 987);
+        let pi = uniform_net(4);
+        let cfg = OpeConfig::default();
+        let est = |e| contributions(e, &data, &pi, &cfg).unwrap().estimate();
+        // FACTS.md section 3: mean return 1.246 under the uniform behaviour policy.
+        let wis = est(Estimator::Wis);
+        assert!((wis - 1.246).abs() < 5e-4, "{wis}");
+        // All weights are 1 and each action's regression has an intercept, so its residuals
+        // sum to zero at the fixed point (up to the ridge): WDR = FQE.
+        let (fqe, wdr) = (est(Estimator::Fqe), est(Estimator::Wdr));
+        assert!(
+            fqe.is_finite() && (wdr - fqe).abs() < 1e-3,
+            "fqe {fqe} wdr {wdr}"
+        );
+        println!("tutorbot behaviour: wis {wis} fqe {fqe} wdr {wdr}");
+    }
+
     #[test]
     fn cholesky_solves() {
         let mut a = vec![4.0, 2.0, 2.0, 3.0];
