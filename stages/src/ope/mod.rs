@@ -8,17 +8,57 @@
 //!
 //! Weights follow the authors' code (see `weights.rs`): cumulative products clipped
 //! element-wise to `[1e-16, 1e3]`, the last weight carried past a trajectory's end.
+//! FQE (`fqe.rs`) is tabular on tabular domains and linear on the features of continuous
+//! ones (TutorBot); WDR uses that model. Model-based contributions hold the values of a
+//! model fitted once on the full evaluation data, which every bootstrap resample reuses.
+//!
+//! [`bca_bound`] draws `B` resamples of trajectory indices from a passed ChaCha stream and
+//! applies the pure [`bca_lower_bound`] formula (documented in `bca.rs`).
+//!
+//! ```
+//! use flow_stages::data::{Dataset, DomainKind, Policy, Step, Trajectory};
+//! use flow_stages::ope::{BcaConfig, Estimator, OpeConfig, bca_bound, contributions};
+//! use rand::SeedableRng;
+//!
+//! let step = |action, reward| Step {
+//!     obs: 0,
+//!     features: vec![],
+//!     action,
+//!     reward,
+//!     behavior: vec![0.5, 0.5],
+//!     full_state: None,
+//! };
+//! let data = Dataset {
+//!     domain: DomainKind::Chain,
+//!     trajectories: (0..10)
+//!         .map(|id| Trajectory { id, steps: vec![step(id % 2, f64::from(id % 3))] })
+//!         .collect(),
+//! };
+//! let pi = Policy::uniform_table(6, 2);
+//! let c = contributions(Estimator::Wis, &data, &pi, &OpeConfig::default())?;
+//! assert_eq!(c.estimate(), 0.9); // the behaviour policy: WIS is the mean return
+//! let mut rng = rand_chacha::ChaCha20Rng::seed_from_u64(0);
+//! let bound = bca_bound(&c, &BcaConfig::default(), &mut rng)?;
+//! assert!(bound.lower <= c.estimate());
+//! # Ok::<(), flow_stages::Error>(())
+//! ```
 
+mod bca;
 mod contributions;
 mod cwpdis;
 mod estimator;
 mod fqe;
 mod is;
+mod normal;
 mod pdis;
 mod wdr;
 mod weights;
 mod wis;
 
+pub use bca::{
+    BcaBound, BcaConfig, Quantile, bca_bound, bca_lower_bound, bca_lower_bound_with, bca_parts,
+};
 pub use contributions::{Contributions, Terms};
-pub use estimator::{Estimator, OpeConfig, contributions};
+pub use estimator::{Estimator, OpeConfig, contributions, estimate};
+pub use normal::{norm_cdf, norm_ppf};
 pub use weights::{Clip, DEFAULT_CLIP};
