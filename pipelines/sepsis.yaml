@@ -28,5 +28,5 @@ algorithms:
   - algo: mopo
     grid: {lambda: [0, 0.1, 0.2]}
 ope: wis
-selectors: [one-split, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
+selectors: [one-split, bca, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
 truth: exact

@@ -19,7 +19,7 @@ algorithms:
   - algo: bcq
     params: {hidden: [16, 16], epochs: 1}
 ope: wis
-selectors: [one-split, cv-2, cv-5, nested-cv-3, rrs-2, rrs-3, oracle]
+selectors: [one-split, bca, cv-2, cv-5, nested-cv-3, rrs-2, rrs-3, oracle]
 truth: exact
 ";
 

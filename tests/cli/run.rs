@@ -90,6 +90,7 @@ fn second_run_executes_nothing_and_results_are_complete() {
     .unwrap();
     for s in [
         "one-split",
+        "bca",
         "cv-2",
         "cv-5",
         "nested-cv-3",
@@ -285,7 +286,7 @@ fn plan_shares_every_training_and_adding_ahs_runs_only_new_work() {
     for t in &pending {
         let stage = t["stage"].as_str().unwrap();
         match stage {
-            "train" | "evaluate" | "truth" => assert_eq!(t["ah"], new_ah, "{t}"),
+            "train" | "evaluate" | "truth" | "bca" => assert_eq!(t["ah"], new_ah, "{t}"),
             "scores" | "select" | "retrain" | "report" => {}
             other => panic!("{other} should be cached: {t}"),
         }
@@ -469,6 +470,7 @@ fn the_authors_sepsis_file_runs_end_to_end_with_every_selector() {
     .unwrap();
     for s in [
         "one-split",
+        "bca",
         "cv-2",
         "cv-5",
         "nested-cv-3",

@@ -58,10 +58,15 @@ pub(crate) fn rollout_value(
 
 /// BCa lower bound of an estimate from its contributions.
 pub(crate) fn bca_lower_bound(
-    _c: &Contributions,
-    _resamples: usize,
-    _alpha: f64,
-    _rng: &mut ChaCha20Rng,
+    c: &Contributions,
+    resamples: usize,
+    alpha: f64,
+    rng: &mut ChaCha20Rng,
 ) -> Result<f64> {
-    Err(Error::Data("BCa is not available in this build yet".into()))
+    let cfg = crate::ope::BcaConfig {
+        resamples,
+        alpha,
+        ..Default::default()
+    };
+    crate::ope::bca_bound(c, &cfg, rng).map(|b| b.lower)
 }
