@@ -415,7 +415,7 @@ fn show_status_verify_gc_dag_and_worker() {
 fn ctrl_c_stops_cleanly_and_the_next_run_resumes() {
     let sb = Sandbox::new();
     sb.write("p.yaml", &longer());
-    let mut child = sb
+    let child = sb
         .cmd(&["run", "p.yaml", "-j", "2", "-q"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
