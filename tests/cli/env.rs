@@ -1,1 +1,709 @@
-//! `flow env` end to end.
+//! `flow env` end to end: issue 3's acceptance checked through the binary, as a user
+//! would run it. Reference numbers are FACTS.md's (`../shared/reference/FACTS.md`); tests
+//! that read the authors' files print "skipped ..." and pass when `../shared` is absent.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use super::util::{Sandbox, text};
+
+/// FACTS.md's tolerance on its three-decimal exact values.
+const FACTS_TOL: f64 = 0.0015;
+
+/// The authors' data files, or `None` (after printing "skipped") when they are absent.
+fn shipped(test: &str) -> Option<PathBuf> {
+    let dir = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/reference/ssr-data"
+    ));
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        println!("skipped {test}: {} is absent", dir.display());
+        None
+    }
+}
+
+/// Runs `flow ARGS`, asserts exit 0, returns stdout.
+fn ok(sb: &Sandbox, args: &[&str]) -> String {
+    let out = sb.run(args);
+    let (o, e) = text(&out);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "flow {}: stdout:\n{o}\nstderr:\n{e}",
+        args.join(" ")
+    );
+    o
+}
+
+/// Runs `flow ARGS`, asserts exit 2 without a panic and an empty stdout, returns stderr.
+fn bad(sb: &Sandbox, args: &[&str]) -> String {
+    let out = sb.run(args);
+    let (o, e) = text(&out);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "flow {}: stdout:\n{o}\nstderr:\n{e}",
+        args.join(" ")
+    );
+    assert!(!e.contains("panicked"), "flow {}: {e}", args.join(" "));
+    assert!(o.trim().is_empty(), "flow {}: stdout {o}", args.join(" "));
+    e
+}
+
+/// `flow env value ARGS`: the number on stdout's last line.
+fn value(sb: &Sandbox, args: &[&str]) -> f64 {
+    let mut full = vec!["env", "value"];
+    full.extend_from_slice(args);
+    let o = ok(sb, &full);
+    let last = o.lines().last().unwrap_or_default().trim().to_string();
+    last.parse().unwrap_or_else(|_| {
+        panic!(
+            "flow {}: last line `{last}` is not a number",
+            full.join(" ")
+        )
+    })
+}
+
+/// The line `flow env stats` prints, parsed.
+#[derive(Debug, Clone, PartialEq)]
+struct Stats {
+    domain: String,
+    trajectories: usize,
+    transitions: usize,
+    mean_return: f64,
+    sd_return: f64,
+    mean_length: f64,
+    min_length: usize,
+    max_length: usize,
+    death: Option<f64>,
+    discharge: Option<f64>,
+}
+
+/// The number that follows `key` in `line`.
+fn after(line: &str, key: &str) -> Option<f64> {
+    let rest = &line[line.find(key)? + key.len()..];
+    let num: String = rest
+        .chars()
+        .take_while(|c| c.is_ascii_digit() || matches!(c, '-' | '.' | 'e' | '+'))
+        .collect();
+    num.parse().ok()
+}
+
+/// The integer that precedes ` word` in `line`.
+fn before(line: &str, word: &str) -> usize {
+    let head = &line[..line
+        .find(word)
+        .unwrap_or_else(|| panic!("no `{word}` in {line}"))];
+    let tok = head.trim_end().rsplit([' ', ',', '(']).next().unwrap();
+    tok.parse()
+        .unwrap_or_else(|_| panic!("`{tok}` before `{word}` in {line}"))
+}
+
+impl Stats {
+    fn parse(line: &str) -> Stats {
+        let need = |k: &str| after(line, k).unwrap_or_else(|| panic!("no `{k}` in {line}"));
+        let range = &line[line.find("mean length ").unwrap()..];
+        let (lo, hi) = range[range.find('(').unwrap() + 1..range.find(')').unwrap()]
+            .split_once("..=")
+            .unwrap();
+        Stats {
+            domain: line.split(':').next().unwrap().trim().to_string(),
+            trajectories: before(line, " trajectories"),
+            transitions: before(line, " transitions"),
+            mean_return: need("mean return "),
+            sd_return: need("(sd "),
+            mean_length: need("mean length "),
+            min_length: lo.parse().unwrap(),
+            max_length: hi.parse().unwrap(),
+            death: after(line, "death "),
+            discharge: after(line, "discharge "),
+        }
+    }
+}
+
+/// `flow env stats ARGS`, parsed.
+fn stats(sb: &Sandbox, args: &[&str]) -> Stats {
+    let mut full = vec!["env", "stats"];
+    full.extend_from_slice(args);
+    let o = ok(sb, &full);
+    Stats::parse(o.lines().last().unwrap_or_default())
+}
+
+/// A CSV file as header and rows (the SSR files hold no quoted fields).
+fn table(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let body = std::fs::read_to_string(path).unwrap();
+    let mut lines = body.lines();
+    let split = |l: &str| {
+        l.split(',')
+            .map(|s| s.trim().to_string())
+            .collect::<Vec<_>>()
+    };
+    let header = split(lines.next().unwrap());
+    (header, lines.map(split).collect())
+}
+
+/// Per-trajectory (length, return) of a Sepsis SSR file, read by this test, not by
+/// `flow`: rows with `Action_taken = -1` are not steps (FACTS.md section 1).
+fn sepsis_episodes(path: &Path) -> Vec<(usize, f64)> {
+    let (h, rows) = table(path);
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (traj, act, rew) = (col("Trajectory"), col("Action_taken"), col("Reward"));
+    let mut order = Vec::new();
+    let mut by: HashMap<String, (usize, f64)> = HashMap::new();
+    for r in &rows {
+        let e = by.entry(r[traj].clone()).or_insert_with(|| {
+            order.push(r[traj].clone());
+            (0, 0.0)
+        });
+        if r[act].parse::<f64>().unwrap() != -1.0 {
+            e.0 += 1;
+            e.1 += r[rew].parse::<f64>().unwrap();
+        }
+    }
+    order.iter().map(|k| by[k]).collect()
+}
+
+/// Mean and sample variance.
+fn mean_var(xs: &[f64]) -> (f64, f64) {
+    let n = xs.len() as f64;
+    let m = xs.iter().sum::<f64>() / n;
+    (
+        m,
+        xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0),
+    )
+}
+
+/// Mean length, its sampling variance, death and discharge rates of a Sepsis file.
+struct Outcomes {
+    n: f64,
+    length: f64,
+    length_var: f64,
+    death: f64,
+    discharge: f64,
+}
+
+fn outcomes(path: &Path) -> Outcomes {
+    let eps = sepsis_episodes(path);
+    let lens: Vec<f64> = eps.iter().map(|e| e.0 as f64).collect();
+    let (length, length_var) = mean_var(&lens);
+    let n = eps.len() as f64;
+    Outcomes {
+        n,
+        length,
+        length_var,
+        death: eps.iter().filter(|e| e.1 < 0.0).count() as f64 / n,
+        discharge: eps.iter().filter(|e| e.1 > 0.0).count() as f64 / n,
+    }
+}
+
+#[test]
+fn sepsis_exact_values_match_facts() {
+    let sb = Sandbox::new();
+    // truth.rs: `optimal` is the full-state optimal policy without noise, for both Sepsis
+    // domains; FACTS 0.413.
+    let opt = value(
+        &sb,
+        &["sepsis-mdp", "--policy", "optimal", "--epsilon", "0"],
+    );
+    assert!((opt - 0.413).abs() < FACTS_TOL, "optimal {opt}");
+    // It is noise-free whatever --epsilon says, and the same for the POMDP name.
+    for args in [
+        &["sepsis-mdp", "--policy", "optimal"][..],
+        &["sepsis-pomdp", "--policy", "optimal", "--epsilon", "0"],
+    ] {
+        let v = value(&sb, args);
+        assert!((v - opt).abs() < 1e-12, "{args:?}: {v} vs {opt}");
+    }
+    // Uniform random: FACTS -0.760, in both domains.
+    for env in ["sepsis-mdp", "sepsis-pomdp"] {
+        let v = value(&sb, &[env, "--policy", "uniform"]);
+        assert!((v + 0.760).abs() < FACTS_TOL, "{env} uniform {v}");
+    }
+    // The data's behaviour policy (marginalised optimal, 5% noise, the default epsilon):
+    // FACTS gives -0.084 (exact matrix) and -0.095 (Monte-Carlo built); our exact build
+    // is about -0.082. Both domain names mean the same policy.
+    let beh = value(&sb, &["sepsis-pomdp", "--policy", "behavior"]);
+    println!("sepsis optimal {opt}, behaviour {beh}");
+    assert!((-0.095..=-0.08).contains(&beh), "behaviour {beh}");
+    for args in [
+        &["sepsis-pomdp", "--policy", "behavior", "--epsilon", "0.05"][..],
+        &["sepsis-mdp", "--policy", "behavior"],
+        &["sepsis-mdp"],
+    ] {
+        let v = value(&sb, args);
+        assert!((v - beh).abs() < 1e-12, "{args:?}: {v} vs {beh}");
+    }
+    // More noise moves the behaviour policy towards uniform.
+    let noisy = value(
+        &sb,
+        &["sepsis-pomdp", "--policy", "behavior", "--epsilon", "0.5"],
+    );
+    assert!(noisy < beh && noisy > -0.760, "epsilon 0.5: {noisy}");
+    for eps in ["--epsilon=1.5", "--epsilon=-0.1", "--epsilon=NaN"] {
+        let e = bad(&sb, &["env", "value", "sepsis-pomdp", eps]);
+        assert!(e.contains("epsilon"), "{eps}: {e}");
+    }
+}
+
+#[test]
+fn sepsis_rollouts_agree_with_the_exact_value() {
+    let sb = Sandbox::new();
+    let exact = value(&sb, &["sepsis-pomdp", "--policy", "behavior"]);
+    let n = 20_000;
+    let mc = value(
+        &sb,
+        &[
+            "sepsis-pomdp",
+            "--policy",
+            "behavior",
+            "--rollouts",
+            "20000",
+            "--seed",
+            "3",
+        ],
+    );
+    // Returns are -1, 0 or 1 with P(non-zero) about 0.57 (sd 0.75 in the shipped data):
+    // sd 0.78 is a safe bound.
+    let se = 0.78 / (n as f64).sqrt();
+    println!("sepsis behaviour: exact {exact}, {n} rollouts {mc} (se {se:.4})");
+    assert!(
+        (mc - exact).abs() < 3.0 * se,
+        "rollouts {mc} vs exact {exact}"
+    );
+    let e = bad(&sb, &["env", "value", "sepsis-pomdp", "--rollouts", "0"]);
+    assert!(e.contains("rollouts"), "{e}");
+}
+
+/// The chain's value under the uniform policy, by enumerating all 2^6 action sequences
+/// (chain.rs: start s1, up/down clipped, step t earns R(s_t)): (mean, sd) of the return.
+fn chain_uniform() -> (f64, f64) {
+    let reward = [1.0 / 6.0, 0.0, 0.0, 0.0, 0.0, 201.0];
+    let rets: Vec<f64> = (0..64u32)
+        .map(|bits| {
+            let (mut s, mut g) = (0usize, 0.0);
+            for t in 0..6 {
+                g += reward[s];
+                s = if bits >> t & 1 == 1 {
+                    (s + 1).min(5)
+                } else {
+                    s.saturating_sub(1)
+                };
+            }
+            g
+        })
+        .collect();
+    let m = rets.iter().sum::<f64>() / 64.0;
+    let var = rets.iter().map(|r| (r - m).powi(2)).sum::<f64>() / 64.0;
+    (m, var.sqrt())
+}
+
+#[test]
+fn chain_values() {
+    let sb = Sandbox::new();
+    // chain.rs: always up earns R(s1) + R(s6) = 1/6 + 201.
+    let opt = value(&sb, &["chain", "--policy", "optimal"]);
+    assert!((opt - (201.0 + 1.0 / 6.0)).abs() < 1e-9, "optimal {opt}");
+    let (m, sd) = chain_uniform();
+    assert!((m - 163.0 / 24.0).abs() < 1e-12);
+    // The chain's behaviour policy is uniform.
+    for p in ["uniform", "behavior"] {
+        let v = value(&sb, &["chain", "--policy", p]);
+        assert!((v - m).abs() < 1e-9, "{p}: {v} vs {m}");
+    }
+    let n = 40_000;
+    let mc = value(
+        &sb,
+        &[
+            "chain",
+            "--policy",
+            "uniform",
+            "--rollouts",
+            "40000",
+            "--seed",
+            "5",
+        ],
+    );
+    let se = sd / (n as f64).sqrt();
+    println!("chain uniform: exact {m}, rollouts {mc} (se {se:.3})");
+    assert!((mc - m).abs() < 3.0 * se, "rollouts {mc} vs {m}");
+    // The chain has no CSV format: refused, nothing written.
+    let e = bad(
+        &sb,
+        &[
+            "env",
+            "sample",
+            "chain",
+            "--trajectories",
+            "10",
+            "--out",
+            "c.csv",
+        ],
+    );
+    assert!(e.contains("chain") && e.contains("format"), "{e}");
+    assert!(!sb.path().join("c.csv").exists());
+}
+
+#[test]
+fn tutorbot_values() {
+    let sb = Sandbox::new();
+    let e = bad(&sb, &["env", "value", "tutorbot"]);
+    assert!(e.contains("--rollouts"), "{e}");
+    let e = bad(&sb, &["env", "value", "tutorbot", "--policy", "uniform"]);
+    assert!(e.contains("--rollouts"), "{e}");
+    let n: f64 = 2000.0;
+    let beh = value(
+        &sb,
+        &[
+            "tutorbot",
+            "--policy",
+            "behavior",
+            "--rollouts",
+            "2000",
+            "--seed",
+            "1",
+        ],
+    );
+    // The shipped data (200 students, uniform policy): mean return 1.246 (FACTS), sd
+    // 0.864 (`flow env stats student_200_rand.csv`). Two independent sample means.
+    let sd = 0.864;
+    let se = sd * (1.0 / 200.0 + 1.0 / n).sqrt();
+    println!("tutorbot behaviour, 2000 rollouts: {beh} (shipped 1.246, se {se:.3})");
+    assert!((beh - 1.246).abs() < 3.0 * se, "{beh}");
+    // A sample with another seed has the same mean within sampling error.
+    ok(
+        &sb,
+        &[
+            "env",
+            "sample",
+            "tutorbot",
+            "--trajectories",
+            "2000",
+            "--seed",
+            "2",
+            "--out",
+            "t.csv",
+        ],
+    );
+    let st = stats(&sb, &["t.csv"]);
+    assert_eq!(st.domain, "tutorbot");
+    assert_eq!(st.trajectories, 2000);
+    assert_eq!((st.death, st.discharge), (None, None));
+    assert!((2..=8).contains(&st.min_length) && (2..=8).contains(&st.max_length));
+    let se2 = st.sd_return * (2.0 / n).sqrt();
+    assert!(
+        (st.mean_return - beh).abs() < 3.0 * se2,
+        "sample {} vs rollouts {beh}",
+        st.mean_return
+    );
+    // The authors' near-optimal rule beats the uniform policy clearly (paper: the best
+    // policy found returns about 1.43).
+    let opt = value(
+        &sb,
+        &[
+            "tutorbot",
+            "--policy",
+            "optimal",
+            "--rollouts",
+            "2000",
+            "--seed",
+            "1",
+        ],
+    );
+    println!("tutorbot near-optimal: {opt}");
+    assert!(opt - beh > 3.0 * se2, "optimal {opt} vs behaviour {beh}");
+    assert!((1.2..1.7).contains(&opt), "optimal {opt}");
+}
+
+/// The Sepsis column layout of FACTS.md section 1 (the leading column is an unnamed
+/// row index in the authors' files).
+fn sepsis_header(full: bool) -> Vec<String> {
+    let mut h: Vec<String> = [
+        "",
+        "Trajectory",
+        "State_id",
+        "hr_state",
+        "sysbp_state",
+        "oxygen_state",
+    ]
+    .map(String::from)
+    .to_vec();
+    if full {
+        h.extend(["glucose_state", "diabetes_idx"].map(String::from));
+    }
+    h.extend(
+        [
+            "antibiotic_state",
+            "vaso_state",
+            "vent_state",
+            "Reward",
+            "Action_taken",
+        ]
+        .map(String::from),
+    );
+    h.extend((0..8).map(|k| format!("beh_p_{k}")));
+    h.push("difficulty".into());
+    h
+}
+
+#[test]
+fn samples_are_deterministic_and_in_the_ssr_layout() {
+    let sb = Sandbox::new();
+    let sample = |env: &str, n: &str, seed: &str, out: &str| {
+        ok(
+            &sb,
+            &[
+                "env",
+                "sample",
+                env,
+                "--trajectories",
+                n,
+                "--seed",
+                seed,
+                "--out",
+                out,
+            ],
+        );
+        std::fs::read(sb.path().join(out)).unwrap()
+    };
+    let a = sample("sepsis-pomdp", "300", "1", "a.csv");
+    let again = sample("sepsis-pomdp", "300", "1", "a2.csv");
+    assert!(a == again, "same seed, different bytes");
+    // One thread gives the same bytes as the default pool.
+    let one = sb
+        .cmd(&[
+            "env",
+            "sample",
+            "sepsis-pomdp",
+            "--trajectories",
+            "300",
+            "--seed",
+            "1",
+            "--out",
+            "a1.csv",
+        ])
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    assert_eq!(one.status.code(), Some(0), "{}", text(&one).1);
+    assert!(
+        a == std::fs::read(sb.path().join("a1.csv")).unwrap(),
+        "1 thread differs"
+    );
+    let b = sample("sepsis-pomdp", "300", "2", "b.csv");
+    assert!(a != b, "seeds 1 and 2 gave the same file");
+    // The layout: FACTS's columns, 21 rows per trajectory, ids 0..n in order.
+    let (h, rows) = table(&sb.path().join("a.csv"));
+    assert_eq!(h, sepsis_header(false));
+    assert_eq!(rows.len(), 300 * 21);
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r.len(), h.len(), "row {}", i + 2);
+        assert_eq!(r[1], (i / 21).to_string(), "row {}", i + 2);
+    }
+    // The full-state sample holds the same patients as the POMDP one (as the shipped
+    // pair does), with glucose and diabetes added.
+    let m = sample("sepsis-mdp", "300", "1", "m.csv");
+    assert!(m == sample("sepsis-mdp", "300", "1", "m2.csv"));
+    let (hm, mrows) = table(&sb.path().join("m.csv"));
+    assert_eq!(hm, sepsis_header(true));
+    assert_eq!(mrows.len(), rows.len());
+    for (i, (p, f)) in rows.iter().zip(&mrows).enumerate() {
+        for (k, name) in h.iter().enumerate() {
+            let j = hm.iter().position(|c| c == name).unwrap();
+            assert_eq!(p[k], f[j], "row {} column `{name}`", i + 2);
+        }
+    }
+    // Written samples import again, with the format guessed or given.
+    let sp = stats(&sb, &["a.csv"]);
+    assert_eq!(sp, stats(&sb, &["a.csv", "--format", "ssr-sepsis"]));
+    assert_eq!(sp.domain, "sepsis-pomdp");
+    assert_eq!(sp.trajectories, 300);
+    let sm = stats(&sb, &["m.csv"]);
+    assert_eq!(sm, stats(&sb, &["m.csv", "--format", "ssr-sepsis-full"]));
+    assert_eq!(sm.domain, "sepsis-mdp");
+    assert_eq!(
+        Stats {
+            domain: sp.domain.clone(),
+            ..sm
+        },
+        sp
+    );
+    // A full-state file also reads as observations only.
+    let as_pomdp = stats(&sb, &["m.csv", "--format", "ssr-sepsis"]);
+    assert_eq!(as_pomdp, sp);
+    // TutorBot samples.
+    let t = sample("tutorbot", "100", "4", "t.csv");
+    assert!(t == sample("tutorbot", "100", "4", "t2.csv"));
+    assert!(t != sample("tutorbot", "100", "5", "t3.csv"));
+    let (th, _) = table(&sb.path().join("t.csv"));
+    let want =
+        "user_id,pre,anxiety,thinking,last_step,action,reward,p_encourage,p_hint,p_guided_prompt";
+    assert_eq!(th.join(","), want);
+    let st = stats(&sb, &["t.csv"]);
+    assert_eq!(st, stats(&sb, &["t.csv", "--format", "ssr-tutorbot"]));
+    assert_eq!(st.trajectories, 100);
+}
+
+#[test]
+fn a_sample_of_1000_matches_the_shipped_file() {
+    let Some(dir) = shipped("a_sample_of_1000_matches_the_shipped_file") else {
+        return;
+    };
+    let sb = Sandbox::new();
+    ok(
+        &sb,
+        &[
+            "env",
+            "sample",
+            "sepsis-pomdp",
+            "--trajectories",
+            "1000",
+            "--seed",
+            "1",
+            "--out",
+            "a.csv",
+        ],
+    );
+    let ref_file = dir.join("marginalized_sepsis_1000_w_noise_05.csv");
+    let ours = stats(&sb, &["a.csv"]);
+    let theirs = stats(&sb, &[ref_file.to_str().unwrap()]);
+    // `flow env stats` on the shipped file gives FACTS's numbers.
+    assert_eq!((theirs.trajectories, theirs.transitions), (1000, 12890));
+    assert!((theirs.death.unwrap() - 0.337).abs() < 5e-5);
+    assert!((theirs.discharge.unwrap() - 0.232).abs() < 5e-5);
+    assert!((theirs.mean_length - 12.89).abs() < 5e-3);
+    // And agrees with this test's own reading of both files.
+    let (o, t) = (outcomes(&sb.path().join("a.csv")), outcomes(&ref_file));
+    for (st, oc) in [(&ours, &o), (&theirs, &t)] {
+        assert_eq!(st.trajectories as f64, oc.n);
+        assert!((st.mean_length - oc.length).abs() < 5e-3, "{st:?}");
+        assert!((st.death.unwrap() - oc.death).abs() < 5e-5, "{st:?}");
+        assert!(
+            (st.discharge.unwrap() - oc.discharge).abs() < 5e-5,
+            "{st:?}"
+        );
+        assert_eq!(st.transitions as f64, (oc.length * oc.n).round());
+    }
+    // Both are samples of 1000 patients: compare with the standard error of the
+    // difference of two independent means (the shipped file's own SE is also printed).
+    let prop_var = |p: f64, n: f64| p * (1.0 - p) / n;
+    let mut far = Vec::new();
+    for (what, x, y, vx, vy) in [
+        (
+            "death",
+            o.death,
+            t.death,
+            prop_var(o.death, o.n),
+            prop_var(t.death, t.n),
+        ),
+        (
+            "discharge",
+            o.discharge,
+            t.discharge,
+            prop_var(o.discharge, o.n),
+            prop_var(t.discharge, t.n),
+        ),
+        (
+            "mean length",
+            o.length,
+            t.length,
+            o.length_var / o.n,
+            t.length_var / t.n,
+        ),
+    ] {
+        let z = (x - y) / (vx + vy).sqrt();
+        let z1 = (x - y) / vy.sqrt();
+        println!(
+            "{what}: ours {x:.4}, shipped {y:.4}, z {z:.2} (against the shipped SE alone {z1:.2})"
+        );
+        if z.abs() >= 3.0 {
+            far.push(format!("{what}: ours {x:.4}, shipped {y:.4}, z {z:.2}"));
+        }
+    }
+    assert!(far.is_empty(), "more than 3 SE apart: {far:?}");
+}
+
+#[test]
+fn shipped_files_import_with_and_without_format() {
+    let Some(dir) = shipped("shipped_files_import_with_and_without_format") else {
+        return;
+    };
+    let sb = Sandbox::new();
+    // (file, format, domain, trajectories, transitions, mean return, mean length, death, discharge)
+    #[rustfmt::skip]
+    let cases = [
+        ("marginalized_sepsis_200_w_noise_05.csv", "ssr-sepsis", "sepsis-pomdp", 200, 2571, -0.105, 12.86, Some(0.335), Some(0.230)),
+        ("marginalized_sepsis_1000_w_noise_05.csv", "ssr-sepsis", "sepsis-pomdp", 1000, 12890, -0.105, 12.89, Some(0.337), Some(0.232)),
+        ("marginalized_sepsis_200_w_noise_05_full_states.csv", "ssr-sepsis-full", "sepsis-mdp", 200, 2571, -0.105, 12.86, Some(0.335), Some(0.230)),
+        ("marginalized_sepsis_1000_w_noise_05_full_states.csv", "ssr-sepsis-full", "sepsis-mdp", 1000, 12890, -0.105, 12.89, Some(0.337), Some(0.232)),
+        // 987 / 200 = 4.935, printed to two decimals.
+        ("student_200_rand.csv", "ssr-tutorbot", "tutorbot", 200, 987, 1.246, 4.93, None, None),
+    ];
+    for (file, format, domain, n, tr, ret, len, death, disch) in cases {
+        let path = dir.join(file);
+        let p = path.to_str().unwrap();
+        let guessed = stats(&sb, &[p]);
+        println!("{file}: {guessed:?}");
+        assert_eq!(guessed, stats(&sb, &[p, "--format", format]), "{file}");
+        assert_eq!(guessed.domain, domain, "{file}");
+        assert_eq!(
+            (guessed.trajectories, guessed.transitions),
+            (n, tr),
+            "{file}"
+        );
+        assert!((guessed.mean_return - ret).abs() < 5e-4, "{file}");
+        assert!((guessed.mean_length - len).abs() < 5e-3, "{file}");
+        let close = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(a), Some(b)) => (a - b).abs() < 5e-5,
+            (a, b) => a == b,
+        };
+        assert!(
+            close(guessed.death, death) && close(guessed.discharge, disch),
+            "{file}"
+        );
+    }
+    let tb = stats(&sb, &[dir.join("student_200_rand.csv").to_str().unwrap()]);
+    assert_eq!((tb.min_length, tb.max_length), (2, 8));
+    assert!(
+        (tb.sd_return - 0.864).abs() < 5e-4,
+        "tutorbot sd {}",
+        tb.sd_return
+    );
+    // The wrong format, or a file that is not a dataset: exit 2 naming file and column.
+    let pomdp = dir.join("marginalized_sepsis_1000_w_noise_05.csv");
+    let e = bad(
+        &sb,
+        &[
+            "env",
+            "stats",
+            pomdp.to_str().unwrap(),
+            "--format",
+            "ssr-sepsis-full",
+        ],
+    );
+    assert!(
+        e.contains(&format!("{}:1:", pomdp.display())) && e.contains("glucose_state"),
+        "{e}"
+    );
+    let e = bad(
+        &sb,
+        &[
+            "env",
+            "stats",
+            pomdp.to_str().unwrap(),
+            "--format",
+            "ssr-tutorbot",
+        ],
+    );
+    assert!(
+        e.contains(&format!("{}:1:", pomdp.display())) && e.contains("user_id"),
+        "{e}"
+    );
+    let states = dir.join("all_states.csv");
+    let e = bad(&sb, &["env", "stats", states.to_str().unwrap()]);
+    assert!(
+        e.contains(&format!("{}:1:", states.display())) && e.contains("missing column"),
+        "{e}"
+    );
+}
