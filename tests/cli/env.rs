@@ -707,3 +707,170 @@ fn shipped_files_import_with_and_without_format() {
         "{e}"
     );
 }
+
+const HEAD: &str = ",Trajectory,State_id,hr_state,sysbp_state,oxygen_state,antibiotic_state,vaso_state,vent_state,Reward,Action_taken,beh_p_0,beh_p_1,beh_p_2,beh_p_3,beh_p_4,beh_p_5,beh_p_6,beh_p_7,difficulty";
+const P8: &str = "0.125,0.125,0.125,0.125,0.125,0.125,0.125,0.125";
+const TUTOR_HEAD: &str =
+    "user_id,pre,anxiety,thinking,last_step,action,reward,p_encourage,p_hint,p_guided_prompt";
+const P3: &str = "0.3333333333333333,0.3333333333333333,0.3333333333333333";
+
+/// A POMDP row of trajectory `traj`: hr 0, bp 1, o2 1 (full state 136 + `vent`).
+fn row(line: usize, traj: u32, vent: u32, reward: &str, action: i32, probs: &str) -> String {
+    let id = if action == -1 { -1 } else { 136 + vent as i32 };
+    format!("{line},{traj},{id},0,1,1,0,0,{vent},{reward},{action},{probs},\n")
+}
+
+#[test]
+fn malformed_files_are_refused_with_file_row_and_column() {
+    let sb = Sandbox::new();
+    let good = format!(
+        "{HEAD}\n{}{}{}",
+        row(0, 0, 0, "0.0", 2, P8),
+        row(1, 0, 1, "-1.0", 2, P8),
+        row(2, 0, 1, "0.0", -1, P8)
+    );
+    sb.write("good.csv", &good);
+    let st = stats(&sb, &["good.csv"]);
+    assert_eq!((st.trajectories, st.transitions), (1, 2));
+    assert_eq!(st.death, Some(1.0));
+    // (file, text, --format or "" to guess, row, column, words of the message)
+    let mut sum_bad = row(1, 0, 1, "0.0", 2, P8);
+    sum_bad = sum_bad.replacen("0.125", "0.5", 1);
+    #[rustfmt::skip]
+    let cases: Vec<(&str, String, &str, usize, &str, &str)> = vec![
+        ("no_vent.csv", good.replacen(",vent_state", "", 1).replace(",0,1,1,0,0,0,", ",0,1,1,0,0,").replace(",0,1,1,0,0,1,", ",0,1,1,0,0,"),
+            "", 1, "vent_state", "missing column"),
+        ("no_beh_p_3.csv", good.replacen(",beh_p_3", "", 1), "ssr-sepsis", 1, "beh_p_3", "missing column"),
+        ("sum.csv", format!("{HEAD}\n{}{sum_bad}", row(0, 0, 0, "0.0", 2, P8)), "", 3, "beh_p_0", "sum to 1.375"),
+        ("negative_p.csv", format!("{HEAD}\n{}", row(0, 0, 0, "-1", 2, &P8.replacen("0.125,0.125", "-0.125,0.375", 1))),
+            "", 2, "beh_p_0", "outside [0, 1]"),
+        ("no_real_rows.csv", format!("{HEAD}\n{}{}{}{}", row(0, 0, 0, "0", 2, P8), row(1, 0, 1, "1", 2, P8),
+            row(2, 1, 1, "0", -1, P8), row(3, 2, 0, "-1", 2, P8)), "", 4, "Action_taken", "trajectory 1 has no real rows"),
+        ("last_traj_empty.csv", format!("{HEAD}\n{}{}", row(0, 0, 0, "-1", 2, P8), row(1, 7, 1, "0", -1, P8)),
+            "", 3, "Action_taken", "trajectory 7 has no real rows"),
+        ("text_reward.csv", format!("{HEAD}\n{}", row(0, 0, 0, "abc", 2, P8)), "", 2, "Reward", "not a number"),
+        ("early_reward.csv", format!("{HEAD}\n{}{}", row(0, 0, 0, "1.0", 2, P8), row(1, 0, 1, "0.0", 2, P8)),
+            "", 3, "Reward", "last real row"),
+        ("action_9.csv", format!("{HEAD}\n{}", row(0, 0, 0, "0", 9, P8)), "", 2, "Action_taken", "9"),
+        ("split_traj.csv", format!("{HEAD}\n{}{}{}", row(0, 0, 0, "0", 2, P8), row(1, 1, 0, "1", 2, P8), row(2, 0, 1, "1", 2, P8)),
+            "", 4, "Trajectory", "not contiguous"),
+        ("wrong_state_id.csv", format!("{HEAD}\n{}", row(0, 0, 0, "0", 2, P8).replacen(",136,", ",999,", 1)), "", 2, "State_id", "999"),
+        ("header_only.csv", format!("{HEAD}\n"), "", 1, "file", "no trajectories"),
+        ("tutor_no_hint.csv", format!("{}\n0,3,0.3,0.3,0,2,0,0.5,0.5\n", TUTOR_HEAD.replace(",p_hint", "")), "", 1, "p_hint", "missing column"),
+        ("tutor_sum.csv", format!("{TUTOR_HEAD}\n0,3,0.3,0.3,0,2,0,{P3}\n0,3,0.3,0.3,1,1,1.5,0.5,0.5,0.5\n"), "", 3, "p_encourage", "sum to 1.5"),
+        ("tutor_pre.csv", format!("{TUTOR_HEAD}\n0,9,0.3,0.3,1,2,0,{P3}\n"), "ssr-tutorbot", 2, "pre", "9"),
+        ("tutor_inf.csv", format!("{TUTOR_HEAD}\n0,3,0.3,0.3,1,2,inf,{P3}\n"), "", 2, "reward", "not finite"),
+    ];
+    let mut problems = Vec::new();
+    for (name, body, format, line, column, words) in &cases {
+        sb.write(name, body);
+        let mut args = vec!["env", "stats", name];
+        if !format.is_empty() {
+            args.extend(["--format", format]);
+        }
+        let out = sb.run(&args);
+        let (o, e) = text(&out);
+        let at = format!("{name}:{line}:");
+        if out.status.code() != Some(2)
+            || !e.contains(&at)
+            || !e.contains(&format!("`{column}"))
+            || !e.contains(words)
+            || e.contains("panicked")
+            || !o.is_empty()
+        {
+            problems.push(format!(
+                "{name}: exit {:?}, wanted `{at}`, column `{column}` and `{words}`; stdout `{o}`, stderr:\n{e}",
+                out.status.code()
+            ));
+        }
+    }
+    // A ragged row has no column to blame, only its row.
+    sb.write(
+        "ragged.csv",
+        &format!("{HEAD}\n0,0,136,0,1,1,0,0,0,0,2,{P8}\n"),
+    );
+    let e = bad(&sb, &["env", "stats", "ragged.csv"]);
+    if !e.contains("ragged.csv:2:") {
+        problems.push(format!("ragged.csv: {e}"));
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n\n"));
+    // Files flow cannot place: exit 2 naming the file.
+    sb.write("empty.csv", "");
+    sb.write("other.csv", "a,b\n1,2\n");
+    for f in ["empty.csv", "other.csv", "missing.csv"] {
+        let e = bad(&sb, &["env", "stats", f]);
+        assert!(e.contains(f), "{f}: {e}");
+    }
+    let e = bad(&sb, &["env", "stats", "other.csv"]);
+    assert!(e.contains("--format"), "{e}");
+    let e = bad(&sb, &["env", "stats", "good.csv", "--format", "excel"]);
+    assert!(e.contains("excel") && e.contains("ssr-sepsis"), "{e}");
+}
+
+#[test]
+#[ignore = "bug: `flow env sample --trajectories 0` exits 0 and writes a header-only file that `flow env stats` refuses (`:1: column `file`: no trajectories`)"]
+fn an_empty_sample_is_refused_or_reads_back() {
+    let sb = Sandbox::new();
+    let out = sb.run(&[
+        "env",
+        "sample",
+        "sepsis-pomdp",
+        "--trajectories",
+        "0",
+        "--out",
+        "z.csv",
+    ]);
+    match out.status.code() {
+        Some(2) => assert!(!sb.path().join("z.csv").exists(), "refused but wrote z.csv"),
+        Some(0) => {
+            let st = stats(&sb, &["z.csv"]);
+            assert_eq!(st.trajectories, 0);
+        }
+        c => panic!("exit {c:?}: {}", text(&out).1),
+    }
+}
+
+#[test]
+#[ignore = "bug: `flow env value|stats` print with println!, which panics (exit 101) on a closed stdout pipe instead of the quiet exit 0 `commands::emit` gives"]
+fn a_closed_stdout_pipe_ends_quietly() {
+    let sb = Sandbox::new();
+    sb.write(
+        "good.csv",
+        &format!(
+            "{HEAD}\n{}{}",
+            row(0, 0, 0, "0.0", 2, P8),
+            row(1, 0, 1, "-1.0", 2, P8)
+        ),
+    );
+    for args in [
+        &["env", "value", "chain", "--policy", "optimal"][..],
+        &["env", "stats", "good.csv"],
+    ] {
+        // The read end is closed before the child starts, so its first write fails.
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let out = sb.cmd(args).stdout(writer).output().unwrap();
+        let (_, e) = text(&out);
+        assert!(!e.contains("panicked"), "flow {}: {e}", args.join(" "));
+        assert_eq!(out.status.code(), Some(0), "flow {}: {e}", args.join(" "));
+    }
+}
+
+#[test]
+#[ignore = "bug: an unwritable `flow env sample --out` repeats the OS error twice (`x.csv: No such file or directory (os error 2): No such file or directory (os error 2)`)"]
+fn an_unwritable_out_path_is_reported_once() {
+    let sb = Sandbox::new();
+    let out = sb.run(&[
+        "env",
+        "sample",
+        "tutorbot",
+        "--trajectories",
+        "3",
+        "--out",
+        "nodir/x.csv",
+    ]);
+    let (_, e) = text(&out);
+    assert_ne!(out.status.code(), Some(0));
+    assert!(e.contains("nodir/x.csv"), "{e}");
+    assert_eq!(e.matches("No such file or directory").count(), 1, "{e}");
+}
