@@ -874,3 +874,96 @@ fn an_unwritable_out_path_is_reported_once() {
     assert!(e.contains("nodir/x.csv"), "{e}");
     assert_eq!(e.matches("No such file or directory").count(), 1, "{e}");
 }
+
+/// Behaviour probabilities per observation (the six levels) of a Sepsis file's real rows;
+/// panics if one observation carries two different rows.
+fn behaviour_by_obs(path: &Path) -> HashMap<Vec<String>, Vec<f64>> {
+    let (h, rows) = table(path);
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let levels: Vec<usize> = [
+        "hr_state",
+        "sysbp_state",
+        "oxygen_state",
+        "antibiotic_state",
+        "vaso_state",
+        "vent_state",
+    ]
+    .map(col)
+    .to_vec();
+    let (act, p0) = (col("Action_taken"), col("beh_p_0"));
+    let mut by: HashMap<Vec<String>, Vec<f64>> = HashMap::new();
+    for (i, r) in rows.iter().enumerate() {
+        if r[act] == "-1" {
+            continue;
+        }
+        let obs: Vec<String> = levels.iter().map(|&k| r[k].clone()).collect();
+        let p: Vec<f64> = (0..8).map(|k| r[p0 + k].parse().unwrap()).collect();
+        let prev = by.entry(obs.clone()).or_insert_with(|| p.clone());
+        let same = prev.iter().zip(&p).all(|(a, b)| (a - b).abs() < 1e-9);
+        assert!(
+            same,
+            "{}: row {}: observation {obs:?} has two behaviour rows",
+            path.display(),
+            i + 2
+        );
+    }
+    by
+}
+
+#[test]
+fn logged_behaviour_matches_the_shipped_file_but_for_known_rows() {
+    let Some(dir) = shipped("logged_behaviour_matches_the_shipped_file_but_for_known_rows") else {
+        return;
+    };
+    let sb = Sandbox::new();
+    ok(
+        &sb,
+        &[
+            "env",
+            "sample",
+            "sepsis-pomdp",
+            "--trajectories",
+            "10000",
+            "--seed",
+            "1",
+            "--out",
+            "big.csv",
+        ],
+    );
+    let ours = behaviour_by_obs(&sb.path().join("big.csv"));
+    let theirs = behaviour_by_obs(&dir.join("marginalized_sepsis_1000_w_noise_05.csv"));
+    let shared: Vec<_> = theirs.keys().filter(|o| ours.contains_key(*o)).collect();
+    let differ: Vec<_> = shared
+        .iter()
+        .filter(|o| {
+            let (a, b) = (&ours[**o], &theirs[**o]);
+            a.iter().zip(b).any(|(x, y)| (x - y).abs() > 1e-9)
+        })
+        .collect();
+    println!(
+        "shipped observations {}, also in our sample {}, behaviour rows differing {}: {differ:?}",
+        theirs.len(),
+        shared.len(),
+        differ.len()
+    );
+    // 80 observations occur in the shipped file; 10,000 of our patients reach 78 of them.
+    assert!(shared.len() >= 78, "{} shared observations", shared.len());
+    // The optimal policy built from the exact transition matrix changes the optimal action
+    // in about 14 full states (FACTS.md section 2); the simulator's developer counted 11
+    // observation rows of the behaviour policy that differ. Fewer is fine, more is not.
+    assert!(
+        differ.len() <= 11,
+        "{} rows differ: {differ:?}",
+        differ.len()
+    );
+    // Each differing row is the 5% noise plus 95% of an average of one-hot rows over 10
+    // (or 9) full states: every probability is 0.05/8 + 0.95*k/10 or 0.05/8 + 0.95*k/9.
+    for o in &differ {
+        for p in &ours[**o] {
+            let ok10 = ((p - 0.00625) / 0.095 - ((p - 0.00625) / 0.095).round()).abs() < 1e-6;
+            let ok9 =
+                ((p - 0.00625) * 9.0 / 0.95 - ((p - 0.00625) * 9.0 / 0.95).round()).abs() < 1e-6;
+            assert!(ok10 || ok9, "observation {o:?}: probability {p}");
+        }
+    }
+}
