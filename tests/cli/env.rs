@@ -52,18 +52,18 @@ fn bad(sb: &Sandbox, args: &[&str]) -> String {
     e
 }
 
+/// A command line split at spaces (no argument here holds one).
+fn w(line: &str) -> Vec<&str> {
+    line.split_whitespace().collect()
+}
+
 /// `flow env value ARGS`: the number on stdout's last line.
-fn value(sb: &Sandbox, args: &[&str]) -> f64 {
-    let mut full = vec!["env", "value"];
-    full.extend_from_slice(args);
-    let o = ok(sb, &full);
+fn value(sb: &Sandbox, args: &str) -> f64 {
+    let line = format!("env value {args}");
+    let o = ok(sb, &w(&line));
     let last = o.lines().last().unwrap_or_default().trim().to_string();
-    last.parse().unwrap_or_else(|_| {
-        panic!(
-            "flow {}: last line `{last}` is not a number",
-            full.join(" ")
-        )
-    })
+    last.parse()
+        .unwrap_or_else(|_| panic!("flow {line}: last line `{last}` is not a number"))
 }
 
 /// The line `flow env stats` prints, parsed.
@@ -203,43 +203,37 @@ fn sepsis_exact_values_match_facts() {
     let sb = Sandbox::new();
     // truth.rs: `optimal` is the full-state optimal policy without noise, for both Sepsis
     // domains; FACTS 0.413.
-    let opt = value(
-        &sb,
-        &["sepsis-mdp", "--policy", "optimal", "--epsilon", "0"],
-    );
+    let opt = value(&sb, "sepsis-mdp --policy optimal --epsilon 0");
     assert!((opt - 0.413).abs() < FACTS_TOL, "optimal {opt}");
     // It is noise-free whatever --epsilon says, and the same for the POMDP name.
     for args in [
-        &["sepsis-mdp", "--policy", "optimal"][..],
-        &["sepsis-pomdp", "--policy", "optimal", "--epsilon", "0"],
+        "sepsis-mdp --policy optimal",
+        "sepsis-pomdp --policy optimal --epsilon 0",
     ] {
         let v = value(&sb, args);
         assert!((v - opt).abs() < 1e-12, "{args:?}: {v} vs {opt}");
     }
     // Uniform random: FACTS -0.760, in both domains.
     for env in ["sepsis-mdp", "sepsis-pomdp"] {
-        let v = value(&sb, &[env, "--policy", "uniform"]);
+        let v = value(&sb, &format!("{env} --policy uniform"));
         assert!((v + 0.760).abs() < FACTS_TOL, "{env} uniform {v}");
     }
     // The data's behaviour policy (marginalised optimal, 5% noise, the default epsilon):
     // FACTS gives -0.084 (exact matrix) and -0.095 (Monte-Carlo built); our exact build
     // is about -0.082. Both domain names mean the same policy.
-    let beh = value(&sb, &["sepsis-pomdp", "--policy", "behavior"]);
+    let beh = value(&sb, "sepsis-pomdp --policy behavior");
     println!("sepsis optimal {opt}, behaviour {beh}");
     assert!((-0.095..=-0.08).contains(&beh), "behaviour {beh}");
     for args in [
-        &["sepsis-pomdp", "--policy", "behavior", "--epsilon", "0.05"][..],
-        &["sepsis-mdp", "--policy", "behavior"],
-        &["sepsis-mdp"],
+        "sepsis-pomdp --policy behavior --epsilon 0.05",
+        "sepsis-mdp --policy behavior",
+        "sepsis-mdp",
     ] {
         let v = value(&sb, args);
         assert!((v - beh).abs() < 1e-12, "{args:?}: {v} vs {beh}");
     }
     // More noise moves the behaviour policy towards uniform.
-    let noisy = value(
-        &sb,
-        &["sepsis-pomdp", "--policy", "behavior", "--epsilon", "0.5"],
-    );
+    let noisy = value(&sb, "sepsis-pomdp --policy behavior --epsilon 0.5");
     assert!(noisy < beh && noisy > -0.760, "epsilon 0.5: {noisy}");
     for eps in ["--epsilon=1.5", "--epsilon=-0.1", "--epsilon=NaN"] {
         let e = bad(&sb, &["env", "value", "sepsis-pomdp", eps]);
@@ -250,19 +244,11 @@ fn sepsis_exact_values_match_facts() {
 #[test]
 fn sepsis_rollouts_agree_with_the_exact_value() {
     let sb = Sandbox::new();
-    let exact = value(&sb, &["sepsis-pomdp", "--policy", "behavior"]);
+    let exact = value(&sb, "sepsis-pomdp --policy behavior");
     let n = 20_000;
     let mc = value(
         &sb,
-        &[
-            "sepsis-pomdp",
-            "--policy",
-            "behavior",
-            "--rollouts",
-            "20000",
-            "--seed",
-            "3",
-        ],
+        "sepsis-pomdp --policy behavior --rollouts 20000 --seed 3",
     );
     // Returns are -1, 0 or 1 with P(non-zero) about 0.57 (sd 0.75 in the shipped data):
     // sd 0.78 is a safe bound.
@@ -272,7 +258,7 @@ fn sepsis_rollouts_agree_with_the_exact_value() {
         (mc - exact).abs() < 3.0 * se,
         "rollouts {mc} vs exact {exact}"
     );
-    let e = bad(&sb, &["env", "value", "sepsis-pomdp", "--rollouts", "0"]);
+    let e = bad(&sb, &w("env value sepsis-pomdp --rollouts 0"));
     assert!(e.contains("rollouts"), "{e}");
 }
 
@@ -303,44 +289,22 @@ fn chain_uniform() -> (f64, f64) {
 fn chain_values() {
     let sb = Sandbox::new();
     // chain.rs: always up earns R(s1) + R(s6) = 1/6 + 201.
-    let opt = value(&sb, &["chain", "--policy", "optimal"]);
+    let opt = value(&sb, "chain --policy optimal");
     assert!((opt - (201.0 + 1.0 / 6.0)).abs() < 1e-9, "optimal {opt}");
     let (m, sd) = chain_uniform();
     assert!((m - 163.0 / 24.0).abs() < 1e-12);
     // The chain's behaviour policy is uniform.
     for p in ["uniform", "behavior"] {
-        let v = value(&sb, &["chain", "--policy", p]);
+        let v = value(&sb, &format!("chain --policy {p}"));
         assert!((v - m).abs() < 1e-9, "{p}: {v} vs {m}");
     }
     let n = 40_000;
-    let mc = value(
-        &sb,
-        &[
-            "chain",
-            "--policy",
-            "uniform",
-            "--rollouts",
-            "40000",
-            "--seed",
-            "5",
-        ],
-    );
+    let mc = value(&sb, "chain --policy uniform --rollouts 40000 --seed 5");
     let se = sd / (n as f64).sqrt();
     println!("chain uniform: exact {m}, rollouts {mc} (se {se:.3})");
     assert!((mc - m).abs() < 3.0 * se, "rollouts {mc} vs {m}");
     // The chain has no CSV format: refused, nothing written.
-    let e = bad(
-        &sb,
-        &[
-            "env",
-            "sample",
-            "chain",
-            "--trajectories",
-            "10",
-            "--out",
-            "c.csv",
-        ],
-    );
+    let e = bad(&sb, &w("env sample chain --trajectories 10 --out c.csv"));
     assert!(e.contains("chain") && e.contains("format"), "{e}");
     assert!(!sb.path().join("c.csv").exists());
 }
@@ -348,23 +312,12 @@ fn chain_values() {
 #[test]
 fn tutorbot_values() {
     let sb = Sandbox::new();
-    let e = bad(&sb, &["env", "value", "tutorbot"]);
+    let e = bad(&sb, &w("env value tutorbot"));
     assert!(e.contains("--rollouts"), "{e}");
-    let e = bad(&sb, &["env", "value", "tutorbot", "--policy", "uniform"]);
+    let e = bad(&sb, &w("env value tutorbot --policy uniform"));
     assert!(e.contains("--rollouts"), "{e}");
     let n: f64 = 2000.0;
-    let beh = value(
-        &sb,
-        &[
-            "tutorbot",
-            "--policy",
-            "behavior",
-            "--rollouts",
-            "2000",
-            "--seed",
-            "1",
-        ],
-    );
+    let beh = value(&sb, "tutorbot --policy behavior --rollouts 2000 --seed 1");
     // The shipped data (200 students, uniform policy): mean return 1.246 (FACTS), sd
     // 0.864 (`flow env stats student_200_rand.csv`). Two independent sample means.
     let sd = 0.864;
@@ -374,17 +327,7 @@ fn tutorbot_values() {
     // A sample with another seed has the same mean within sampling error.
     ok(
         &sb,
-        &[
-            "env",
-            "sample",
-            "tutorbot",
-            "--trajectories",
-            "2000",
-            "--seed",
-            "2",
-            "--out",
-            "t.csv",
-        ],
+        &w("env sample tutorbot --trajectories 2000 --seed 2 --out t.csv"),
     );
     let st = stats(&sb, &["t.csv"]);
     assert_eq!(st.domain, "tutorbot");
@@ -399,18 +342,7 @@ fn tutorbot_values() {
     );
     // The authors' near-optimal rule beats the uniform policy clearly (paper: the best
     // policy found returns about 1.43).
-    let opt = value(
-        &sb,
-        &[
-            "tutorbot",
-            "--policy",
-            "optimal",
-            "--rollouts",
-            "2000",
-            "--seed",
-            "1",
-        ],
-    );
+    let opt = value(&sb, "tutorbot --policy optimal --rollouts 2000 --seed 1");
     println!("tutorbot near-optimal: {opt}");
     assert!(opt - beh > 3.0 * se2, "optimal {opt} vs behaviour {beh}");
     assert!((1.2..1.7).contains(&opt), "optimal {opt}");
@@ -451,20 +383,8 @@ fn sepsis_header(full: bool) -> Vec<String> {
 fn samples_are_deterministic_and_in_the_ssr_layout() {
     let sb = Sandbox::new();
     let sample = |env: &str, n: &str, seed: &str, out: &str| {
-        ok(
-            &sb,
-            &[
-                "env",
-                "sample",
-                env,
-                "--trajectories",
-                n,
-                "--seed",
-                seed,
-                "--out",
-                out,
-            ],
-        );
+        let line = format!("env sample {env} --trajectories {n} --seed {seed} --out {out}");
+        ok(&sb, &w(&line));
         std::fs::read(sb.path().join(out)).unwrap()
     };
     let a = sample("sepsis-pomdp", "300", "1", "a.csv");
@@ -472,17 +392,9 @@ fn samples_are_deterministic_and_in_the_ssr_layout() {
     assert!(a == again, "same seed, different bytes");
     // One thread gives the same bytes as the default pool.
     let one = sb
-        .cmd(&[
-            "env",
-            "sample",
-            "sepsis-pomdp",
-            "--trajectories",
-            "300",
-            "--seed",
-            "1",
-            "--out",
-            "a1.csv",
-        ])
+        .cmd(&w(
+            "env sample sepsis-pomdp --trajectories 300 --seed 1 --out a1.csv",
+        ))
         .env("RAYON_NUM_THREADS", "1")
         .output()
         .unwrap();
@@ -553,17 +465,7 @@ fn a_sample_of_1000_matches_the_shipped_file() {
     let sb = Sandbox::new();
     ok(
         &sb,
-        &[
-            "env",
-            "sample",
-            "sepsis-pomdp",
-            "--trajectories",
-            "1000",
-            "--seed",
-            "1",
-            "--out",
-            "a.csv",
-        ],
+        &w("env sample sepsis-pomdp --trajectories 1000 --seed 1 --out a.csv"),
     );
     let ref_file = dir.join("marginalized_sepsis_1000_w_noise_05.csv");
     let ours = stats(&sb, &["a.csv"]);
@@ -672,34 +574,14 @@ fn shipped_files_import_with_and_without_format() {
     );
     // The wrong format, or a file that is not a dataset: exit 2 naming file and column.
     let pomdp = dir.join("marginalized_sepsis_1000_w_noise_05.csv");
-    let e = bad(
-        &sb,
-        &[
-            "env",
-            "stats",
-            pomdp.to_str().unwrap(),
-            "--format",
-            "ssr-sepsis-full",
-        ],
-    );
-    assert!(
-        e.contains(&format!("{}:1:", pomdp.display())) && e.contains("glucose_state"),
-        "{e}"
-    );
-    let e = bad(
-        &sb,
-        &[
-            "env",
-            "stats",
-            pomdp.to_str().unwrap(),
-            "--format",
-            "ssr-tutorbot",
-        ],
-    );
-    assert!(
-        e.contains(&format!("{}:1:", pomdp.display())) && e.contains("user_id"),
-        "{e}"
-    );
+    let p = pomdp.to_str().unwrap();
+    for (format, column) in [
+        ("ssr-sepsis-full", "glucose_state"),
+        ("ssr-tutorbot", "user_id"),
+    ] {
+        let e = bad(&sb, &["env", "stats", p, "--format", format]);
+        assert!(e.contains(&format!("{p}:1:")) && e.contains(column), "{e}");
+    }
     let states = dir.join("all_states.csv");
     let e = bad(&sb, &["env", "stats", states.to_str().unwrap()]);
     assert!(
@@ -789,7 +671,7 @@ fn malformed_files_are_refused_with_file_row_and_column() {
         "ragged.csv",
         &format!("{HEAD}\n0,0,136,0,1,1,0,0,0,0,2,{P8}\n"),
     );
-    let e = bad(&sb, &["env", "stats", "ragged.csv"]);
+    let e = bad(&sb, &w("env stats ragged.csv"));
     if !e.contains("ragged.csv:2:") {
         problems.push(format!("ragged.csv: {e}"));
     }
@@ -801,9 +683,9 @@ fn malformed_files_are_refused_with_file_row_and_column() {
         let e = bad(&sb, &["env", "stats", f]);
         assert!(e.contains(f), "{f}: {e}");
     }
-    let e = bad(&sb, &["env", "stats", "other.csv"]);
+    let e = bad(&sb, &w("env stats other.csv"));
     assert!(e.contains("--format"), "{e}");
-    let e = bad(&sb, &["env", "stats", "good.csv", "--format", "excel"]);
+    let e = bad(&sb, &w("env stats good.csv --format excel"));
     assert!(e.contains("excel") && e.contains("ssr-sepsis"), "{e}");
 }
 
@@ -811,15 +693,7 @@ fn malformed_files_are_refused_with_file_row_and_column() {
 #[ignore = "bug: `flow env sample --trajectories 0` exits 0 and writes a header-only file that `flow env stats` refuses (`:1: column `file`: no trajectories`)"]
 fn an_empty_sample_is_refused_or_reads_back() {
     let sb = Sandbox::new();
-    let out = sb.run(&[
-        "env",
-        "sample",
-        "sepsis-pomdp",
-        "--trajectories",
-        "0",
-        "--out",
-        "z.csv",
-    ]);
+    let out = sb.run(&w("env sample sepsis-pomdp --trajectories 0 --out z.csv"));
     match out.status.code() {
         Some(2) => assert!(!sb.path().join("z.csv").exists(), "refused but wrote z.csv"),
         Some(0) => {
@@ -842,14 +716,12 @@ fn a_closed_stdout_pipe_ends_quietly() {
             row(1, 0, 1, "-1.0", 2, P8)
         ),
     );
-    for args in [
-        &["env", "value", "chain", "--policy", "optimal"][..],
-        &["env", "stats", "good.csv"],
-    ] {
+    for line in ["env value chain --policy optimal", "env stats good.csv"] {
+        let args = w(line);
         // The read end is closed before the child starts, so its first write fails.
         let (reader, writer) = std::io::pipe().unwrap();
         drop(reader);
-        let out = sb.cmd(args).stdout(writer).output().unwrap();
+        let out = sb.cmd(&args).stdout(writer).output().unwrap();
         let (_, e) = text(&out);
         assert!(!e.contains("panicked"), "flow {}: {e}", args.join(" "));
         assert_eq!(out.status.code(), Some(0), "flow {}: {e}", args.join(" "));
@@ -860,15 +732,7 @@ fn a_closed_stdout_pipe_ends_quietly() {
 #[ignore = "bug: an unwritable `flow env sample --out` repeats the OS error twice (`x.csv: No such file or directory (os error 2): No such file or directory (os error 2)`)"]
 fn an_unwritable_out_path_is_reported_once() {
     let sb = Sandbox::new();
-    let out = sb.run(&[
-        "env",
-        "sample",
-        "tutorbot",
-        "--trajectories",
-        "3",
-        "--out",
-        "nodir/x.csv",
-    ]);
+    let out = sb.run(&w("env sample tutorbot --trajectories 3 --out nodir/x.csv"));
     let (_, e) = text(&out);
     assert_ne!(out.status.code(), Some(0));
     assert!(e.contains("nodir/x.csv"), "{e}");
@@ -918,17 +782,7 @@ fn logged_behaviour_matches_the_shipped_file_but_for_known_rows() {
     let sb = Sandbox::new();
     ok(
         &sb,
-        &[
-            "env",
-            "sample",
-            "sepsis-pomdp",
-            "--trajectories",
-            "10000",
-            "--seed",
-            "1",
-            "--out",
-            "big.csv",
-        ],
+        &w("env sample sepsis-pomdp --trajectories 10000 --seed 1 --out big.csv"),
     );
     let ours = behaviour_by_obs(&sb.path().join("big.csv"));
     let theirs = behaviour_by_obs(&dir.join("marginalized_sepsis_1000_w_noise_05.csv"));
