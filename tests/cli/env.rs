@@ -244,20 +244,25 @@ fn sepsis_exact_values_match_facts() {
 #[test]
 fn sepsis_rollouts_agree_with_the_exact_value() {
     let sb = Sandbox::new();
-    let exact = value(&sb, "sepsis-pomdp --policy behavior");
+    // Returns are -1, 0 or 1, so their sd is at most 1: se <= 1 / sqrt(n).
     let n = 20_000;
-    let mc = value(
-        &sb,
-        "sepsis-pomdp --policy behavior --rollouts 20000 --seed 3",
-    );
-    // Returns are -1, 0 or 1 with P(non-zero) about 0.57 (sd 0.75 in the shipped data):
-    // sd 0.78 is a safe bound.
-    let se = 0.78 / (n as f64).sqrt();
-    println!("sepsis behaviour: exact {exact}, {n} rollouts {mc} (se {se:.4})");
-    assert!(
-        (mc - exact).abs() < 3.0 * se,
-        "rollouts {mc} vs exact {exact}"
-    );
+    let se = 1.0 / (n as f64).sqrt();
+    for (env, policy, seed) in [
+        ("sepsis-pomdp", "behavior", 3),
+        ("sepsis-mdp", "optimal", 4),
+        ("sepsis-pomdp", "uniform", 5),
+    ] {
+        let exact = value(&sb, &format!("{env} --policy {policy}"));
+        let mc = value(
+            &sb,
+            &format!("{env} --policy {policy} --rollouts {n} --seed {seed}"),
+        );
+        println!("{env} {policy}: exact {exact}, {n} rollouts {mc} (se <= {se:.4})");
+        assert!(
+            (mc - exact).abs() < 3.0 * se,
+            "{policy}: rollouts {mc} vs exact {exact}"
+        );
+    }
     let e = bad(&sb, &w("env value sepsis-pomdp --rollouts 0"));
     assert!(e.contains("rollouts"), "{e}");
 }
@@ -726,6 +731,24 @@ fn a_closed_stdout_pipe_ends_quietly() {
         assert!(!e.contains("panicked"), "flow {}: {e}", args.join(" "));
         assert_eq!(out.status.code(), Some(0), "flow {}: {e}", args.join(" "));
     }
+}
+
+#[test]
+#[ignore = "bug (validation gap): a real row after a Sepsis trajectory's terminal `Action_taken = -1` row is kept, joining two steps that are not consecutive"]
+fn a_real_row_after_the_terminal_row_is_refused() {
+    let sb = Sandbox::new();
+    let body = format!(
+        "{HEAD}\n{}{}{}",
+        row(0, 0, 0, "0", 2, P8),
+        row(1, 0, 1, "0", -1, P8),
+        row(2, 0, 1, "-1", 2, P8)
+    );
+    sb.write("gap.csv", &body);
+    let e = bad(&sb, &w("env stats gap.csv"));
+    assert!(
+        e.contains("gap.csv:4:") && e.contains("`Action_taken`"),
+        "{e}"
+    );
 }
 
 #[test]
