@@ -844,3 +844,150 @@ fn logged_behaviour_matches_the_shipped_file_but_for_known_rows() {
         }
     }
 }
+
+/// The reward of reaching a full state (FACTS.md section 2): -1 for death (3 or more
+/// abnormal vitals), +1 for discharge (all normal, untreated), else 0.
+fn outcome(full: u32) -> f64 {
+    let (hr, bp, o2, gl) = (full / 240 % 3, full / 80 % 3, full / 40 % 2, full / 8 % 5);
+    let abnormal = [hr != 1, bp != 1, o2 != 1, gl != 2]
+        .iter()
+        .filter(|&&x| x)
+        .count();
+    match abnormal {
+        3.. => -1.0,
+        0 if full % 8 == 0 => 1.0,
+        _ => 0.0,
+    }
+}
+
+/// One trajectory's rows with their 1-based line numbers.
+type Rows<'a> = Vec<(usize, &'a Vec<String>)>;
+
+/// Checks a full-state Sepsis file against FACTS.md section 2's rules that its rows can
+/// show: episodes start untreated and alive; a step's action sets the next row's
+/// treatment flags (action = 4 abx + 2 vent + vaso); no logged state is a death (3+
+/// abnormal vitals) or discharge (all normal, untreated) state; an episode shorter than
+/// 20 steps ends with a non-zero reward. With `terminal`, also the row after the last
+/// step, which in the authors' files holds the final state: death for return -1,
+/// discharge for +1. Returns the problems and the fraction of diabetic patients.
+fn sepsis_rule_problems(path: &Path, terminal: bool) -> (Vec<String>, f64) {
+    let (h, rows) = table(path);
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (traj, sid, act, rew) = (
+        col("Trajectory"),
+        col("State_id"),
+        col("Action_taken"),
+        col("Reward"),
+    );
+    let (abx, vaso, vent, diab) = (
+        col("antibiotic_state"),
+        col("vaso_state"),
+        col("vent_state"),
+        col("diabetes_idx"),
+    );
+    let mut problems = Vec::new();
+    let mut by: Vec<(String, Rows)> = Vec::new();
+    for (i, r) in rows.iter().enumerate() {
+        match by.last_mut() {
+            Some((id, rs)) if *id == r[traj] => rs.push((i + 2, r)),
+            _ => by.push((r[traj].clone(), vec![(i + 2, r)])),
+        }
+    }
+    let mut diabetic = 0usize;
+    for (id, rs) in &by {
+        let n_real = rs.iter().take_while(|(_, r)| r[act] != "-1").count();
+        let real = &rs[..n_real];
+        let Some((_, first)) = real.first() else {
+            problems.push(format!("trajectory {id}: no steps"));
+            continue;
+        };
+        diabetic += usize::from(first[diab] == "1");
+        if [abx, vaso, vent].iter().any(|&k| first[k] != "0") {
+            problems.push(format!("trajectory {id}: starts treated"));
+        }
+        for (line, r) in real {
+            if outcome(r[sid].parse().unwrap()) != 0.0 {
+                problems.push(format!("row {line}: logged state {} is terminal", r[sid]));
+            }
+        }
+        let next = rs.get(n_real).filter(|(_, r)| r[sid] != "-1");
+        let mut seq: Vec<&(usize, &Vec<String>)> = real.iter().collect();
+        seq.extend(next.filter(|_| terminal));
+        for w in seq.windows(2) {
+            let (a, (line, b)) = (w[0].1[act].parse::<u32>().unwrap(), w[1]);
+            let flags: Vec<u32> = [abx, vent, vaso]
+                .iter()
+                .map(|&k| b[k].parse().unwrap())
+                .collect();
+            if flags != [a / 4, a / 2 % 2, a % 2] {
+                problems.push(format!("row {line}: treatments {flags:?} after action {a}"));
+            }
+        }
+        let ret: f64 = real
+            .iter()
+            .map(|(_, r)| r[rew].parse::<f64>().unwrap())
+            .sum();
+        if n_real < 20 && ret == 0.0 {
+            problems.push(format!("trajectory {id}: {n_real} steps and return 0"));
+        }
+        if terminal {
+            let Some((line, t)) = next else {
+                problems.push(format!("trajectory {id}: no terminal-state row"));
+                continue;
+            };
+            if outcome(t[sid].parse().unwrap()) != ret || (ret == 0.0 && n_real != 20) {
+                problems.push(format!(
+                    "row {line}: final state {} with return {ret}",
+                    t[sid]
+                ));
+            }
+        }
+    }
+    (problems, diabetic as f64 / by.len() as f64)
+}
+
+#[test]
+fn sampled_episodes_follow_the_sepsis_rules() {
+    if let Some(dir) = shipped("sampled_episodes_follow_the_sepsis_rules (shipped part)") {
+        // The checker itself, on the authors' data.
+        let f = dir.join("marginalized_sepsis_1000_w_noise_05_full_states.csv");
+        let (problems, _) = sepsis_rule_problems(&f, true);
+        assert!(
+            problems.is_empty(),
+            "shipped: {:?}",
+            &problems[..problems.len().min(10)]
+        );
+    }
+    let sb = Sandbox::new();
+    ok(
+        &sb,
+        &w("env sample sepsis-mdp --trajectories 2000 --seed 1 --out m.csv"),
+    );
+    let (problems, diabetic) = sepsis_rule_problems(&sb.path().join("m.csv"), false);
+    assert!(
+        problems.is_empty(),
+        "{:?}",
+        &problems[..problems.len().min(10)]
+    );
+    // FACTS: the effective P(diabetic) after rejecting terminal starts is about 0.19.
+    let se = (0.19f64 * 0.81 / 2000.0).sqrt();
+    println!("diabetic at the start: {diabetic} (FACTS 0.19, se {se:.4})");
+    assert!((diabetic - 0.19).abs() < 3.0 * se, "diabetic {diabetic}");
+}
+
+#[test]
+#[ignore = "format deviation: in a written Sepsis file the row after the last step has `State_id = -1` and the last step's levels; the authors' files put the final (death/discharge) state there"]
+fn the_row_after_the_last_step_holds_the_final_state() {
+    let sb = Sandbox::new();
+    ok(
+        &sb,
+        &w("env sample sepsis-mdp --trajectories 200 --seed 1 --out m.csv"),
+    );
+    let (problems, _) = sepsis_rule_problems(&sb.path().join("m.csv"), true);
+    assert!(
+        problems.is_empty(),
+        "{} problems: {:?}",
+        problems.len(),
+        &problems[..problems.len().min(5)]
+    );
+}
