@@ -991,3 +991,65 @@ fn the_row_after_the_last_step_holds_the_final_state() {
         &problems[..problems.len().min(5)]
     );
 }
+
+/// Checks a TutorBot file against FACTS.md section 3's rules its rows can show: `pre` is
+/// constant per student; the length is `round(7 - 0.46 pre) + k`, k in {-1, 0, 1};
+/// `last_step` is 1 on the last row only; the reward is 0 before the last step, never
+/// negative, and 0 for pre 8. Returns the problems and the fraction of high students
+/// (pre >= 5).
+fn tutorbot_rule_problems(path: &Path) -> (Vec<String>, f64) {
+    let (h, rows) = table(path);
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (user, pre, last, rew) = (col("user_id"), col("pre"), col("last_step"), col("reward"));
+    let num = |r: &Vec<String>, k: usize| r[k].parse::<f64>().unwrap();
+    let mut by: Vec<Vec<&Vec<String>>> = Vec::new();
+    for r in &rows {
+        match by.last_mut() {
+            Some(rs) if rs[0][user] == r[user] => rs.push(r),
+            _ => by.push(vec![r]),
+        }
+    }
+    let mut problems = Vec::new();
+    let mut high = 0usize;
+    for rs in &by {
+        let (id, p, n) = (&rs[0][user], num(rs[0], pre), rs.len());
+        high += usize::from(p >= 5.0);
+        let expect = (7.0 - 0.46 * p).round();
+        if (n as f64 - expect).abs() > 1.0 || rs.iter().any(|r| num(r, pre) != p) {
+            problems.push(format!("student {id}: pre {p}, {n} steps"));
+        }
+        let flags: Vec<f64> = rs.iter().map(|r| num(r, last)).collect();
+        let rewards: Vec<f64> = rs.iter().map(|r| num(r, rew)).collect();
+        if flags[..n - 1].iter().any(|&f| f != 0.0) || flags[n - 1] != 1.0 {
+            problems.push(format!("student {id}: last_step flags {flags:?}"));
+        }
+        let fin = rewards[n - 1];
+        if rewards[..n - 1].iter().any(|&r| r != 0.0) || fin < 0.0 || (p == 8.0 && fin != 0.0) {
+            problems.push(format!("student {id}: pre {p}, rewards {rewards:?}"));
+        }
+    }
+    (problems, high as f64 / by.len() as f64)
+}
+
+#[test]
+fn sampled_students_follow_the_tutorbot_rules() {
+    if let Some(dir) = shipped("sampled_students_follow_the_tutorbot_rules (shipped part)") {
+        let (problems, _) = tutorbot_rule_problems(&dir.join("student_200_rand.csv"));
+        assert!(problems.is_empty(), "shipped: {problems:?}");
+    }
+    let sb = Sandbox::new();
+    ok(
+        &sb,
+        &w("env sample tutorbot --trajectories 2000 --seed 3 --out t.csv"),
+    );
+    let (problems, high) = tutorbot_rule_problems(&sb.path().join("t.csv"));
+    assert!(
+        problems.is_empty(),
+        "{:?}",
+        &problems[..problems.len().min(10)]
+    );
+    // FACTS: a student is "high" with probability 0.35.
+    let se = (0.35f64 * 0.65 / 2000.0).sqrt();
+    println!("high students: {high} (FACTS 0.35, se {se:.4})");
+    assert!((high - 0.35).abs() < 3.0 * se, "high {high}");
+}
