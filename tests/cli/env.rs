@@ -1053,3 +1053,65 @@ fn sampled_students_follow_the_tutorbot_rules() {
     println!("high students: {high} (FACTS 0.35, se {se:.4})");
     assert!((high - 0.35).abs() < 3.0 * se, "high {high}");
 }
+
+#[test]
+fn optimal_policies_are_what_truth_rs_documents() {
+    let sb = Sandbox::new();
+    // TutorBot `optimal`: the authors' near-optimal rule, one-hot: high students (pre >= 5)
+    // get action 0; low students action 2, and action 0 on their last step.
+    ok(
+        &sb,
+        &w("env sample tutorbot --policy optimal --trajectories 300 --seed 1 --out t.csv"),
+    );
+    let (h, rows) = table(&sb.path().join("t.csv"));
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (pre, last, act, p0) = (
+        col("pre"),
+        col("last_step"),
+        col("action"),
+        col("p_encourage"),
+    );
+    for (i, r) in rows.iter().enumerate() {
+        let num = |k: usize| r[k].parse::<f64>().unwrap();
+        let want = if num(pre) >= 5.0 || num(last) == 1.0 {
+            0
+        } else {
+            2
+        };
+        assert_eq!(r[act], want.to_string(), "row {}: {r:?}", i + 2);
+        assert!((num(p0 + want) - 1.0).abs() < 1e-12, "row {}: {r:?}", i + 2);
+    }
+    // Sepsis `optimal`: a deterministic full-state policy, logged as one-hot rows, the
+    // same action in every visit of a state.
+    ok(
+        &sb,
+        &w("env sample sepsis-mdp --policy optimal --trajectories 300 --seed 1 --out m.csv"),
+    );
+    let (h, rows) = table(&sb.path().join("m.csv"));
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (sid, act, p0) = (col("State_id"), col("Action_taken"), col("beh_p_0"));
+    let mut seen: HashMap<String, String> = HashMap::new();
+    for (i, r) in rows.iter().filter(|r| r[act] != "-1").enumerate() {
+        let a: usize = r[act].parse().unwrap();
+        let p: Vec<f64> = (0..8).map(|k| r[p0 + k].parse().unwrap()).collect();
+        assert!(
+            p[a] == 1.0 && p.iter().sum::<f64>() == 1.0,
+            "real row {i}: {r:?}"
+        );
+        let prev = seen.entry(r[sid].clone()).or_insert_with(|| r[act].clone());
+        assert_eq!(*prev, r[act], "state {} takes two actions", r[sid]);
+    }
+    // The behaviour policy at epsilon 1 is uniform; at epsilon 0 the marginalised optimal
+    // policy, which beats its noisy version.
+    let uniform = value(&sb, "sepsis-pomdp --policy uniform");
+    let eps1 = value(&sb, "sepsis-pomdp --policy behavior --epsilon 1");
+    assert!(
+        (eps1 - uniform).abs() < 1e-12,
+        "epsilon 1: {eps1} vs uniform {uniform}"
+    );
+    let eps0 = value(&sb, "sepsis-pomdp --policy behavior --epsilon 0");
+    let beh = value(&sb, "sepsis-pomdp --policy behavior");
+    let opt = value(&sb, "sepsis-pomdp --policy optimal");
+    println!("marginalised optimal, no noise: {eps0}");
+    assert!(beh < eps0 && eps0 < opt, "{beh} < {eps0} < {opt}");
+}
