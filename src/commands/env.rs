@@ -2,7 +2,7 @@ use flow_stages::data::csv::Format;
 use flow_stages::data::{DatasetStats, DomainKind};
 use flow_stages::sim::NamedPolicy;
 
-use super::{Failure, Outcome};
+use super::{Failure, Outcome, emit};
 use crate::cli::{EnvCommand, EnvName, NamedPolicyArg};
 
 fn domain(e: EnvName) -> DomainKind {
@@ -49,7 +49,7 @@ pub fn env(cmd: EnvCommand) -> Outcome {
                 }
                 None => flow_stages::sim::exact_value(d, policy(p), epsilon).map_err(bad)?,
             };
-            println!("{v}");
+            emit(&format!("{v}\n"));
         }
         EnvCommand::Sample {
             env,
@@ -60,13 +60,17 @@ pub fn env(cmd: EnvCommand) -> Outcome {
             out,
         } => {
             let d = domain(env);
+            if trajectories == 0 {
+                return Err(Failure::BadInput(
+                    "error: --trajectories must be at least 1".into(),
+                ));
+            }
             let format = Format::for_domain(d).ok_or_else(|| {
                 Failure::BadInput(format!("error: {} has no CSV format", d.name()))
             })?;
             let data =
                 flow_stages::sim::sample(d, policy(p), epsilon, trajectories, seed).map_err(bad)?;
-            flow_stages::data::csv::write(&out, &data, format)
-                .map_err(|e| Failure::Other(e.into()))?;
+            flow_stages::data::csv::write(&out, &data, format).map_err(bad)?;
             eprintln!(
                 "wrote {} trajectories to {} ({})",
                 data.trajectories.len(),
@@ -82,7 +86,7 @@ pub fn env(cmd: EnvCommand) -> Outcome {
                 None => guess_format(&file)?,
             };
             let data = flow_stages::data::csv::read(&file, format).map_err(bad)?;
-            println!("{}", DatasetStats::of(&data));
+            emit(&format!("{}\n", DatasetStats::of(&data)));
         }
     }
     Ok(crate::exit_code::OK)

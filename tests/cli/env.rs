@@ -695,7 +695,6 @@ fn malformed_files_are_refused_with_file_row_and_column() {
 }
 
 #[test]
-#[ignore = "bug: `flow env sample --trajectories 0` exits 0 and writes a header-only file that `flow env stats` refuses (`:1: column `file`: no trajectories`)"]
 fn an_empty_sample_is_refused_or_reads_back() {
     let sb = Sandbox::new();
     let out = sb.run(&w("env sample sepsis-pomdp --trajectories 0 --out z.csv"));
@@ -710,7 +709,6 @@ fn an_empty_sample_is_refused_or_reads_back() {
 }
 
 #[test]
-#[ignore = "bug: `flow env value|stats` print with println!, which panics (exit 101) on a closed stdout pipe instead of the quiet exit 0 `commands::emit` gives"]
 fn a_closed_stdout_pipe_ends_quietly() {
     let sb = Sandbox::new();
     sb.write(
@@ -734,7 +732,6 @@ fn a_closed_stdout_pipe_ends_quietly() {
 }
 
 #[test]
-#[ignore = "bug (validation gap): a real row after a Sepsis trajectory's terminal `Action_taken = -1` row is kept, joining two steps that are not consecutive"]
 fn a_real_row_after_the_terminal_row_is_refused() {
     let sb = Sandbox::new();
     let body = format!(
@@ -752,7 +749,6 @@ fn a_real_row_after_the_terminal_row_is_refused() {
 }
 
 #[test]
-#[ignore = "bug: an unwritable `flow env sample --out` repeats the OS error twice (`x.csv: No such file or directory (os error 2): No such file or directory (os error 2)`)"]
 fn an_unwritable_out_path_is_reported_once() {
     let sb = Sandbox::new();
     let out = sb.run(&w("env sample tutorbot --trajectories 3 --out nodir/x.csv"));

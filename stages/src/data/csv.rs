@@ -193,6 +193,8 @@ struct Open {
     steps: Vec<Step>,
     /// Row of the first non-zero reward, which must be the last real row.
     reward_row: Option<usize>,
+    /// Row of the terminal (`Action_taken = -1`) row, after which only padding may follow.
+    ended_row: Option<usize>,
 }
 
 struct Parser {
@@ -275,17 +277,26 @@ impl Parser {
                 first_row: row,
                 steps: Vec::new(),
                 reward_row: None,
+                ended_row: None,
             });
         }
         let step = match self.format {
             Format::SsrTutorbot => Some(self.tutor_step(rec, row)?),
             _ => self.sepsis_step(rec, row)?,
         };
-        if let Some(step) = step {
+        let Some(cur) = self.current.as_mut() else {
+            unreachable!("a trajectory is open")
+        };
+        let Some(step) = step else {
+            cur.ended_row.get_or_insert(row);
+            return Ok(());
+        };
+        {
+            if let Some(r) = cur.ended_row {
+                let msg = format!("a real row follows the trajectory's terminal row {r}");
+                return Err(csv_err(&self.path, row, "Action_taken", msg));
+            }
             let reward = step.reward;
-            let Some(cur) = self.current.as_mut() else {
-                unreachable!("a trajectory is open")
-            };
             if let Some(r) = cur.reward_row {
                 let msg = format!("reward on row {r} is not on the trajectory's last real row");
                 return Err(csv_err(&self.path, row, "Reward", msg));
