@@ -47,7 +47,7 @@ pub mod kinds {
     /// A selector's choice retrained on all data, with its true value.
     pub const RETRAIN: (&str, &str) = ("retrain", "1");
     /// The files of `results/<name>/`.
-    pub const REPORT: (&str, &str) = ("report", "1");
+    pub const REPORT: (&str, &str) = ("report", "2");
 }
 
 /// Every stage this crate provides.

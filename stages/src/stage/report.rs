@@ -7,7 +7,9 @@ use serde_json::json;
 
 use super::artifact::{ReportFiles, RetrainResult, ScoresArtifact};
 use crate::pipeline::Truth;
-use crate::select::{Selector, kendall_tau_b, spearman_rho};
+use crate::select::{
+    Selector, SplitPool, kendall_tau_b, resampled_true_value, spearman_rho, top_k_regret,
+};
 
 /// The files of `results/<name>/`: `scores.csv`, `selection.json`, `ah.csv`, `summary.md`.
 /// Built from artifacts only, so they are byte-identical for any `--jobs` or machine.
@@ -191,10 +193,19 @@ impl Stage for ReportStage {
         let mut md = String::new();
         let _ = writeln!(
             md,
-            "| selector | chosen AH | score ({}) | true value | regret | kendall | spearman |",
+            "| selector | chosen AH | score ({}) | true value | regret | top-3 regret | resampled true value | kendall | spearman |",
             p.estimator
         );
-        let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+        // The paper's figure procedure: redraw which splits a method sees, 500 times.
+        let pool = if scores.table.n_swapped_splits() == scores.table.n_splits()
+            && scores.table.n_splits() > 0
+        {
+            SplitPool::Halves
+        } else {
+            SplitPool::Splits
+        };
+        let mut rng = ctx.rng();
         for name in &p.selectors {
             let Some(r) = retrains.iter().find(|r| &r.selector == name) else {
                 continue;
@@ -203,26 +214,34 @@ impl Stage for ReportStage {
                 (Some(o), Some(v)) => format!("{:.4}", o - v),
                 _ => "-".into(),
             };
-            let (kt, sr) = match (name.parse::<Selector>(), oracle) {
+            let dash = || "-".to_string();
+            let (kt, sr, top3, resampled) = match (name.parse::<Selector>(), oracle) {
                 (Ok(s), Some(_)) if name != "oracle" => {
                     let sc = s.scores(&scores.table);
                     (
                         fmt_opt(kendall_tau_b(&sc, &truths)),
                         fmt_opt(spearman_rho(&sc, &truths)),
+                        top_k_regret(&scores.table, s, 3)
+                            .map(|x| format!("{x:.4}"))
+                            .unwrap_or_else(|_| dash()),
+                        resampled_true_value(&scores.table, s, pool, 500, &mut rng)
+                            .map(|x| format!("{x:.4}"))
+                            .unwrap_or_else(|_| dash()),
                     )
                 }
-                _ => ("-".into(), "-".into()),
+                _ => (dash(), dash(), dash(), dash()),
             };
-            let tv = r
-                .true_value
-                .map(|v| format!("{v:.4}"))
-                .unwrap_or_else(|| "-".into());
+            let tv = r.true_value.map(|v| format!("{v:.4}")).unwrap_or_else(dash);
             let _ = writeln!(
                 md,
-                "| {name} | `{}` | {:.4} | {tv} | {regret} | {kt} | {sr} |",
+                "| {name} | `{}` | {:.4} | {tv} | {regret} | {top3} | {resampled} | {kt} | {sr} |",
                 r.ah, r.score
             );
         }
+        let _ = writeln!(
+            md,
+            "\nTrue value: the chosen AH retrained on all data. Resampled: mean true value of the choice over 500 random draws of the splits the method sees (the paper's figure procedure; the AH is retrained on all data)."
+        );
         if p.truth == Truth::None {
             let _ = writeln!(
                 md,
