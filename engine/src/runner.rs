@@ -1,7 +1,7 @@
 use std::collections::{BTreeMap, HashSet};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use flow_cache::{Cache, Claim, Owner, ResultRow, TaskKey};
@@ -30,6 +30,10 @@ pub struct Runner {
     cancel: Arc<AtomicBool>,
     reporter: Arc<dyn Reporter>,
     counts: Mutex<Counts>,
+    /// Keys some thread of this process is computing: claims in the index tell processes
+    /// apart, this tells threads apart (two retrains may ask for one training at once).
+    in_flight: Mutex<HashSet<TaskKey>>,
+    in_flight_done: Condvar,
 }
 
 #[derive(Default)]
@@ -64,6 +68,8 @@ impl Runner {
             cancel: Arc::new(AtomicBool::new(false)),
             reporter,
             counts: Mutex::new(Counts::default()),
+            in_flight: Mutex::new(HashSet::new()),
+            in_flight_done: Condvar::new(),
         }
     }
 
@@ -178,6 +184,10 @@ impl Runner {
             if self.cancelled() {
                 return Err(Error::Interrupted);
             }
+            let Some(_mine) = self.start_local(key) else {
+                waited = true;
+                continue; // another thread finished (or gave up); look again
+            };
             match self.cache.index().claim(&key, &self.owner)? {
                 Claim::Done => continue,
                 Claim::HeldBy(holder) => {
@@ -196,6 +206,23 @@ impl Runner {
                 }
             }
         }
+    }
+
+    /// Marks `key` as being computed by this thread. If another thread already is, waits
+    /// until it stops and returns `None`.
+    fn start_local(&self, key: TaskKey) -> Option<InFlight<'_>> {
+        let mut set = self.in_flight.lock().unwrap_or_else(|p| p.into_inner());
+        if set.contains(&key) {
+            while set.contains(&key) {
+                set = self
+                    .in_flight_done
+                    .wait(set)
+                    .unwrap_or_else(|p| p.into_inner());
+            }
+            return None;
+        }
+        set.insert(key);
+        Some(InFlight { runner: self, key })
     }
 
     fn input_bytes(&self, key: &TaskKey, consumer: &TaskSpec) -> Result<Arc<Vec<u8>>> {
@@ -282,6 +309,24 @@ impl Runner {
             seconds,
         });
         Ok(Arc::new(bytes))
+    }
+}
+
+/// Removes a key from the in-flight set when the computing thread is done with it.
+struct InFlight<'a> {
+    runner: &'a Runner,
+    key: TaskKey,
+}
+
+impl Drop for InFlight<'_> {
+    fn drop(&mut self) {
+        let mut set = self
+            .runner
+            .in_flight
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        set.remove(&self.key);
+        self.runner.in_flight_done.notify_all();
     }
 }
 

@@ -273,3 +273,28 @@ fn stages_can_require_tasks_at_run_time() {
     let s = run(dir.path(), &dag, LocalExecutor::builder().jobs(1).build());
     assert_eq!(s.total().executed, 0);
 }
+
+#[test]
+fn threads_of_one_process_never_compute_a_run_time_task_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut dag = Dag::new();
+    let c = dag
+        .add(TaskSpec::new(
+            Fingerprint::new("const", "1", json!({"value": 5}), vec![]),
+            "c",
+        ))
+        .unwrap();
+    for n in 0..8 {
+        dag.add(TaskSpec::new(
+            Fingerprint::new("dynamic", "1", json!({"of": c, "n": n}), vec![c]),
+            format!("d{n}"),
+        ))
+        .unwrap();
+    }
+    let s = run(dir.path(), &dag, LocalExecutor::builder().jobs(8).build());
+    assert_eq!(s.total().failed, 0);
+    let cache = Cache::open(dir.path()).unwrap();
+    let counts = cache.index().execution_counts().unwrap();
+    assert!(counts.iter().all(|(_, n)| *n == 1), "{counts:?}");
+    assert_eq!(counts.len(), 1 + 8 + 1);
+}
