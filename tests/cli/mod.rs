@@ -1,5 +1,6 @@
 //! Tests of the `flow` binary, each in a temporary directory with `FLOW_*` cleared.
 
+mod algorithms;
 mod bad_yaml;
 mod env;
 mod pipelines;

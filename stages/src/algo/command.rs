@@ -17,7 +17,8 @@
 //!    `full_state` appears only when known. This is the serde form of [`Dataset`]'s
 //!    trajectories.
 //! 2. flow removes any old `<workdir>/policy.json`, then runs `sh -c <command>` in the
-//!    working directory with stdin closed. Before that, every placeholder in the template
+//!    directory `flow` was started in (so relative script paths work as typed), stdin
+//!    closed. Before that, every placeholder in the template
 //!    is replaced: `{train}` and `{policy}` by the absolute paths (single-quoted for the
 //!    shell when they contain anything beyond `[A-Za-z0-9_./-]`), `{seed}` by the task's
 //!    seed, and `{name}` by the AH pair's parameter `name`: numbers print canonically
@@ -136,7 +137,6 @@ pub fn train_command(p: &CommandParams, data: &Dataset, ctx: &CommandContext) ->
     let out = Command::new("sh")
         .arg("-c")
         .arg(&cmdline)
-        .current_dir(&workdir)
         .stdin(Stdio::null())
         .output()
         .map_err(|e| {
