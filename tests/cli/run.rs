@@ -132,6 +132,15 @@ fn jobs_and_order_do_not_change_a_byte() {
         .unwrap();
     assert_eq!(out.status.code(), Some(0));
     assert_eq!(results(a.path(), "small"), results(b.path(), "small"));
+    // Every artifact, trained policies included, is the same bytes under the same key.
+    let artifacts = |sb: &Sandbox| -> BTreeMap<String, String> {
+        let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
+        let rows = cache.index().all_results().unwrap();
+        rows.into_iter().map(|r| (r.key.to_hex(), r.artifact.to_hex())).collect()
+    };
+    let (aa, ab) = (artifacts(&a), artifacts(&b));
+    assert!(aa.len() > 200, "{}", aa.len());
+    assert_eq!(aa, ab);
 }
 
 #[test]
