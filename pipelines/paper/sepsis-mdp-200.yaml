@@ -1,0 +1,68 @@
+# Sepsis-MDP (full 1440 states observed), N=200 patients. Algorithms as in the paper's
+# Table "domain-details": BC, BCQ, MBS-QI, P-MDP, POIS, BC+POIS, BC+mini-POIS, each with
+# its appendix grid: 27 + 27 + 81 + 81 + 81 + 81 + 81 = 459 AH pairs.
+#
+# The paper reports 383 pairs for this domain, which no combination of the appendix grids
+# gives (without P-MDP: 378; the text says P-MDP was "too slow to train" on 1440 states,
+# so the paper's 383 is most likely 378 + 5 P-MDP runs, which the paper does not
+# identify). Planning on 1440 states is cheap here, so the full P-MDP grid is kept;
+# delete that entry for the paper's 378-pair set of the other algorithms.
+# Train tasks: 459 x (2 x 10 + 5 + 1) = 11934.
+name: paper-sepsis-mdp-200
+seed: 0
+
+dataset:
+  env: sepsis-mdp
+  trajectories: 200
+  behavior: {policy: optimal, epsilon: 0.05}
+
+truth: exact
+
+algorithms:
+  # BC: 3 x 3 x 3 = 27
+  - algo: bc
+    grid:
+      hidden: [[32, 32], [64, 64], [128, 128]]
+      epochs: [15, 20, 25]
+      safety: [0, 0.01, 0.05]
+  # BCQ: 3 x 3 x 3 = 27 (the paper's "dimension 32" is two layers of 32)
+  - algo: bcq
+    grid:
+      hidden: [32, 64, 128]
+      epochs: [15, 20, 25]
+      threshold: [0.1, 0.3, 0.5]
+  # MBS-QI: 3 x 3 x 3 x 3 = 81
+  - algo: mbsqi
+    grid:
+      hidden: [32, 64, 128]
+      epochs: [15, 20, 25]
+      threshold: [0.1, 0.3, 0.5]
+      beta: [1.0, 2.0, 4.0]
+  # POIS, BC+POIS, BC+mini-POIS (batch of 4 trajectories): 81 each
+  - algo: pois
+    grid: &pois_grid
+      hidden: [[32, 32], [64, 64], [128, 128]]
+      epochs: [15, 20, 25]
+      safety: [0, 0.01, 0.05]
+      ess_penalty: [0, 0.01, 0.05]
+  - algo: bc_pois
+    grid: *pois_grid
+  - algo: bc_mini_pois
+    grid: *pois_grid
+  # P-MDP: 3 x 3 x 3 x 3 = 81
+  - algo: pmdp
+    grid:
+      iterations: [1000, 5000, 10000]
+      beta: [0, 0.1, 0.5]
+      ensembles: [3, 5, 7]
+      temperature: [0.05, 0.1, 0.2]
+
+splits:
+  # The paper's figure procedure trains every AH pair on 10 RRS splits and their swaps;
+  # rrs-2/rrs-5/nested-cv-5 read the first 2/5 of them.
+  rrs: {repeats: 10, valid_fraction: 0.5}
+  cv: [2, 5]
+
+ope: wis
+
+selectors: [one-split, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]

@@ -1,0 +1,71 @@
+# Sepsis-POMDP, N=200 patients: the paper's 540 AH pairs (appendix "Sepsis-POMDP and
+# Sepsis-MDP Experiment Details"; BC 27, BCQ 27, MBS-QI 81, POIS 81, BC+POIS 81,
+# BC+mini-POIS 81, P-MDP 81, MOPO 81). Data: 200 trajectories simulated from the
+# marginalised epsilon-optimal behaviour policy (epsilon 0.05), as in the authors'
+# marginalized_sepsis_200_w_noise_05.csv. Truth: exact value on the simulator's model.
+# Train tasks: 540 x (2 x 10 + 5 + 1) = 14040.
+name: paper-sepsis-pomdp-200
+seed: 0
+
+dataset:
+  env: sepsis-pomdp
+  trajectories: 200
+  behavior: {policy: optimal, epsilon: 0.05}
+
+truth: exact
+
+algorithms:
+  # BC: 3 x 3 x 3 = 27
+  - algo: bc
+    grid:
+      hidden: [[32, 32], [64, 64], [128, 128]]
+      epochs: [15, 20, 25]
+      safety: [0, 0.01, 0.05]
+  # BCQ: 3 x 3 x 3 = 27 (the paper's "dimension 32" is two layers of 32)
+  - algo: bcq
+    grid:
+      hidden: [32, 64, 128]
+      epochs: [15, 20, 25]
+      threshold: [0.1, 0.3, 0.5]
+  # MBS-QI: 3 x 3 x 3 x 3 = 81
+  - algo: mbsqi
+    grid:
+      hidden: [32, 64, 128]
+      epochs: [15, 20, 25]
+      threshold: [0.1, 0.3, 0.5]
+      beta: [1.0, 2.0, 4.0]
+  # POIS, BC+POIS, BC+mini-POIS (batch of 4 trajectories): 81 each
+  - algo: pois
+    grid: &pois_grid
+      hidden: [[32, 32], [64, 64], [128, 128]]
+      epochs: [15, 20, 25]
+      safety: [0, 0.01, 0.05]
+      ess_penalty: [0, 0.01, 0.05]
+  - algo: bc_pois
+    grid: *pois_grid
+  - algo: bc_mini_pois
+    grid: *pois_grid
+  # P-MDP: 3 x 3 x 3 x 3 = 81
+  - algo: pmdp
+    grid:
+      iterations: [1000, 5000, 10000]
+      beta: [0, 0.1, 0.5]
+      ensembles: [3, 5, 7]
+      temperature: [0.05, 0.1, 0.2]
+  # MOPO: 3 x 3 x 3 x 3 = 81
+  - algo: mopo
+    grid:
+      hidden: [[32, 32], [64, 64], [128, 128]]
+      iterations: [1000, 2000, 3000]
+      lambda: [0, 0.1, 0.2]
+      ensembles: [3, 4, 5]
+
+splits:
+  # The paper's figure procedure trains every AH pair on 10 RRS splits and their swaps;
+  # rrs-2/rrs-5/nested-cv-5 read the first 2/5 of them.
+  rrs: {repeats: 10, valid_fraction: 0.5}
+  cv: [2, 5]
+
+ope: wis
+
+selectors: [one-split, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]

@@ -1,0 +1,49 @@
+# TutorBot, N=200 students (uniform random behaviour policy, as in the authors'
+# student_200_rand.csv). Algorithms as in the paper's Table "domain-details": BC, POIS,
+# BC+POIS, BC+mini-POIS, with the appendix grids (the BC and POIS tables name TutorBot
+# N=200): 27 + 81 + 81 + 81 = 270 AH pairs.
+#
+# The paper reports 81 pairs for TutorBot, which is one POIS-family grid; the appendix
+# does not say which algorithms/grid points make up those 81 (the TutorBot section only
+# says "We trained BC+POIS, POIS, and BC+mini-POIS"). All four listed grids are kept;
+# keep only one POIS-family entry for an 81-pair run.
+# Truth: mean return of 1000 simulated students per policy, as the authors did.
+# Train tasks: 270 x (2 x 10 + 5 + 1) = 7020.
+name: paper-tutorbot-200
+seed: 0
+
+dataset:
+  env: tutorbot
+  trajectories: 200
+  behavior: {policy: uniform}
+
+truth: {rollouts: 1000}
+
+algorithms:
+  # BC: 27
+  - algo: bc
+    grid:
+      hidden: [[32, 32], [64, 64], [128, 128]]
+      epochs: [15, 20, 25]
+      safety: [0, 0.01, 0.05]
+  # POIS, BC+POIS, BC+mini-POIS (batch of 4 trajectories): 81 each
+  - algo: pois
+    grid: &pois_grid
+      hidden: [[32, 32], [64, 64], [128, 128]]
+      epochs: [15, 20, 25]
+      safety: [0, 0.01, 0.05]
+      ess_penalty: [0, 0.01, 0.05]
+  - algo: bc_pois
+    grid: *pois_grid
+  - algo: bc_mini_pois
+    grid: *pois_grid
+
+splits:
+  # The paper's figure procedure trains every AH pair on 10 RRS splits and their swaps;
+  # rrs-2/rrs-5/nested-cv-5 read the first 2/5 of them.
+  rrs: {repeats: 10, valid_fraction: 0.5}
+  cv: [2, 5]
+
+ope: wis
+
+selectors: [one-split, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
