@@ -15,6 +15,9 @@ dataset:
   env: sepsis-mdp
   trajectories: 200
   behavior: {policy: optimal, epsilon: 0.05}
+  # The authors' file instead, with the same truth:
+  #   csv: /work/shared/reference/ssr-data/marginalized_sepsis_200_w_noise_05_full_states.csv
+  #   format: ssr-sepsis-full
 
 truth: exact
 
@@ -65,4 +68,6 @@ splits:
 
 ope: wis
 
+# `bca` (BCa lower bound on the first split) is left out: in this build it fails at run
+# time ("BCa is not available in this build yet"). Add it here once it runs.
 selectors: [one-split, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]

@@ -3,6 +3,10 @@
 # BC+mini-POIS 81, P-MDP 81, MOPO 81). Data: 1000 trajectories simulated from the
 # marginalised epsilon-optimal behaviour policy (epsilon 0.05), as in the authors'
 # marginalized_sepsis_1000_w_noise_05.csv. Truth: exact value on the simulator's model.
+# Notes on our implementations (stages/src/algo/): MOPO is tabular here, so its `hidden`
+# dimension does not change the trained policy's distribution (81 pairs, 27 distinct
+# settings); P-MDP's value iteration stops at convergence, usually well before the
+# grid's 1000 sweeps, so `iterations` rarely matters. Both are kept to match the count.
 # Train tasks: 540 x (2 x 10 + 5 + 1) = 14040.
 name: paper-sepsis-pomdp-1000
 seed: 0
@@ -11,6 +15,9 @@ dataset:
   env: sepsis-pomdp
   trajectories: 1000
   behavior: {policy: optimal, epsilon: 0.05}
+  # The authors' file instead (same policy, their draw), with the same truth:
+  #   csv: /work/shared/reference/ssr-data/marginalized_sepsis_1000_w_noise_05.csv
+  #   format: ssr-sepsis
 
 truth: exact
 
@@ -68,4 +75,6 @@ splits:
 
 ope: wis
 
+# `bca` (BCa lower bound on the first split) is left out: in this build it fails at run
+# time ("BCa is not available in this build yet"). Add it here once it runs.
 selectors: [one-split, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]

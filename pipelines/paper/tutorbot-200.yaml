@@ -16,6 +16,9 @@ dataset:
   env: tutorbot
   trajectories: 200
   behavior: {policy: uniform}
+  # The authors' file instead (then `truth` must stay {rollouts: N}):
+  #   csv: /work/shared/reference/ssr-data/student_200_rand.csv
+  #   format: ssr-tutorbot
 
 truth: {rollouts: 1000}
 
@@ -46,4 +49,6 @@ splits:
 
 ope: wis
 
+# `bca` (BCa lower bound on the first split) is left out: in this build it fails at run
+# time ("BCa is not available in this build yet"). Add it here once it runs.
 selectors: [one-split, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
