@@ -24,4 +24,4 @@ splits:
 
 ope: wis
 
-selectors: [one-split, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
+selectors: [one-split, bca, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]

@@ -75,6 +75,4 @@ splits:
 
 ope: wis
 
-# `bca` (BCa lower bound on the first split) is left out: in this build it fails at run
-# time ("BCa is not available in this build yet"). Add it here once it runs.
-selectors: [one-split, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
+selectors: [one-split, bca, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]

@@ -5,4 +5,5 @@ mod bad_yaml;
 mod env;
 mod pipelines;
 mod run;
+mod shipped;
 mod util;

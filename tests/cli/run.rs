@@ -136,7 +136,9 @@ fn jobs_and_order_do_not_change_a_byte() {
     let artifacts = |sb: &Sandbox| -> BTreeMap<String, String> {
         let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
         let rows = cache.index().all_results().unwrap();
-        rows.into_iter().map(|r| (r.key.to_hex(), r.artifact.to_hex())).collect()
+        rows.into_iter()
+            .map(|r| (r.key.to_hex(), r.artifact.to_hex()))
+            .collect()
     };
     let (aa, ab) = (artifacts(&a), artifacts(&b));
     assert!(aa.len() > 200, "{}", aa.len());

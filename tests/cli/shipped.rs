@@ -1,0 +1,40 @@
+//! The pipeline files we ship plan cleanly and hold the grids they claim.
+
+use std::collections::HashSet;
+
+use serde_json::Value;
+
+use super::util::{Sandbox, text};
+
+fn plan(file: &str) -> Value {
+    let sb = Sandbox::new();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
+    let out = sb.run(&["plan", path.to_str().unwrap(), "--json"]);
+    assert_eq!(out.status.code(), Some(0), "{file}: {}", text(&out).1);
+    serde_json::from_str(&text(&out).0).unwrap()
+}
+
+/// (AH pairs, train tasks) of a plan.
+fn counts(plan: &Value) -> (usize, usize) {
+    let tasks = plan["tasks"].as_array().unwrap();
+    let trains: Vec<&Value> = tasks.iter().filter(|t| t["stage"] == "train").collect();
+    let ahs: HashSet<&str> = trains.iter().map(|t| t["ah"].as_str().unwrap()).collect();
+    (ahs.len(), trains.len())
+}
+
+#[test]
+fn shipped_pipelines_hold_the_papers_grids() {
+    // (file, AH pairs, RRS repeats K, extra CV folds M): train tasks = H x (2K + M + 1).
+    for (file, h, k, m) in [
+        ("pipelines/paper/sepsis-pomdp-1000.yaml", 540, 10, 5),
+        ("pipelines/paper/sepsis-pomdp-200.yaml", 540, 10, 5),
+        ("pipelines/paper/sepsis-pomdp-5000.yaml", 148, 10, 5),
+        ("pipelines/paper/sepsis-mdp-200.yaml", 459, 10, 5),
+        ("pipelines/paper/tutorbot-200.yaml", 270, 10, 5),
+        ("pipelines/chain.yaml", 6, 5, 5),
+        ("pipelines/sepsis.yaml", 36, 5, 5),
+    ] {
+        let p = plan(file);
+        assert_eq!(counts(&p), (h, h * (2 * k + m + 1)), "{file}");
+    }
+}
