@@ -1,4 +1,4 @@
-# The embedded default: Sepsis-POMDP, 1000 behaviour trajectories, 36 AH pairs over six
+# The embedded default: Sepsis-POMDP, 1000 behaviour trajectories, 36 AH pairs over seven
 # algorithms, every selection method of the paper. From a cold cache it runs in a few
 # minutes on 2 cores; a second run reads everything from the cache.
 name: sepsis-pomdp-1000
@@ -12,7 +12,7 @@ splits:
   cv: [2, 5]
 algorithms:
   - algo: pmdp
-    grid: {beta: [0, 0.1, 0.5], temperature: [0.05, 0.2], ensembles: [3, 7]}
+    grid: {beta: [0, 0.1, 0.5], temperature: [0.05, 0.1, 0.2], ensembles: [3, 7]}
   - algo: bc
     grid: {hidden: [[32, 32], [64, 64]], safety: [0, 0.01, 0.05]}
     params: {epochs: 15}
@@ -24,6 +24,8 @@ algorithms:
     params: {hidden: 32, epochs: 15}
   - algo: bc_mini_pois
     grid: {ess_penalty: [0, 0.05]}
+    params: {hidden: [32, 32], epochs: 15}
+  - algo: bc_pois
     params: {hidden: [32, 32], epochs: 15}
   - algo: mopo
     grid: {lambda: [0, 0.1, 0.2]}
