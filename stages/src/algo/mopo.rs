@@ -39,6 +39,18 @@
 //!    these terminating domains (Sepsis ends at death or discharge) rewards *delaying* the
 //!    end and, in tests, turned the optimal action around.
 //!
+//! Measured on Sepsis-POMDP behaviour data (`sepsis_report`, exact values; behaviour
+//! -0.082): this MOPO is weak, about -0.4 to -0.6 at N=1000 and 5000 for lambda 0-1. With
+//! lambda 0 it is the plain observation-level MLE planner (its greedy policy, -0.417 at
+//! N=1000, is exactly P-MDP's with one model and beta 0), which chases rarely logged
+//! actions that happened to end well: deaths rise from 0.33 to about 0.6. The penalty
+//! does not single those out: `max_i ||Sigma_i||` is mostly the aleatoric spread of the
+//! next observation, done flag and reward, so a once-logged pair costs only 2-4 times a
+//! common one, and the actions that sometimes discharge (a spread-out outcome) pay most;
+//! at lambda 1 the greedy policy almost never discharges (0.001). The fixed softmax
+//! `alpha = 0.1` costs another 0.1-0.2, as randomised treatment does in Sepsis (the
+//! behaviour policy's own most likely action scores 0.117). No defect was found.
+//!
 //! `hidden` and `lr` have no role in this tabular version (they still enter the AH pair's
 //! identity); `batch` is the number of rollouts per iteration. Continuous domains
 //! (TutorBot) are not supported and return [`Error::Algo`].
@@ -91,6 +103,16 @@ impl Buffer {
 
 /// Trains `mopo` on `data`: a [`Policy::Table`] of `(n_obs, n_actions)`.
 pub(crate) fn train(p: &MopoParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+    let (q, n_obs, n_actions) = q_values(p, data, rng)?;
+    Ok(softmax_table(&q, n_obs, n_actions, ALPHA))
+}
+
+/// The learned `Q`, row-major `(n_obs, n_actions)`, with `n_obs` and `n_actions`.
+fn q_values(
+    p: &MopoParams,
+    data: &Dataset,
+    rng: &mut ChaCha20Rng,
+) -> Result<(Vec<f64>, usize, usize)> {
     let Some(n_obs) = data.n_obs() else {
         return Err(Error::Algo {
             algo: "mopo",
@@ -204,7 +226,7 @@ pub(crate) fn train(p: &MopoParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Re
             q[pair] = (buf.reward_sum[pair] + GAMMA * future) / w;
         }
     }
-    Ok(softmax_table(&q, n_obs, n_actions, ALPHA))
+    Ok((q, n_obs, n_actions))
 }
 
 /// The logged transitions with their regression targets. Errors if feature lengths differ.
@@ -503,5 +525,52 @@ mod tests {
             Err(e) => println!("command skipped: {e}"),
         }
         let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// Exact Sepsis-POMDP values and outcomes of MOPO policies (behaviour data, seed 5):
+    /// a report, not a check. Run with
+    /// `cargo test -p flow-stages --lib mopo::tests::sepsis_report -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "report"]
+    fn sepsis_report() {
+        use crate::sim::sepsis::{HORIZON, SepsisModel, exact_outcomes, full_state_table};
+        let outcomes = |pol: &Policy| {
+            let table = full_state_table(pol).unwrap();
+            let (death, discharge, len) = exact_outcomes(SepsisModel::cached(), &table, HORIZON);
+            format!(
+                "{:.3} (death {death:.3}, discharge {discharge:.3}, length {len:.1})",
+                discharge - death
+            )
+        };
+        let behaviour = crate::sim::named_policy(
+            DomainKind::SepsisPomdp,
+            crate::sim::NamedPolicy::Behavior,
+            0.05,
+        )
+        .unwrap();
+        println!("behaviour {}", outcomes(&behaviour));
+        for n in [1000usize, 5000] {
+            let data = crate::sim::sample(
+                DomainKind::SepsisPomdp,
+                crate::sim::NamedPolicy::Behavior,
+                0.05,
+                n,
+                5,
+            )
+            .unwrap();
+            for lambda in [0.0, 0.1, 0.3, 1.0] {
+                let (q, n_obs, n_a) = q_values(
+                    &params(lambda, 2000),
+                    &data,
+                    &mut ChaCha20Rng::seed_from_u64(1),
+                )
+                .unwrap();
+                println!(
+                    "N={n} lambda {lambda}: alpha 0.1 {}; greedy {}",
+                    outcomes(&softmax_table(&q, n_obs, n_a, ALPHA)),
+                    outcomes(&softmax_table(&q, n_obs, n_a, 1e-9)),
+                );
+            }
+        }
     }
 }
