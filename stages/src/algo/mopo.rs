@@ -40,13 +40,15 @@
 //!    end and, in tests, turned the optimal action around.
 //!
 //! Measured on Sepsis-POMDP behaviour data (`sepsis_report`, exact values; behaviour
-//! -0.082): this MOPO is weak, about -0.4 to -0.6 at N=1000 and 5000 for lambda 0-1. With
+//! -0.082): this MOPO is weak, -0.38 to -0.60 at N=1000 and 5000 for lambda 0-1. With
 //! lambda 0 it is the plain observation-level MLE planner (its greedy policy, -0.417 at
-//! N=1000, is exactly P-MDP's with one model and beta 0), which chases rarely logged
-//! actions that happened to end well: deaths rise from 0.33 to about 0.6. The penalty
+//! N=1000, is exactly that of P-MDP with one model and beta 0 planned to the discounted
+//! fixed point), which chases rarely logged actions that happened to end well: deaths
+//! rise from 0.33 to about 0.6. The penalty
 //! does not single those out: `max_i ||Sigma_i||` is mostly the aleatoric spread of the
-//! next observation, done flag and reward, so a once-logged pair costs only 2-4 times a
-//! common one, and the actions that sometimes discharge (a spread-out outcome) pay most;
+//! next observation, done flag and reward: a once-logged pair costs at most
+//! `lambda * ||diag(v0)||_F`, the pooled spread, which common pairs with varied outcomes
+//! approach, and the actions that sometimes discharge (a spread-out outcome) pay most;
 //! at lambda 1 the greedy policy almost never discharges (0.001). The fixed softmax
 //! `alpha = 0.1` costs another 0.1-0.2, as randomised treatment does in Sepsis (the
 //! behaviour policy's own most likely action scores 0.117). No defect was found.
