@@ -7,7 +7,10 @@
 //!    split is the deterministic reading of that, and it keeps the members distinct.)
 //!    Model `i` estimates `P_i(s'|s,a)` over the observations plus one absorbing terminal
 //!    state (the last step of a trajectory leads there) and `r_i(s,a)`, the mean logged
-//!    reward of `(s,a)`.
+//!    reward of `(s,a)`. A trajectory cut off by the horizon (Sepsis: 20 steps, reward 0)
+//!    also ends there, as in the authors' code; modelling such a step as censored
+//!    instead (reward kept, successor drawn like the pair's logged moves) moved exact
+//!    Sepsis-POMDP values by under 0.1 and for the worse at N=1000, so it is not done.
 //! 2. **Pessimism.** With `n_i(s,a)` the count of `(s,a)` in model `i`'s share, its reward
 //!    is `clip(r_i - beta * sqrt(2 ln(1/delta) / n_i), -1, 1)`, `delta = 0.05`; the clip
 //!    range is Sepsis's reward range, as in the paper. A model that never saw `(s,a)`
@@ -20,8 +23,8 @@
 //!    noise). The episodes the policy is judged on last at most `H` steps, `H` the
 //!    longest logged trajectory (Sepsis: its 20-step horizon), so we run `H` backups of
 //!    value iteration with the paper's gamma 0.99 from `V = 0` and take the policy from
-//!    `Q_H`, the values with a whole episode to go. The authors' code iterated to the
-//!    infinite-horizon fixed point instead, which plans for outcomes beyond step 20 that
+//!    `Q_H`, the values with a whole episode to go. The authors' code ran value iteration
+//!    until it converged (at most 600 sweeps) instead, which plans for outcomes beyond step 20 that
 //!    the episode never reaches. On Sepsis-POMDP behaviour data (exact values, data seeds
 //!    1, 2, 3, 5; `planner_report`) the `H`-step planner is better on every seed: the
 //!    best of the paper's 27 cells rose from 0.044-0.085 to 0.075-0.097, the cell beta
@@ -32,6 +35,18 @@
 //!    value moves by more than 1e-12.
 //! 4. **Policy.** `softmax(Q(s,.) / temperature)` for every observation. Actions never
 //!    logged at `s` have `Q = -1`; an observation never logged gets the uniform row.
+//!
+//! What limits it on Sepsis-POMDP (behaviour data seed 5, exact values; behaviour
+//! -0.082): on-policy the single unpenalised model is right (it predicts -0.097 for the
+//! behaviour policy), but with one model and beta 0 nothing keeps the plan near the data,
+//! and its greedy policy exploits rarely logged actions that happened to end well
+//! (model 0.60, truth -0.48 at N=5000; on the fully observed Sepsis-MDP too: 0.70 and
+//! -0.42; `model_report`).
+//! Splitting into 1/N shares is itself pessimism: an action must appear in every share
+//! to escape the halting penalty, so 5 models with beta 0 are greedy-good (0.18-0.21).
+//! And the softmax is costly: Sepsis punishes randomised treatment (the behaviour
+//! policy's own most likely action scores 0.117, its 5% noise costs 0.2), and the model
+//! agrees (beta 0, 5 models: 0.29 greedy, 0.05 at temperature 0.05, -0.13 at 0.1).
 //!
 //! Tabular domains only: TutorBot is an error. Costs O(H x distinct logged
 //! `(s, a, s')`).
@@ -745,6 +760,40 @@ pub(crate) mod tests {
                         max(&greedy)
                     );
                 }
+            }
+        }
+    }
+
+    /// Model-predicted against exact values of P-MDP policies, N=5000, data seed 5: a
+    /// report, not a check (`cargo test -p flow-stages --lib pmdp::tests::model_report
+    /// -- --ignored --nocapture`).
+    #[test]
+    #[ignore = "report"]
+    fn model_report() {
+        for (domain, n_obs) in [
+            (DomainKind::SepsisPomdp, 144),
+            (DomainKind::SepsisMdp, 1440),
+        ] {
+            let data = crate::sim::sample(domain, crate::sim::NamedPolicy::Behavior, 0.05, 5000, 5)
+                .unwrap();
+            for (beta, ensembles) in [(0.0, 1), (0.0, 5), (0.1, 5)] {
+                let mut line = format!("{} beta {beta} models {ensembles}:", domain.name());
+                for temperature in [1e-9, 0.05, 0.1] {
+                    let p = PmdpParams {
+                        iterations: 1000,
+                        beta,
+                        ensembles,
+                        temperature,
+                    };
+                    let model = mixture(&p, &data, n_obs, 8, &mut ChaCha20Rng::seed_from_u64(1));
+                    let policy = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
+                    line += &format!(
+                        " T {temperature}: model {:.3} exact {:.3};",
+                        model_value(&model, &policy, &data, 20),
+                        exact(&policy)
+                    );
+                }
+                println!("{line}");
             }
         }
     }
