@@ -189,3 +189,28 @@ fn the_command_example_runs_as_documented() {
     );
     assert!(all.iter().all(|r| r[6].parse::<f64>().is_ok()), "{all:?}");
 }
+
+#[test]
+fn pmdp_with_no_penalty_beats_behaviour_on_5000_trajectories() {
+    // The issue's check, with a near-greedy softmax: in Sepsis a randomised treatment is
+    // itself costly (the behaviour policy's 5% noise costs about 0.2), so the check is on
+    // the plan, not on the temperature.
+    let sb = Sandbox::new();
+    sb.write(
+        "p.yaml",
+        "name: pmdp\nseed: 5\ndataset: {env: sepsis-pomdp, trajectories: 5000}\nsplits: {}\nalgorithms:\n\
+         \x20 - algo: pmdp\n    params: {beta: 0, temperature: 0.01}\nselectors: [oracle]\n",
+    );
+    let out = sb.run(&["run", "p.yaml"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out).1);
+    let v = true_values(&sb, "pmdp");
+    let behaviour = value(
+        &sb,
+        &["env", "value", "sepsis-pomdp", "--policy", "behavior"],
+    );
+    assert!(
+        v["pmdp"] > behaviour + 0.15,
+        "pmdp {} vs behaviour {behaviour}",
+        v["pmdp"]
+    );
+}

@@ -138,7 +138,8 @@ impl PoisParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PmdpParams {
-    /// Planning iterations.
+    /// Cap on value-iteration backups. Planning stops at the longest logged episode (20 for
+    /// Sepsis) first, so the paper's grid values 1000/5000/10000 give the same policy.
     #[serde(default = "PmdpParams::iterations_default")]
     pub iterations: usize,
     /// Hoeffding penalty coefficient.
