@@ -158,20 +158,27 @@ pub enum NamedPolicyArg {
     Uniform,
 }
 
+/// An environment and one of its named policies.
+#[derive(Debug, Args)]
+pub struct EnvPolicy {
+    /// Environment.
+    #[arg(value_enum)]
+    pub env: EnvName,
+    /// Policy.
+    #[arg(long, value_enum, default_value = "behavior")]
+    pub policy: NamedPolicyArg,
+    /// Noise of the behaviour policy.
+    #[arg(long, default_value_t = 0.05)]
+    pub epsilon: f64,
+}
+
 /// `flow env ...`.
 #[derive(Debug, Subcommand)]
 pub enum EnvCommand {
     /// Print a policy's true value (exact, or by rollouts for TutorBot).
     Value {
-        /// Environment.
-        #[arg(value_enum)]
-        env: EnvName,
-        /// Policy.
-        #[arg(long, value_enum, default_value = "behavior")]
-        policy: NamedPolicyArg,
-        /// Noise of the behaviour policy.
-        #[arg(long, default_value_t = 0.05)]
-        epsilon: f64,
+        #[command(flatten)]
+        what: EnvPolicy,
         /// Rollouts (TutorBot).
         #[arg(long)]
         rollouts: Option<usize>,
@@ -181,15 +188,8 @@ pub enum EnvCommand {
     },
     /// Simulate trajectories and write them in the matching SSR CSV format.
     Sample {
-        /// Environment.
-        #[arg(value_enum)]
-        env: EnvName,
-        /// Policy.
-        #[arg(long, value_enum, default_value = "behavior")]
-        policy: NamedPolicyArg,
-        /// Noise of the behaviour policy.
-        #[arg(long, default_value_t = 0.05)]
-        epsilon: f64,
+        #[command(flatten)]
+        what: EnvPolicy,
         /// Number of trajectories.
         #[arg(long)]
         trajectories: usize,

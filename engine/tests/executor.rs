@@ -1,6 +1,6 @@
 //! The executor on toy stages: caching, determinism across job counts and orders,
-#![allow(clippy::unwrap_used)]
 //! failure handling, corruption recovery, concurrent runners and run-time tasks.
+#![allow(clippy::unwrap_used)]
 
 use std::sync::{Arc, Mutex};
 

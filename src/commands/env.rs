@@ -3,7 +3,7 @@ use flow_stages::data::{DatasetStats, DomainKind};
 use flow_stages::sim::NamedPolicy;
 
 use super::{Failure, Outcome, emit};
-use crate::cli::{EnvCommand, EnvName, NamedPolicyArg};
+use crate::cli::{EnvCommand, EnvName, EnvPolicy, NamedPolicyArg};
 
 fn domain(e: EnvName) -> DomainKind {
     match e {
@@ -30,9 +30,12 @@ fn bad(e: flow_stages::Error) -> Failure {
 pub fn env(cmd: EnvCommand) -> Outcome {
     match cmd {
         EnvCommand::Value {
-            env,
-            policy: p,
-            epsilon,
+            what:
+                EnvPolicy {
+                    env,
+                    policy: p,
+                    epsilon,
+                },
             rollouts,
             seed,
         } => {
@@ -52,9 +55,12 @@ pub fn env(cmd: EnvCommand) -> Outcome {
             emit(&format!("{v}\n"));
         }
         EnvCommand::Sample {
-            env,
-            policy: p,
-            epsilon,
+            what:
+                EnvPolicy {
+                    env,
+                    policy: p,
+                    epsilon,
+                },
             trajectories,
             seed,
             out,
