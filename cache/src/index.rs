@@ -86,21 +86,43 @@ CREATE TABLE IF NOT EXISTS executions (
 impl Index {
     /// Opens (creating) the index at `path`.
     pub fn open(path: &Path) -> Result<Index> {
-        let sql = |source| Error::Sql {
-            path: path.to_path_buf(),
-            source,
-        };
-        let conn = Connection::open(path).map_err(sql)?;
-        conn.busy_timeout(Duration::from_secs(60)).map_err(sql)?;
-        conn.pragma_update(None, "journal_mode", "WAL")
-            .map_err(sql)?;
-        conn.pragma_update(None, "synchronous", "FULL")
-            .map_err(sql)?;
-        conn.execute_batch(SCHEMA).map_err(sql)?;
-        Ok(Index {
-            path: path.to_path_buf(),
-            conn: Mutex::new(conn),
-        })
+        // Switching a fresh database to WAL can fail with SQLITE_BUSY without consulting the
+        // busy handler when another process opens it at the same moment: retry a while.
+        let mut attempt = 0;
+        loop {
+            match Self::try_open(path) {
+                Err(rusqlite::Error::SqliteFailure(e, _))
+                    if matches!(
+                        e.code,
+                        rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked
+                    ) && attempt < 200 =>
+                {
+                    attempt += 1;
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                Err(source) => {
+                    return Err(Error::Sql {
+                        path: path.to_path_buf(),
+                        source,
+                    });
+                }
+                Ok(conn) => {
+                    return Ok(Index {
+                        path: path.to_path_buf(),
+                        conn: Mutex::new(conn),
+                    });
+                }
+            }
+        }
+    }
+
+    fn try_open(path: &Path) -> rusqlite::Result<Connection> {
+        let conn = Connection::open(path)?;
+        conn.busy_timeout(Duration::from_secs(60))?;
+        conn.pragma_update(None, "journal_mode", "WAL")?;
+        conn.pragma_update(None, "synchronous", "FULL")?;
+        conn.execute_batch(SCHEMA)?;
+        Ok(conn)
     }
 
     fn with<T>(&self, f: impl FnOnce(&mut Connection) -> rusqlite::Result<T>) -> Result<T> {
@@ -269,7 +291,13 @@ impl Index {
                 .optional()?;
             if let Some((host, pid, start, heartbeat)) = held {
                 let holder = Owner { host, pid: pid as u32, start: start as u64 };
-                let stale = holder.is_dead_locally() || now() - heartbeat > STALE_AFTER_SECS;
+                // Same host: the process table is the truth (a long task without heartbeats is
+                // alive). Other hosts: only the heartbeat can tell.
+                let stale = if holder.host == crate::owner::hostname() {
+                    holder.is_dead_locally()
+                } else {
+                    now() - heartbeat > STALE_AFTER_SECS
+                };
                 if holder != *owner && !stale {
                     return Ok(Claim::HeldBy(holder));
                 }
@@ -332,7 +360,11 @@ impl Index {
                 "INSERT INTO executions (key, stage, host, pid, started, finished) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
                 params![row.key.to_hex(), row.stage, row.host, row.pid, row.started, row.finished],
             )?;
-            tx.execute("DELETE FROM claims WHERE key = ?1", [row.key.to_hex()])?;
+            // Only our own claim: a process that took over a claim it judged stale keeps it.
+            tx.execute(
+                "DELETE FROM claims WHERE key = ?1 AND host = ?2 AND pid = ?3",
+                params![row.key.to_hex(), row.host, row.pid],
+            )?;
             tx.commit()
         })
     }
@@ -385,6 +417,63 @@ mod tests {
             host: "h".into(),
             pid: 1,
         }
+    }
+
+    #[test]
+    fn many_openers_of_a_fresh_index_all_succeed() {
+        for _ in 0..20 {
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("index.sqlite");
+            std::thread::scope(|s| {
+                for _ in 0..6 {
+                    s.spawn(|| Index::open(&path).unwrap());
+                }
+            });
+        }
+    }
+
+    #[test]
+    fn silent_claims_expire_only_for_other_hosts() {
+        let dir = tempfile::tempdir().unwrap();
+        let ix = Index::open(&dir.path().join("index.sqlite")).unwrap();
+        let me = Owner::current();
+        let neighbour = Owner {
+            pid: 1,
+            start: 0,
+            host: me.host.clone(),
+        };
+        let remote = Owner {
+            pid: 7,
+            start: 7,
+            host: "node-b".into(),
+        };
+        let (k1, k2) = (TaskKey::of(b"long"), TaskKey::of(b"remote"));
+        assert_eq!(ix.claim(&k1, &me).unwrap(), Claim::Acquired);
+        assert_eq!(ix.claim(&k2, &remote).unwrap(), Claim::Acquired);
+        ix.with(|c| c.execute("UPDATE claims SET heartbeat = 0", []).map(drop))
+            .unwrap();
+        // A live process on this host keeps its claim however long it is silent.
+        assert!(matches!(
+            ix.claim(&k1, &neighbour).unwrap(),
+            Claim::HeldBy(_)
+        ));
+        // A silent claim from another host is taken over.
+        assert_eq!(ix.claim(&k2, &me).unwrap(), Claim::Acquired);
+        // The first holder's late result does not delete the new holder's claim.
+        let mut late = row(k2);
+        late.host = remote.host.clone();
+        late.pid = remote.pid;
+        ix.record(&late).unwrap();
+        let held: i64 = ix
+            .with(|c| {
+                c.query_row(
+                    "SELECT COUNT(*) FROM claims WHERE key = ?1",
+                    [k2.to_hex()],
+                    |r| r.get(0),
+                )
+            })
+            .unwrap();
+        assert_eq!(held, 1);
     }
 
     #[test]

@@ -8,7 +8,7 @@ use crate::{ContentHash, Owner};
 
 /// Content-addressed artifact files under `<root>/objects/ab/<hash>`.
 ///
-/// Writes follow write-sync-rename-sync: bytes go to `<root>/tmp/<owner>-<n>.part`, the file
+/// Writes follow write-sync-rename-sync: bytes go to `<root>/tmp/<pid>-<start>-<n>@<host>.part`, the file
 /// is synced, renamed to its final name and the shard directory synced. Only then may the
 /// caller record the artifact in the index, so a crash at any point leaves either nothing
 /// or a complete object under its final name, never a torn one.
@@ -16,8 +16,11 @@ use crate::{ContentHash, Owner};
 pub struct Store {
     root: PathBuf,
     owner_tag: String,
-    counter: AtomicU64,
 }
+
+/// One counter for the whole process, so two `Store`s on one cache never pick the same
+/// temporary name.
+static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
 impl Store {
     /// Opens (creating) the store under `root` and sweeps temporary files left by dead
@@ -31,14 +34,14 @@ impl Store {
         let store = Store {
             root: root.to_path_buf(),
             owner_tag: format!("{}-{}", me.pid, me.start),
-            counter: AtomicU64::new(0),
         };
         store.sweep_tmp();
         Ok(store)
     }
 
     /// Removes `tmp/` files whose writer is no longer running. A live writer's file is
-    /// left alone: another `flow` process may be mid-write.
+    /// left alone, and so is any file written on another host (a shared cluster cache):
+    /// this host cannot tell whether that writer lives.
     fn sweep_tmp(&self) {
         let Ok(entries) = fs::read_dir(self.root.join("tmp")) else {
             return;
@@ -46,11 +49,19 @@ impl Store {
         let host = crate::owner::hostname();
         for e in entries.flatten() {
             let name = e.file_name().to_string_lossy().to_string();
-            let mut parts = name.split('-');
-            let (Some(pid), Some(start)) = (parts.next(), parts.next()) else {
+            let Some((owner, file_host)) =
+                name.strip_suffix(".part").and_then(|n| n.split_once('@'))
+            else {
                 continue;
             };
-            let (Ok(pid), Ok(start)) = (pid.parse::<u32>(), start.parse::<u64>()) else {
+            if file_host != host {
+                continue;
+            }
+            let mut parts = owner.split('-');
+            let (Some(Ok(pid)), Some(Ok(start))) = (
+                parts.next().map(str::parse::<u32>),
+                parts.next().map(str::parse::<u64>),
+            ) else {
                 continue;
             };
             let owner = Owner {
@@ -87,11 +98,12 @@ impl Store {
         if dest.is_file() && self.get(&hash).is_ok() {
             return Ok(hash);
         }
-        let n = self.counter.fetch_add(1, Ordering::Relaxed);
+        let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+        let host = crate::owner::hostname();
         let tmp = self
             .root
             .join("tmp")
-            .join(format!("{}-{n}.part", self.owner_tag));
+            .join(format!("{}-{n}@{host}.part", self.owner_tag));
         let mut f = File::create(&tmp).map_err(io(&tmp))?;
         f.write_all(bytes).map_err(io(&tmp))?;
         f.sync_all().map_err(io(&tmp))?;
@@ -100,7 +112,14 @@ impl Store {
             .parent()
             .map(Path::to_path_buf)
             .unwrap_or_else(|| self.root.join("objects"));
-        fs::create_dir_all(&shard).map_err(io(&shard))?;
+        if !shard.is_dir() {
+            fs::create_dir_all(&shard).map_err(io(&shard))?;
+            // A new shard directory must itself be durable in `objects/`.
+            let objects = self.root.join("objects");
+            File::open(&objects)
+                .and_then(|d| d.sync_all())
+                .map_err(io(&objects))?;
+        }
         fs::rename(&tmp, &dest).map_err(io(&dest))?;
         File::open(&shard)
             .and_then(|d| d.sync_all())
@@ -163,6 +182,26 @@ mod tests {
     use super::*;
 
     #[test]
+    fn two_stores_in_one_process_never_share_a_temporary_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (
+            Store::open(dir.path()).unwrap(),
+            Store::open(dir.path()).unwrap(),
+        );
+        std::thread::scope(|s| {
+            for (store, tag) in [(&a, 0u8), (&b, 1u8)] {
+                s.spawn(move || {
+                    for i in 0..200u32 {
+                        let bytes = [&[tag][..], &i.to_le_bytes(), &[7; 4096]].concat();
+                        let h = store.put(&bytes).unwrap();
+                        assert_eq!(store.get(&h).unwrap(), bytes);
+                    }
+                });
+            }
+        });
+    }
+
+    #[test]
     fn put_get_and_detect_corruption() {
         let dir = tempfile::tempdir().unwrap();
         let s = Store::open(dir.path()).unwrap();
@@ -189,14 +228,37 @@ mod tests {
         let tmp = dir.path().join("tmp");
         fs::create_dir_all(&tmp).unwrap();
         let me = Owner::current();
-        fs::write(tmp.join(format!("{}-{}-0.part", u32::MAX - 1, 5)), b"torn").unwrap();
-        fs::write(tmp.join(format!("{}-{}-0.part", me.pid, me.start)), b"mine").unwrap();
+        let host = crate::owner::hostname();
+        fs::write(
+            tmp.join(format!("{}-{}-0@{host}.part", u32::MAX - 1, 5)),
+            b"torn",
+        )
+        .unwrap();
+        fs::write(
+            tmp.join(format!("{}-{}-0@{host}.part", me.pid, me.start)),
+            b"mine",
+        )
+        .unwrap();
+        fs::write(
+            tmp.join(format!("{}-{}-0@other-node.part", u32::MAX - 1, 5)),
+            b"theirs",
+        )
+        .unwrap();
         Store::open(dir.path()).unwrap();
-        let left: Vec<_> = fs::read_dir(&tmp)
+        let left: Vec<String> = fs::read_dir(&tmp)
             .unwrap()
             .flatten()
-            .map(|e| e.file_name())
+            .map(|e| e.file_name().to_string_lossy().to_string())
             .collect();
-        assert_eq!(left.len(), 1);
+        assert_eq!(left.len(), 2, "{left:?}");
+        assert!(
+            left.iter().any(|n| n.ends_with("@other-node.part")),
+            "another host's file is kept: {left:?}"
+        );
+        assert!(
+            !left
+                .iter()
+                .any(|n| n.starts_with(&format!("{}-", u32::MAX - 1)) && n.contains(&host))
+        );
     }
 }

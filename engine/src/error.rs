@@ -61,6 +61,7 @@ pub struct StageError {
     msg: String,
     #[source]
     source: Option<Box<dyn std::error::Error + Send + Sync>>,
+    interrupted: bool,
 }
 
 impl StageError {
@@ -69,6 +70,7 @@ impl StageError {
         StageError {
             msg: msg.into(),
             source: None,
+            interrupted: false,
         }
     }
 
@@ -80,6 +82,7 @@ impl StageError {
         StageError {
             msg: msg.into(),
             source: Some(Box::new(source)),
+            interrupted: false,
         }
     }
 
@@ -97,9 +100,24 @@ impl StageError {
     }
 }
 
+impl StageError {
+    /// Whether the stage stopped because the run is being interrupted (a task it asked
+    /// for was not started), rather than failing.
+    pub fn is_interrupted(&self) -> bool {
+        self.interrupted
+    }
+}
+
 impl From<Error> for StageError {
     fn from(e: Error) -> StageError {
-        StageError::wrap("engine", e)
+        match e {
+            Error::Interrupted => StageError {
+                msg: "interrupted".into(),
+                source: None,
+                interrupted: true,
+            },
+            e => StageError::wrap("engine", e),
+        }
     }
 }
 

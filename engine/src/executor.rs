@@ -188,12 +188,14 @@ impl Executor for LocalExecutor {
             finished: HashSet::new(),
         };
         for t in dag.tasks().filter(|t| pending.contains(&t.key())) {
+            // Distinct inputs: the graph has one edge per input task, however often it is read.
             let n = t
                 .fingerprint
                 .inputs
                 .iter()
                 .filter(|i| pending.contains(i))
-                .count();
+                .collect::<HashSet<_>>()
+                .len();
             if n == 0 {
                 state.push(
                     self.reverse_ready,

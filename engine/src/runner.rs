@@ -283,9 +283,15 @@ impl Runner {
         if let Some(dir) = ctx.scratch.get() {
             let _ = std::fs::remove_dir_all(dir);
         }
-        let bytes = out.map_err(|source| Error::Stage {
-            label: spec.label.clone(),
-            source,
+        let bytes = out.map_err(|source| {
+            if source.is_interrupted() {
+                Error::Interrupted
+            } else {
+                Error::Stage {
+                    label: spec.label.clone(),
+                    source,
+                }
+            }
         })?;
         let seconds = t0.elapsed().as_secs_f64();
         let artifact = self.cache.store().put(&bytes)?;

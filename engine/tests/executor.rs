@@ -298,3 +298,22 @@ fn threads_of_one_process_never_compute_a_run_time_task_twice() {
     assert!(counts.iter().all(|(_, n)| *n == 1), "{counts:?}");
     assert_eq!(counts.len(), 1 + 8 + 1);
 }
+
+#[test]
+fn a_task_reading_one_input_twice_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut dag = Dag::new();
+    let c = dag
+        .add(TaskSpec::new(
+            Fingerprint::new("const", "1", json!({"value": 2}), vec![]),
+            "c",
+        ))
+        .unwrap();
+    dag.add(TaskSpec::new(
+        Fingerprint::new("mix", "1", json!({}), vec![c, c]),
+        "c+c",
+    ))
+    .unwrap();
+    let s = run(dir.path(), &dag, LocalExecutor::builder().jobs(1).build());
+    assert_eq!((s.total().executed, s.not_run), (2, 0), "{s:?}");
+}

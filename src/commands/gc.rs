@@ -5,6 +5,10 @@ use flow_engine::TaskKey;
 use super::{Failure, Outcome, load_pipeline, open_existing_cache};
 use crate::cli::GcArgs;
 
+/// Objects younger than this are never removed: a concurrent run may have stored one and
+/// not yet recorded it.
+const GRACE: std::time::Duration = std::time::Duration::from_secs(600);
+
 /// `flow gc PIPELINE...`: keep the results of every task the pipelines plan, plus the
 /// run-time tasks their retrain results point to; drop every other result and every
 /// artifact no kept result names.
@@ -53,10 +57,27 @@ pub fn gc(a: GcArgs) -> Outcome {
             dropped += 1;
         }
     }
+    // A run may be writing right now: keep every artifact recorded since the snapshot above
+    // and every object younger than the grace period (stored, but perhaps not yet recorded).
+    let now = std::time::SystemTime::now();
+    kept_artifacts.extend(
+        index
+            .all_results()
+            .map_err(anyhow::Error::from)?
+            .into_iter()
+            .map(|r| r.artifact),
+    );
     let mut freed = 0u64;
     let mut removed = 0;
     for (hash, size) in cache.store().list().map_err(anyhow::Error::from)? {
-        if !kept_artifacts.contains(&hash) {
+        if kept_artifacts.contains(&hash) {
+            continue;
+        }
+        let young = std::fs::metadata(cache.store().path_of(&hash))
+            .and_then(|m| m.modified())
+            .map(|t| now.duration_since(t).map(|d| d < GRACE).unwrap_or(true))
+            .unwrap_or(true);
+        if !young {
             cache.store().remove(&hash).map_err(anyhow::Error::from)?;
             freed += size;
             removed += 1;

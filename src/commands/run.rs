@@ -77,6 +77,13 @@ pub fn run(a: RunArgs, quiet: bool) -> Outcome {
         println!("results in {}", out_dir.display());
     }
     println!("{}", summary.line());
+    if !complete && summary.failures.is_empty() && !summary.interrupted {
+        eprintln!(
+            "error: {} tasks were never started; this is a bug in flow's scheduler",
+            summary.not_run
+        );
+        return Ok(exit_code::TASKS_FAILED);
+    }
     Ok(if summary.interrupted {
         eprintln!("interrupted: finished tasks are cached; run again to resume");
         exit_code::INTERRUPTED

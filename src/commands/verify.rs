@@ -11,11 +11,21 @@ pub fn verify(a: CacheOnly) -> Outcome {
     let results = cache.index().all_results().map_err(anyhow::Error::from)?;
     let mut bad = 0;
     for r in &results {
-        if let Err(e) = cache.store().get(&r.artifact) {
-            bad += 1;
-            println!("corrupt: {} {}: {e}", r.key.short(), r.label);
-            cache.index().forget(&r.key).map_err(anyhow::Error::from)?;
-            let _ = cache.store().remove(&r.artifact);
+        match cache.store().get(&r.artifact) {
+            Ok(_) => {}
+            Err(e @ (flow_cache::Error::Corrupt { .. } | flow_cache::Error::Missing(_))) => {
+                bad += 1;
+                println!("corrupt: {} {}: {e}", r.key.short(), r.label);
+                cache.index().forget(&r.key).map_err(anyhow::Error::from)?;
+                let _ = cache.store().remove(&r.artifact);
+            }
+            // Unreadable is not corrupt: report it and leave the entry alone.
+            Err(e) => {
+                return Err(super::Failure::Other(anyhow::anyhow!(
+                    "reading {}: {e}",
+                    r.label
+                )));
+            }
         }
     }
     println!("{} artifacts checked, {bad} corrupt", results.len());

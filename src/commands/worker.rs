@@ -1,6 +1,8 @@
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
-use flow_engine::{Cache, NullReporter, Outcome as TaskOutcome, Runner};
+use flow_engine::{NullReporter, Outcome as TaskOutcome, Runner};
 
 use super::{Failure, Outcome};
 use crate::cli::WorkerArgs;
@@ -12,13 +14,35 @@ pub fn worker(a: WorkerArgs) -> Outcome {
         .key
         .parse()
         .map_err(|_| Failure::BadInput(format!("error: `{}` is not a 64-digit task key", a.key)))?;
-    let cache = Arc::new(Cache::open(&a.cache.cache).map_err(anyhow::Error::from)?);
+    let cache = super::open_existing_cache(&a.cache.cache)?.ok_or_else(|| {
+        Failure::BadInput(format!("error: no cache at {}", a.cache.cache.display()))
+    })?;
+    let cache = Arc::new(cache);
     let runner = Runner::new(
-        cache,
+        cache.clone(),
         Arc::new(flow_stages::stage::registry()),
         Arc::new(NullReporter),
     );
-    match runner.run_key(&key) {
+    let done = AtomicBool::new(false);
+    // Keep the claim fresh: hosts other than this one judge it by its heartbeat.
+    let result = std::thread::scope(|s| {
+        s.spawn(|| {
+            let mut ticks = 0u32;
+            while !done.load(Ordering::SeqCst) {
+                std::thread::sleep(Duration::from_millis(100));
+                ticks += 1;
+                if ticks.is_multiple_of(100)
+                    && let Err(e) = cache.index().heartbeat(runner.owner())
+                {
+                    tracing::warn!("heartbeat: {e}");
+                }
+            }
+        });
+        let r = runner.run_key(&key);
+        done.store(true, Ordering::SeqCst);
+        r
+    });
+    match result {
         Ok(TaskOutcome::Executed) => println!("executed {}", key.short()),
         Ok(TaskOutcome::Cached) => println!("cached {}", key.short()),
         Err(e) => return Err(Failure::Other(e.into())),

@@ -851,7 +851,7 @@ fn outcome(full: u32) -> f64 {
         .count();
     match abnormal {
         3.. => -1.0,
-        0 if full % 8 == 0 => 1.0,
+        0 if full.is_multiple_of(8) => 1.0,
         _ => 0.0,
     }
 }

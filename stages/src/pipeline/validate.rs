@@ -62,7 +62,7 @@ pub struct Pipeline {
     pub rrs: Option<(usize, f64)>,
     /// M-fold partitions (never 2: `cv-2` uses the first RRS split and its swap).
     pub cv: Vec<usize>,
-    /// AH pairs in file order, without duplicates.
+    /// AH pairs sorted by id, without duplicates.
     pub ahs: Vec<Ah>,
     /// OPE estimator.
     pub ope: String,
@@ -314,6 +314,9 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
             }
         }
     }
+
+    // File order must not enter any key (the score table's layout lists AH pairs).
+    ahs.sort_by(|a, b| a.id.cmp(&b.id));
 
     if !ESTIMATORS.contains(&f.ope.as_str()) {
         return Err(err(

@@ -205,7 +205,15 @@ impl Stage for ReportStage {
         } else {
             SplitPool::Splits
         };
-        let mut rng = ctx.rng();
+        // One stream per selector, seeded by the score table and the selector's name, so a
+        // selector's figure does not move when other selectors are added or reordered.
+        let scores_key = ctx.input_key(0).map(|k| k.0).unwrap_or_default();
+        let stream = |name: &str| {
+            let mut h = blake3::Hasher::new();
+            h.update(&scores_key);
+            h.update(name.as_bytes());
+            <rand_chacha::ChaCha20Rng as rand::SeedableRng>::from_seed(*h.finalize().as_bytes())
+        };
         for name in &p.selectors {
             let Some(r) = retrains.iter().find(|r| &r.selector == name) else {
                 continue;
@@ -224,7 +232,7 @@ impl Stage for ReportStage {
                         top_k_regret(&scores.table, s, 3)
                             .map(|x| format!("{x:.4}"))
                             .unwrap_or_else(|_| dash()),
-                        resampled_true_value(&scores.table, s, pool, 500, &mut rng)
+                        resampled_true_value(&scores.table, s, pool, 500, &mut stream(name))
                             .map(|x| format!("{x:.4}"))
                             .unwrap_or_else(|_| dash()),
                     )
