@@ -22,11 +22,33 @@ fn exact_values_match_facts() {
         exact_value(&full_state_behavior(0.05)).unwrap(),
         0.324,
     );
-    // 56 full states have exactly tied optimal actions; the first index wins (as
-    // `numpy.argmax`). The FACTS number came from another tie-breaking, so this entry gets
-    // a wider tolerance (we compute -0.0819).
+    // POMDP behaviour: we compute -0.08193, FACTS says -0.084; the Monte-Carlo-built
+    // counterpart (FACTS -0.095) evaluates to -0.09299 here. Both sit 0.002 above FACTS,
+    // and uniform (below) 0.0012 above, while the deterministic rows agree to 0.0002.
+    // The gap is not ours, as far as could be checked (Dec 2026):
+    // - our exact rows agree with the original's Monte-Carlo matrix
+    //   (`diab_txr_mats-replication.pkl`, 10,000 draws per row): same support, largest
+    //   |z| 4.6 over 108,238 entries, chi-square / df 1.004;
+    // - our policy iteration run on that pkl matrix reproduces the shipped `beh_p_*` of
+    //   all 421 full states (97 observations) of the N = 5000 file, so the construction,
+    //   tie-breaking included, is the original's; its exact value is -0.09299;
+    // - breaking the 56 exact ties (actions 6 and 7 at Q = 0) by the last index instead
+    //   gives -0.0706 (exact-built) and -0.0824 (MC-built) and contradicts 229 shipped
+    //   rows; an exact policy solve gives -0.0751 / -0.0866: both move away from FACTS;
+    // - the value is linear in the initial diabetic share q: FACTS's POMDP number needs
+    //   q in [0.175, 0.181], its uniform number q in [0.194, 0.202] (ours 0.1897);
+    //   horizons 19 / 21 shift every row by 0.002 to 0.014; the 1438/1439 averaging
+    //   quirk moves the value by 7e-6 (both states are deaths);
+    // - 24 million rule-simulator patients give exact - 0.000003 (se 0.00015) here, and
+    //   8 million exact + (0.0001 +- 0.0002) for uniform (`pomdp_rollouts_pin_exact_value`).
+    // The authors' own true values are 5000-patient Monte-Carlo means (seed 1998,
+    // standard error about 0.011 here), and FACTS's table is not taken from the paper; a
+    // single large Monte-Carlo run fits its pattern (one run of 10^6 patients, seed 99,
+    // gave -0.0830 and -0.7600), but FACTS calls the table exact, so this is a guess.
+    // Hence the pinned exact value and a wider FACTS tolerance for this entry.
     let v = exact_value(&pomdp_behavior(0.05)).unwrap();
     println!("pomdp behaviour: {v:.5} (FACTS -0.084)");
+    assert!((v + 0.08193).abs() < 5e-5, "pomdp behaviour {v}");
     assert!((v + 0.084).abs() < 0.0025, "pomdp behaviour {v}");
     check(
         "uniform",
@@ -173,8 +195,28 @@ fn rollouts_agree_with_exact_value() {
     assert!((mc - exact).abs() < 0.02);
 }
 
+/// Rule-simulator rollouts of the POMDP behaviour pin its exact value more finely than
+/// the 0.002 gap to FACTS: 2 million patients (standard error about 0.00054), within 3
+/// standard errors. Guards the dynamic programme in [`exact_value_table`] (stop at the
+/// first non-zero reward, 20 steps) and the initial redraw against the simulator.
+/// This seed lands 2.5 standard errors low (-0.08328); 24 runs of 10^6 patients (seeds
+/// 1000-1007, 2000-2015) average exact - 0.000003 (se 0.00015), so that is noise.
+#[test]
+fn pomdp_rollouts_pin_exact_value() {
+    let p = pomdp_behavior(EPSILON);
+    let exact = exact_value(&p).unwrap();
+    let n = 2_000_000;
+    let mc = rollout_value(&p, n, 1000).unwrap();
+    let se = 0.76 / (n as f64).sqrt();
+    println!("pomdp behaviour: rollouts {mc:.5}, exact {exact:.5}, se {se:.5}");
+    assert!((mc - exact).abs() < 3.0 * se, "{mc} vs {exact}");
+}
+
 /// Our POMDP behaviour against the `beh_p_*` columns of the shipped file: the original
 /// planned on a Monte-Carlo matrix, so some rows differ; 11 of the 80 observations seen.
+/// The same policy iteration run on the original's Monte-Carlo matrix reproduces every
+/// shipped row (421 full states of the N = 5000 file); the two matrices' optimal
+/// actions differ in 14 non-terminal states, which the averaging spreads to these rows.
 #[test]
 fn pomdp_behavior_matches_most_shipped_rows() {
     let Some(dir) = crate::testutil::ssr_data("pomdp_behavior_matches_most_shipped_rows") else {
