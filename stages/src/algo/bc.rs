@@ -355,74 +355,15 @@ pub(crate) mod tests {
         pol.validate(8).unwrap();
     }
 
-    /// Reads the Sepsis-POMDP behaviour CSV's needed columns (test-only parser).
-    /// `full`: the `_full_states` file, read as Sepsis-MDP (observation = `State_id`, the
-    /// 1440-state index, features with glucose and diabetes appended).
+    /// A shipped Sepsis CSV through the real importer: `full` reads the `_full_states`
+    /// file as Sepsis-MDP, otherwise the POMDP file.
     pub(crate) fn read_sepsis_csv(path: &std::path::Path, full: bool) -> Dataset {
-        let mut rdr = csv::Reader::from_path(path).unwrap();
-        let head = rdr.headers().unwrap().clone();
-        let col = |name: &str| head.iter().position(|h| h == name).unwrap();
-        let levels: Vec<usize> = [
-            "hr_state",
-            "sysbp_state",
-            "oxygen_state",
-            "antibiotic_state",
-            "vaso_state",
-            "vent_state",
-        ]
-        .iter()
-        .map(|c| col(c))
-        .collect();
-        let extra: Vec<usize> = if full {
-            vec![col("glucose_state"), col("diabetes_idx")]
+        let format = if full {
+            crate::data::csv::Format::SsrSepsisFull
         } else {
-            vec![]
+            crate::data::csv::Format::SsrSepsis
         };
-        let cs = col("State_id");
-        let (ct, ca, cr) = (col("Trajectory"), col("Action_taken"), col("Reward"));
-        let cb: Vec<usize> = (0..8).map(|k| col(&format!("beh_p_{k}"))).collect();
-        let mut trajs: Vec<Trajectory> = Vec::new();
-        for rec in rdr.records() {
-            let rec = rec.unwrap();
-            let action: i64 = rec[ca].parse::<f64>().unwrap() as i64;
-            if action < 0 {
-                continue;
-            }
-            let id: u32 = rec[ct].parse::<f64>().unwrap() as u32;
-            let f: Vec<f64> = levels
-                .iter()
-                .chain(&extra)
-                .map(|&c| rec[c].parse().unwrap())
-                .collect();
-            let obs = if full {
-                rec[cs].parse::<f64>().unwrap() as u32
-            } else {
-                (f[0] * 48.0 + f[1] * 16.0 + f[2] * 8.0 + f[3] * 4.0 + f[4] * 2.0 + f[5]) as u32
-            };
-            let step = Step {
-                obs,
-                features: f,
-                action: action as u32,
-                reward: rec[cr].parse().unwrap(),
-                behavior: cb.iter().map(|&c| rec[c].parse().unwrap()).collect(),
-                full_state: None,
-            };
-            match trajs.last_mut() {
-                Some(t) if t.id == id => t.steps.push(step),
-                _ => trajs.push(Trajectory {
-                    id,
-                    steps: vec![step],
-                }),
-            }
-        }
-        Dataset {
-            domain: if full {
-                DomainKind::SepsisMdp
-            } else {
-                DomainKind::SepsisPomdp
-            },
-            trajectories: trajs,
-        }
+        crate::data::csv::read(path, format).unwrap()
     }
 
     #[test]

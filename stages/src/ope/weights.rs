@@ -183,59 +183,15 @@ pub(crate) mod tests {
         }
     }
 
-    /// The Sepsis-POMDP file `marginalized_sepsis_200_w_noise_05.csv` as a dataset (rows
-    /// with `Action_taken != -1`; obs = `hr*48 + bp*16 + o2*8 + abx*4 + vaso*2 + vent`), or
-    /// `None` when the shared data are absent.
+    /// The Sepsis-POMDP file `marginalized_sepsis_200_w_noise_05.csv` through the real
+    /// importer, or `None` when the shared data are absent.
     pub(crate) fn sepsis_200(test: &str) -> Option<Dataset> {
         let dir = crate::testutil::ssr_data(test)?;
-        let mut rdr = csv::Reader::from_path(dir.join("marginalized_sepsis_200_w_noise_05.csv"))
-            .expect("readable csv");
-        let headers = rdr.headers().expect("header").clone();
-        let col = |name: &str| headers.iter().position(|h| h == name).expect(name);
-        let (tr, act, rew) = (col("Trajectory"), col("Action_taken"), col("Reward"));
-        let vitals: Vec<usize> = [
-            "hr_state",
-            "sysbp_state",
-            "oxygen_state",
-            "antibiotic_state",
-            "vaso_state",
-            "vent_state",
-        ]
-        .iter()
-        .map(|c| col(c))
-        .collect();
-        let beh: Vec<usize> = (0..8).map(|a| col(&format!("beh_p_{a}"))).collect();
-        let mut trajectories: Vec<Trajectory> = Vec::new();
-        for rec in rdr.records() {
-            let rec = rec.expect("record");
-            let f = |i: usize| rec[i].parse::<f64>().expect("number");
-            if f(act) < 0.0 {
-                continue;
-            }
-            let id = f(tr) as u32;
-            let v: Vec<f64> = vitals.iter().map(|&i| f(i)).collect();
-            let obs =
-                (v[0] * 48.0 + v[1] * 16.0 + v[2] * 8.0 + v[3] * 4.0 + v[4] * 2.0 + v[5]) as u32;
-            let step = Step {
-                obs,
-                features: v,
-                action: f(act) as u32,
-                reward: f(rew),
-                behavior: beh.iter().map(|&i| f(i)).collect(),
-                full_state: None,
-            };
-            match trajectories.last_mut() {
-                Some(t) if t.id == id => t.steps.push(step),
-                _ => trajectories.push(Trajectory {
-                    id,
-                    steps: vec![step],
-                }),
-            }
-        }
-        Some(Dataset {
-            domain: DomainKind::SepsisPomdp,
-            trajectories,
-        })
+        let path = dir.join("marginalized_sepsis_200_w_noise_05.csv");
+        Some(
+            crate::data::csv::read(&path, crate::data::csv::Format::SsrSepsis)
+                .expect("shipped file imports"),
+        )
     }
 
     #[test]
