@@ -31,5 +31,5 @@ pub use cache::Cache;
 pub use error::{Error, Result};
 pub use hash::{ContentHash, TaskKey};
 pub use index::{Claim, Index, ResultRow, TaskRow};
-pub use owner::Owner;
+pub use owner::{Owner, now};
 pub use store::Store;

@@ -57,8 +57,8 @@ fn process_start(pid: u32) -> Option<u64> {
     rest.split(' ').nth(19)?.parse().ok()
 }
 
-/// Seconds since the Unix epoch.
-pub(crate) fn now() -> f64 {
+/// Seconds since the Unix epoch (0 if the clock is before it).
+pub fn now() -> f64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map(|d| d.as_secs_f64())

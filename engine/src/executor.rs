@@ -211,7 +211,7 @@ impl Executor for LocalExecutor {
         let done = AtomicBool::new(false);
 
         std::thread::scope(|s| {
-            s.spawn(|| heartbeat(runner, &done));
+            s.spawn(|| runner.keep_claims_fresh(&done));
             let workers: Vec<_> = (0..self.jobs)
                 .map(|_| s.spawn(|| self.worker(dag, runner, &state, &wake)))
                 .collect();
@@ -325,20 +325,6 @@ fn skip_dependents(dag: &Dag, runner: &Runner, st: &mut State, failed: TaskKey, 
                 });
             }
             stack.extend(dag.consumers(&k));
-        }
-    }
-}
-
-/// Keeps this process's claims fresh so other hosts do not take them over.
-fn heartbeat(runner: &Runner, done: &AtomicBool) {
-    let mut ticks = 0u32;
-    while !done.load(Ordering::SeqCst) {
-        std::thread::sleep(Duration::from_millis(100));
-        ticks += 1;
-        if ticks.is_multiple_of(100)
-            && let Err(e) = runner.cache().index().heartbeat(runner.owner())
-        {
-            tracing::warn!("heartbeat: {e}");
         }
     }
 }

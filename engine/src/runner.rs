@@ -135,6 +135,45 @@ impl Runner {
         self.ensure(&spec).map(|(_, o)| o)
     }
 
+    /// Refreshes this process's claims every 10 s until `done` is set, so other hosts do
+    /// not take them over. Run it on a thread of its own beside any computation.
+    pub fn keep_claims_fresh(&self, done: &AtomicBool) {
+        let mut ticks = 0u32;
+        while !done.load(Ordering::SeqCst) {
+            std::thread::sleep(POLL);
+            ticks += 1;
+            if ticks.is_multiple_of(100)
+                && let Err(e) = self.cache.index().heartbeat(&self.owner)
+            {
+                tracing::warn!("heartbeat: {e}");
+            }
+        }
+    }
+
+    /// Records bytes from outside the cache (a data file) as the artifact of `spec`, with
+    /// the same write-sync-rename-record path as computed artifacts. A no-op when a
+    /// verified artifact is already recorded.
+    pub fn ingest(&self, spec: &TaskSpec, bytes: &[u8]) -> Result<()> {
+        self.cache.index().register(&[spec.to_row()])?;
+        if self.cached_artifact(&spec.key(), &spec.label)?.is_some() {
+            return Ok(());
+        }
+        let artifact = self.cache.store().put(bytes)?;
+        let now = flow_cache::now();
+        self.cache.index().record(&ResultRow {
+            key: spec.key(),
+            stage: spec.stage().to_string(),
+            label: spec.label.clone(),
+            artifact,
+            size: bytes.len() as u64,
+            started: now,
+            finished: now,
+            host: self.owner.host.clone(),
+            pid: self.owner.pid,
+        })?;
+        Ok(())
+    }
+
     /// A task a stage asked for at run time: registered, reported, then ensured.
     pub(crate) fn ensure_dynamic(&self, spec: &TaskSpec) -> Result<(Arc<Vec<u8>>, Outcome)> {
         self.cache.index().register(&[spec.to_row()])?;
@@ -266,7 +305,7 @@ impl Runner {
             stage: spec.stage().to_string(),
             label: spec.label.clone(),
         });
-        let started_wall = flow_cache_now();
+        let started_wall = flow_cache::now();
         let t0 = Instant::now();
         let ctx = TaskContext {
             spec,
@@ -341,11 +380,4 @@ fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
         .map(|s| s.to_string())
         .or_else(|| p.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown panic".into())
-}
-
-fn flow_cache_now() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs_f64())
-        .unwrap_or(0.0)
 }

@@ -26,15 +26,16 @@ pub fn run(a: RunArgs, quiet: bool) -> Outcome {
         Cache::open(&a.cache.cache)
             .with_context(|| format!("opening cache {}", a.cache.cache.display()))?,
     );
-    for ext in &expanded.external {
-        ingest(&cache, ext).context("ingesting the data file")?;
-    }
-
     let cancel = Arc::new(AtomicBool::new(false));
     install_ctrlc(cancel.clone());
     let progress = Arc::new(Progress::new(quiet));
     let registry = Arc::new(flow_stages::stage::registry());
     let runner = Runner::new(cache.clone(), registry, progress.clone()).with_cancel(cancel.clone());
+    for ext in &expanded.external {
+        runner
+            .ingest(&ext.spec, &ext.bytes)
+            .context("ingesting the data file")?;
+    }
     let mut builder = LocalExecutor::builder().keep_going(a.keep_going);
     if let Some(j) = a.jobs {
         builder = builder.jobs(j);
@@ -92,36 +93,6 @@ pub fn run(a: RunArgs, quiet: bool) -> Outcome {
     } else {
         exit_code::OK
     })
-}
-
-/// Records a data file's bytes as the artifact of its `file` task (write-sync-rename, then
-/// the index row), unless it is already there.
-fn ingest(cache: &Cache, ext: &flow_stages::pipeline::ExternalInput) -> anyhow::Result<()> {
-    let key = ext.spec.key();
-    cache.index().register(&[ext.spec.to_row()])?;
-    if let Some(row) = cache.index().result(&key)?
-        && cache.store().get(&row.artifact).is_ok()
-    {
-        return Ok(());
-    }
-    let hash = cache.store().put(&ext.bytes)?;
-    let now = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs_f64())
-        .unwrap_or(0.0);
-    let owner = flow_cache::Owner::current();
-    cache.index().record(&flow_cache::ResultRow {
-        key,
-        stage: ext.spec.stage().to_string(),
-        label: ext.spec.label.clone(),
-        artifact: hash,
-        size: ext.bytes.len() as u64,
-        started: now,
-        finished: now,
-        host: owner.host,
-        pid: owner.pid,
-    })?;
-    Ok(())
 }
 
 fn write_run_json(dir: &Path, s: &RunSummary) -> anyhow::Result<()> {

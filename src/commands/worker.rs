@@ -1,6 +1,5 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
 
 use flow_engine::{NullReporter, Outcome as TaskOutcome, Runner};
 
@@ -26,18 +25,7 @@ pub fn worker(a: WorkerArgs) -> Outcome {
     let done = AtomicBool::new(false);
     // Keep the claim fresh: hosts other than this one judge it by its heartbeat.
     let result = std::thread::scope(|s| {
-        s.spawn(|| {
-            let mut ticks = 0u32;
-            while !done.load(Ordering::SeqCst) {
-                std::thread::sleep(Duration::from_millis(100));
-                ticks += 1;
-                if ticks.is_multiple_of(100)
-                    && let Err(e) = cache.index().heartbeat(runner.owner())
-                {
-                    tracing::warn!("heartbeat: {e}");
-                }
-            }
-        });
+        s.spawn(|| runner.keep_claims_fresh(&done));
         let r = runner.run_key(&key);
         done.store(true, Ordering::SeqCst);
         r

@@ -23,6 +23,18 @@ selectors: [one-split, bca, cv-2, cv-5, nested-cv-3, rrs-2, rrs-3, oracle]
 truth: exact
 ";
 
+/// Selectors of [`SMALL`], in file order.
+pub const SMALL_SELECTORS: [&str; 8] = [
+    "one-split",
+    "bca",
+    "cv-2",
+    "cv-5",
+    "nested-cv-3",
+    "rrs-2",
+    "rrs-3",
+    "oracle",
+];
+
 /// AH pairs in [`SMALL`].
 pub const SMALL_AHS: usize = 5;
 /// RRS repeats in [`SMALL`].

@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use serde_json::Value;
 
-use super::pipelines::{SMALL, SMALL_AHS, SMALL_K, longer};
+use super::pipelines::{SMALL, SMALL_AHS, SMALL_K, SMALL_SELECTORS, longer};
 use super::util::{Sandbox, text};
 
 /// Every file of `<sandbox>/results/<name>/` except `run.json`, by name.
@@ -88,16 +88,8 @@ fn second_run_executes_nothing_and_results_are_complete() {
         &std::fs::read(sb.path().join("results/small/selection.json")).unwrap(),
     )
     .unwrap();
-    for s in [
-        "one-split",
-        "bca",
-        "cv-2",
-        "cv-5",
-        "nested-cv-3",
-        "rrs-2",
-        "rrs-3",
-        "oracle",
-    ] {
+    assert!(SMALL.contains(&format!("selectors: [{}]", SMALL_SELECTORS.join(", "))));
+    for s in SMALL_SELECTORS {
         let e = &sel[s];
         assert!(
             e["ah"].is_string() && e["algo"].is_string() && e["params"].is_object(),
@@ -479,16 +471,7 @@ fn the_authors_sepsis_file_runs_end_to_end_with_every_selector() {
         &std::fs::read(sb.path().join("results/authors/selection.json")).unwrap(),
     )
     .unwrap();
-    for s in [
-        "one-split",
-        "bca",
-        "cv-2",
-        "cv-5",
-        "nested-cv-3",
-        "rrs-2",
-        "rrs-3",
-        "oracle",
-    ] {
+    for s in SMALL_SELECTORS {
         assert!(sel[s]["true_value"].is_f64(), "{s}: {sel}");
     }
     // Without truth, the same data run with `truth: none` and the report says so.
