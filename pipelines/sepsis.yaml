@@ -6,7 +6,7 @@ seed: 7
 dataset:
   env: sepsis-pomdp
   trajectories: 1000
-  behavior: {policy: optimal, epsilon: 0.05}
+  behavior: {policy: behavior, epsilon: 0.05}
 splits:
   rrs: {repeats: 5, valid_fraction: 0.5}
   cv: [2, 5]

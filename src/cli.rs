@@ -78,6 +78,10 @@ pub struct PlanArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// For each pending task, say what changed since a comparable task was computed:
+    /// its version, a parameter (old -> new) or an input, down to the first cause.
+    #[arg(long)]
+    pub why: bool,
 }
 
 /// Graph output formats.
@@ -102,8 +106,10 @@ pub struct DagArgs {
 /// `flow show`.
 #[derive(Debug, Args)]
 pub struct ShowArgs {
-    /// A task key or a unique prefix of at least 6 hex digits.
-    pub key: String,
+    /// A task key or a unique prefix of at least 6 hex digits; with a second key, the
+    /// differences between the two tasks' fingerprints.
+    #[arg(num_args = 1..=2, required = true)]
+    pub keys: Vec<String>,
     #[command(flatten)]
     pub cache: CacheArgs,
 }

@@ -52,6 +52,11 @@ pub fn encode(v: &Value, out: &mut Vec<u8>) {
     }
 }
 
+/// Whether two values encode to the same canonical bytes (and so hash alike).
+pub fn equal(a: &Value, b: &Value) -> bool {
+    to_bytes(a) == to_bytes(b)
+}
+
 /// The canonical encoding of `v`.
 pub fn to_bytes(v: &Value) -> Vec<u8> {
     let mut out = Vec::new();

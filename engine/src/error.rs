@@ -21,6 +21,14 @@ pub enum Error {
         /// Version registered here.
         have: String,
     },
+    /// A task's parameters do not fit its kind's parameter type.
+    #[error("{stage}: {msg}")]
+    Params {
+        /// Stage kind (and task).
+        stage: String,
+        /// What is wrong.
+        msg: String,
+    },
     /// A task refers to an input that is neither planned nor registered in the index.
     #[error("task {task} needs input {input}, which is unknown")]
     UnknownInput {

@@ -1,6 +1,6 @@
 //! The workflow engine: pipeline files in, a content-hashed task graph out, run by an
 //! executor against a [`flow_cache::Cache`]. It knows nothing of RL: stages are plugged in
-//! through the [`Stage`] trait.
+//! through the [`TaskKind`] trait.
 //!
 //! # Brief overview
 //! Data flow: YAML -> (a domain crate's spec type, loaded with [`spec::load_yaml`]) ->
@@ -34,6 +34,7 @@ mod plan;
 mod runner;
 pub mod spec;
 mod stage;
+pub mod why;
 
 pub use dag::Dag;
 pub use error::{Error, Result, StageError};
@@ -43,4 +44,4 @@ pub use fingerprint::{Fingerprint, TaskSpec};
 pub use flow_cache::{Cache, TaskKey};
 pub use plan::{Plan, PlanEntry, TaskStatus};
 pub use runner::{Outcome, Runner};
-pub use stage::{Stage, StageRegistry, TaskContext};
+pub use stage::{StageRegistry, TaskContext, TaskKind};

@@ -283,15 +283,7 @@ impl Runner {
 
     fn compute(&self, spec: &TaskSpec) -> Result<Arc<Vec<u8>>> {
         let key = spec.key();
-        let stage = self.registry.get(spec.stage())?;
-        if stage.version() != spec.fingerprint.version {
-            return Err(Error::VersionMismatch {
-                key: key.short(),
-                stage: spec.stage().to_string(),
-                planned: spec.fingerprint.version.clone(),
-                have: stage.version().to_string(),
-            });
-        }
+        self.registry.check(spec)?;
         let inputs = spec
             .fingerprint
             .inputs
@@ -313,7 +305,7 @@ impl Runner {
             runner: self,
             scratch: Default::default(),
         };
-        let out = catch_unwind(AssertUnwindSafe(|| stage.run(&ctx))).unwrap_or_else(|p| {
+        let out = catch_unwind(AssertUnwindSafe(|| self.registry.run(&ctx))).unwrap_or_else(|p| {
             Err(crate::StageError::msg(format!(
                 "stage panicked: {}",
                 panic_message(&p)

@@ -1,3 +1,4 @@
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -5,28 +6,85 @@ use std::sync::Arc;
 use flow_cache::TaskKey;
 use rand::SeedableRng;
 use rand_chacha::ChaCha20Rng;
+use serde::Serialize;
 use serde::de::DeserializeOwned;
 
+use crate::dag::Dag;
 use crate::error::{Error, StageError};
-use crate::fingerprint::TaskSpec;
+use crate::fingerprint::{Fingerprint, TaskSpec};
 use crate::runner::Runner;
 
-/// One kind of task. A stage's output must be a pure function of its parameters, its
-/// inputs' bytes and the randomness of [`TaskContext::rng`]; bump [`Stage::version`]
-/// whenever the output for the same fingerprint would change.
-pub trait Stage: Send + Sync {
+/// One kind of task, defined once: its name, its implementation version, the type of its
+/// parameters and how it runs. The planner builds tasks with [`TaskKind::task`] and the
+/// stage decodes the same [`TaskKind::Params`], so a renamed field is a compile error on
+/// one side or a decoding error at plan time ([`StageRegistry::check`]), never a silent
+/// default.
+///
+/// A stage's output must be a pure function of its parameters, its inputs' bytes and the
+/// randomness of [`TaskContext::rng`]; bump the version whenever the output for the same
+/// fingerprint would change.
+pub trait TaskKind: Send + Sync + 'static {
     /// The kind name that appears in fingerprints, e.g. `train`.
-    fn kind(&self) -> &'static str;
-    /// The implementation version, part of every key of this stage.
-    fn version(&self) -> &'static str;
+    const NAME: &'static str;
+    /// The implementation version of the kind as a whole.
+    const VERSION: &'static str;
+    /// The parameters, as hashed into keys. Use `#[serde(deny_unknown_fields)]`.
+    type Params: Serialize + DeserializeOwned;
+
+    /// The version of the implementation that runs these parameters. Kinds that dispatch
+    /// to several implementations (one per algorithm, one per estimator) return a version
+    /// per implementation, so a change to one re-runs only its own tasks.
+    fn version(params: &Self::Params) -> Cow<'static, str> {
+        let _ = params;
+        Cow::Borrowed(Self::VERSION)
+    }
+
     /// Computes the artifact bytes.
+    fn run(&self, params: Self::Params, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError>;
+
+    /// A task of this kind. The only way domain code should build a [`TaskSpec`].
+    fn task(
+        params: &Self::Params,
+        inputs: Vec<TaskKey>,
+        label: impl Into<String>,
+    ) -> Result<TaskSpec, Error> {
+        let value = serde_json::to_value(params).map_err(|e| Error::Params {
+            stage: Self::NAME.to_string(),
+            msg: e.to_string(),
+        })?;
+        Ok(TaskSpec::new(
+            Fingerprint::new(Self::NAME, Self::version(params), value, inputs),
+            label,
+        ))
+    }
+}
+
+/// The object-safe face of a [`TaskKind`], as the registry stores it.
+trait ErasedKind: Send + Sync {
+    fn version_of(&self, params: &serde_json::Value) -> Result<String, String>;
     fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError>;
 }
 
-/// The stages a binary knows, by kind.
+struct Erased<K>(K);
+
+fn decode<K: TaskKind>(params: &serde_json::Value) -> Result<K::Params, String> {
+    serde_json::from_value(params.clone()).map_err(|e| format!("bad `{}` parameters: {e}", K::NAME))
+}
+
+impl<K: TaskKind> ErasedKind for Erased<K> {
+    fn version_of(&self, params: &serde_json::Value) -> Result<String, String> {
+        decode::<K>(params).map(|p| K::version(&p).into_owned())
+    }
+    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        let params = decode::<K>(&ctx.spec.fingerprint.params).map_err(StageError::msg)?;
+        self.0.run(params, ctx)
+    }
+}
+
+/// The task kinds a binary knows, by name.
 #[derive(Default, Clone)]
 pub struct StageRegistry {
-    stages: BTreeMap<&'static str, Arc<dyn Stage>>,
+    stages: BTreeMap<&'static str, Arc<dyn ErasedKind>>,
 }
 
 impl std::fmt::Debug for StageRegistry {
@@ -41,22 +99,60 @@ impl StageRegistry {
         StageRegistry::default()
     }
 
-    /// Registers a stage under its kind (replacing one of the same kind).
-    pub fn register(&mut self, stage: impl Stage + 'static) -> &mut Self {
-        self.stages.insert(stage.kind(), Arc::new(stage));
+    /// Registers a kind under its name (replacing one of the same name).
+    pub fn register<K: TaskKind>(&mut self, kind: K) -> &mut Self {
+        self.stages.insert(K::NAME, Arc::new(Erased(kind)));
         self
     }
 
-    /// The stage of a kind.
-    pub fn get(&self, kind: &str) -> Result<&Arc<dyn Stage>, Error> {
+    /// Whether a kind of this name is registered.
+    pub fn contains(&self, kind: &str) -> bool {
+        self.stages.contains_key(kind)
+    }
+
+    /// The registered kind names.
+    pub fn names(&self) -> impl Iterator<Item = &'static str> + '_ {
+        self.stages.keys().copied()
+    }
+
+    fn get(&self, kind: &str) -> Result<&Arc<dyn ErasedKind>, Error> {
         self.stages
             .get(kind)
             .ok_or_else(|| Error::UnknownStage(kind.to_string()))
     }
 
-    /// The current version of a stage kind, for planners building fingerprints.
-    pub fn version(&self, kind: &str) -> Result<&'static str, Error> {
-        self.get(kind).map(|s| s.version())
+    /// Checks that this binary can run `spec`: its kind is registered, its parameters
+    /// decode into the kind's type, and its version is the one this binary implements.
+    pub fn check(&self, spec: &TaskSpec) -> Result<(), Error> {
+        let stage = self.get(spec.stage())?;
+        let have = stage
+            .version_of(&spec.fingerprint.params)
+            .map_err(|msg| Error::Params {
+                stage: format!("{} (task `{}`)", spec.stage(), spec.label),
+                msg,
+            })?;
+        if have != spec.fingerprint.version {
+            return Err(Error::VersionMismatch {
+                key: spec.key().short(),
+                stage: spec.stage().to_string(),
+                planned: spec.fingerprint.version.clone(),
+                have,
+            });
+        }
+        Ok(())
+    }
+
+    /// [`StageRegistry::check`] for every task of a graph: run at plan time, so a planner
+    /// and a stage that disagree fail before anything runs.
+    pub fn check_dag(&self, dag: &Dag) -> Result<(), Error> {
+        dag.tasks().try_for_each(|t| self.check(t))
+    }
+
+    pub(crate) fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        match self.get(ctx.spec.stage()) {
+            Ok(s) => s.run(ctx),
+            Err(e) => Err(StageError::msg(e.to_string())),
+        }
     }
 }
 
@@ -80,15 +176,9 @@ impl TaskContext<'_> {
         &self.spec.label
     }
 
-    /// The canonical parameters.
-    pub fn params_value(&self) -> &serde_json::Value {
-        &self.spec.fingerprint.params
-    }
-
-    /// The parameters decoded into a stage's own type.
-    pub fn params<T: DeserializeOwned>(&self) -> Result<T, StageError> {
-        serde_json::from_value(self.spec.fingerprint.params.clone())
-            .map_err(|e| StageError::wrap("bad stage parameters", e))
+    /// The version string in the task's fingerprint.
+    pub fn version(&self) -> &str {
+        &self.spec.fingerprint.version
     }
 
     /// Number of inputs.

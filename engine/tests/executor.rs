@@ -5,43 +5,37 @@
 use std::sync::{Arc, Mutex};
 
 use flow_engine::{
-    Cache, Dag, Event, Executor, Fingerprint, LocalExecutor, Reporter, Runner, Stage, StageError,
-    StageRegistry, TaskContext, TaskKey, TaskSpec,
+    Cache, Dag, Event, Executor, Fingerprint, LocalExecutor, Reporter, Runner, StageError,
+    StageRegistry, TaskContext, TaskKey, TaskKind, TaskSpec,
 };
 use rand::Rng;
 use serde_json::json;
 
 /// Emits its `value` parameter.
 struct Const;
-impl Stage for Const {
-    fn kind(&self) -> &'static str {
-        "const"
-    }
-    fn version(&self) -> &'static str {
-        "1"
-    }
-    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        Ok(ctx.params_value()["value"].to_string().into_bytes())
+impl TaskKind for Const {
+    const NAME: &'static str = "const";
+    const VERSION: &'static str = "1";
+    type Params = serde_json::Value;
+    fn run(&self, params: Self::Params, _: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        Ok(params["value"].to_string().into_bytes())
     }
 }
 
 /// Sums its inputs and adds a number from the task's random stream; sleeps a little so
 /// runs overlap.
 struct Mix;
-impl Stage for Mix {
-    fn kind(&self) -> &'static str {
-        "mix"
-    }
-    fn version(&self) -> &'static str {
-        "1"
-    }
-    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+impl TaskKind for Mix {
+    const NAME: &'static str = "mix";
+    const VERSION: &'static str = "1";
+    type Params = serde_json::Value;
+    fn run(&self, params: Self::Params, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let mut sum: u64 = 0;
         for i in 0..ctx.n_inputs() {
             let v: u64 = ctx.input_json(i)?;
             sum = sum.wrapping_add(v);
         }
-        if ctx.params_value()["fail"] == json!(true) {
+        if params["fail"] == json!(true) {
             return Err(StageError::msg("asked to fail"));
         }
         std::thread::sleep(std::time::Duration::from_millis(5));
@@ -52,15 +46,12 @@ impl Stage for Mix {
 
 /// Asks at run time for a `mix` task over its input.
 struct Dynamic;
-impl Stage for Dynamic {
-    fn kind(&self) -> &'static str {
-        "dynamic"
-    }
-    fn version(&self) -> &'static str {
-        "1"
-    }
-    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let input: TaskKey = serde_json::from_value(ctx.params_value()["of"].clone()).unwrap();
+impl TaskKind for Dynamic {
+    const NAME: &'static str = "dynamic";
+    const VERSION: &'static str = "1";
+    type Params = serde_json::Value;
+    fn run(&self, params: Self::Params, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        let input: TaskKey = serde_json::from_value(params["of"].clone()).unwrap();
         let child = TaskSpec::new(
             Fingerprint::new("mix", "1", json!({"dyn": true}), vec![input]),
             "dyn child",

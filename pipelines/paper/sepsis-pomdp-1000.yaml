@@ -14,7 +14,7 @@ seed: 0
 dataset:
   env: sepsis-pomdp
   trajectories: 1000
-  behavior: {policy: optimal, epsilon: 0.05}
+  behavior: {policy: behavior, epsilon: 0.05}
   # The authors' file instead (same policy, their draw), with the same truth:
   #   csv: /work/shared/reference/ssr-data/marginalized_sepsis_1000_w_noise_05.csv
   #   format: ssr-sepsis

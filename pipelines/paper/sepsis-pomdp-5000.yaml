@@ -16,7 +16,7 @@ seed: 0
 dataset:
   env: sepsis-pomdp
   trajectories: 5000
-  behavior: {policy: optimal, epsilon: 0.05}
+  behavior: {policy: behavior, epsilon: 0.05}
 
 truth: exact
 

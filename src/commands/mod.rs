@@ -117,7 +117,7 @@ pub fn load_pipeline(path: &Path) -> Result<flow_stages::pipeline::Pipeline, Fai
         bytes,
     } = &p.source
     {
-        flow_stages::stage::read_csv_bytes(bytes, format, &path.display().to_string())
+        flow_stages::stage::read_csv_bytes(bytes, *format, &path.display().to_string())
             .map_err(|e| Failure::BadInput(format!("error: {e}")))?;
     }
     Ok(p)

@@ -1,3 +1,4 @@
+use flow_engine::why::History;
 use flow_engine::{Plan, TaskStatus};
 
 use super::{Failure, Outcome, emit, load_pipeline, open_existing_cache};
@@ -7,15 +8,35 @@ use crate::cli::PlanArgs;
 pub fn plan(a: PlanArgs) -> Outcome {
     let pipeline = load_pipeline(&a.pipeline)?;
     let expanded = pipeline.expand().map_err(|e| Failure::Other(e.into()))?;
-    let plan = match open_existing_cache(&a.cache.cache)? {
-        Some(cache) => Plan::new(&expanded.dag, &cache).map_err(|e| Failure::Other(e.into()))?,
+    let cache = open_existing_cache(&a.cache.cache)?;
+    let plan = match &cache {
+        Some(cache) => Plan::new(&expanded.dag, cache).map_err(|e| Failure::Other(e.into()))?,
         None => Plan::with_done(&expanded.dag, &Default::default()),
+    };
+    let history = match (&cache, a.why) {
+        (Some(cache), true) => {
+            Some(History::from_index(cache.index()).map_err(|e| Failure::Other(e.into()))?)
+        }
+        (None, true) => Some(History::default()),
+        (_, false) => None,
+    };
+    let why = |key: &flow_engine::TaskKey| {
+        let (h, t) = (history.as_ref()?, expanded.dag.get(key)?);
+        Some(h.explain(t, &expanded.dag))
     };
     if a.json {
         let tasks: Vec<serde_json::Value> = plan
             .tasks
             .iter()
-            .map(|t| serde_json::json!({"key": t.key, "stage": t.stage, "label": t.label, "status": t.status, "ah": t.ah}))
+            .map(|t| {
+                let mut v = serde_json::json!({"key": t.key, "stage": t.stage, "label": t.label, "status": t.status, "ah": t.ah});
+                if t.status == TaskStatus::Pending
+                    && let Some(r) = why(&t.key)
+                {
+                    v["why"] = serde_json::Value::String(r.render(0));
+                }
+                v
+            })
             .collect();
         let out = serde_json::json!({"tasks": tasks, "counts": plan.counts});
         emit(&(serde_json::to_string_pretty(&out).map_err(|e| Failure::Other(e.into()))? + "\n"));
@@ -32,6 +53,11 @@ pub fn plan(a: PlanArgs) -> Outcome {
                 t.stage,
                 t.label
             ));
+            if t.status == TaskStatus::Pending
+                && let Some(r) = why(&t.key)
+            {
+                text.push_str(&r.render(4));
+            }
         }
         text.push_str(&format!(
             "{} tasks: {} cached, {} pending\n",

@@ -13,6 +13,9 @@ pub enum Error {
         /// What is wrong.
         msg: String,
     },
+    /// A name that is not one of a concept's values.
+    #[error(transparent)]
+    Name(#[from] crate::names::UnknownName),
     /// An algorithm cannot run on this data or failed numerically.
     #[error("{algo}: {msg}")]
     Algo {

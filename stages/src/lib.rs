@@ -4,8 +4,11 @@
 //! [`sim`] (Sepsis, TutorBot and chain simulators, exact values), [`nn`] (small networks
 //! on ndarray), [`algo`] (the offline RL algorithms), [`ope`] (off-policy estimators and
 //! the BCa bootstrap) and [`select`] (selection procedures and their quality measures).
-//! Only [`stage`] adapts them to the engine's `Stage` trait, and [`pipeline`] expands a
+//! Only [`stage`] adapts them to the engine's `TaskKind` trait, and [`pipeline`] expands a
 //! pipeline file into the engine's task graph.
+
+#[macro_use]
+mod names;
 
 pub mod algo;
 pub mod data;
@@ -20,3 +23,4 @@ pub mod stage;
 pub(crate) mod testutil;
 
 pub use error::{Error, Result};
+pub use names::UnknownName;

@@ -7,3 +7,4 @@ mod pipelines;
 mod run;
 mod shipped;
 mod util;
+mod why;

@@ -6,7 +6,7 @@ seed: 11
 dataset:
   env: sepsis-pomdp
   trajectories: 120
-  behavior: {policy: optimal, epsilon: 0.05}
+  behavior: {policy: behavior, epsilon: 0.05}
 splits:
   rrs: {repeats: 3, valid_fraction: 0.5}
   cv: [2, 5]

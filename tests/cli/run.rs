@@ -460,7 +460,7 @@ fn the_authors_sepsis_file_runs_end_to_end_with_every_selector() {
     }
     let sb = Sandbox::new();
     let p = SMALL.replace("name: small", "name: authors").replace(
-        "  env: sepsis-pomdp\n  trajectories: 120\n  behavior: {policy: optimal, epsilon: 0.05}",
+        "  env: sepsis-pomdp\n  trajectories: 120\n  behavior: {policy: behavior, epsilon: 0.05}",
         &format!("  csv: {}\n  format: ssr-sepsis", data.display()),
     );
     assert!(p.contains("format: ssr-sepsis"));

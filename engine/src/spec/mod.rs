@@ -45,8 +45,12 @@ pub fn parse_yaml<T: DeserializeOwned>(
                 msg = rest.to_string(); // serde_norway repeats the path the error already names
             }
             Err(match inner.location() {
-                Some(loc) => map.error_at(&field, loc.line(), loc.column(), msg),
-                None => map.error(&field, msg),
+                // A custom error raised by a type's own `Deserialize` comes back at 1:1;
+                // the field path locates it better.
+                Some(loc) if !(field.len() > 0 && loc.line() == 1 && loc.column() == 1) => {
+                    map.error_at(&field, loc.line(), loc.column(), msg)
+                }
+                _ => map.error(&field, msg),
             })
         }
     }

@@ -1,9 +1,21 @@
 //! The offline RL algorithms. Each file trains one algorithm family into a [`Policy`];
-//! [`train`] dispatches on the [`AlgoConfig`].
+//! the registry below ([`AlgoConfig`]) names them, versions them and dispatches to them.
 //!
 //! Contract shared by every algorithm: `train(params, data, rng)` is a pure function of its
 //! arguments (all randomness from `rng`, no threads inside), and for tabular domains it
 //! returns a [`Policy::Table`] over every observation.
+//!
+//! # Adding an algorithm
+//! Write `<name>.rs` with its hyperparameter struct (serde, `deny_unknown_fields`, the
+//! paper's defaults, an [`Hyperparams`] impl for range checks) and its `train`, then add
+//! one line to the `algorithms!` registry below. The pipeline schema, keys, plan and
+//! reports pick it up.
+//!
+//! # Versions
+//! Each algorithm has its own implementation version, part of the key of every training
+//! of that algorithm (`train` tasks are versioned `<stage>+<algo>.<version>`). Bump it
+//! whenever the algorithm's output for the same data, parameters and seed changes: only
+//! its own pairs are retrained.
 
 mod bc;
 mod bcq;
@@ -16,33 +28,90 @@ mod pmdp;
 mod pois;
 
 use rand_chacha::ChaCha20Rng;
+use serde::{Deserialize, Serialize};
 
 pub use command::{CommandContext, train_command};
 pub use params::{
-    ALGORITHMS, AlgoConfig, BcParams, BcqParams, CommandParams, HorizonParams, MbsqiParams,
-    MopoParams, PmdpParams, PoisParams,
+    BcParams, BcqParams, CommandParams, HorizonParams, Hyperparams, MbsqiParams, MopoParams,
+    PmdpParams, PoisParams,
 };
 
 use crate::data::{Dataset, Policy};
 use crate::error::Result;
 
-/// Trains one AH pair on `data`. `command` pairs need a [`CommandContext`] and go through
-/// [`train_command`]; passing one here is an error.
-pub fn train(cfg: &AlgoConfig, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
-    match cfg {
-        AlgoConfig::Bc(p) => bc::train(p, data, rng),
-        AlgoConfig::Bcq(p) => bcq::train(p, data, rng),
-        AlgoConfig::Mbsqi(p) => mbsqi::train(p, data, rng),
-        AlgoConfig::Pois(p) => pois::train(p, pois::Init::Random, data, rng),
-        AlgoConfig::BcPois(p) | AlgoConfig::BcMiniPois(p) => {
-            pois::train(p, pois::Init::Bc, data, rng)
+/// Declares every algorithm: its enum variant (with the parameter type), the name users
+/// write, its implementation version and the function that trains it.
+macro_rules! algorithms {
+    ($(
+        $(#[$doc:meta])*
+        $variant:ident($params:ty) = $name:literal, version $version:literal, train $train:expr;
+    )*) => {
+        /// One algorithm with complete, checked hyperparameters: an AH pair. Serialised as
+        /// `{"algo": NAME, ...parameters}`.
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        #[serde(tag = "algo")]
+        pub enum AlgoConfig {
+            $( $(#[$doc])* #[serde(rename = $name)] $variant($params), )*
         }
-        AlgoConfig::Pmdp(p) => pmdp::train(p, data, rng),
-        AlgoConfig::Mopo(p) => mopo::train(p, data, rng),
-        AlgoConfig::Horizon(p) => horizon::train(p, data, rng),
-        AlgoConfig::Command(_) => Err(crate::Error::Algo {
-            algo: "command",
-            msg: "external commands need a working directory; use train_command".into(),
-        }),
-    }
+
+        /// Every algorithm name users may write, in registry order.
+        pub const ALGORITHMS: &[&str] = &[$($name),*];
+
+        impl AlgoConfig {
+            /// The name users write.
+            pub fn name(&self) -> &'static str {
+                match self { $(AlgoConfig::$variant(_) => $name,)* }
+            }
+
+            /// The algorithm's implementation version.
+            pub fn version(&self) -> &'static str {
+                match self { $(AlgoConfig::$variant(_) => $version,)* }
+            }
+
+            /// Range checks of the hyperparameters.
+            pub fn check(&self) -> Result<()> {
+                match self { $(AlgoConfig::$variant(p) => Hyperparams::check(p),)* }
+            }
+        }
+
+        /// Trains one AH pair on `data`. `command` pairs need a [`CommandContext`] and go
+        /// through [`train_command`]; passing one here is an error.
+        pub fn train(cfg: &AlgoConfig, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+            match cfg { $(AlgoConfig::$variant(p) => ($train)(p, data, rng),)* }
+        }
+    };
+}
+
+algorithms! {
+    /// Behaviour cloning.
+    Bc(BcParams) = "bc", version "1", train bc::train;
+    /// Discrete batch-constrained Q-learning.
+    Bcq(BcqParams) = "bcq", version "1", train bcq::train;
+    /// BCQ with state clipping.
+    Mbsqi(MbsqiParams) = "mbsqi", version "1", train mbsqi::train;
+    /// Policy optimisation through importance sampling.
+    Pois(PoisParams) = "pois", version "1",
+        train |p, d, r| pois::train(p, pois::Init::Random, d, r);
+    /// BC initialisation, then POIS.
+    BcPois(PoisParams) = "bc_pois", version "1",
+        train |p, d, r| pois::train(p, pois::Init::Bc, d, r);
+    /// BC initialisation, then POIS on minibatches of trajectories.
+    BcMiniPois(PoisParams) = "bc_mini_pois", version "1",
+        train |p, d, r| pois::train(p, pois::Init::Bc, d, r);
+    /// Pessimistic ensemble MDP.
+    Pmdp(PmdpParams) = "pmdp", version "1", train pmdp::train;
+    /// Model-based offline policy optimisation.
+    Mopo(MopoParams) = "mopo", version "1", train mopo::train;
+    /// Chain MDP horizon planner.
+    Horizon(HorizonParams) = "horizon", version "1", train horizon::train;
+    /// External program.
+    Command(CommandParams) = "command", version "1", train refuse_command;
+}
+
+/// `command` pairs run through [`train_command`], which needs a working directory.
+fn refuse_command(_: &CommandParams, _: &Dataset, _: &mut ChaCha20Rng) -> Result<Policy> {
+    Err(crate::Error::Algo {
+        algo: "command",
+        msg: "external commands need a working directory; use train_command".into(),
+    })
 }

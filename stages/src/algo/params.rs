@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::AlgoConfig;
 use crate::error::{Error, Result};
 
 fn hidden_64() -> Vec<usize> {
@@ -228,63 +229,7 @@ pub struct CommandParams {
     pub vars: std::collections::BTreeMap<String, serde_json::Value>,
 }
 
-/// One algorithm with complete, checked hyperparameters: an AH pair.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "algo", rename_all = "snake_case")]
-pub enum AlgoConfig {
-    /// Behaviour cloning.
-    Bc(BcParams),
-    /// Discrete batch-constrained Q-learning.
-    Bcq(BcqParams),
-    /// BCQ with state clipping.
-    Mbsqi(MbsqiParams),
-    /// Policy optimisation through importance sampling.
-    Pois(PoisParams),
-    /// BC initialisation, then POIS.
-    BcPois(PoisParams),
-    /// BC initialisation, then POIS on minibatches of trajectories.
-    BcMiniPois(PoisParams),
-    /// Pessimistic ensemble MDP.
-    Pmdp(PmdpParams),
-    /// Model-based offline policy optimisation.
-    Mopo(MopoParams),
-    /// Chain MDP horizon planner.
-    Horizon(HorizonParams),
-    /// External program.
-    Command(CommandParams),
-}
-
-/// Every algorithm name users may write.
-pub const ALGORITHMS: &[&str] = &[
-    "bc",
-    "bcq",
-    "mbsqi",
-    "pois",
-    "bc_pois",
-    "bc_mini_pois",
-    "pmdp",
-    "mopo",
-    "horizon",
-    "command",
-];
-
 impl AlgoConfig {
-    /// The YAML name of the algorithm.
-    pub fn name(&self) -> &'static str {
-        match self {
-            AlgoConfig::Bc(_) => "bc",
-            AlgoConfig::Bcq(_) => "bcq",
-            AlgoConfig::Mbsqi(_) => "mbsqi",
-            AlgoConfig::Pois(_) => "pois",
-            AlgoConfig::BcPois(_) => "bc_pois",
-            AlgoConfig::BcMiniPois(_) => "bc_mini_pois",
-            AlgoConfig::Pmdp(_) => "pmdp",
-            AlgoConfig::Mopo(_) => "mopo",
-            AlgoConfig::Horizon(_) => "horizon",
-            AlgoConfig::Command(_) => "command",
-        }
-    }
-
     /// Builds a complete configuration from an algorithm name and its (partial) parameter
     /// object, filling defaults. An integer `hidden: n` means two layers of width n, as the
     /// paper's BCQ grid writes it. Errors name the offending field.
@@ -312,6 +257,44 @@ impl AlgoConfig {
         Ok(cfg)
     }
 
+    /// The readable id of an AH pair: the algorithm and its non-default parameters, sorted
+    /// by name, e.g. `bc{epochs=15,hidden=[32,32]}`. Equal configurations get equal ids.
+    /// A `command` pair adds a hash of its command line.
+    pub fn id(&self) -> String {
+        fn compact(v: &serde_json::Value) -> String {
+            match v {
+                serde_json::Value::String(s) => s.clone(),
+                other => other.to_string(),
+            }
+        }
+        let params = self.canonical_params();
+        let defaults = AlgoConfig::from_params(self.name(), &Default::default())
+            .ok()
+            .map(|d| d.canonical_params());
+        let mut parts = Vec::new();
+        if let Some(obj) = params.as_object() {
+            for (k, v) in obj {
+                if k == "command" {
+                    continue;
+                }
+                let default = defaults.as_ref().and_then(|d| d.get(k));
+                if default != Some(v) {
+                    parts.push(format!("{k}={}", compact(v)));
+                }
+            }
+        }
+        let mut id = if parts.is_empty() {
+            self.name().to_string()
+        } else {
+            format!("{}{{{}}}", self.name(), parts.join(","))
+        };
+        if let AlgoConfig::Command(c) = self {
+            id.push('@');
+            id.push_str(&blake3::hash(c.command.as_bytes()).to_hex()[..6]);
+        }
+        id
+    }
+
     /// The canonical parameter object (every field, defaults filled), as hashed into keys.
     pub fn canonical_params(&self) -> serde_json::Value {
         let mut v = serde_json::to_value(self).unwrap_or(serde_json::Value::Null);
@@ -320,84 +303,118 @@ impl AlgoConfig {
         }
         v
     }
+}
 
-    /// Range checks.
-    pub fn check(&self) -> Result<()> {
-        fn pos(field: &str, ok: bool, msg: &str) -> Result<()> {
-            if ok {
-                Ok(())
-            } else {
-                Err(Error::Param {
-                    field: field.into(),
-                    msg: msg.into(),
-                })
-            }
-        }
-        fn hidden(h: &[usize]) -> Result<()> {
-            pos(
-                "hidden",
-                !h.is_empty() && h.iter().all(|&w| w > 0 && w <= 4096),
-                "needs 1+ widths in 1..=4096",
-            )
-        }
-        fn prob(field: &str, x: f64) -> Result<()> {
-            pos(field, (0.0..1.0).contains(&x), "must be in [0, 1)")
-        }
-        match self {
-            AlgoConfig::Bc(p) => {
-                hidden(&p.hidden)?;
-                pos("epochs", p.epochs > 0, "must be positive")?;
-                prob("safety", p.safety)?;
-                pos("lr", p.lr > 0.0, "must be positive")?;
-                pos("batch", p.batch > 0, "must be positive")
-            }
-            AlgoConfig::Bcq(p) => {
-                hidden(&p.hidden)?;
-                pos("epochs", p.epochs > 0, "must be positive")?;
-                prob("threshold", p.threshold)?;
-                pos("lr", p.lr > 0.0, "must be positive")?;
-                pos("batch", p.batch > 0, "must be positive")
-            }
-            AlgoConfig::Mbsqi(p) => {
-                hidden(&p.hidden)?;
-                pos("epochs", p.epochs > 0, "must be positive")?;
-                prob("threshold", p.threshold)?;
-                pos("beta", p.beta >= 0.0, "must be non-negative")?;
-                pos("lr", p.lr > 0.0, "must be positive")?;
-                pos("batch", p.batch > 0, "must be positive")
-            }
-            AlgoConfig::Pois(p) | AlgoConfig::BcPois(p) | AlgoConfig::BcMiniPois(p) => {
-                hidden(&p.hidden)?;
-                pos("epochs", p.epochs > 0, "must be positive")?;
-                prob("safety", p.safety)?;
-                pos("ess_penalty", p.ess_penalty >= 0.0, "must be non-negative")?;
-                pos("lr", p.lr > 0.0, "must be positive")
-            }
-            AlgoConfig::Pmdp(p) => {
-                pos("iterations", p.iterations > 0, "must be positive")?;
-                pos("beta", p.beta >= 0.0, "must be non-negative")?;
-                pos("ensembles", p.ensembles > 0, "must be positive")?;
-                pos("temperature", p.temperature > 0.0, "must be positive")
-            }
-            AlgoConfig::Mopo(p) => {
-                hidden(&p.hidden)?;
-                pos("iterations", p.iterations > 0, "must be positive")?;
-                pos("lambda", p.lambda >= 0.0, "must be non-negative")?;
-                pos("ensembles", p.ensembles > 0, "must be positive")?;
-                pos("lr", p.lr > 0.0, "must be positive")?;
-                pos("batch", p.batch > 0, "must be positive")
-            }
-            AlgoConfig::Horizon(p) => pos("h", (1..=6).contains(&p.h), "must be in 1..=6"),
-            AlgoConfig::Command(p) => {
-                pos("command", !p.command.trim().is_empty(), "must not be empty")
-            }
-        }
+/// Range checks of one algorithm's hyperparameters, run when a pipeline is loaded.
+pub trait Hyperparams {
+    /// `Err(Error::Param)` naming the field that is out of range.
+    fn check(&self) -> Result<()>;
+}
+
+fn pos(field: &str, ok: bool, msg: &str) -> Result<()> {
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::Param {
+            field: field.into(),
+            msg: msg.into(),
+        })
+    }
+}
+fn hidden(h: &[usize]) -> Result<()> {
+    pos(
+        "hidden",
+        !h.is_empty() && h.iter().all(|&w| w > 0 && w <= 4096),
+        "needs 1+ widths in 1..=4096",
+    )
+}
+fn prob(field: &str, x: f64) -> Result<()> {
+    pos(field, (0.0..1.0).contains(&x), "must be in [0, 1)")
+}
+
+impl Hyperparams for BcParams {
+    fn check(&self) -> Result<()> {
+        let p = self;
+        hidden(&p.hidden)?;
+        pos("epochs", p.epochs > 0, "must be positive")?;
+        prob("safety", p.safety)?;
+        pos("lr", p.lr > 0.0, "must be positive")?;
+        pos("batch", p.batch > 0, "must be positive")
+    }
+}
+
+impl Hyperparams for BcqParams {
+    fn check(&self) -> Result<()> {
+        let p = self;
+        hidden(&p.hidden)?;
+        pos("epochs", p.epochs > 0, "must be positive")?;
+        prob("threshold", p.threshold)?;
+        pos("lr", p.lr > 0.0, "must be positive")?;
+        pos("batch", p.batch > 0, "must be positive")
+    }
+}
+
+impl Hyperparams for MbsqiParams {
+    fn check(&self) -> Result<()> {
+        let p = self;
+        hidden(&p.hidden)?;
+        pos("epochs", p.epochs > 0, "must be positive")?;
+        prob("threshold", p.threshold)?;
+        pos("beta", p.beta >= 0.0, "must be non-negative")?;
+        pos("lr", p.lr > 0.0, "must be positive")?;
+        pos("batch", p.batch > 0, "must be positive")
+    }
+}
+
+impl Hyperparams for PoisParams {
+    fn check(&self) -> Result<()> {
+        let p = self;
+        hidden(&p.hidden)?;
+        pos("epochs", p.epochs > 0, "must be positive")?;
+        prob("safety", p.safety)?;
+        pos("ess_penalty", p.ess_penalty >= 0.0, "must be non-negative")?;
+        pos("lr", p.lr > 0.0, "must be positive")
+    }
+}
+
+impl Hyperparams for PmdpParams {
+    fn check(&self) -> Result<()> {
+        let p = self;
+        pos("iterations", p.iterations > 0, "must be positive")?;
+        pos("beta", p.beta >= 0.0, "must be non-negative")?;
+        pos("ensembles", p.ensembles > 0, "must be positive")?;
+        pos("temperature", p.temperature > 0.0, "must be positive")
+    }
+}
+
+impl Hyperparams for MopoParams {
+    fn check(&self) -> Result<()> {
+        let p = self;
+        hidden(&p.hidden)?;
+        pos("iterations", p.iterations > 0, "must be positive")?;
+        pos("lambda", p.lambda >= 0.0, "must be non-negative")?;
+        pos("ensembles", p.ensembles > 0, "must be positive")?;
+        pos("lr", p.lr > 0.0, "must be positive")?;
+        pos("batch", p.batch > 0, "must be positive")
+    }
+}
+
+impl Hyperparams for HorizonParams {
+    fn check(&self) -> Result<()> {
+        pos("h", (1..=6).contains(&self.h), "must be in 1..=6")
+    }
+}
+
+impl Hyperparams for CommandParams {
+    fn check(&self) -> Result<()> {
+        pos("command", !self.command.trim().is_empty(), "must not be empty")
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::algo::ALGORITHMS;
 
     #[test]
     fn bare_algorithm_is_complete_and_canonical() {

@@ -24,39 +24,19 @@ const PROB_TOL: f64 = 1e-6;
 /// Rows per Sepsis trajectory in the authors' files (20 steps + terminal row).
 const SEPSIS_ROWS: usize = 21;
 
-/// A supported file layout.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Format {
-    /// Sepsis-POMDP file.
-    SsrSepsis,
-    /// Sepsis full-state file (Sepsis-MDP).
-    SsrSepsisFull,
-    /// TutorBot file.
-    SsrTutorbot,
+named! {
+    /// A supported file layout.
+    pub enum Format ("format") {
+        /// Sepsis-POMDP file.
+        SsrSepsis = "ssr-sepsis",
+        /// Sepsis full-state file (Sepsis-MDP).
+        SsrSepsisFull = "ssr-sepsis-full",
+        /// TutorBot file.
+        SsrTutorbot = "ssr-tutorbot",
+    }
 }
 
 impl Format {
-    /// The name users write (`ssr-sepsis`, `ssr-sepsis-full`, `ssr-tutorbot`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Format::SsrSepsis => "ssr-sepsis",
-            Format::SsrSepsisFull => "ssr-sepsis-full",
-            Format::SsrTutorbot => "ssr-tutorbot",
-        }
-    }
-
-    /// Parses a name written by [`Format::name`].
-    pub fn from_name(name: &str) -> Option<Format> {
-        [
-            Format::SsrSepsis,
-            Format::SsrSepsisFull,
-            Format::SsrTutorbot,
-        ]
-        .into_iter()
-        .find(|f| f.name() == name)
-    }
-
     /// The domain of the data the format holds.
     pub fn domain(self) -> DomainKind {
         match self {

@@ -1,18 +1,18 @@
 use serde::{Deserialize, Serialize};
 
-/// The domain a dataset belongs to. It fixes the observation encoding, the number of
-/// actions and which true-value computation applies.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum DomainKind {
-    /// Sepsis simulator seen through the 144 observations (glucose and diabetes hidden).
-    SepsisPomdp,
-    /// Sepsis simulator with the full 1440-state index observed.
-    SepsisMdp,
-    /// TutorBot: continuous 4-feature observations, 3 actions.
-    Tutorbot,
-    /// The chain MDP of Theorem 1.
-    Chain,
+named! {
+    /// The domain a dataset belongs to. It fixes the observation encoding, the number of
+    /// actions and which true-value computation applies.
+    pub enum DomainKind ("env") {
+        /// Sepsis simulator seen through the 144 observations (glucose and diabetes hidden).
+        SepsisPomdp = "sepsis-pomdp",
+        /// Sepsis simulator with the full 1440-state index observed.
+        SepsisMdp = "sepsis-mdp",
+        /// TutorBot: continuous 4-feature observations, 3 actions.
+        Tutorbot = "tutorbot",
+        /// The chain MDP of Theorem 1.
+        Chain = "chain",
+    }
 }
 
 impl DomainKind {
@@ -32,16 +32,6 @@ impl DomainKind {
             DomainKind::SepsisMdp => Some(1440),
             DomainKind::Tutorbot => None,
             DomainKind::Chain => Some(6),
-        }
-    }
-
-    /// The name users write in YAML and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            DomainKind::SepsisPomdp => "sepsis-pomdp",
-            DomainKind::SepsisMdp => "sepsis-mdp",
-            DomainKind::Tutorbot => "tutorbot",
-            DomainKind::Chain => "chain",
         }
     }
 }

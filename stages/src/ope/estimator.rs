@@ -1,9 +1,6 @@
 //! The estimator names users type, the shared configuration, and the one entry point
 //! [`contributions`].
 
-use std::fmt;
-use std::str::FromStr;
-
 use serde::{Deserialize, Serialize};
 
 use super::weights::{Clip, DEFAULT_CLIP, policy_pass};
@@ -11,67 +8,36 @@ use super::{Contributions, cwpdis, fqe, is, pdis, wdr, wis};
 use crate::data::{Dataset, Policy};
 use crate::{Error, Result};
 
-/// An off-policy estimator, by the name users type.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Estimator {
-    /// Trajectory-wise importance sampling.
-    Is,
-    /// Weighted (self-normalised) importance sampling; the paper's default.
-    Wis,
-    /// Per-decision importance sampling.
-    Pdis,
-    /// Consistent weighted per-decision importance sampling.
-    Cwpdis,
-    /// Weighted per-decision doubly robust with an FQE model.
-    Wdr,
-    /// Fitted Q evaluation.
-    Fqe,
+named! {
+    /// An off-policy estimator, by the name users type.
+    pub enum Estimator ("estimator") {
+        /// Trajectory-wise importance sampling.
+        Is = "is",
+        /// Weighted (self-normalised) importance sampling; the paper's default.
+        Wis = "wis",
+        /// Per-decision importance sampling.
+        Pdis = "pdis",
+        /// Consistent weighted per-decision importance sampling.
+        Cwpdis = "cwpdis",
+        /// Weighted per-decision doubly robust with an FQE model.
+        Wdr = "wdr",
+        /// Fitted Q evaluation.
+        Fqe = "fqe",
+    }
 }
 
 impl Estimator {
-    /// Every estimator, in a fixed order.
-    pub const ALL: [Estimator; 6] = [
-        Estimator::Is,
-        Estimator::Wis,
-        Estimator::Pdis,
-        Estimator::Cwpdis,
-        Estimator::Wdr,
-        Estimator::Fqe,
-    ];
-
-    /// The name users type.
-    pub fn name(self) -> &'static str {
+    /// The estimator's implementation version, part of the key of every evaluation with
+    /// it: bump it when its estimates change, and only its own evaluations rerun.
+    pub fn version(self) -> &'static str {
         match self {
-            Estimator::Is => "is",
-            Estimator::Wis => "wis",
-            Estimator::Pdis => "pdis",
-            Estimator::Cwpdis => "cwpdis",
-            Estimator::Wdr => "wdr",
-            Estimator::Fqe => "fqe",
+            Estimator::Is
+            | Estimator::Wis
+            | Estimator::Pdis
+            | Estimator::Cwpdis
+            | Estimator::Wdr
+            | Estimator::Fqe => "1",
         }
-    }
-}
-
-impl fmt::Display for Estimator {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Estimator {
-    type Err = Error;
-
-    fn from_str(s: &str) -> Result<Self> {
-        Estimator::ALL
-            .into_iter()
-            .find(|e| e.name() == s)
-            .ok_or_else(|| Error::Param {
-                field: "estimator".into(),
-                msg: format!(
-                    "unknown estimator `{s}`; expected one of is, wis, pdis, cwpdis, wdr, fqe"
-                ),
-            })
     }
 }
 
@@ -218,7 +184,7 @@ mod tests {
 
     #[test]
     fn names_round_trip() {
-        for e in Estimator::ALL {
+        for &e in Estimator::ALL {
             assert_eq!(e.to_string().parse::<Estimator>().unwrap(), e);
         }
         assert!("WIS".parse::<Estimator>().is_err());

@@ -1,14 +1,21 @@
 use std::collections::BTreeMap;
 
-use flow_engine::{Dag, Fingerprint, TaskKey, TaskSpec};
-use serde_json::{Value, json};
+use flow_engine::{Dag, TaskKey, TaskKind, TaskSpec};
 
-use super::selector::SelectorName;
-use super::spec::Truth;
 use super::validate::{Pipeline, Source};
-use crate::algo::AlgoConfig;
-use crate::data::DomainKind;
-use crate::stage::kinds;
+use crate::select::Selector;
+use crate::sim::Truth;
+use crate::stage::bca::BcaStage;
+use crate::stage::dataset::{DatasetParams, DatasetStage};
+use crate::stage::evaluate::{EvaluateParams, EvaluateStage};
+use crate::stage::file::{FileParams, FileStage};
+use crate::stage::report::{ReportParams, ReportStage};
+use crate::stage::retrain::{RetrainParams, RetrainStage};
+use crate::stage::scores::{Entry, Role, ScoresParams, ScoresStage};
+use crate::stage::select::{SelectParams, SelectStage};
+use crate::stage::split::{SplitParams, SplitStage};
+use crate::stage::subset::{SubsetParams, SubsetStage};
+use crate::stage::{train_task, truth_task};
 
 /// Bytes that enter the cache from outside (a CSV file): `flow run` records them as the
 /// artifact of `spec` before executing, so no stage ever reads a path.
@@ -31,91 +38,11 @@ pub struct Expanded {
     pub report: TaskKey,
 }
 
-/// The readable id of an AH pair: the algorithm and its non-default parameters, sorted by
-/// name, e.g. `bc{epochs=15,hidden=[32,32]}`. Equal configurations get equal ids.
-pub fn ah_id(cfg: &AlgoConfig) -> String {
-    let params = cfg.canonical_params();
-    let defaults = AlgoConfig::from_params(cfg.name(), &Default::default())
-        .ok()
-        .map(|d| d.canonical_params());
-    let mut parts = Vec::new();
-    if let Some(obj) = params.as_object() {
-        for (k, v) in obj {
-            if k == "command" {
-                continue;
-            }
-            let default = defaults.as_ref().and_then(|d| d.get(k));
-            if default != Some(v) {
-                parts.push(format!("{k}={}", compact(v)));
-            }
-        }
-    }
-    let mut id = if parts.is_empty() {
-        cfg.name().to_string()
-    } else {
-        format!("{}{{{}}}", cfg.name(), parts.join(","))
-    };
-    if let AlgoConfig::Command(c) = cfg {
-        id.push('@');
-        id.push_str(&blake3::hash(c.command.as_bytes()).to_hex()[..6]);
-    }
-    id
-}
-
-fn compact(v: &Value) -> String {
-    match v {
-        Value::String(s) => s.clone(),
-        other => other.to_string(),
-    }
-}
-
-/// The train task of an AH pair on a subset. The planner and the retrain stage both build
-/// train tasks through here, so a selector's retraining is the very task the oracle plans.
-pub fn train_task(cfg: &AlgoConfig, subset: TaskKey, subset_label: &str) -> TaskSpec {
-    let id = ah_id(cfg);
-    let params = json!({"algo": cfg.name(), "params": cfg.canonical_params()});
-    TaskSpec::new(
-        Fingerprint::new(kinds::TRAIN.0, kinds::TRAIN.1, params, vec![subset]),
-        format!("train {id} on {subset_label}"),
-    )
-    .with_ah(id)
-}
-
-/// The true-value task of a trained policy.
-pub fn truth_task(truth: Truth, domain: DomainKind, train: &TaskSpec) -> TaskSpec {
-    let params = json!({"truth": truth, "domain": domain});
-    let label = train.label.replacen("train ", "truth of ", 1);
-    let mut t = TaskSpec::new(
-        Fingerprint::new(kinds::TRUTH.0, kinds::TRUTH.1, params, vec![train.key()]),
-        label,
-    );
-    t.ah = train.ah.clone();
-    t
-}
-
-fn task(
-    kind: (&str, &str),
-    params: Value,
-    inputs: Vec<TaskKey>,
-    label: impl Into<String>,
-) -> TaskSpec {
-    TaskSpec::new(Fingerprint::new(kind.0, kind.1, params, inputs), label)
-}
-
 /// A named data subset in the graph.
 #[derive(Debug, Clone)]
 struct Subset {
     key: TaskKey,
     label: String,
-}
-
-/// What one evaluation means to the score table.
-fn role(kind: &str, extra: Value) -> Value {
-    let mut v = json!({"role": kind});
-    if let (Some(o), Some(e)) = (v.as_object_mut(), extra.as_object()) {
-        o.extend(e.clone());
-    }
-    v
 }
 
 impl Pipeline {
@@ -125,65 +52,67 @@ impl Pipeline {
         let mut external = Vec::new();
 
         let dataset = match &self.source {
-            Source::Simulated { domain, trajectories, policy, epsilon } => dag.add(task(
-                kinds::DATASET,
-                json!({"env": domain, "trajectories": trajectories, "policy": policy, "epsilon": epsilon, "seed": self.seed}),
-                vec![],
-                format!("simulate {} x{trajectories} ({policy}, epsilon {epsilon})", domain.name()),
-            ))?,
+            Source::Simulated {
+                domain,
+                trajectories,
+                policy,
+                epsilon,
+            } => {
+                let p = DatasetParams::Simulate {
+                    env: *domain,
+                    trajectories: *trajectories,
+                    policy: *policy,
+                    epsilon: *epsilon,
+                    seed: self.seed,
+                };
+                let label = format!("simulate {domain} x{trajectories} ({policy}, epsilon {epsilon})");
+                dag.add(DatasetStage::task(&p, vec![], label)?)?
+            }
             Source::Csv { path, format, bytes } => {
-                let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-                let file = task(
-                    kinds::FILE,
-                    json!({"blake3": blake3::hash(bytes).to_hex().to_string(), "len": bytes.len()}),
-                    vec![],
-                    format!("file {name}"),
-                );
+                let name = path
+                    .file_name()
+                    .map(|n| n.to_string_lossy().to_string())
+                    .unwrap_or_default();
+                let file = FileStage::task(&FileParams::of(bytes), vec![], format!("file {name}"))?;
                 let file_key = dag.add(file.clone())?;
-                external.push(ExternalInput { spec: file, bytes: bytes.clone() });
-                dag.add(task(kinds::DATASET, json!({"format": format}), vec![file_key], format!("import {name} ({format})")))?
+                external.push(ExternalInput {
+                    spec: file,
+                    bytes: bytes.clone(),
+                });
+                let p = DatasetParams::Import { format: *format };
+                dag.add(DatasetStage::task(&p, vec![file_key], format!("import {name} ({format})"))?)?
             }
         };
 
         let subset = |dag: &mut Dag,
-                      params: Value,
+                      side: SubsetParams,
                       inputs: Vec<TaskKey>,
                       label: String|
          -> flow_engine::Result<Subset> {
-            let key = dag.add(task(
-                kinds::SUBSET,
-                params,
-                inputs,
-                format!("subset {label}"),
-            ))?;
+            let key = dag.add(SubsetStage::task(&side, inputs, format!("subset {label}"))?)?;
             Ok(Subset { key, label })
         };
-        let all = subset(
-            &mut dag,
-            json!({"side": "all"}),
-            vec![dataset],
-            "all".into(),
-        )?;
+        let all = subset(&mut dag, SubsetParams::All, vec![dataset], "all".into())?;
 
         // Partitions.
         let mut rrs: Vec<(Subset, Subset)> = Vec::new();
         if let Some((repeats, valid_fraction)) = self.rrs {
             for k in 0..repeats {
-                let split = dag.add(task(
-                    kinds::SPLIT,
-                    json!({"kind": "rrs", "index": k, "valid_fraction": valid_fraction, "seed": self.seed}),
-                    vec![dataset],
-                    format!("split rrs-{}", k + 1),
-                ))?;
+                let p = SplitParams::Rrs {
+                    index: k,
+                    valid_fraction,
+                    seed: self.seed,
+                };
+                let split = dag.add(SplitStage::task(&p, vec![dataset], format!("split rrs-{}", k + 1))?)?;
                 let tr = subset(
                     &mut dag,
-                    json!({"side": "train"}),
+                    SubsetParams::Train,
                     vec![dataset, split],
                     format!("rrs-{}/train", k + 1),
                 )?;
                 let va = subset(
                     &mut dag,
-                    json!({"side": "valid"}),
+                    SubsetParams::Valid,
                     vec![dataset, split],
                     format!("rrs-{}/valid", k + 1),
                 )?;
@@ -192,23 +121,22 @@ impl Pipeline {
         }
         let mut folds: BTreeMap<usize, Vec<(Subset, Subset)>> = BTreeMap::new();
         for &m in &self.cv {
-            let split = dag.add(task(
-                kinds::SPLIT,
-                json!({"kind": "cv", "folds": m, "seed": self.seed}),
-                vec![dataset],
-                format!("split cv-{m}"),
-            ))?;
+            let p = SplitParams::Cv {
+                folds: m,
+                seed: self.seed,
+            };
+            let split = dag.add(SplitStage::task(&p, vec![dataset], format!("split cv-{m}"))?)?;
             let mut v = Vec::new();
             for j in 0..m {
                 let tr = subset(
                     &mut dag,
-                    json!({"side": "complement", "fold": j}),
+                    SubsetParams::Complement { fold: j },
                     vec![dataset, split],
                     format!("cv{m}-{}/train", j + 1),
                 )?;
                 let va = subset(
                     &mut dag,
-                    json!({"side": "fold", "fold": j}),
+                    SubsetParams::Fold { fold: j },
                     vec![dataset, split],
                     format!("cv{m}-{}/valid", j + 1),
                 )?;
@@ -218,110 +146,96 @@ impl Pipeline {
         }
 
         // Every (train subset, evaluation subset, role) an AH needs.
-        let mut jobs: Vec<(&Subset, Option<&Subset>, Value)> = Vec::new();
+        let mut jobs: Vec<(&Subset, Option<&Subset>, Role)> = Vec::new();
         for (k, (tr, va)) in rrs.iter().enumerate() {
-            jobs.push((
-                tr,
-                Some(va),
-                role("rrs", json!({"split": k, "swap": false})),
-            ));
+            jobs.push((tr, Some(va), Role::Rrs { split: k, swap: false }));
             if self.needs_swaps() {
-                jobs.push((va, Some(tr), role("rrs", json!({"split": k, "swap": true}))));
+                jobs.push((va, Some(tr), Role::Rrs { split: k, swap: true }));
             }
         }
         for (m, v) in &folds {
             for (j, (tr, va)) in v.iter().enumerate() {
-                jobs.push((tr, Some(va), role("cv", json!({"folds": m, "fold": j}))));
+                jobs.push((tr, Some(va), Role::Cv { folds: *m, fold: j }));
             }
         }
-        let with_oracle = self.selectors.contains(&SelectorName::Oracle);
-        if with_oracle {
-            jobs.push((&all, None, role("all", json!({}))));
+        if self.selectors.contains(&Selector::Oracle) {
+            jobs.push((&all, None, Role::All));
         }
-        let bca = self.selectors.contains(&SelectorName::Bca);
+        let bca = self.selectors.contains(&Selector::Bca);
 
         let mut layout = Vec::new();
         let mut score_inputs = Vec::new();
-        let est = json!({"estimator": self.ope});
+        let est = EvaluateParams { estimator: self.ope };
         for ah in &self.ahs {
-            for (tr, va, role) in &jobs {
-                let train = train_task(&ah.config, tr.key, &tr.label);
+            for &(tr, va, role) in &jobs {
+                let train = train_task(&ah.config, tr.key, &tr.label)?;
                 let train_key = dag.add(train.clone())?;
-                let mut entry = json!({"ah": ah.id, "algo": ah.config.name(), "train": tr.label});
-                if let Some(o) = entry.as_object_mut() {
-                    o.extend(role.as_object().cloned().unwrap_or_default());
-                }
+                let mut entry = Entry {
+                    ah: ah.id.clone(),
+                    algo: ah.config.name().to_string(),
+                    train: tr.label.clone(),
+                    role,
+                    eval: None,
+                    score_input: None,
+                    bca_input: None,
+                    truth_input: None,
+                };
                 if let Some(va) = va {
-                    let ev = task(
-                        kinds::EVALUATE,
-                        est.clone(),
-                        vec![train_key, va.key],
-                        format!("evaluate {} on {} ({})", ah.id, va.label, self.ope),
-                    )
-                    .with_ah(&ah.id);
+                    let label = format!("evaluate {} on {} ({})", ah.id, va.label, self.ope);
+                    let ev = EvaluateStage::task(&est, vec![train_key, va.key], label)?.with_ah(&ah.id);
                     let ev_key = dag.add(ev)?;
-                    entry["eval"] = json!(va.label);
-                    entry["score_input"] = json!(score_inputs.len());
+                    entry.eval = Some(va.label.clone());
+                    entry.score_input = Some(score_inputs.len());
                     score_inputs.push(ev_key);
-                    if bca && role["role"] == "rrs" && role["split"] == 0 && role["swap"] == false {
-                        let b = task(
-                            kinds::BCA,
-                            json!({"resamples": self.bca.resamples, "alpha": self.bca.alpha}),
-                            vec![ev_key],
-                            format!("bca {} on {}", ah.id, va.label),
-                        )
-                        .with_ah(&ah.id);
-                        entry["bca_input"] = json!(score_inputs.len());
+                    if bca && role == (Role::Rrs { split: 0, swap: false }) {
+                        let label = format!("bca {} on {}", ah.id, va.label);
+                        let b = BcaStage::task(&self.bca, vec![ev_key], label)?.with_ah(&ah.id);
+                        entry.bca_input = Some(score_inputs.len());
                         score_inputs.push(dag.add(b)?);
                     }
                 }
                 if self.truth != Truth::None {
-                    let t = truth_task(self.truth, self.domain, &train);
-                    entry["truth_input"] = json!(score_inputs.len());
+                    let t = truth_task(self.truth, self.domain, &train)?;
+                    entry.truth_input = Some(score_inputs.len());
                     score_inputs.push(dag.add(t)?);
                 }
                 layout.push(entry);
             }
         }
-        let configs: serde_json::Map<String, Value> = self
+        let configs = self
             .ahs
             .iter()
-            .map(|a| {
-                (
-                    a.id.clone(),
-                    json!({"algo": a.config.name(), "params": a.config.canonical_params()}),
-                )
-            })
+            .map(|a| (a.id.clone(), a.config.clone()))
             .collect();
-        let scores = dag.add(task(
-            kinds::SCORES,
-            json!({"layout": layout, "estimator": self.ope, "configs": configs}),
-            score_inputs,
-            format!("scores ({} AH pairs)", self.ahs.len()),
-        ))?;
+        let scores_params = ScoresParams {
+            layout,
+            estimator: self.ope,
+            configs,
+        };
+        let label = format!("scores ({} AH pairs)", self.ahs.len());
+        let scores = dag.add(ScoresStage::task(&scores_params, score_inputs, label)?)?;
 
         let mut report_inputs = vec![scores];
-        for sel in &self.selectors {
-            let s = dag.add(task(
-                kinds::SELECT,
-                json!({"selector": sel.to_string()}),
-                vec![scores],
-                format!("select {sel}"),
-            ))?;
-            let r = dag.add(task(
-                kinds::RETRAIN,
-                json!({"selector": sel.to_string(), "truth": self.truth, "domain": self.domain}),
-                vec![s, all.key],
-                format!("retrain {sel} choice on all"),
-            ))?;
-            report_inputs.push(r);
+        for &selector in &self.selectors {
+            let s = SelectStage::task(&SelectParams { selector }, vec![scores], format!("select {selector}"))?;
+            let s = dag.add(s)?;
+            let p = RetrainParams {
+                selector,
+                truth: self.truth,
+                domain: self.domain,
+            };
+            let label = format!("retrain {selector} choice on all");
+            report_inputs.push(dag.add(RetrainStage::task(&p, vec![s, all.key], label)?)?);
         }
-        let report = dag.add(task(
-            kinds::REPORT,
-            json!({"selectors": self.selectors.iter().map(|s| s.to_string()).collect::<Vec<_>>(), "truth": self.truth, "estimator": self.ope}),
-            report_inputs,
-            "report",
-        ))?;
+        let p = ReportParams {
+            selectors: self.selectors.clone(),
+            truth: self.truth,
+            estimator: self.ope,
+        };
+        let report = dag.add(ReportStage::task(&p, report_inputs, "report")?)?;
+        // The planner and the stages share their parameter types; this catches any task
+        // built another way before it can reach the cache.
+        crate::stage::registry().check_dag(&dag)?;
         Ok(Expanded {
             dag,
             external,
@@ -333,6 +247,7 @@ impl Pipeline {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::algo::AlgoConfig;
 
     fn pipeline(selectors: &str, extra_ah: &str) -> Pipeline {
         let dir = tempfile::tempdir().unwrap();
@@ -389,14 +304,87 @@ mod tests {
         assert_eq!(new.len() - old.len(), 3 + 5 + 1, "3 rrs + 5 folds + all");
     }
 
+    /// The graph an older binary planned: `edit` applied to every fingerprint, keys
+    /// recomputed downstream.
+    fn as_planned_by(dag: &Dag, edit: impl Fn(&mut flow_engine::Fingerprint)) -> Dag {
+        let mut keys = std::collections::HashMap::new();
+        let mut out = Dag::new();
+        for t in dag.tasks() {
+            let mut f = t.fingerprint.clone();
+            edit(&mut f);
+            f.inputs = f.inputs.iter().map(|k| keys[k]).collect();
+            let mut old = TaskSpec::new(f, t.label.clone());
+            old.ah = t.ah.clone();
+            keys.insert(t.key(), out.add(old).unwrap());
+        }
+        out
+    }
+
+    #[test]
+    fn a_version_bump_of_one_algorithm_reruns_only_its_pairs_and_says_why() {
+        let now = pipeline("rrs-3, oracle", "").expand().unwrap();
+        let before = as_planned_by(&now.dag, |f| {
+            if f.stage == "train" && f.version.contains("+bc.") {
+                f.version = f.version.replace("+bc.1", "+bc.0");
+            }
+        });
+        let done: std::collections::HashSet<TaskKey> = before.tasks().map(|t| t.key()).collect();
+        let plan = flow_engine::Plan::with_done(&now.dag, &done);
+        let pending_trains: Vec<_> = plan
+            .tasks
+            .iter()
+            .filter(|t| t.stage == "train" && t.status == flow_engine::TaskStatus::Pending)
+            .collect();
+        assert_eq!(pending_trains.len(), 2 * (3 + 5 + 1), "the two bc pairs, every subset");
+        assert!(pending_trains.iter().all(|t| t.ah.as_deref().unwrap().starts_with("bc{")));
+        assert!(plan.tasks.iter().filter(|t| t.ah.as_deref() == Some("pmdp")).all(|t| t.status == flow_engine::TaskStatus::Cached));
+
+        let computed = before.tasks().map(|t| (t.key(), 1.0)).collect();
+        let history = flow_engine::why::History::new(before.tasks().cloned().collect(), computed);
+        for t in &pending_trains {
+            let r = history.explain(now.dag.get(&t.key).unwrap(), &now.dag);
+            assert_eq!(r.versions(), vec![("1+bc.0".to_string(), "1+bc.1".to_string())], "{}", t.label);
+            assert!(r.param_paths().is_empty());
+        }
+    }
+
+    #[test]
+    fn train_versions_name_only_their_own_algorithm() {
+        for name in crate::algo::ALGORITHMS.iter().filter(|n| **n != "command") {
+            let cfg = AlgoConfig::from_params(name, &Default::default()).unwrap();
+            let v = <crate::stage::train::TrainStage as TaskKind>::version(&cfg);
+            assert_eq!(v, format!("1+{name}.{}", cfg.version()));
+        }
+    }
+
+    #[test]
+    fn a_task_whose_params_do_not_fit_its_kind_is_refused_at_plan_time() {
+        let e = pipeline("rrs-3, oracle", "").expand().unwrap();
+        let registry = crate::stage::registry();
+        registry.check_dag(&e.dag).unwrap();
+        let ev = e.dag.tasks().find(|t| t.stage() == "evaluate").unwrap();
+        // A planner that spelled a field differently from the stage.
+        let mut f = ev.fingerprint.clone();
+        f.params = serde_json::json!({"estimatr": "wis"});
+        let err = registry.check(&TaskSpec::new(f, "bad")).unwrap_err().to_string();
+        assert!(err.contains("estimatr") && err.contains("evaluate"), "{err}");
+        // One built for an older implementation.
+        let mut f = ev.fingerprint.clone();
+        f.version = "0".into();
+        let err = registry.check(&TaskSpec::new(f, "old")).unwrap_err().to_string();
+        assert!(err.contains("version 0"), "{err}");
+    }
+
     #[test]
     fn ah_ids_list_non_default_params() {
-        let m: serde_json::Map<String, Value> =
+        let m: serde_json::Map<String, serde_json::Value> =
             serde_json::from_str(r#"{"epochs": 15, "hidden": [32, 32]}"#).unwrap();
         let cfg = AlgoConfig::from_params("bc", &m).unwrap();
-        assert_eq!(ah_id(&cfg), "bc{epochs=15,hidden=[32,32]}");
+        assert_eq!(cfg.id(), "bc{epochs=15,hidden=[32,32]}");
         assert_eq!(
-            ah_id(&AlgoConfig::from_params("bcq", &Default::default()).unwrap()),
+            AlgoConfig::from_params("bcq", &Default::default())
+                .unwrap()
+                .id(),
             "bcq"
         );
     }

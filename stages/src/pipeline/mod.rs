@@ -1,12 +1,11 @@
 //! Pipeline files: the YAML schema ([`spec`]), its checks, and the expansion into the
-//! engine's task graph ([`expand`]).
+//! engine's task graph ([`expand`]). The pipeline builds tasks through the task kinds of
+//! [`crate::stage`]; the stages never import the pipeline.
 
 mod expand;
-mod selector;
 mod spec;
 mod validate;
 
-pub use expand::{Expanded, ExternalInput, ah_id, train_task, truth_task};
-pub use selector::SelectorName;
-pub use spec::{BcaSpec, BehaviorSpec, DatasetSpec, PipelineFile, RrsSpec, SplitsSpec, Truth};
-pub use validate::{Ah, ESTIMATORS, Pipeline, Source, load};
+pub use expand::{Expanded, ExternalInput};
+pub use spec::{AlgoEntry, BehaviorSpec, DatasetSpec, PipelineFile, RrsSpec, SplitsSpec};
+pub use validate::{Ah, Pipeline, Source, load};

@@ -1,7 +1,14 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
+
+use crate::data::DomainKind;
+use crate::data::csv::Format;
+use crate::ope::Estimator;
+use crate::select::Selector;
+use crate::sim::Truth;
+use crate::stage::BcaParams;
 
 /// A pipeline file as written. Checked by [`super::load`]; see the README for the schema.
 #[derive(Debug, Clone, Deserialize)]
@@ -20,19 +27,19 @@ pub struct PipelineFile {
     pub algorithms: Vec<AlgoEntry>,
     /// OPE estimator used for every score.
     #[serde(default = "default_ope")]
-    pub ope: String,
+    pub ope: Estimator,
     /// Selection procedures to run.
-    pub selectors: Vec<String>,
+    pub selectors: Vec<Selector>,
     /// How true values are computed.
     #[serde(default)]
     pub truth: Option<Truth>,
     /// BCa bootstrap settings.
     #[serde(default)]
-    pub bca: BcaSpec,
+    pub bca: BcaParams,
 }
 
-fn default_ope() -> String {
-    "wis".into()
+fn default_ope() -> Estimator {
+    Estimator::Wis
 }
 
 /// `dataset:`: a simulator (`env`, `trajectories`, `behavior`) or a file (`csv`, `format`).
@@ -40,7 +47,7 @@ fn default_ope() -> String {
 #[serde(deny_unknown_fields)]
 pub struct DatasetSpec {
     /// Simulator name.
-    pub env: Option<String>,
+    pub env: Option<DomainKind>,
     /// Number of trajectories to simulate.
     pub trajectories: Option<usize>,
     /// Behaviour policy of the simulated data.
@@ -48,14 +55,16 @@ pub struct DatasetSpec {
     /// A logged-data file, relative to the pipeline file.
     pub csv: Option<PathBuf>,
     /// The file's format.
-    pub format: Option<String>,
+    pub format: Option<Format>,
 }
 
-/// `behavior: {policy: optimal, epsilon: 0.05}`.
+/// `behavior: {policy: behavior, epsilon: 0.05}`. The policy is named as in
+/// `flow env value --policy` (`behavior` or `uniform`); the old spelling `optimal` for the
+/// paper's behaviour policy is accepted with a deprecation warning.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BehaviorSpec {
-    /// `optimal` (epsilon-noised optimal, marginalised for the POMDP) or `uniform`.
+    /// `behavior` (epsilon-noised optimal, marginalised for the POMDP) or `uniform`.
     #[serde(default = "default_behavior")]
     pub policy: String,
     /// Noise mixed into the optimal policy.
@@ -64,7 +73,7 @@ pub struct BehaviorSpec {
 }
 
 fn default_behavior() -> String {
-    "optimal".into()
+    "behavior".into()
 }
 fn default_epsilon() -> f64 {
     0.05
@@ -119,100 +128,3 @@ pub struct AlgoEntry {
     pub params: BTreeMap<String, serde_json::Value>,
 }
 
-/// `bca: {resamples: 100, alpha: 0.05}`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BcaSpec {
-    /// Bootstrap resamples B.
-    #[serde(default = "default_resamples")]
-    pub resamples: usize,
-    /// One-sided level of the lower bound.
-    #[serde(default = "default_alpha")]
-    pub alpha: f64,
-}
-
-fn default_resamples() -> usize {
-    100
-}
-fn default_alpha() -> f64 {
-    0.05
-}
-
-impl Default for BcaSpec {
-    fn default() -> Self {
-        BcaSpec {
-            resamples: default_resamples(),
-            alpha: default_alpha(),
-        }
-    }
-}
-
-/// `truth: exact | none | {rollouts: N}`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Truth {
-    /// Exact dynamic programming on the simulator's model.
-    Exact,
-    /// Mean return of N simulated episodes.
-    Rollouts(usize),
-    /// No true values (logged data of unknown origin).
-    None,
-}
-
-/// Written by hand: YAML's externally tagged enums use `!tags`, but users write a map,
-/// and an untagged enum would only say "did not match any variant".
-impl<'de> Deserialize<'de> for Truth {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        struct V;
-        impl<'de> serde::de::Visitor<'de> for V {
-            type Value = Truth;
-            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                f.write_str("`exact`, `none` or `{rollouts: N}`")
-            }
-            fn visit_str<E: serde::de::Error>(self, s: &str) -> Result<Truth, E> {
-                match s {
-                    "exact" => Ok(Truth::Exact),
-                    "none" => Ok(Truth::None),
-                    other => Err(E::custom(format!(
-                        "unknown truth `{other}`, expected `exact`, `none` or `{{rollouts: N}}`"
-                    ))),
-                }
-            }
-            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut m: A) -> Result<Truth, A::Error> {
-                let mut n = None;
-                while let Some(k) = m.next_key::<String>()? {
-                    if k != "rollouts" {
-                        return Err(serde::de::Error::unknown_field(&k, &["rollouts"]));
-                    }
-                    n = Some(m.next_value::<usize>()?);
-                }
-                match n {
-                    Some(0) => Err(serde::de::Error::custom("rollouts must be positive")),
-                    Some(n) => Ok(Truth::Rollouts(n)),
-                    None => Err(serde::de::Error::missing_field("rollouts")),
-                }
-            }
-        }
-        d.deserialize_any(V)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::Truth;
-
-    #[test]
-    fn truth_reads_yaml_and_round_trips_json() {
-        for (yaml, t) in [
-            ("exact", Truth::Exact),
-            ("none", Truth::None),
-            ("{rollouts: 7}", Truth::Rollouts(7)),
-        ] {
-            let v: Truth = serde_norway::from_str(yaml).unwrap();
-            assert_eq!(v, t);
-            let j = serde_json::to_string(&t).unwrap();
-            assert_eq!(serde_json::from_str::<Truth>(&j).unwrap(), t);
-        }
-        assert!(serde_norway::from_str::<Truth>("{rollouts: 0}").is_err());
-    }
-}

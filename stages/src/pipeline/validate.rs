@@ -3,13 +3,14 @@ use std::path::{Path, PathBuf};
 
 use flow_engine::spec::{SourceMap, SpecError, load_yaml};
 
-use super::selector::SelectorName;
-use super::spec::{BcaSpec, PipelineFile, Truth};
+use super::spec::PipelineFile;
 use crate::algo::{ALGORITHMS, AlgoConfig};
 use crate::data::DomainKind;
-
-/// Estimator names users may write.
-pub const ESTIMATORS: &[&str] = &["is", "wis", "pdis", "cwpdis", "wdr", "fqe"];
+use crate::data::csv::Format;
+use crate::ope::Estimator;
+use crate::select::Selector;
+use crate::sim::Truth;
+use crate::stage::{BcaParams, BehaviorPolicy};
 
 /// Where a checked pipeline's data come from.
 #[derive(Debug, Clone, PartialEq)]
@@ -20,8 +21,8 @@ pub enum Source {
         domain: DomainKind,
         /// Number of trajectories.
         trajectories: usize,
-        /// `optimal` or `uniform`.
-        policy: String,
+        /// Behaviour policy.
+        policy: BehaviorPolicy,
         /// Noise of the optimal behaviour policy.
         epsilon: f64,
     },
@@ -29,8 +30,8 @@ pub enum Source {
     Csv {
         /// Resolved path (relative paths are relative to the pipeline file).
         path: PathBuf,
-        /// `ssr-sepsis`, `ssr-sepsis-full` or `ssr-tutorbot`.
-        format: String,
+        /// The file's layout.
+        format: Format,
         /// Its bytes, read at planning time: the file's content is part of every key.
         bytes: Vec<u8>,
     },
@@ -65,13 +66,13 @@ pub struct Pipeline {
     /// AH pairs sorted by id, without duplicates.
     pub ahs: Vec<Ah>,
     /// OPE estimator.
-    pub ope: String,
+    pub ope: Estimator,
     /// Selectors in file order.
-    pub selectors: Vec<SelectorName>,
+    pub selectors: Vec<Selector>,
     /// True-value computation.
     pub truth: Truth,
     /// BCa settings.
-    pub bca: BcaSpec,
+    pub bca: BcaParams,
 }
 
 impl Pipeline {
@@ -112,14 +113,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
             ));
         }
         (Some(env), None) => {
-            let domain = parse_domain(env).ok_or_else(|| {
-                err(
-                    "dataset.env",
-                    format!(
-                        "unknown env `{env}`, expected sepsis-pomdp, sepsis-mdp, tutorbot or chain"
-                    ),
-                )
-            })?;
+            let domain = *env;
             if d.format.is_some() {
                 return Err(err(
                     "dataset.format",
@@ -136,12 +130,20 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                 ));
             }
             let b = d.behavior.clone().unwrap_or_default();
-            if !["optimal", "uniform"].contains(&b.policy.as_str()) {
-                return Err(err(
-                    "dataset.behavior.policy",
-                    format!("unknown policy `{}`, expected optimal or uniform", b.policy),
-                ));
-            }
+            let policy = match b.policy.as_str() {
+                "optimal" => {
+                    let at = map.error("dataset.behavior.policy", "");
+                    tracing::warn!(
+                        "{}:{}: `policy: optimal` is deprecated; write `policy: behavior` (the paper's behaviour policy, the same name as in `flow env value --policy`)",
+                        at.file.display(),
+                        at.line
+                    );
+                    BehaviorPolicy::Behavior
+                }
+                other => other
+                    .parse::<BehaviorPolicy>()
+                    .map_err(|e| err("dataset.behavior.policy", e.to_string()))?,
+            };
             if !(0.0..=1.0).contains(&b.epsilon) {
                 return Err(err("dataset.behavior.epsilon", "must be in [0, 1]".into()));
             }
@@ -150,7 +152,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                 Source::Simulated {
                     domain,
                     trajectories: n,
-                    policy: b.policy,
+                    policy,
                     epsilon: b.epsilon,
                 },
             )
@@ -169,21 +171,8 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
             }
             let format = d
                 .format
-                .clone()
                 .ok_or_else(|| err("dataset", "a csv dataset needs `format`".into()))?;
-            let domain = match format.as_str() {
-                "ssr-sepsis" => DomainKind::SepsisPomdp,
-                "ssr-sepsis-full" => DomainKind::SepsisMdp,
-                "ssr-tutorbot" => DomainKind::Tutorbot,
-                other => {
-                    return Err(err(
-                        "dataset.format",
-                        format!(
-                            "unknown format `{other}`, expected ssr-sepsis, ssr-sepsis-full or ssr-tutorbot"
-                        ),
-                    ));
-                }
-            };
+            let domain = format.domain();
             let resolved = if csv.is_absolute() {
                 csv.clone()
             } else {
@@ -308,7 +297,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                     "`command` algorithms need a tabular domain".into(),
                 ));
             }
-            let id = super::expand::ah_id(&config);
+            let id = config.id();
             if !ahs.iter().any(|a| a.id == id) {
                 ahs.push(Ah { id, config });
             }
@@ -317,17 +306,6 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
 
     // File order must not enter any key (the score table's layout lists AH pairs).
     ahs.sort_by(|a, b| a.id.cmp(&b.id));
-
-    if !ESTIMATORS.contains(&f.ope.as_str()) {
-        return Err(err(
-            "ope",
-            format!(
-                "unknown estimator `{}`, expected one of {}",
-                f.ope,
-                ESTIMATORS.join(", ")
-            ),
-        ));
-    }
 
     let truth = match f.truth {
         Some(t) => t,
@@ -351,9 +329,8 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         return Err(err("selectors", "lists no selector".into()));
     }
     let mut selectors = Vec::new();
-    for (i, s) in f.selectors.iter().enumerate() {
+    for (i, &sel) in f.selectors.iter().enumerate() {
         let at = format!("selectors[{i}]");
-        let sel: SelectorName = s.parse().map_err(|m: String| err(&at, m))?;
         let have = rrs.map(|r| r.0).unwrap_or(0);
         if sel.rrs_needed() > have {
             return Err(err(
@@ -372,7 +349,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                 format!("`{sel}` needs a {m}-fold partition: add {m} to `splits.cv`"),
             ));
         }
-        if sel == SelectorName::Oracle && truth == Truth::None {
+        if sel == Selector::Oracle && truth == Truth::None {
             return Err(err(
                 &at,
                 "`oracle` needs true values, but `truth` is none".into(),
@@ -404,17 +381,6 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         truth,
         bca: f.bca,
     })
-}
-
-fn parse_domain(s: &str) -> Option<DomainKind> {
-    [
-        DomainKind::SepsisPomdp,
-        DomainKind::SepsisMdp,
-        DomainKind::Tutorbot,
-        DomainKind::Chain,
-    ]
-    .into_iter()
-    .find(|d| d.name() == s)
 }
 
 /// The field name inside serde's "unknown field `x`" message.
@@ -459,7 +425,7 @@ seed: 7
 dataset:
   env: sepsis-pomdp
   trajectories: 200
-  behavior: {policy: optimal, epsilon: 0.05}
+  behavior: {policy: behavior, epsilon: 0.05}
 splits:
   rrs: {repeats: 5, valid_fraction: 0.5}
   cv: [2, 5]
@@ -489,6 +455,16 @@ truth: exact
         let e = load(&p).unwrap_err();
         assert_eq!(e.line, line, "{e}");
         assert!(e.to_string().contains(needle), "{e}");
+    }
+
+    #[test]
+    fn the_old_behaviour_spelling_is_an_alias() {
+        let (_d, p) = write(GOOD);
+        let new = load(&p).unwrap();
+        let (_d2, p2) = write(&GOOD.replace("policy: behavior", "policy: optimal"));
+        let old = load(&p2).unwrap();
+        assert_eq!(old.source, new.source);
+        bad(("policy: behavior", "policy: greedy"), 6, "unknown behaviour policy `greedy`");
     }
 
     #[test]

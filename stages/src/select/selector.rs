@@ -32,6 +32,25 @@ pub enum Selector {
     Oracle,
 }
 
+impl Selector {
+    /// RRS repeats the selector reads.
+    pub fn rrs_needed(self) -> usize {
+        match self {
+            Selector::OneSplit | Selector::Bca | Selector::Cv2 => 1,
+            Selector::NestedCv(k) | Selector::Rrs(k) => k,
+            Selector::CvFold(_) | Selector::Oracle => 0,
+        }
+    }
+
+    /// The M-fold partition it reads, if one (`cv-2` uses the first RRS split instead).
+    pub fn folds_needed(self) -> Option<usize> {
+        match self {
+            Selector::CvFold(m) => Some(m),
+            _ => None,
+        }
+    }
+}
+
 impl fmt::Display for Selector {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -332,6 +351,11 @@ pub(crate) mod tests {
         ] {
             assert!(s.parse::<Selector>().is_err(), "{s}");
         }
+        assert_eq!(Selector::Rrs(5).rrs_needed(), 5);
+        assert_eq!(Selector::Cv2.rrs_needed(), 1);
+        assert!(Selector::Cv2.needs_swaps() && !Selector::Rrs(2).needs_swaps());
+        assert_eq!(Selector::CvFold(5).folds_needed(), Some(5));
+        assert_eq!(Selector::Cv2.folds_needed(), None);
         let j = serde_json::to_string(&Selector::Rrs(5)).unwrap();
         assert_eq!(j, "\"rrs-5\"");
         assert_eq!(

@@ -5,56 +5,76 @@ use super::{chain, sepsis, tutorbot};
 use crate::data::{Dataset, DomainKind, Policy};
 use crate::error::{Error, Result};
 
-/// A policy known by name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum NamedPolicy {
-    /// Sepsis: the full-state optimal policy without noise (a 1440-row table). Chain:
-    /// always up. TutorBot: the authors' near-optimal rule as a small network
-    /// ([`tutorbot::near_optimal_policy`]).
-    Optimal,
-    /// The optimal policy mixed with noise: `(1 - eps) * pi + eps / n_actions`. Sepsis:
-    /// the full-state behaviour policy (1440 rows).
-    NoisyOptimal,
-    /// The policy that generated the paper's data. Sepsis (both domains, as the shipped
-    /// POMDP and full-state files hold the same trajectories): the marginalised optimal
-    /// policy over the 144 observations with noise `eps`. TutorBot and chain: uniform.
-    Behavior,
-    /// Uniform over actions.
-    Uniform,
-    /// Sepsis only: always action 0.
-    NoTreatment,
-}
-
-impl NamedPolicy {
-    /// The name users write.
-    pub fn name(self) -> &'static str {
-        match self {
-            NamedPolicy::Optimal => "optimal",
-            NamedPolicy::NoisyOptimal => "noisy-optimal",
-            NamedPolicy::Behavior => "behavior",
-            NamedPolicy::Uniform => "uniform",
-            NamedPolicy::NoTreatment => "no-treatment",
-        }
-    }
-
-    /// Parses [`NamedPolicy::name`].
-    pub fn from_name(name: &str) -> Option<NamedPolicy> {
-        use NamedPolicy::*;
-        [Optimal, NoisyOptimal, Behavior, Uniform, NoTreatment]
-            .into_iter()
-            .find(|p| p.name() == name)
+named! {
+    /// A policy known by name.
+    pub enum NamedPolicy ("policy") {
+        /// Sepsis: the full-state optimal policy without noise (a 1440-row table). Chain:
+        /// always up. TutorBot: the authors' near-optimal rule as a small network
+        /// ([`tutorbot::near_optimal_policy`]).
+        Optimal = "optimal",
+        /// The optimal policy mixed with noise: `(1 - eps) * pi + eps / n_actions`. Sepsis:
+        /// the full-state behaviour policy (1440 rows).
+        NoisyOptimal = "noisy-optimal",
+        /// The policy that generated the paper's data. Sepsis (both domains, as the shipped
+        /// POMDP and full-state files hold the same trajectories): the marginalised optimal
+        /// policy over the 144 observations with noise `eps`. TutorBot and chain: uniform.
+        Behavior = "behavior",
+        /// Uniform over actions.
+        Uniform = "uniform",
+        /// Sepsis only: always action 0.
+        NoTreatment = "no-treatment",
     }
 }
 
-/// How the truth stage computes a policy's true value.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
+/// How a policy's true value is computed: `truth: exact | none | {rollouts: N}` in a
+/// pipeline file, the same words in JSON.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Truth {
-    /// Exact dynamic programming (Sepsis, chain).
+    /// Exact dynamic programming on the simulator's model.
     Exact,
-    /// Mean return of this many simulated episodes.
+    /// Mean return of N simulated episodes.
     Rollouts(usize),
+    /// No true values (logged data of unknown origin).
+    None,
+}
+
+/// Written by hand: YAML's externally tagged enums use `!tags`, but users write a map,
+/// and an untagged enum would only say "did not match any variant".
+impl<'de> serde::Deserialize<'de> for Truth {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Truth;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("`exact`, `none` or `{rollouts: N}`")
+            }
+            fn visit_str<E: serde::de::Error>(self, s: &str) -> std::result::Result<Truth, E> {
+                match s {
+                    "exact" => Ok(Truth::Exact),
+                    "none" => Ok(Truth::None),
+                    other => Err(E::custom(format!(
+                        "unknown truth `{other}`, expected `exact`, `none` or `{{rollouts: N}}`"
+                    ))),
+                }
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut m: A) -> std::result::Result<Truth, A::Error> {
+                let mut n = None;
+                while let Some(k) = m.next_key::<String>()? {
+                    if k != "rollouts" {
+                        return Err(serde::de::Error::unknown_field(&k, &["rollouts"]));
+                    }
+                    n = Some(m.next_value::<usize>()?);
+                }
+                match n {
+                    Some(0) => Err(serde::de::Error::custom("rollouts must be positive")),
+                    Some(n) => Ok(Truth::Rollouts(n)),
+                    None => Err(serde::de::Error::missing_field("rollouts")),
+                }
+            }
+        }
+        d.deserialize_any(V)
+    }
 }
 
 fn check_epsilon(epsilon: f64) -> Result<()> {
@@ -174,6 +194,10 @@ pub fn true_value(domain: DomainKind, policy: &Policy, truth: Truth, seed: u64) 
             msg: "tutorbot has no exact value; use rollouts".into(),
         }),
         (Truth::Rollouts(n), _) => rollout_value(domain, policy, n, seed),
+        (Truth::None, _) => Err(Error::Param {
+            field: "truth".into(),
+            msg: "`none` has no value".into(),
+        }),
     }
 }
 
@@ -244,5 +268,20 @@ mod tests {
             t0.elapsed()
         );
         assert_eq!(pi.0.as_slice(), sepsis::optimal_actions());
+    }
+
+    #[test]
+    fn truth_reads_yaml_and_round_trips_json() {
+        for (yaml, t) in [
+            ("exact", Truth::Exact),
+            ("none", Truth::None),
+            ("{rollouts: 7}", Truth::Rollouts(7)),
+        ] {
+            let v: Truth = serde_norway::from_str(yaml).unwrap();
+            assert_eq!(v, t);
+            let j = serde_json::to_string(&t).unwrap();
+            assert_eq!(serde_json::from_str::<Truth>(&j).unwrap(), t);
+        }
+        assert!(serde_norway::from_str::<Truth>("{rollouts: 0}").is_err());
     }
 }

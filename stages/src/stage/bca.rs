@@ -1,5 +1,5 @@
-use flow_engine::{Stage, StageError, TaskContext};
-use serde::Deserialize;
+use flow_engine::{StageError, TaskContext, TaskKind};
+use serde::{Deserialize, Serialize};
 
 use super::evaluate::EvalArtifact;
 
@@ -7,22 +7,40 @@ use super::evaluate::EvalArtifact;
 /// random stream.
 pub(crate) struct BcaStage;
 
-#[derive(Deserialize)]
+/// `bca: {resamples: 100, alpha: 0.05}` in a pipeline file, and the stage's parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Params {
-    resamples: usize,
-    alpha: f64,
+pub struct BcaParams {
+    /// Bootstrap resamples B.
+    #[serde(default = "default_resamples")]
+    pub resamples: usize,
+    /// One-sided level of the lower bound.
+    #[serde(default = "default_alpha")]
+    pub alpha: f64,
 }
 
-impl Stage for BcaStage {
-    fn kind(&self) -> &'static str {
-        super::kinds::BCA.0
+fn default_resamples() -> usize {
+    100
+}
+fn default_alpha() -> f64 {
+    0.05
+}
+
+impl Default for BcaParams {
+    fn default() -> Self {
+        BcaParams {
+            resamples: default_resamples(),
+            alpha: default_alpha(),
+        }
     }
-    fn version(&self) -> &'static str {
-        super::kinds::BCA.1
-    }
-    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let p: Params = ctx.params()?;
+}
+
+impl TaskKind for BcaStage {
+    const NAME: &'static str = "bca";
+    const VERSION: &'static str = "1";
+    type Params = BcaParams;
+
+    fn run(&self, p: BcaParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let ev: EvalArtifact = ctx.input_json(0)?;
         let lb =
             super::bridge::bca_lower_bound(&ev.contributions, p.resamples, p.alpha, &mut ctx.rng())

@@ -5,40 +5,13 @@ use rand_chacha::ChaCha20Rng;
 
 use crate::data::csv::Format;
 use crate::data::{Dataset, DomainKind, Policy};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::ope::Contributions;
-use crate::sim::{NamedPolicy, Truth};
-
-/// Simulates `n` trajectories of `domain` under the pipeline's behaviour policy:
-/// `optimal` is the paper's behaviour (the optimal policy with `epsilon` noise,
-/// marginalised to observations for Sepsis), `uniform` is uniform random.
-pub(crate) fn sample(
-    domain: DomainKind,
-    policy: &str,
-    epsilon: f64,
-    n: usize,
-    seed: u64,
-) -> Result<Dataset> {
-    let named = match policy {
-        "optimal" => NamedPolicy::Behavior,
-        "uniform" => NamedPolicy::Uniform,
-        other => {
-            return Err(Error::Param {
-                field: "behavior.policy".into(),
-                msg: format!("unknown policy `{other}`"),
-            });
-        }
-    };
-    crate::sim::sample(domain, named, epsilon, n, seed)
-}
+use crate::sim::Truth;
 
 /// Parses a data file's bytes; `name` is the file name used in error messages.
-pub fn read_csv_bytes(bytes: &[u8], format: &str, name: &str) -> Result<Dataset> {
-    let f = Format::from_name(format).ok_or_else(|| Error::Param {
-        field: "format".into(),
-        msg: format!("unknown format `{format}`"),
-    })?;
-    crate::data::csv::read_from(bytes, std::path::Path::new(name), f)
+pub fn read_csv_bytes(bytes: &[u8], format: Format, name: &str) -> Result<Dataset> {
+    crate::data::csv::read_from(bytes, std::path::Path::new(name), format)
 }
 
 /// Exact true value of a policy.

@@ -1,47 +1,78 @@
-use flow_engine::{Stage, StageError, TaskContext};
-use serde::Deserialize;
+use flow_engine::{StageError, TaskContext, TaskKind};
+use serde::{Deserialize, Serialize};
 
 use crate::data::DomainKind;
+use crate::data::csv::Format;
+use crate::sim::NamedPolicy;
 
 /// The pipeline's data: simulated from a seed, or imported from ingested file bytes.
 pub(crate) struct DatasetStage;
 
-/// A simulated dataset's parameters; an imported one has only `format` (and the file as
-/// its input). The planner writes one shape or the other.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Params {
-    env: Option<DomainKind>,
-    trajectories: Option<usize>,
-    policy: Option<String>,
-    epsilon: Option<f64>,
-    seed: Option<u64>,
-    format: Option<String>,
+named! {
+    /// The policy that logs a simulated dataset (`dataset.behavior.policy`). The names are
+    /// those of `flow env value --policy`, so both mean the same policy.
+    pub enum BehaviorPolicy ("behaviour policy") {
+        /// The paper's behaviour policy: the optimal policy with `epsilon` noise,
+        /// marginalised to observations for Sepsis ([`NamedPolicy::Behavior`]).
+        Behavior = "behavior",
+        /// Uniform over actions.
+        Uniform = "uniform",
+    }
 }
 
-impl Stage for DatasetStage {
-    fn kind(&self) -> &'static str {
-        super::kinds::DATASET.0
+impl BehaviorPolicy {
+    /// The simulator's policy of this name.
+    pub fn named(self) -> NamedPolicy {
+        match self {
+            BehaviorPolicy::Behavior => NamedPolicy::Behavior,
+            BehaviorPolicy::Uniform => NamedPolicy::Uniform,
+        }
     }
-    fn version(&self) -> &'static str {
-        super::kinds::DATASET.1
-    }
-    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let p: Params = ctx.params()?;
-        let data = match (p.format, p.env, p.trajectories, p.policy, p.epsilon, p.seed) {
-            (Some(format), None, ..) => {
-                super::bridge::read_csv_bytes(ctx.input(0)?, &format, "ingested file")
-                    .map_err(super::fail)?
+}
+
+/// Where the data come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
+pub enum DatasetParams {
+    /// Simulated by `flow`.
+    Simulate {
+        /// Domain.
+        env: DomainKind,
+        /// Number of trajectories.
+        trajectories: usize,
+        /// Behaviour policy.
+        policy: BehaviorPolicy,
+        /// Its noise.
+        epsilon: f64,
+        /// Root seed of the pipeline.
+        seed: u64,
+    },
+    /// Parsed from the input file's bytes.
+    Import {
+        /// The file's layout.
+        format: Format,
+    },
+}
+
+impl TaskKind for DatasetStage {
+    const NAME: &'static str = "dataset";
+    const VERSION: &'static str = "1";
+    type Params = DatasetParams;
+
+    fn run(&self, p: DatasetParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        let data = match p {
+            DatasetParams::Import { format } => {
+                super::bridge::read_csv_bytes(ctx.input(0)?, format, "ingested file")
             }
-            (None, Some(env), Some(n), Some(policy), Some(epsilon), Some(seed)) => {
-                super::bridge::sample(env, &policy, epsilon, n, seed).map_err(super::fail)?
-            }
-            _ => {
-                return Err(StageError::msg(
-                    "dataset parameters are neither a simulation nor an import",
-                ));
-            }
-        };
+            DatasetParams::Simulate {
+                env,
+                trajectories,
+                policy,
+                epsilon,
+                seed,
+            } => crate::sim::sample(env, policy.named(), epsilon, trajectories, seed),
+        }
+        .map_err(super::fail)?;
         super::to_json(&data)
     }
 }

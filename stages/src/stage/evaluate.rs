@@ -1,17 +1,22 @@
-use flow_engine::{Stage, StageError, TaskContext};
+use std::borrow::Cow;
+
+use flow_engine::{StageError, TaskContext, TaskKind};
 use serde::{Deserialize, Serialize};
 
 use crate::data::{Dataset, Policy};
 use crate::ope::{self, Contributions, Estimator, OpeConfig};
 
 /// Scores one policy on one subset, keeping per-trajectory contributions so the BCa
-/// bootstrap never re-runs the policy.
+/// bootstrap never re-runs the policy. Versioned per estimator:
+/// `<stage version>+<estimator>.<estimator version>`.
 pub(crate) struct EvaluateStage;
 
-#[derive(Deserialize)]
+/// Which estimator. Inputs: the policy, then the evaluation subset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Params {
-    estimator: String,
+pub(crate) struct EvaluateParams {
+    /// The OPE estimator.
+    pub estimator: Estimator,
 }
 
 /// The evaluate stage's output.
@@ -23,20 +28,25 @@ pub(crate) struct EvalArtifact {
     pub contributions: Contributions,
 }
 
-impl Stage for EvaluateStage {
-    fn kind(&self) -> &'static str {
-        super::kinds::EVALUATE.0
+impl TaskKind for EvaluateStage {
+    const NAME: &'static str = "evaluate";
+    const VERSION: &'static str = "1";
+    type Params = EvaluateParams;
+
+    fn version(p: &EvaluateParams) -> Cow<'static, str> {
+        Cow::Owned(format!(
+            "{}+{}.{}",
+            Self::VERSION,
+            p.estimator,
+            p.estimator.version()
+        ))
     }
-    fn version(&self) -> &'static str {
-        super::kinds::EVALUATE.1
-    }
-    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let p: Params = ctx.params()?;
-        let est: Estimator = p.estimator.parse().map_err(super::fail)?;
+
+    fn run(&self, p: EvaluateParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let policy: Policy = ctx.input_json(0)?;
         let data: Dataset = ctx.input_json(1)?;
-        let contributions =
-            ope::contributions(est, &data, &policy, &OpeConfig::default()).map_err(super::fail)?;
+        let contributions = ope::contributions(p.estimator, &data, &policy, &OpeConfig::default())
+            .map_err(super::fail)?;
         super::to_json(&EvalArtifact {
             estimate: contributions.estimate(),
             contributions,

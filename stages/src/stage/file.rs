@@ -1,17 +1,36 @@
-use flow_engine::{Stage, StageError, TaskContext};
+use flow_engine::{StageError, TaskContext, TaskKind};
+use serde::{Deserialize, Serialize};
 
 /// Bytes from outside the cache (a CSV file). `flow run` records them before executing;
 /// a stage never reads a path, so this task can only be found, never computed.
 pub(crate) struct FileStage;
 
-impl Stage for FileStage {
-    fn kind(&self) -> &'static str {
-        super::kinds::FILE.0
+/// A file is known by its content alone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct FileParams {
+    /// blake3 of the bytes, hex.
+    pub blake3: String,
+    /// Length in bytes.
+    pub len: usize,
+}
+
+impl FileParams {
+    /// The parameters of a file with these bytes.
+    pub(crate) fn of(bytes: &[u8]) -> FileParams {
+        FileParams {
+            blake3: blake3::hash(bytes).to_hex().to_string(),
+            len: bytes.len(),
+        }
     }
-    fn version(&self) -> &'static str {
-        super::kinds::FILE.1
-    }
-    fn run(&self, _ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+}
+
+impl TaskKind for FileStage {
+    const NAME: &'static str = "file";
+    const VERSION: &'static str = "1";
+    type Params = FileParams;
+
+    fn run(&self, _: FileParams, _ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         Err(StageError::msg(
             "file content is ingested by `flow run`; it cannot be recomputed here",
         ))

@@ -1,56 +1,34 @@
-//! Adapters from the numeric modules to the engine's [`Stage`](flow_engine::Stage) trait:
-//! one stage per file. Artifacts are JSON (floats round-trip exactly).
+//! The task kinds of an SSR pipeline: one kind per file, each with its typed parameters
+//! (shared by the planner in [`crate::pipeline`] and the stage), its version and its run.
+//! Artifacts are JSON (floats round-trip exactly).
+//!
+//! Adding a kind: write `<kind>.rs` with a unit struct implementing
+//! [`flow_engine::TaskKind`] and register it in [`registry`].
 
 mod artifact;
-mod bca;
+pub(crate) mod bca;
 pub(crate) mod bridge;
-mod dataset;
-mod evaluate;
-mod file;
-mod report;
-mod retrain;
-mod scores;
-mod select;
-mod split;
-mod subset;
-mod train;
-mod truth;
+pub(crate) mod dataset;
+pub(crate) mod evaluate;
+pub(crate) mod file;
+pub(crate) mod report;
+pub(crate) mod retrain;
+pub(crate) mod scores;
+pub(crate) mod select;
+pub(crate) mod split;
+pub(crate) mod subset;
+pub(crate) mod train;
+pub(crate) mod truth;
 
 pub use artifact::{
     ReportFiles, RetrainResult, ScoreRow, ScoresArtifact, SelectArtifact, SplitArtifact,
 };
+pub use bca::BcaParams;
 pub use bridge::read_csv_bytes;
+pub use dataset::{BehaviorPolicy, DatasetParams};
+pub use train::{train_task, truth_task};
 
-/// Stage kinds and their implementation versions. Bump a version whenever the stage's
-/// output for the same inputs changes: every key downstream changes with it.
-pub mod kinds {
-    /// Ingested file bytes.
-    pub const FILE: (&str, &str) = ("file", "1");
-    /// Simulated or imported dataset.
-    pub const DATASET: (&str, &str) = ("dataset", "1");
-    /// An RRS split or an M-fold partition.
-    pub const SPLIT: (&str, &str) = ("split", "1");
-    /// A side of a split, as data.
-    pub const SUBSET: (&str, &str) = ("subset", "1");
-    /// One AH pair trained on one subset.
-    pub const TRAIN: (&str, &str) = ("train", "1");
-    /// One policy's OPE contributions on one subset.
-    pub const EVALUATE: (&str, &str) = ("evaluate", "1");
-    /// BCa lower bound of an evaluation.
-    pub const BCA: (&str, &str) = ("bca", "1");
-    /// True value of a trained policy.
-    pub const TRUTH: (&str, &str) = ("truth", "1");
-    /// The score table of every AH pair.
-    pub const SCORES: (&str, &str) = ("scores", "1");
-    /// One selector's choice.
-    pub const SELECT: (&str, &str) = ("select", "1");
-    /// A selector's choice retrained on all data, with its true value.
-    pub const RETRAIN: (&str, &str) = ("retrain", "1");
-    /// The files of `results/<name>/`.
-    pub const REPORT: (&str, &str) = ("report", "2");
-}
-
-/// Every stage this crate provides.
+/// Every task kind this crate provides.
 pub fn registry() -> flow_engine::StageRegistry {
     let mut r = flow_engine::StageRegistry::new();
     r.register(file::FileStage)
@@ -80,41 +58,27 @@ pub(crate) fn fail(e: crate::Error) -> flow_engine::StageError {
 
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn registry_has_every_kind_at_its_version() {
-        let r = super::registry();
-        for (kind, version) in [
-            super::kinds::FILE,
-            super::kinds::DATASET,
-            super::kinds::SPLIT,
-            super::kinds::SUBSET,
-            super::kinds::TRAIN,
-            super::kinds::EVALUATE,
-            super::kinds::BCA,
-            super::kinds::TRUTH,
-            super::kinds::SCORES,
-            super::kinds::SELECT,
-            super::kinds::RETRAIN,
-            super::kinds::REPORT,
-        ] {
-            assert_eq!(r.version(kind).unwrap(), version);
-        }
-    }
+    use flow_engine::TaskKind;
 
     #[test]
-    fn stages_are_send_and_sync() {
-        fn check<T: Send + Sync>() {}
-        check::<super::file::FileStage>();
-        check::<super::dataset::DatasetStage>();
-        check::<super::split::SplitStage>();
-        check::<super::subset::SubsetStage>();
-        check::<super::train::TrainStage>();
-        check::<super::evaluate::EvaluateStage>();
-        check::<super::bca::BcaStage>();
-        check::<super::truth::TruthStage>();
-        check::<super::scores::ScoresStage>();
-        check::<super::select::SelectStage>();
-        check::<super::retrain::RetrainStage>();
-        check::<super::report::ReportStage>();
+    fn registry_has_every_kind() {
+        let r = super::registry();
+        for name in [
+            super::file::FileStage::NAME,
+            super::dataset::DatasetStage::NAME,
+            super::split::SplitStage::NAME,
+            super::subset::SubsetStage::NAME,
+            super::train::TrainStage::NAME,
+            super::evaluate::EvaluateStage::NAME,
+            super::bca::BcaStage::NAME,
+            super::truth::TruthStage::NAME,
+            super::scores::ScoresStage::NAME,
+            super::select::SelectStage::NAME,
+            super::retrain::RetrainStage::NAME,
+            super::report::ReportStage::NAME,
+        ] {
+            assert!(r.contains(name), "{name}");
+        }
+        assert_eq!(r.names().count(), 12);
     }
 }

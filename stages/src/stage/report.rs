@@ -1,12 +1,13 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use flow_engine::{Stage, StageError, TaskContext};
-use serde::Deserialize;
+use flow_engine::{StageError, TaskContext, TaskKind};
+use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use super::artifact::{ReportFiles, RetrainResult, ScoresArtifact};
-use crate::pipeline::Truth;
+use crate::ope::Estimator;
+use crate::sim::Truth;
 use crate::select::{
     Selector, SplitPool, kendall_tau_b, resampled_true_value, spearman_rho, top_k_regret,
 };
@@ -15,12 +16,16 @@ use crate::select::{
 /// Built from artifacts only, so they are byte-identical for any `--jobs` or machine.
 pub(crate) struct ReportStage;
 
-#[derive(Deserialize)]
+/// What the summary covers. Inputs: the score table, then one retrain per selector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Params {
-    selectors: Vec<String>,
-    truth: Truth,
-    estimator: String,
+pub(crate) struct ReportParams {
+    /// Selectors, in file order.
+    pub selectors: Vec<Selector>,
+    /// How true values were computed.
+    pub truth: Truth,
+    /// The estimator of every score.
+    pub estimator: Estimator,
 }
 
 fn num(x: Option<f64>) -> String {
@@ -58,15 +63,12 @@ fn mean_sd(xs: &[f64]) -> (Option<f64>, Option<f64>) {
     (Some(m), sd)
 }
 
-impl Stage for ReportStage {
-    fn kind(&self) -> &'static str {
-        super::kinds::REPORT.0
-    }
-    fn version(&self) -> &'static str {
-        super::kinds::REPORT.1
-    }
-    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let p: Params = ctx.params()?;
+impl TaskKind for ReportStage {
+    const NAME: &'static str = "report";
+    const VERSION: &'static str = "2";
+    type Params = ReportParams;
+
+    fn run(&self, p: ReportParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let scores: ScoresArtifact = ctx.input_json(0)?;
         let retrains: Vec<RetrainResult> = (1..ctx.n_inputs())
             .map(|i| ctx.input_json::<RetrainResult>(i))
@@ -214,8 +216,9 @@ impl Stage for ReportStage {
             h.update(name.as_bytes());
             <rand_chacha::ChaCha20Rng as rand::SeedableRng>::from_seed(*h.finalize().as_bytes())
         };
-        for name in &p.selectors {
-            let Some(r) = retrains.iter().find(|r| &r.selector == name) else {
+        for &s in &p.selectors {
+            let name = s.to_string();
+            let Some(r) = retrains.iter().find(|r| r.selector == name) else {
                 continue;
             };
             let regret = match (oracle, r.true_value) {
@@ -223,8 +226,8 @@ impl Stage for ReportStage {
                 _ => "-".into(),
             };
             let dash = || "-".to_string();
-            let (kt, sr, top3, resampled) = match (name.parse::<Selector>(), oracle) {
-                (Ok(s), Some(_)) if name != "oracle" => {
+            let (kt, sr, top3, resampled) = match oracle {
+                Some(_) if s != Selector::Oracle => {
                     let sc = s.scores(&scores.table);
                     (
                         fmt_opt(kendall_tau_b(&sc, &truths)),
@@ -232,7 +235,7 @@ impl Stage for ReportStage {
                         top_k_regret(&scores.table, s, 3)
                             .map(|x| format!("{x:.4}"))
                             .unwrap_or_else(|_| dash()),
-                        resampled_true_value(&scores.table, s, pool, 500, &mut stream(name))
+                        resampled_true_value(&scores.table, s, pool, 500, &mut stream(&name))
                             .map(|x| format!("{x:.4}"))
                             .unwrap_or_else(|_| dash()),
                     )

@@ -1,45 +1,72 @@
 use std::collections::BTreeMap;
 
-use flow_engine::{Stage, StageError, TaskContext};
-use serde::Deserialize;
+use flow_engine::{StageError, TaskContext, TaskKind};
+use serde::{Deserialize, Serialize};
 
 use super::artifact::{ScoreRow, ScoresArtifact};
 use super::evaluate::EvalArtifact;
+use crate::algo::AlgoConfig;
+use crate::ope::Estimator;
 use crate::select::{AhScores, ScoreTable};
 
 /// Gathers every evaluation, bound and true value into the score table selectors read.
 /// Its parameters carry the layout: which input is which AH's score on which subset.
 pub(crate) struct ScoresStage;
 
-#[derive(Deserialize)]
-struct Entry {
-    ah: String,
-    algo: String,
-    train: String,
-    role: String,
-    #[serde(default)]
-    eval: Option<String>,
-    #[serde(default)]
-    split: usize,
-    #[serde(default)]
-    swap: bool,
-    #[serde(default)]
-    folds: usize,
-    #[serde(default)]
-    fold: usize,
-    #[serde(default)]
-    score_input: Option<usize>,
-    #[serde(default)]
-    bca_input: Option<usize>,
-    #[serde(default)]
-    truth_input: Option<usize>,
+/// What one training means to the score table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
+pub(crate) enum Role {
+    /// Trained on a half of RRS split `split`; `swap`: on its validation half.
+    Rrs {
+        /// 0-based split.
+        split: usize,
+        /// Trained on the validation half, scored on the train half.
+        swap: bool,
+    },
+    /// Trained on the complement of fold `fold` of the `folds`-fold partition.
+    Cv {
+        /// M.
+        folds: usize,
+        /// 0-based fold.
+        fold: usize,
+    },
+    /// Trained on all data (the oracle's training).
+    All,
 }
 
-#[derive(Deserialize)]
-struct Params {
-    layout: Vec<Entry>,
-    estimator: String,
-    configs: BTreeMap<String, serde_json::Value>,
+/// One training of one AH pair and the inputs that hold its numbers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct Entry {
+    /// AH id.
+    pub ah: String,
+    /// Algorithm name.
+    pub algo: String,
+    /// Training subset label.
+    pub train: String,
+    /// What the training is for.
+    pub role: Role,
+    /// Evaluation subset label.
+    pub eval: Option<String>,
+    /// Input holding the evaluation.
+    pub score_input: Option<usize>,
+    /// Input holding the BCa bound.
+    pub bca_input: Option<usize>,
+    /// Input holding the true value.
+    pub truth_input: Option<usize>,
+}
+
+/// The layout and the AH configurations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct ScoresParams {
+    /// One entry per training, in plan order.
+    pub layout: Vec<Entry>,
+    /// The estimator of every evaluation.
+    pub estimator: Estimator,
+    /// AH id -> complete configuration.
+    pub configs: BTreeMap<String, AlgoConfig>,
 }
 
 fn set(v: &mut Vec<f64>, i: usize, x: f64) {
@@ -49,15 +76,12 @@ fn set(v: &mut Vec<f64>, i: usize, x: f64) {
     v[i] = x;
 }
 
-impl Stage for ScoresStage {
-    fn kind(&self) -> &'static str {
-        super::kinds::SCORES.0
-    }
-    fn version(&self) -> &'static str {
-        super::kinds::SCORES.1
-    }
-    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let p: Params = ctx.params()?;
+impl TaskKind for ScoresStage {
+    const NAME: &'static str = "scores";
+    const VERSION: &'static str = "1";
+    type Params = ScoresParams;
+
+    fn run(&self, p: ScoresParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let mut by_ah: BTreeMap<String, AhScores> = BTreeMap::new();
         let mut order: Vec<String> = Vec::new();
         let mut rows = Vec::with_capacity(p.layout.len());
@@ -78,11 +102,13 @@ impl Stage for ScoresStage {
                 order.push(e.ah.clone());
                 AhScores::new(e.ah.clone())
             });
-            match (e.role.as_str(), estimate) {
-                ("rrs", Some(x)) if !e.swap => set(&mut row.splits, e.split, x),
-                ("rrs", Some(x)) => set(&mut row.swaps, e.split, x),
-                ("cv", Some(x)) => set(row.folds.entry(e.folds).or_default(), e.fold, x),
-                ("all", _) => row.true_value = true_value,
+            match (e.role, estimate) {
+                (Role::Rrs { split, swap: false }, Some(x)) => set(&mut row.splits, split, x),
+                (Role::Rrs { split, swap: true }, Some(x)) => set(&mut row.swaps, split, x),
+                (Role::Cv { folds, fold }, Some(x)) => {
+                    set(row.folds.entry(folds).or_default(), fold, x)
+                }
+                (Role::All, _) => row.true_value = true_value,
                 _ => {}
             }
             if bca.is_some() {
@@ -102,10 +128,17 @@ impl Stage for ScoresStage {
             rows: order.iter().filter_map(|id| by_ah.remove(id)).collect(),
         };
         super::to_json(&ScoresArtifact {
-            estimator: p.estimator,
+            estimator: p.estimator.to_string(),
             table,
             rows,
-            configs: p.configs,
+            configs: p
+                .configs
+                .iter()
+                .map(|(id, c)| {
+                    let v = serde_json::json!({"algo": c.name(), "params": c.canonical_params()});
+                    (id.clone(), v)
+                })
+                .collect(),
         })
     }
 }

@@ -1,6 +1,6 @@
-use flow_engine::{Stage, StageError, TaskContext};
+use flow_engine::{StageError, TaskContext, TaskKind};
 use rand::seq::SliceRandom;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use super::artifact::SplitArtifact;
 use crate::data::Dataset;
@@ -9,38 +9,42 @@ use crate::data::Dataset;
 /// keyed by (dataset, k, fraction, seed), so adding repeats leaves earlier splits alone.
 pub(crate) struct SplitStage;
 
-#[derive(Deserialize)]
-#[serde(tag = "kind", rename_all = "lowercase")]
-enum Params {
+/// Which partition. `index` and `seed` only make keys distinct; the randomness is the
+/// task's stream.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub(crate) enum SplitParams {
+    /// RRS split number `index`.
     Rrs {
-        #[allow(dead_code)]
+        /// 0-based repeat.
         index: usize,
+        /// Fraction of trajectories in the validation half.
         valid_fraction: f64,
-        #[allow(dead_code)]
+        /// Root seed.
         seed: u64,
     },
+    /// An M-fold partition.
     Cv {
+        /// M.
         folds: usize,
-        #[allow(dead_code)]
+        /// Root seed.
         seed: u64,
     },
 }
 
-impl Stage for SplitStage {
-    fn kind(&self) -> &'static str {
-        super::kinds::SPLIT.0
-    }
-    fn version(&self) -> &'static str {
-        super::kinds::SPLIT.1
-    }
-    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+impl TaskKind for SplitStage {
+    const NAME: &'static str = "split";
+    const VERSION: &'static str = "1";
+    type Params = SplitParams;
+
+    fn run(&self, p: SplitParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let data: Dataset = ctx.input_json(0)?;
         let mut ids: Vec<u32> = data.trajectories.iter().map(|t| t.id).collect();
         let mut rng = ctx.rng();
         ids.shuffle(&mut rng);
         let n = ids.len();
-        let out = match ctx.params::<Params>()? {
-            Params::Rrs { valid_fraction, .. } => {
+        let out = match p {
+            SplitParams::Rrs { valid_fraction, .. } => {
                 let n_valid = ((n as f64 * valid_fraction).round() as usize)
                     .clamp(1, n.saturating_sub(1).max(1));
                 let mut valid = ids[..n_valid].to_vec();
@@ -49,7 +53,7 @@ impl Stage for SplitStage {
                 train.sort_unstable();
                 SplitArtifact::Rrs { train, valid }
             }
-            Params::Cv { folds, .. } => {
+            SplitParams::Cv { folds, .. } => {
                 if folds > n {
                     return Err(StageError::msg(format!(
                         "{folds}-fold CV needs at least {folds} trajectories, have {n}"

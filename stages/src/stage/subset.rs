@@ -1,5 +1,5 @@
-use flow_engine::{Stage, StageError, TaskContext};
-use serde::Deserialize;
+use flow_engine::{StageError, TaskContext, TaskKind};
+use serde::{Deserialize, Serialize};
 
 use super::artifact::SplitArtifact;
 use crate::data::Dataset;
@@ -7,46 +7,58 @@ use crate::data::Dataset;
 /// One side of a split, materialised as a dataset so train and evaluate read one input.
 pub(crate) struct SubsetStage;
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Params {
-    side: String,
-    #[serde(default)]
-    fold: usize,
+/// Which side. Inputs: the dataset, then (except for `all`) the split.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "side", rename_all = "lowercase", deny_unknown_fields)]
+pub(crate) enum SubsetParams {
+    /// Every trajectory.
+    All,
+    /// The train half of an RRS split.
+    Train,
+    /// The validation half of an RRS split.
+    Valid,
+    /// Fold `fold` of an M-fold partition.
+    Fold {
+        /// 0-based fold.
+        fold: usize,
+    },
+    /// Every fold but `fold`.
+    Complement {
+        /// 0-based fold.
+        fold: usize,
+    },
 }
 
-impl Stage for SubsetStage {
-    fn kind(&self) -> &'static str {
-        super::kinds::SUBSET.0
-    }
-    fn version(&self) -> &'static str {
-        super::kinds::SUBSET.1
-    }
-    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+impl TaskKind for SubsetStage {
+    const NAME: &'static str = "subset";
+    const VERSION: &'static str = "1";
+    type Params = SubsetParams;
+
+    fn run(&self, p: SubsetParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let data: Dataset = ctx.input_json(0)?;
-        let p: Params = ctx.params()?;
-        if p.side == "all" {
+        if p == SubsetParams::All {
             return super::to_json(&data);
         }
         let split: SplitArtifact = ctx.input_json(1)?;
-        let ids: Vec<u32> = match (&split, p.side.as_str()) {
-            (SplitArtifact::Rrs { train, .. }, "train") => train.clone(),
-            (SplitArtifact::Rrs { valid, .. }, "valid") => valid.clone(),
-            (SplitArtifact::Cv { folds }, "fold") => folds.get(p.fold).cloned().unwrap_or_default(),
-            (SplitArtifact::Cv { folds }, "complement") => {
+        let ids: Vec<u32> = match (&split, p) {
+            (SplitArtifact::Rrs { train, .. }, SubsetParams::Train) => train.clone(),
+            (SplitArtifact::Rrs { valid, .. }, SubsetParams::Valid) => valid.clone(),
+            (SplitArtifact::Cv { folds }, SubsetParams::Fold { fold }) => {
+                folds.get(fold).cloned().unwrap_or_default()
+            }
+            (SplitArtifact::Cv { folds }, SubsetParams::Complement { fold }) => {
                 let mut v: Vec<u32> = folds
                     .iter()
                     .enumerate()
-                    .filter(|(j, _)| *j != p.fold)
+                    .filter(|(j, _)| *j != fold)
                     .flat_map(|(_, f)| f.iter().copied())
                     .collect();
                 v.sort_unstable();
                 v
             }
-            _ => {
+            (_, side) => {
                 return Err(StageError::msg(format!(
-                    "side `{}` does not fit this split",
-                    p.side
+                    "side {side:?} does not fit this split"
                 )));
             }
         };

@@ -1,36 +1,33 @@
-use flow_engine::{Stage, StageError, TaskContext};
-use serde::Deserialize;
+use std::borrow::Cow;
+
+use flow_engine::{StageError, TaskContext, TaskKey, TaskKind, TaskSpec};
 
 use crate::algo::{self, AlgoConfig, CommandContext};
 use crate::data::{Dataset, Policy};
 
 /// Trains one AH pair on one subset. The output is a [`Policy`] (a full table for tabular
-/// domains), checked before it is stored.
+/// domains), checked before it is stored. Versioned per algorithm:
+/// `<stage version>+<algo>.<algo version>`.
 pub(crate) struct TrainStage;
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Params {
-    algo: String,
-    params: serde_json::Map<String, serde_json::Value>,
-}
+impl TaskKind for TrainStage {
+    const NAME: &'static str = "train";
+    const VERSION: &'static str = "1";
+    /// The complete configuration, `{"algo": NAME, ...parameters}`.
+    type Params = AlgoConfig;
 
-impl Stage for TrainStage {
-    fn kind(&self) -> &'static str {
-        super::kinds::TRAIN.0
+    fn version(cfg: &AlgoConfig) -> Cow<'static, str> {
+        Cow::Owned(format!("{}+{}.{}", Self::VERSION, cfg.name(), cfg.version()))
     }
-    fn version(&self) -> &'static str {
-        super::kinds::TRAIN.1
-    }
-    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let p: Params = ctx.params()?;
-        let cfg = AlgoConfig::from_params(&p.algo, &p.params).map_err(super::fail)?;
+
+    fn run(&self, cfg: AlgoConfig, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        cfg.check().map_err(super::fail)?;
         let data: Dataset = ctx.input_json(0)?;
         let policy: Policy = match &cfg {
             AlgoConfig::Command(c) => {
                 let cctx = CommandContext {
                     workdir: ctx.scratch_dir()?,
-                    ah_label: crate::pipeline::ah_id(&cfg),
+                    ah_label: cfg.id(),
                     seed: ctx.seed(),
                 };
                 algo::train_command(c, &data, &cctx)
@@ -44,3 +41,19 @@ impl Stage for TrainStage {
         super::to_json(&policy)
     }
 }
+
+/// The train task of an AH pair on a subset. The planner and the retrain stage both build
+/// train tasks through here, so a selector's retraining is the very task the oracle plans.
+pub fn train_task(
+    cfg: &AlgoConfig,
+    subset: TaskKey,
+    subset_label: &str,
+) -> flow_engine::Result<TaskSpec> {
+    let id = cfg.id();
+    Ok(
+        TrainStage::task(cfg, vec![subset], format!("train {id} on {subset_label}"))?
+            .with_ah(id),
+    )
+}
+
+pub use super::truth::truth_task;

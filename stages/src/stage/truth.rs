@@ -1,29 +1,29 @@
-use flow_engine::{Stage, StageError, TaskContext};
-use serde::Deserialize;
+use flow_engine::{StageError, TaskContext, TaskKind, TaskSpec};
+use serde::{Deserialize, Serialize};
 
 use crate::data::{DomainKind, Policy};
-use crate::pipeline::Truth;
+use crate::sim::Truth;
 
 /// The true value of a trained policy: exact dynamic programming on the simulator's model,
 /// or the mean return of seeded rollouts.
 pub(crate) struct TruthStage;
 
-#[derive(Deserialize)]
+/// How, and in which simulator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Params {
-    truth: Truth,
-    domain: DomainKind,
+pub(crate) struct TruthParams {
+    /// Exact, rollouts or none.
+    pub truth: Truth,
+    /// The simulator.
+    pub domain: DomainKind,
 }
 
-impl Stage for TruthStage {
-    fn kind(&self) -> &'static str {
-        super::kinds::TRUTH.0
-    }
-    fn version(&self) -> &'static str {
-        super::kinds::TRUTH.1
-    }
-    fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let p: Params = ctx.params()?;
+impl TaskKind for TruthStage {
+    const NAME: &'static str = "truth";
+    const VERSION: &'static str = "1";
+    type Params = TruthParams;
+
+    fn run(&self, p: TruthParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let policy: Policy = ctx.input_json(0)?;
         let v: Option<f64> = match p.truth {
             Truth::None => None,
@@ -37,4 +37,16 @@ impl Stage for TruthStage {
         };
         super::to_json(&v)
     }
+}
+
+/// The true-value task of a trained policy.
+pub fn truth_task(
+    truth: Truth,
+    domain: DomainKind,
+    train: &TaskSpec,
+) -> flow_engine::Result<TaskSpec> {
+    let label = train.label.replacen("train ", "truth of ", 1);
+    let mut t = TruthStage::task(&TruthParams { truth, domain }, vec![train.key()], label)?;
+    t.ah = train.ah.clone();
+    Ok(t)
 }
