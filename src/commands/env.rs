@@ -2,7 +2,7 @@ use flow_stages::data::csv::Format;
 use flow_stages::data::{DatasetStats, DomainKind};
 use flow_stages::sim::NamedPolicy;
 
-use super::{Failure, Outcome, emit};
+use super::{Failure, Outcome, emit, errln};
 use crate::cli::{EnvCommand, EnvName, EnvPolicy, NamedPolicyArg};
 
 fn domain(e: EnvName) -> DomainKind {
@@ -77,7 +77,7 @@ pub fn env(cmd: EnvCommand) -> Outcome {
             let data =
                 flow_stages::sim::sample(d, policy(p), epsilon, trajectories, seed).map_err(bad)?;
             flow_stages::data::csv::write(&out, &data, format).map_err(bad)?;
-            eprintln!(
+            errln!(
                 "wrote {} trajectories to {} ({})",
                 data.trajectories.len(),
                 out.display(),

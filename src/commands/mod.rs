@@ -10,7 +10,9 @@ mod status;
 mod verify;
 mod worker;
 
+use std::io::Write;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::Parser;
 use flow_engine::spec::SpecError;
@@ -53,18 +55,52 @@ pub fn render_spec_error(e: &SpecError) -> String {
     s
 }
 
-/// Prints to stdout; a closed pipe (`flow plan | head`) ends the process quietly instead
-/// of panicking.
+/// Set once a write to stdout failed; later output is dropped.
+static STDOUT_CLOSED: AtomicBool = AtomicBool::new(false);
+/// Set when that failure was more than a closed pipe (a full disk): the exit code says so.
+static STDOUT_FAILED: AtomicBool = AtomicBool::new(false);
+
+/// The one path every command writes stdout through. A reader that stops early
+/// (`flow plan | head -1`) closes the pipe: that is not an error, so the rest of the output is
+/// dropped quietly and the command still finishes its work (`flow verify` keeps forgetting
+/// corrupt entries) and returns its own exit code, instead of panicking with exit 101 as
+/// `println!` does.
 pub fn emit(text: &str) {
-    use std::io::Write;
+    if STDOUT_CLOSED.load(Ordering::Relaxed) {
+        return;
+    }
     let mut out = std::io::stdout().lock();
     if let Err(e) = out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
-        if e.kind() == std::io::ErrorKind::BrokenPipe {
-            std::process::exit(crate::exit_code::OK);
+        STDOUT_CLOSED.store(true, Ordering::Relaxed);
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            STDOUT_FAILED.store(true, Ordering::Relaxed);
+            emit_err(&format!("error: writing to stdout: {e}\n"));
         }
-        eprintln!("error: writing to stdout: {e}");
     }
 }
+
+/// Writes to stderr, ignoring failure: a closed stderr (`flow run 2>&1 | head`) must not
+/// turn a message into a panic, and there is nowhere left to report it.
+pub fn emit_err(text: &str) {
+    let mut err = std::io::stderr().lock();
+    let _ = err.write_all(text.as_bytes()).and_then(|_| err.flush());
+}
+
+/// `println!` through [`emit`].
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::commands::emit(&format!("{}\n", format_args!($($arg)*)))
+    };
+}
+pub(crate) use outln;
+
+/// `eprintln!` through [`emit_err`].
+macro_rules! errln {
+    ($($arg:tt)*) => {
+        $crate::commands::emit_err(&format!("{}\n", format_args!($($arg)*)))
+    };
+}
+pub(crate) use errln;
 
 /// Outcome of a command: the exit code.
 pub type Outcome = Result<i32, Failure>;
@@ -74,6 +110,7 @@ pub fn main() -> i32 {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
+            // Returns an error on a closed pipe rather than panicking.
             let _ = e.print();
             return if e.use_stderr() {
                 exit_code::BAD_INPUT
@@ -95,13 +132,14 @@ pub fn main() -> i32 {
         Command::Env(a) => env::env(a),
     };
     match result {
+        Ok(exit_code::OK) if STDOUT_FAILED.load(Ordering::Relaxed) => exit_code::TASKS_FAILED,
         Ok(code) => code,
         Err(Failure::BadInput(msg)) => {
-            eprintln!("{msg}");
+            errln!("{msg}");
             exit_code::BAD_INPUT
         }
         Err(Failure::Other(e)) => {
-            eprintln!("error: {e:#}");
+            errln!("error: {e:#}");
             exit_code::TASKS_FAILED
         }
     }

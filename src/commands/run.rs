@@ -7,7 +7,7 @@ use anyhow::Context;
 use flow_engine::{Cache, Executor, LocalExecutor, RunSummary, Runner};
 use flow_stages::stage::ReportFiles;
 
-use super::{Failure, Outcome, load_pipeline};
+use super::{Failure, Outcome, load_pipeline, outln};
 use crate::cli::RunArgs;
 use crate::exit_code;
 use crate::reporter::Progress;
@@ -73,11 +73,11 @@ pub fn run(a: RunArgs, quiet: bool) -> Outcome {
             std::fs::write(&p, content).with_context(|| format!("writing {}", p.display()))?;
         }
         if let Some(md) = files.files.get("summary.md") {
-            println!("{md}");
+            outln!("{md}");
         }
-        println!("results in {}", out_dir.display());
+        outln!("results in {}", out_dir.display());
     }
-    println!("{}", summary.line());
+    outln!("{}", summary.line());
     if !complete && summary.failures.is_empty() && !summary.interrupted {
         eprintln!(
             "error: {} tasks were never started; this is a bug in flow's scheduler",

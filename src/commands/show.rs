@@ -1,6 +1,6 @@
 use anyhow::Context;
 
-use super::{Failure, Outcome, open_existing_cache};
+use super::{Failure, Outcome, open_existing_cache, outln};
 use crate::cli::ShowArgs;
 
 /// `flow show KEY`: a task's provenance.
@@ -20,17 +20,17 @@ pub fn show(a: ShowArgs) -> Outcome {
         .map_err(anyhow::Error::from)?
         .context("task vanished")?;
     let spec = flow_engine::TaskSpec::from_row(&row).map_err(anyhow::Error::from)?;
-    println!("key:      {key}");
-    println!(
+    outln!("key:      {key}");
+    outln!(
         "stage:    {} (version {})",
         spec.stage(),
         spec.fingerprint.version
     );
-    println!("label:    {}", spec.label);
+    outln!("label:    {}", spec.label);
     if let Some(ah) = &spec.ah {
-        println!("ah:       {ah}");
+        outln!("ah:       {ah}");
     }
-    println!(
+    outln!(
         "params:   {}",
         serde_json::to_string(&spec.fingerprint.params).unwrap_or_default()
     );
@@ -42,12 +42,12 @@ pub fn show(a: ShowArgs) -> Outcome {
             .flatten()
             .map(|r| r.label)
             .unwrap_or_else(|| "?".into());
-        println!("input {i}:  {}  {label}", k.short());
+        outln!("input {i}:  {}  {label}", k.short());
     }
     match cache.index().result(&key).map_err(anyhow::Error::from)? {
         Some(r) => {
-            println!("artifact: {} ({} bytes)", r.artifact, r.size);
-            println!(
+            outln!("artifact: {} ({} bytes)", r.artifact, r.size);
+            outln!(
                 "computed: {:.3}s on {} (pid {}), finished at unix {:.0}",
                 r.finished - r.started,
                 r.host,
@@ -55,7 +55,7 @@ pub fn show(a: ShowArgs) -> Outcome {
                 r.finished
             );
         }
-        None => println!("artifact: none (pending)"),
+        None => outln!("artifact: none (pending)"),
     }
     Ok(crate::exit_code::OK)
 }

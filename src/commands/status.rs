@@ -1,12 +1,12 @@
 use std::collections::BTreeMap;
 
-use super::{Outcome, open_existing_cache};
+use super::{Outcome, open_existing_cache, outln};
 use crate::cli::CacheOnly;
 
 /// `flow status`: cache size and entries per stage.
 pub fn status(a: CacheOnly) -> Outcome {
     let Some(cache) = open_existing_cache(&a.cache.cache)? else {
-        println!("no cache at {}", a.cache.cache.display());
+        outln!("no cache at {}", a.cache.cache.display());
         return Ok(crate::exit_code::OK);
     };
     let results = cache.index().all_results().map_err(anyhow::Error::from)?;
@@ -18,7 +18,7 @@ pub fn status(a: CacheOnly) -> Outcome {
     }
     let objects = cache.store().list().map_err(anyhow::Error::from)?;
     let bytes: u64 = objects.iter().map(|(_, n)| n).sum();
-    println!(
+    outln!(
         "cache {}: {} results, {} artifacts, {:.1} MiB",
         a.cache.cache.display(),
         results.len(),
@@ -26,7 +26,7 @@ pub fn status(a: CacheOnly) -> Outcome {
         bytes as f64 / 1048576.0
     );
     for (stage, (n, size)) in per {
-        println!(
+        outln!(
             "  {stage:<9} {n:>6} entries  {:>10.1} KiB",
             size as f64 / 1024.0
         );

@@ -1,11 +1,11 @@
-use super::{Outcome, open_existing_cache};
+use super::{Outcome, open_existing_cache, outln};
 use crate::cli::CacheOnly;
 
 /// `flow verify`: rehash every recorded artifact. Corrupt or missing ones are forgotten
 /// (so the next run recomputes them) and reported; the exit code is 1 if any were found.
 pub fn verify(a: CacheOnly) -> Outcome {
     let Some(cache) = open_existing_cache(&a.cache.cache)? else {
-        println!("no cache at {}", a.cache.cache.display());
+        outln!("no cache at {}", a.cache.cache.display());
         return Ok(crate::exit_code::OK);
     };
     let results = cache.index().all_results().map_err(anyhow::Error::from)?;
@@ -15,7 +15,7 @@ pub fn verify(a: CacheOnly) -> Outcome {
             Ok(_) => {}
             Err(e @ (flow_cache::Error::Corrupt { .. } | flow_cache::Error::Missing(_))) => {
                 bad += 1;
-                println!("corrupt: {} {}: {e}", r.key.short(), r.label);
+                outln!("corrupt: {} {}: {e}", r.key.short(), r.label);
                 cache.index().forget(&r.key).map_err(anyhow::Error::from)?;
                 let _ = cache.store().remove(&r.artifact);
             }
@@ -28,7 +28,7 @@ pub fn verify(a: CacheOnly) -> Outcome {
             }
         }
     }
-    println!("{} artifacts checked, {bad} corrupt", results.len());
+    outln!("{} artifacts checked, {bad} corrupt", results.len());
     Ok(if bad == 0 {
         crate::exit_code::OK
     } else {

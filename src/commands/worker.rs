@@ -3,7 +3,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use flow_engine::{NullReporter, Outcome as TaskOutcome, Runner};
 
-use super::{Failure, Outcome};
+use super::{Failure, Outcome, outln};
 use crate::cli::WorkerArgs;
 
 /// `flow worker KEY`: compute one registered task against a (shared) cache. This is all a
@@ -31,8 +31,8 @@ pub fn worker(a: WorkerArgs) -> Outcome {
         r
     });
     match result {
-        Ok(TaskOutcome::Executed) => println!("executed {}", key.short()),
-        Ok(TaskOutcome::Cached) => println!("cached {}", key.short()),
+        Ok(TaskOutcome::Executed) => outln!("executed {}", key.short()),
+        Ok(TaskOutcome::Cached) => outln!("cached {}", key.short()),
         Err(e) => return Err(Failure::Other(e.into())),
     }
     Ok(crate::exit_code::OK)

@@ -3,6 +3,7 @@
 mod algorithms;
 mod bad_yaml;
 mod env;
+mod output;
 mod pipelines;
 mod run;
 mod shipped;
