@@ -56,7 +56,7 @@ pub struct RunArgs {
     /// The pipeline file.
     pub pipeline: PathBuf,
     /// Worker threads (default: all cores).
-    #[arg(short, long, env = "FLOW_JOBS", visible_alias = "jobs")]
+    #[arg(short, long, env = "FLOW_JOBS")]
     pub jobs: Option<usize>,
     #[command(flatten)]
     pub cache: CacheArgs,

@@ -142,3 +142,12 @@ fn a_full_disk_is_an_error_and_not_a_closed_pipe() {
         "{err}"
     );
 }
+
+#[test]
+fn help_names_each_flag_once() {
+    let sb = Sandbox::new();
+    let (help, _) = ok(&sb, &["run", "--help"]);
+    assert!(help.contains("-j, --jobs"), "{help}");
+    assert!(!help.contains("alias"), "{help}");
+    assert_eq!(help.matches("--jobs").count(), 1, "{help}");
+}
