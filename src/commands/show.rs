@@ -48,11 +48,11 @@ pub fn show(a: ShowArgs) -> Outcome {
         Some(r) => {
             outln!("artifact: {} ({} bytes)", r.artifact, r.size);
             outln!(
-                "computed: {:.3}s on {} (pid {}), finished at unix {:.0}",
-                r.finished - r.started,
+                "computed: {} on {} (pid {}), finished {}",
+                crate::reporter::duration(r.finished - r.started),
                 r.host,
                 r.pid,
-                r.finished
+                crate::reporter::timestamp(r.finished)
             );
         }
         None => outln!("artifact: none (pending)"),

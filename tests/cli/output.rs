@@ -151,3 +151,47 @@ fn help_names_each_flag_once() {
     assert!(!help.contains("alias"), "{help}");
     assert_eq!(help.matches("--jobs").count(), 1, "{help}");
 }
+
+/// Whether `s` is `YYYY-MM-DDTHH:MM:SSZ`.
+fn is_rfc3339_utc(s: &str) -> bool {
+    let b = s.as_bytes();
+    b.len() == 20
+        && b.iter().enumerate().all(|(i, c)| match i {
+            4 | 7 => *c == b'-',
+            10 => *c == b'T',
+            13 | 16 => *c == b':',
+            19 => *c == b'Z',
+            _ => c.is_ascii_digit(),
+        })
+}
+
+#[test]
+fn show_prints_readable_times() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", TINY);
+    let before = flow_cache::now();
+    ok(&sb, &["run", "p.yaml"]);
+    let key = key_of(&plan(&sb, "p.yaml"), "train");
+    let (show, _) = ok(&sb, &["show", &key]);
+    let line = show
+        .lines()
+        .find(|l| l.starts_with("computed: "))
+        .unwrap_or_else(|| panic!("{show}"));
+    assert!(!line.contains("unix"), "{line}");
+    let (head, when) = line.rsplit_once(", finished ").unwrap();
+    assert!(is_rfc3339_utc(when), "{line}");
+    // The year and day are today's (UTC), not some other epoch.
+    let secs = before as i64;
+    let year = 1970 + secs / 31_556_952;
+    assert!(
+        when.starts_with(&year.to_string()) || when.starts_with(&(year + 1).to_string()),
+        "{line}"
+    );
+    let took = head.strip_prefix("computed: ").unwrap();
+    assert!(
+        [" ms on ", " s on ", " min on "]
+            .iter()
+            .any(|u| took.contains(u)),
+        "a duration with a unit: {line}"
+    );
+}
