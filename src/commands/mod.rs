@@ -161,6 +161,18 @@ pub fn load_pipeline(path: &Path) -> Result<flow_stages::pipeline::Pipeline, Fai
     Ok(p)
 }
 
+/// How every command counts the cache, in the same words: a *result* is a finished task's
+/// row in the index; an *artifact* is a stored object, and tasks whose outputs are
+/// byte-identical share one. So there are at most as many artifacts as results.
+pub fn results_in_artifacts(results: &[flow_cache::ResultRow]) -> String {
+    let distinct: std::collections::HashSet<_> = results.iter().map(|r| r.artifact).collect();
+    format!(
+        "{} results in {} distinct artifacts",
+        results.len(),
+        distinct.len()
+    )
+}
+
 /// Opens the cache for commands that only read: `None` when it does not exist yet, so
 /// that reading never creates it.
 pub fn open_existing_cache(dir: &Path) -> anyhow::Result<Option<flow_engine::Cache>> {

@@ -1,6 +1,6 @@
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashSet};
 
-use super::{Outcome, open_existing_cache, outln};
+use super::{Outcome, open_existing_cache, outln, results_in_artifacts};
 use crate::cli::CacheOnly;
 
 /// `flow status`: cache size and entries per stage.
@@ -16,20 +16,35 @@ pub fn status(a: CacheOnly) -> Outcome {
         e.0 += 1;
         e.1 += r.size;
     }
+    let named: HashSet<_> = results.iter().map(|r| r.artifact).collect();
     let objects = cache.store().list().map_err(anyhow::Error::from)?;
     let bytes: u64 = objects.iter().map(|(_, n)| n).sum();
     outln!(
-        "cache {}: {} results, {} artifacts, {:.1} MiB",
+        "cache {}: {}, {}",
         a.cache.cache.display(),
-        results.len(),
-        objects.len(),
-        bytes as f64 / 1048576.0
+        results_in_artifacts(&results),
+        mib(bytes)
     );
+    // Objects no result names: left by gc's grace period or an interrupted writer.
+    let (n, size) = objects
+        .iter()
+        .filter(|(h, _)| !named.contains(h))
+        .fold((0, 0), |(n, s), (_, b)| (n + 1, s + b));
+    if n > 0 {
+        outln!(
+            "  and {n} artifacts no result names ({}); `flow gc` removes them",
+            mib(size)
+        );
+    }
     for (stage, (n, size)) in per {
         outln!(
-            "  {stage:<9} {n:>6} entries  {:>10.1} KiB",
+            "  {stage:<9} {n:>6} results  {:>10.1} KiB",
             size as f64 / 1024.0
         );
     }
     Ok(crate::exit_code::OK)
+}
+
+fn mib(bytes: u64) -> String {
+    format!("{:.1} MiB", bytes as f64 / 1048576.0)
 }

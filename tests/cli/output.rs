@@ -1,5 +1,6 @@
 //! What a newcomer sees: closed pipes, colour, progress off a terminal, help, times and
 //! counts that agree between commands.
+use std::collections::HashSet;
 use std::io::Read;
 use std::process::{ExitStatus, Stdio};
 
@@ -193,5 +194,85 @@ fn show_prints_readable_times() {
             .iter()
             .any(|u| took.contains(u)),
         "a duration with a unit: {line}"
+    );
+}
+
+/// `N results in M distinct artifacts` in `text`.
+fn counts_in(text: &str) -> (usize, usize) {
+    let at = text
+        .find(" results in ")
+        .unwrap_or_else(|| panic!("no counts in {text}"));
+    let n = text[..at]
+        .rsplit(|c: char| !c.is_ascii_digit())
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let m = text[at + " results in ".len()..]
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    (n, m)
+}
+
+#[test]
+fn status_and_verify_count_the_same_results_and_artifacts() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", TINY);
+    ok(&sb, &["run", "p.yaml"]);
+    let (status, _) = ok(&sb, &["status"]);
+    let (verify, _) = ok(&sb, &["verify"]);
+    let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
+    let results = cache.index().all_results().unwrap();
+    let distinct: HashSet<_> = results.iter().map(|r| r.artifact).collect();
+    let want = (results.len(), distinct.len());
+    assert_eq!(counts_in(&status), want, "{status}");
+    assert_eq!(counts_in(&verify), want, "{verify}");
+    let per_stage: usize = status
+        .lines()
+        .skip(1)
+        .filter(|l| !l.contains("no result names"))
+        .map(|l| {
+            l.split_whitespace()
+                .nth(1)
+                .unwrap()
+                .parse::<usize>()
+                .unwrap()
+        })
+        .sum();
+    assert_eq!(
+        per_stage,
+        results.len(),
+        "the per-stage rows add up:\n{status}"
+    );
+
+    // Two results naming one artifact: one corrupt artifact forgets both.
+    let twins: Vec<_> = results
+        .iter()
+        .filter(|r| results.iter().filter(|o| o.artifact == r.artifact).count() > 1)
+        .collect();
+    let victim = twins.first().copied().unwrap_or(&results[0]);
+    let sharing = results
+        .iter()
+        .filter(|r| r.artifact == victim.artifact)
+        .count();
+    std::fs::write(cache.store().path_of(&victim.artifact), b"garbage").unwrap();
+    drop(cache);
+    let out = sb.run(&["verify"]);
+    let (verify, _) = text(&out);
+    assert_eq!(out.status.code(), Some(1), "{verify}");
+    let s = if sharing == 1 { "" } else { "s" };
+    assert!(
+        verify.contains(&format!(": 1 corrupt, {sharing} result{s} forgotten")),
+        "{verify}"
+    );
+    assert_eq!(counts_in(&verify), want, "{verify}");
+    let (status, _) = ok(&sb, &["status"]);
+    assert_eq!(
+        counts_in(&status),
+        (want.0 - sharing, want.1 - 1),
+        "{status}"
     );
 }
