@@ -1,113 +1,356 @@
-//! Progress: a live bar on a terminal, plain `tracing` lines otherwise; human readable
-//! times.
+//! Progress: a live bar on a terminal, a few short lines otherwise; human readable times.
 
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::io::IsTerminal;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
 
-use flow_engine::{Event, Reporter};
+use flow_engine::{Dag, Event, Reporter, TaskKey};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-/// Draws [`Event`]s: done/total, cached, running and ETA.
+/// Off a terminal, a progress line at least this often while nothing else is printed.
+const LINE_EVERY: Duration = Duration::from_secs(10);
+/// How progress is shown.
+enum Display {
+    /// `-q`: nothing.
+    Off,
+    /// A terminal: a live bar.
+    Bar(ProgressBar),
+    /// Not a terminal (a CI log, a file): a line per finished stage kind and one every
+    /// [`LINE_EVERY`], so the log stays short but never silent for long.
+    Lines,
+}
+
+/// Draws [`Event`]s as a bar or as lines; see [`Display`].
 pub struct Progress {
-    bar: Option<ProgressBar>,
-    total: AtomicUsize,
-    done: AtomicUsize,
-    cached: AtomicUsize,
-    running: AtomicUsize,
-    failed: AtomicUsize,
-    last_log: Mutex<std::time::Instant>,
+    display: Display,
+    shared: Arc<Shared>,
+    ticker: Mutex<Option<std::thread::JoinHandle<()>>>,
+}
+
+struct Shared {
+    tally: Mutex<Tally>,
+    /// Set by [`Progress::finish`]; wakes the ticker.
+    stop: Mutex<bool>,
+    wake: Condvar,
 }
 
 impl Progress {
-    /// A bar when stderr is a terminal and not `quiet`; log lines otherwise.
-    pub fn new(quiet: bool) -> Progress {
-        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
-            let b = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::stderr());
-            b.set_style(
-                ProgressStyle::with_template("{bar:30} {pos}/{len} tasks  {msg}  ETA {eta}")
-                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
-            );
-            b
+    /// `dag` fixes the total: tasks that stages ask for at run time are counted apart.
+    /// `jobs` (default: all cores) spreads the ETA.
+    pub fn new(quiet: bool, dag: &Dag, jobs: Option<usize>) -> Progress {
+        let jobs = jobs.unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        });
+        let display = match (quiet, std::io::stderr().is_terminal()) {
+            (true, _) => Display::Off,
+            (false, true) => {
+                let b = ProgressBar::with_draw_target(
+                    Some(dag.len() as u64),
+                    ProgressDrawTarget::stderr(),
+                );
+                b.set_style(
+                    ProgressStyle::with_template("{bar:30} {pos}/{len} tasks  {msg}")
+                        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+                );
+                Display::Bar(b)
+            }
+            (false, false) => Display::Lines,
+        };
+        let shared = Arc::new(Shared {
+            tally: Mutex::new(Tally::new(
+                dag.tasks().map(|t| (t.key(), t.stage().to_string())),
+                jobs,
+                Instant::now(),
+            )),
+            stop: Mutex::new(false),
+            wake: Condvar::new(),
+        });
+        // A stage can run for minutes without an event: a thread keeps the log alive.
+        let ticker = matches!(display, Display::Lines).then(|| {
+            let s = shared.clone();
+            std::thread::spawn(move || {
+                let mut stop = s.stop.lock().unwrap_or_else(|p| p.into_inner());
+                while !*stop {
+                    stop = s
+                        .wake
+                        .wait_timeout(stop, Duration::from_secs(1))
+                        .map(|r| r.0)
+                        .unwrap_or_else(|p| p.into_inner().0);
+                    if *stop {
+                        break;
+                    }
+                    // Printed under the lock, so lines never leave their order.
+                    let mut t = s.lock_tally();
+                    if let Some(l) = t.tick(Instant::now()) {
+                        crate::commands::emit_err(&format!("{l}\n"));
+                    }
+                }
+            })
         });
         Progress {
-            bar,
-            total: AtomicUsize::new(0),
-            done: AtomicUsize::new(0),
-            cached: AtomicUsize::new(0),
-            running: AtomicUsize::new(0),
-            failed: AtomicUsize::new(0),
-            last_log: Mutex::new(std::time::Instant::now()),
+            display,
+            shared,
+            ticker: Mutex::new(ticker),
         }
     }
 
-    fn refresh(&self) {
-        let msg = format!(
-            "cached {}, running {}, failed {}",
-            self.cached.load(Ordering::Relaxed),
-            self.running.load(Ordering::Relaxed),
-            self.failed.load(Ordering::Relaxed)
-        );
-        if let Some(b) = &self.bar {
-            b.set_length(self.total.load(Ordering::Relaxed) as u64);
-            b.set_position(self.done.load(Ordering::Relaxed) as u64);
-            b.set_message(msg);
-        } else {
-            let mut last = self.last_log.lock().unwrap_or_else(|p| p.into_inner());
-            if last.elapsed().as_secs_f64() >= 2.0 {
-                *last = std::time::Instant::now();
-                tracing::info!(
-                    "{}/{} tasks, {msg}",
-                    self.done.load(Ordering::Relaxed),
-                    self.total.load(Ordering::Relaxed)
-                );
-            }
-        }
-    }
-
-    /// Removes the bar.
+    /// Removes the bar, stops the ticker. Idempotent.
     pub fn finish(&self) {
-        if let Some(b) = &self.bar {
-            b.finish_and_clear();
+        match &self.display {
+            Display::Bar(b) => b.finish_and_clear(),
+            Display::Off | Display::Lines => {}
         }
+        *self.shared.stop.lock().unwrap_or_else(|p| p.into_inner()) = true;
+        self.shared.wake.notify_all();
+        let handle = self.ticker.lock().unwrap_or_else(|p| p.into_inner()).take();
+        if let Some(h) = handle {
+            let _ = h.join();
+        }
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        self.finish();
+    }
+}
+
+impl Shared {
+    fn lock_tally(&self) -> std::sync::MutexGuard<'_, Tally> {
+        self.tally.lock().unwrap_or_else(|p| p.into_inner())
     }
 }
 
 impl Reporter for Progress {
     fn event(&self, e: &Event) {
         match e {
-            Event::Planned { total, .. } => {
-                self.total.store(*total, Ordering::Relaxed);
-            }
-            Event::Discovered { .. } => {
-                self.total.fetch_add(1, Ordering::Relaxed);
-            }
-            Event::Cached { .. } => {
-                self.cached.fetch_add(1, Ordering::Relaxed);
-                self.done.fetch_add(1, Ordering::Relaxed);
-            }
-            Event::Started { label, .. } => {
-                self.running.fetch_add(1, Ordering::Relaxed);
-                tracing::debug!("start {label}");
-            }
+            Event::Started { label, .. } => tracing::debug!("start {label}"),
             Event::Finished { label, seconds, .. } => {
-                self.running.fetch_sub(1, Ordering::Relaxed);
-                self.done.fetch_add(1, Ordering::Relaxed);
                 tracing::debug!("done {label} in {}", duration(*seconds));
             }
-            Event::Failed { label, error, .. } => {
-                if !error.starts_with("skipped") {
-                    self.running.fetch_sub(1, Ordering::Relaxed);
-                }
-                self.failed.fetch_add(1, Ordering::Relaxed);
-                self.done.fetch_add(1, Ordering::Relaxed);
-                tracing::debug!("failed {label}: {error}");
-            }
+            Event::Failed { label, error, .. } => tracing::debug!("failed {label}: {error}"),
             Event::Corrupt { label, .. } => {
                 tracing::warn!("cached artifact of `{label}` is corrupt; recomputing");
             }
+            Event::Planned { .. } | Event::Cached { .. } | Event::Discovered { .. } => {}
         }
-        self.refresh();
+        let mut t = self.shared.lock_tally();
+        let line = t.event(e, Instant::now());
+        match &self.display {
+            Display::Off => {}
+            Display::Bar(b) => {
+                b.set_position(t.done.len() as u64);
+                b.set_message(t.counts_text());
+            }
+            Display::Lines => {
+                if let Some(l) = line {
+                    crate::commands::emit_err(&format!("{l}\n"));
+                }
+            }
+        }
+    }
+}
+
+/// Per-stage mean of computed (not cached) task durations.
+#[derive(Debug, Default, Clone, Copy)]
+struct Mean {
+    sum: f64,
+    n: usize,
+}
+
+/// The counts behind the bar and the lines, fed one event at a time. Sets of keys, not
+/// counters, so that an event seen twice for a task (a planned task a stage computed
+/// early, then found cached by the executor) never counts it twice.
+#[derive(Debug)]
+struct Tally {
+    /// Every planned task and its stage kind: the total never changes.
+    planned: HashMap<TaskKey, String>,
+    /// Planned tasks per stage kind.
+    stage_total: BTreeMap<String, usize>,
+    /// Planned tasks that finished, were cached or failed.
+    done: HashSet<TaskKey>,
+    stage_done: BTreeMap<String, usize>,
+    /// Of `done`, found in the cache.
+    cached: HashSet<TaskKey>,
+    stage_cached: BTreeMap<String, usize>,
+    /// Of `done`, failed or skipped.
+    failed: usize,
+    /// Started and not yet finished, on any worker thread (planned or not).
+    running: HashSet<TaskKey>,
+    /// Tasks a stage asked for at run time that are not in the plan.
+    extra: HashSet<TaskKey>,
+    extra_done: HashSet<TaskKey>,
+    /// Durations of computed tasks, per stage kind, for the ETA.
+    means: BTreeMap<String, Mean>,
+    /// Planned tasks that were not cached when the run began.
+    to_run: usize,
+    jobs: usize,
+    last_line: Instant,
+}
+
+impl Tally {
+    fn new(planned: impl Iterator<Item = (TaskKey, String)>, jobs: usize, now: Instant) -> Tally {
+        let planned: HashMap<TaskKey, String> = planned.collect();
+        let mut stage_total = BTreeMap::new();
+        for s in planned.values() {
+            *stage_total.entry(s.clone()).or_insert(0) += 1;
+        }
+        Tally {
+            to_run: planned.len(),
+            planned,
+            stage_total,
+            done: HashSet::new(),
+            stage_done: BTreeMap::new(),
+            cached: HashSet::new(),
+            stage_cached: BTreeMap::new(),
+            failed: 0,
+            running: HashSet::new(),
+            extra: HashSet::new(),
+            extra_done: HashSet::new(),
+            means: BTreeMap::new(),
+            jobs: jobs.max(1),
+            last_line: now,
+        }
+    }
+
+    /// Applies one event; returns a line to print off a terminal, if this event is worth one.
+    fn event(&mut self, e: &Event, now: Instant) -> Option<String> {
+        let line = match e {
+            Event::Planned { cached, .. } => {
+                self.to_run = self.planned.len().saturating_sub(*cached);
+                Some(format!(
+                    "flow: {} tasks, {} cached, {} to run on {} jobs",
+                    self.planned.len(),
+                    cached,
+                    self.to_run,
+                    self.jobs
+                ))
+            }
+            Event::Discovered { key } => {
+                if !self.planned.contains_key(key) {
+                    self.extra.insert(*key);
+                }
+                None
+            }
+            Event::Started { key, .. } => {
+                self.running.insert(*key);
+                None
+            }
+            Event::Cached { key, .. } => {
+                self.running.remove(key);
+                if self.planned.contains_key(key) && !self.done.contains(key) {
+                    self.cached.insert(*key);
+                    let stage = &self.planned[key];
+                    *self.stage_cached.entry(stage.clone()).or_insert(0) += 1;
+                }
+                self.complete(key)
+            }
+            Event::Finished {
+                key,
+                stage,
+                seconds,
+                ..
+            } => {
+                self.running.remove(key);
+                let m = self.means.entry(stage.clone()).or_default();
+                m.sum += seconds;
+                m.n += 1;
+                self.complete(key)
+            }
+            Event::Failed { key, .. } => {
+                self.running.remove(key);
+                if self.planned.contains_key(key) && !self.done.contains(key) {
+                    self.failed += 1;
+                }
+                self.complete(key)
+            }
+            Event::Corrupt { .. } => None,
+        };
+        if line.is_some() {
+            self.last_line = now;
+        }
+        line
+    }
+
+    /// Marks a task done; a line when it was the last of a stage kind that had work to do.
+    fn complete(&mut self, key: &TaskKey) -> Option<String> {
+        let Some(stage) = self.planned.get(key).cloned() else {
+            if self.extra.contains(key) {
+                self.extra_done.insert(*key);
+            }
+            return None;
+        };
+        if !self.done.insert(*key) {
+            return None;
+        }
+        let n = self.stage_done.entry(stage.clone()).or_insert(0);
+        *n += 1;
+        let total = self.stage_total.get(&stage).copied().unwrap_or(0);
+        let all_cached = self.stage_cached.get(&stage).copied().unwrap_or(0) == total;
+        (*n == total && !all_cached).then(|| format!("flow: {stage} done; {}", self.counts_text()))
+    }
+
+    /// A line if none was printed for [`LINE_EVERY`].
+    fn tick(&mut self, now: Instant) -> Option<String> {
+        if now.duration_since(self.last_line) < LINE_EVERY {
+            return None;
+        }
+        self.last_line = now;
+        Some(format!("flow: {}", self.counts_text()))
+    }
+
+    /// `288/478 tasks, cached 0, running 2, failed 0[, +3 at run time (1 done)][, ETA 4 s]`.
+    fn counts_text(&self) -> String {
+        let mut s = format!(
+            "{}/{} tasks, cached {}, running {}, failed {}",
+            self.done.len(),
+            self.planned.len(),
+            self.cached.len(),
+            self.running.len(),
+            self.failed
+        );
+        if !self.extra.is_empty() {
+            s.push_str(&format!(
+                ", +{} required at run time ({} done)",
+                self.extra.len(),
+                self.extra_done.len()
+            ));
+        }
+        if let Some(eta) = self.eta() {
+            s.push_str(&format!(", ETA {}", duration(eta)));
+        }
+        s
+    }
+
+    /// Seconds left: per stage kind, the tasks left times the mean duration of that kind's
+    /// computed tasks (cached ones say nothing about compute time), spread over the jobs.
+    /// `None` until enough tasks were computed for the means to mean something.
+    fn eta(&self) -> Option<f64> {
+        let computed: usize = self.means.values().map(|m| m.n).sum();
+        if computed < (self.to_run / 10).max(5) {
+            return None;
+        }
+        let all = self.means.values().fold(Mean::default(), |a, m| Mean {
+            sum: a.sum + m.sum,
+            n: a.n + m.n,
+        });
+        let overall = all.sum / all.n as f64;
+        let work: f64 = self
+            .stage_total
+            .iter()
+            .map(|(stage, total)| {
+                let left = total - self.stage_done.get(stage).copied().unwrap_or(0);
+                let mean = self
+                    .means
+                    .get(stage)
+                    .map_or(overall, |m| m.sum / m.n as f64);
+                left as f64 * mean
+            })
+            .sum();
+        (work > 0.0).then(|| work / self.jobs as f64)
     }
 }
 
@@ -194,6 +437,176 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn key(n: u8) -> TaskKey {
+        TaskKey([n; 32])
+    }
+
+    fn finished(n: u8, stage: &str, seconds: f64) -> Event {
+        Event::Finished {
+            key: key(n),
+            stage: stage.into(),
+            label: format!("t{n}"),
+            seconds,
+        }
+    }
+
+    fn started(n: u8, stage: &str) -> Event {
+        Event::Started {
+            key: key(n),
+            stage: stage.into(),
+            label: format!("t{n}"),
+        }
+    }
+
+    fn cached(n: u8, stage: &str) -> Event {
+        Event::Cached {
+            key: key(n),
+            stage: stage.into(),
+            label: format!("t{n}"),
+        }
+    }
+
+    /// Tasks 0..4 are `split`, 4..20 are `train`.
+    fn tally(jobs: usize, t0: Instant) -> Tally {
+        Tally::new(
+            (0..20u8).map(|n| (key(n), if n < 4 { "split" } else { "train" }.to_string())),
+            jobs,
+            t0,
+        )
+    }
+
+    #[test]
+    fn running_counts_every_thread_and_the_total_never_grows() {
+        let t0 = Instant::now();
+        let mut t = tally(2, t0);
+        t.event(
+            &Event::Planned {
+                total: 20,
+                cached: 0,
+            },
+            t0,
+        );
+        t.event(&started(0, "split"), t0);
+        t.event(&started(1, "split"), t0);
+        assert!(
+            t.counts_text()
+                .starts_with("0/20 tasks, cached 0, running 2,")
+        );
+        t.event(&finished(0, "split", 0.1), t0);
+        assert!(t.counts_text().contains("running 1"));
+        // A stage asks for a task outside the plan (retrain's final training).
+        t.event(&Event::Discovered { key: key(99) }, t0);
+        t.event(&started(99, "train"), t0);
+        assert!(t.counts_text().contains("running 2"), "{}", t.counts_text());
+        t.event(&finished(99, "train", 0.1), t0);
+        let text = t.counts_text();
+        assert!(
+            text.starts_with("1/20 tasks") && text.contains("+1 required at run time (1 done)"),
+            "{text}"
+        );
+        // A planned task a stage asked for early, then seen cached by the executor.
+        t.event(&Event::Discovered { key: key(5) }, t0);
+        t.event(&started(5, "train"), t0);
+        t.event(&finished(5, "train", 0.1), t0);
+        t.event(&cached(5, "train"), t0);
+        assert!(
+            t.counts_text()
+                .starts_with("2/20 tasks, cached 0, running 1,")
+        );
+        assert!(t.counts_text().contains("+1 required"));
+    }
+
+    #[test]
+    fn a_line_per_finished_stage_kind_and_every_ten_seconds() {
+        let t0 = Instant::now();
+        let mut t = tally(2, t0);
+        let planned = t.event(
+            &Event::Planned {
+                total: 20,
+                cached: 2,
+            },
+            t0,
+        );
+        assert_eq!(
+            planned.as_deref(),
+            Some("flow: 20 tasks, 2 cached, 18 to run on 2 jobs")
+        );
+        assert_eq!(t.event(&cached(0, "split"), t0), None);
+        assert_eq!(t.event(&cached(1, "split"), t0), None);
+        assert_eq!(t.event(&finished(2, "split", 0.5), t0), None);
+        let at = t0 + Duration::from_secs(3);
+        let line = t.event(&finished(3, "split", 0.5), at);
+        assert_eq!(
+            line.as_deref(),
+            Some("flow: split done; 4/20 tasks, cached 2, running 0, failed 0")
+        );
+        assert_eq!(t.tick(at + Duration::from_secs(9)), None);
+        let line = t.tick(at + Duration::from_secs(10));
+        assert!(line.is_some_and(|l| l.starts_with("flow: 4/20 tasks")));
+        assert_eq!(t.tick(at + Duration::from_secs(15)), None);
+    }
+
+    #[test]
+    fn a_stage_found_all_cached_gets_no_line() {
+        let t0 = Instant::now();
+        let mut t = tally(1, t0);
+        t.event(
+            &Event::Planned {
+                total: 20,
+                cached: 4,
+            },
+            t0,
+        );
+        for n in 0..4 {
+            assert_eq!(t.event(&cached(n, "split"), t0), None);
+        }
+    }
+
+    #[test]
+    fn the_eta_waits_for_computed_tasks_and_ignores_cached_ones() {
+        let t0 = Instant::now();
+        let mut t = tally(2, t0);
+        t.event(
+            &Event::Planned {
+                total: 20,
+                cached: 4,
+            },
+            t0,
+        );
+        for n in 0..4 {
+            t.event(&cached(n, "split"), t0);
+        }
+        for n in 4..8 {
+            t.event(&finished(n, "train", 2.0), t0);
+        }
+        assert_eq!(t.eta(), None, "four computed tasks are not enough");
+        t.event(&finished(8, "train", 2.0), t0);
+        // 11 train tasks left at 2 s each, over 2 jobs.
+        assert_eq!(t.eta(), Some(11.0));
+        assert!(t.counts_text().ends_with("ETA 11 s"), "{}", t.counts_text());
+    }
+
+    #[test]
+    fn failures_count_once_and_leave_running() {
+        let t0 = Instant::now();
+        let mut t = tally(2, t0);
+        t.event(&started(4, "train"), t0);
+        let failed = |n: u8| Event::Failed {
+            key: key(n),
+            stage: "train".into(),
+            label: format!("t{n}"),
+            error: "boom".into(),
+        };
+        t.event(&failed(4), t0);
+        t.event(&failed(4), t0);
+        // Skipped dependents never started: running must not go below zero.
+        t.event(&failed(5), t0);
+        assert!(
+            t.counts_text()
+                .starts_with("2/20 tasks, cached 0, running 0, failed 2")
+        );
+    }
 
     #[test]
     fn durations_read_like_a_person_would_say_them() {

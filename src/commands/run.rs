@@ -28,7 +28,7 @@ pub fn run(a: RunArgs, quiet: bool) -> Outcome {
     );
     let cancel = Arc::new(AtomicBool::new(false));
     install_ctrlc(cancel.clone());
-    let progress = Arc::new(Progress::new(quiet));
+    let progress = Arc::new(Progress::new(quiet, &expanded.dag, a.jobs));
     let registry = Arc::new(flow_stages::stage::registry());
     let runner = Runner::new(cache.clone(), registry, progress.clone()).with_cancel(cancel.clone());
     for ext in &expanded.external {

@@ -276,3 +276,93 @@ fn status_and_verify_count_the_same_results_and_artifacts() {
         "{status}"
     );
 }
+
+/// `(done, total)` from a progress line's `done/total tasks`.
+fn done_of(line: &str) -> (usize, usize) {
+    let counts = line
+        .split_whitespace()
+        .find(|w| w.contains('/'))
+        .unwrap_or_else(|| panic!("no done/total in {line:?}"));
+    let (d, t) = counts.split_once('/').unwrap();
+    (d.parse().unwrap(), t.parse().unwrap())
+}
+
+#[test]
+fn piped_progress_is_a_line_per_stage_with_a_fixed_total() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", TINY);
+    let p = plan(&sb, "p.yaml");
+    let total = p["counts"]["total"].as_u64().unwrap() as usize;
+    let stages: HashSet<&str> = p["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["stage"].as_str().unwrap())
+        .collect();
+    let t0 = std::time::Instant::now();
+    let (out, err) = ok(&sb, &["run", "p.yaml", "-j", "2"]);
+    let seconds = t0.elapsed().as_secs() as usize;
+    let lines: Vec<&str> = err.lines().collect();
+    assert_eq!(
+        lines[0],
+        format!("flow: {total} tasks, 0 cached, {total} to run on 2 jobs")
+    );
+    // One line per stage kind, plus at most one per 10 s.
+    assert!(
+        lines.len() <= 1 + stages.len() + seconds / 10,
+        "{} lines:\n{err}",
+        lines.len()
+    );
+    let mut done_stages = HashSet::new();
+    let mut last = 0;
+    for l in &lines[1..] {
+        let rest = l.strip_prefix("flow: ").unwrap_or_else(|| panic!("{l:?}"));
+        if let Some((stage, _)) = rest.split_once(" done; ") {
+            assert!(done_stages.insert(stage), "{stage} done twice:\n{err}");
+        }
+        let (done, of) = done_of(rest);
+        assert_eq!(of, total, "the total never grows:\n{err}");
+        assert!(done >= last && done <= total, "{err}");
+        last = done;
+        let running: usize = rest
+            .split(", ")
+            .find_map(|f| f.strip_prefix("running "))
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(running <= 2, "at most the jobs run: {l}");
+    }
+    assert_eq!(done_stages, stages, "a line for every stage kind:\n{err}");
+    assert_eq!(last, total);
+    // Retrain's trainings on all data are not in the plan: counted apart, and the run's
+    // summary counts them on top of the plan.
+    let last_line = lines.last().unwrap();
+    let extra: usize = last_line
+        .split(", +")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .unwrap_or_else(|| panic!("no run-time tasks in {last_line:?}"))
+        .parse()
+        .unwrap();
+    assert!(
+        last_line.contains(&format!("+{extra} required at run time ({extra} done)")),
+        "{last_line}"
+    );
+    assert!(
+        out.contains(&format!("{} tasks: 0 cached", total + extra)),
+        "{out}"
+    );
+    assert!(
+        !last_line.contains("ETA"),
+        "no ETA when nothing is left: {last_line}"
+    );
+
+    // A cached run says so in one line.
+    let (_, err) = ok(&sb, &["run", "p.yaml", "-j", "2"]);
+    assert_eq!(
+        err.trim_end(),
+        format!("flow: {total} tasks, {total} cached, 0 to run on 2 jobs")
+    );
+    let (_, err) = ok(&sb, &["run", "p.yaml", "-q"]);
+    assert_eq!(err, "", "-q prints no progress");
+}
