@@ -1,6 +1,8 @@
-//! Progress: a live bar on a terminal, a few short lines otherwise; human readable times.
+//! Progress: a live bar on a terminal, a few short lines otherwise; colour choice; human
+//! readable times.
 
 use std::collections::{BTreeMap, HashMap, HashSet};
+use std::ffi::OsStr;
 use std::io::IsTerminal;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
@@ -8,14 +10,25 @@ use std::time::{Duration, Instant};
 use flow_engine::{Dag, Event, Reporter, TaskKey};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use crate::cli::ColorChoice;
+
 /// Off a terminal, a progress line at least this often while nothing else is printed.
 const LINE_EVERY: Duration = Duration::from_secs(10);
+/// On a terminal without colour, the redrawn line is updated at most this often.
+const REDRAW_EVERY: Duration = Duration::from_millis(100);
+/// Longer lines would wrap, and a carriage return cannot go back up a line.
+const REDRAW_WIDTH: usize = 79;
+
 /// How progress is shown.
 enum Display {
     /// `-q`: nothing.
     Off,
-    /// A terminal: a live bar.
+    /// A terminal with colour: a live bar.
     Bar(ProgressBar),
+    /// A terminal without colour (`NO_COLOR`, `--color never`): one line redrawn with a
+    /// carriage return, so the output holds no escape codes at all. Holds the last draw
+    /// time and width.
+    Redraw(Mutex<(Option<Instant>, usize)>),
     /// Not a terminal (a CI log, a file): a line per finished stage kind and one every
     /// [`LINE_EVERY`], so the log stays short but never silent for long.
     Lines,
@@ -38,15 +51,15 @@ struct Shared {
 impl Progress {
     /// `dag` fixes the total: tasks that stages ask for at run time are counted apart.
     /// `jobs` (default: all cores) spreads the ETA.
-    pub fn new(quiet: bool, dag: &Dag, jobs: Option<usize>) -> Progress {
+    pub fn new(quiet: bool, color: bool, dag: &Dag, jobs: Option<usize>) -> Progress {
         let jobs = jobs.unwrap_or_else(|| {
             std::thread::available_parallelism()
                 .map(|n| n.get())
                 .unwrap_or(1)
         });
-        let display = match (quiet, std::io::stderr().is_terminal()) {
-            (true, _) => Display::Off,
-            (false, true) => {
+        let display = match (quiet, std::io::stderr().is_terminal(), color) {
+            (true, _, _) => Display::Off,
+            (false, true, true) => {
                 let b = ProgressBar::with_draw_target(
                     Some(dag.len() as u64),
                     ProgressDrawTarget::stderr(),
@@ -57,7 +70,8 @@ impl Progress {
                 );
                 Display::Bar(b)
             }
-            (false, false) => Display::Lines,
+            (false, true, false) => Display::Redraw(Mutex::new((None, 0))),
+            (false, false, _) => Display::Lines,
         };
         let shared = Arc::new(Shared {
             tally: Mutex::new(Tally::new(
@@ -97,10 +111,17 @@ impl Progress {
         }
     }
 
-    /// Removes the bar, stops the ticker. Idempotent.
+    /// Removes the bar or line, stops the ticker. Idempotent.
     pub fn finish(&self) {
         match &self.display {
             Display::Bar(b) => b.finish_and_clear(),
+            Display::Redraw(state) => {
+                let mut st = state.lock().unwrap_or_else(|p| p.into_inner());
+                if st.1 > 0 {
+                    crate::commands::emit_err(&format!("\r{}\r", " ".repeat(st.1)));
+                    st.1 = 0;
+                }
+            }
             Display::Off | Display::Lines => {}
         }
         *self.shared.stop.lock().unwrap_or_else(|p| p.into_inner()) = true;
@@ -144,6 +165,17 @@ impl Reporter for Progress {
             Display::Bar(b) => {
                 b.set_position(t.done.len() as u64);
                 b.set_message(t.counts_text());
+            }
+            Display::Redraw(state) => {
+                let mut st = state.lock().unwrap_or_else(|p| p.into_inner());
+                let now = Instant::now();
+                if st.0.is_none_or(|at| now.duration_since(at) >= REDRAW_EVERY) {
+                    let text: String = t.counts_text().chars().take(REDRAW_WIDTH).collect();
+                    let width = text.chars().count();
+                    let pad = " ".repeat(st.1.saturating_sub(width));
+                    crate::commands::emit_err(&format!("\r{text}{pad}"));
+                    *st = (Some(now), width);
+                }
             }
             Display::Lines => {
                 if let Some(l) = line {
@@ -354,8 +386,18 @@ impl Tally {
     }
 }
 
+/// Whether to colour stderr. An explicit `--color always|never` wins; `auto` colours a
+/// terminal unless `NO_COLOR` is set to anything non-empty (<https://no-color.org>).
+pub fn use_color(choice: ColorChoice, is_terminal: bool, no_color: Option<&OsStr>) -> bool {
+    match choice {
+        ColorChoice::Always => true,
+        ColorChoice::Never => false,
+        ColorChoice::Auto => is_terminal && no_color.is_none_or(|v| v.is_empty()),
+    }
+}
+
 /// Installs the stderr subscriber: `FLOW_LOG` wins, else `-q`/`-v` pick the level.
-pub fn init_tracing(verbose: u8, quiet: bool) {
+pub fn init_tracing(verbose: u8, quiet: bool, color: bool) {
     let default = match (quiet, verbose) {
         (true, _) => "error",
         (_, 0) => "info",
@@ -368,7 +410,7 @@ pub fn init_tracing(verbose: u8, quiet: bool) {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .with_target(false)
-        .with_ansi(std::io::stderr().is_terminal())
+        .with_ansi(color)
         .without_time()
         .try_init();
 }
@@ -606,6 +648,18 @@ mod tests {
             t.counts_text()
                 .starts_with("2/20 tasks, cached 0, running 0, failed 2")
         );
+    }
+
+    #[test]
+    fn no_color_is_honoured_unless_a_flag_says_otherwise() {
+        let set = Some(OsStr::new("1"));
+        let empty = Some(OsStr::new(""));
+        assert!(use_color(ColorChoice::Auto, true, None));
+        assert!(use_color(ColorChoice::Auto, true, empty));
+        assert!(!use_color(ColorChoice::Auto, true, set));
+        assert!(!use_color(ColorChoice::Auto, false, None));
+        assert!(use_color(ColorChoice::Always, false, set));
+        assert!(!use_color(ColorChoice::Never, true, None));
     }
 
     #[test]

@@ -10,7 +10,7 @@ mod status;
 mod verify;
 mod worker;
 
-use std::io::Write;
+use std::io::{IsTerminal, Write};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -119,9 +119,14 @@ pub fn main() -> i32 {
             };
         }
     };
-    crate::reporter::init_tracing(cli.verbose, cli.quiet);
+    let color = crate::reporter::use_color(
+        cli.color,
+        std::io::stderr().is_terminal(),
+        std::env::var_os("NO_COLOR").as_deref(),
+    );
+    crate::reporter::init_tracing(cli.verbose, cli.quiet, color);
     let result = match cli.command {
-        Command::Run(a) => run::run(a, cli.quiet),
+        Command::Run(a) => run::run(a, cli.quiet, color),
         Command::Plan(a) => plan::plan(a),
         Command::Dag(a) => dag::dag(a),
         Command::Show(a) => show::show(a),

@@ -14,7 +14,7 @@ use crate::reporter::Progress;
 
 /// `flow run`: check the pipeline, ingest its data file, run what is not cached, write
 /// `results/<name>/`.
-pub fn run(a: RunArgs, quiet: bool) -> Outcome {
+pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     if a.jobs == Some(0) {
         return Err(Failure::BadInput("error: --jobs must be at least 1".into()));
     }
@@ -28,7 +28,7 @@ pub fn run(a: RunArgs, quiet: bool) -> Outcome {
     );
     let cancel = Arc::new(AtomicBool::new(false));
     install_ctrlc(cancel.clone());
-    let progress = Arc::new(Progress::new(quiet, &expanded.dag, a.jobs));
+    let progress = Arc::new(Progress::new(quiet, color, &expanded.dag, a.jobs));
     let registry = Arc::new(flow_stages::stage::registry());
     let runner = Runner::new(cache.clone(), registry, progress.clone()).with_cancel(cancel.clone());
     for ext in &expanded.external {

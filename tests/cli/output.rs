@@ -2,7 +2,7 @@
 //! counts that agree between commands.
 use std::collections::HashSet;
 use std::io::Read;
-use std::process::{ExitStatus, Stdio};
+use std::process::{Command, ExitStatus, Stdio};
 
 use serde_json::Value;
 
@@ -23,6 +23,23 @@ algorithms:
     grid: {beta: [0, 0.5]}
 ope: wis
 selectors: [one-split, rrs-2]
+truth: exact
+";
+
+/// One AH whose training fails, so the run logs an error (the only coloured output).
+const FAILING: &str = "name: failing
+seed: 1
+dataset:
+  env: sepsis-pomdp
+  trajectories: 20
+  behavior: {policy: optimal, epsilon: 0.05}
+splits:
+  rrs: {repeats: 1, valid_fraction: 0.5}
+algorithms:
+  - algo: command
+    params: {command: \"echo no model >&2; exit 3\"}
+ope: wis
+selectors: [one-split]
 truth: exact
 ";
 
@@ -151,6 +168,7 @@ fn help_names_each_flag_once() {
     assert!(help.contains("-j, --jobs"), "{help}");
     assert!(!help.contains("alias"), "{help}");
     assert_eq!(help.matches("--jobs").count(), 1, "{help}");
+    assert!(help.contains("--color <WHEN>"), "{help}");
 }
 
 /// Whether `s` is `YYYY-MM-DDTHH:MM:SSZ`.
@@ -365,4 +383,80 @@ fn piped_progress_is_a_line_per_stage_with_a_fixed_total() {
     );
     let (_, err) = ok(&sb, &["run", "p.yaml", "-q"]);
     assert_eq!(err, "", "-q prints no progress");
+}
+
+/// `flow ARGS` under a pseudo-terminal made by util-linux `script`, with extra
+/// environment variables; `None` when `script` is not installed.
+fn under_a_terminal(sb: &Sandbox, args: &[&str], env: &[(&str, &str)]) -> Option<String> {
+    let ok = Command::new("script")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        return None;
+    }
+    let quote = |s: &str| format!("'{}'", s.replace('\'', r"'\''"));
+    let line = std::iter::once(env!("CARGO_BIN_EXE_flow"))
+        .chain(args.iter().copied())
+        .map(quote)
+        .collect::<Vec<_>>()
+        .join(" ");
+    let mut c = Command::new("script");
+    c.args(["-qec", &line, "/dev/null"])
+        .current_dir(sb.path())
+        .stdin(Stdio::null())
+        .env_remove("NO_COLOR")
+        .env("FLOW_LOG", "error");
+    for (k, _) in std::env::vars() {
+        if k.starts_with("FLOW_") && k != "FLOW_LOG" {
+            c.env_remove(k);
+        }
+    }
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let out = c.output().unwrap();
+    Some(String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+#[test]
+fn no_color_and_the_color_flag_are_obeyed() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", FAILING);
+    let run = ["run", "p.yaml", "-j", "1"];
+    let Some(plain) = under_a_terminal(&sb, &run, &[("NO_COLOR", "1")]) else {
+        println!("skipped: util-linux `script` is not installed");
+        return;
+    };
+    assert!(plain.contains("no model"), "the error is shown:\n{plain}");
+    assert!(
+        !plain.contains('\x1b'),
+        "NO_COLOR=1 on a terminal: no escape codes, not even the bar's:\n{plain:?}"
+    );
+    let never = under_a_terminal(&sb, &["--color", "never", "run", "p.yaml", "-q"], &[]).unwrap();
+    assert!(
+        never.contains("no model") && !never.contains('\x1b'),
+        "{never:?}"
+    );
+    // The same terminal without NO_COLOR is coloured: the checks above can fail.
+    let coloured = under_a_terminal(&sb, &["run", "p.yaml", "-q"], &[]).unwrap();
+    assert!(coloured.contains("\x1b["), "{coloured:?}");
+    let empty = under_a_terminal(&sb, &["run", "p.yaml", "-q"], &[("NO_COLOR", "")]).unwrap();
+    assert!(
+        empty.contains("\x1b["),
+        "an empty NO_COLOR is unset: {empty:?}"
+    );
+
+    let piped = sb.run(&["run", "p.yaml", "-q", "--color", "always"]);
+    let (_, err) = text(&piped);
+    assert_eq!(piped.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("\x1b["),
+        "--color always colours a pipe: {err:?}"
+    );
+    let piped = sb.run(&["run", "p.yaml", "-q"]);
+    assert!(
+        !text(&piped).1.contains('\x1b'),
+        "a pipe is not coloured by default"
+    );
 }
