@@ -5,6 +5,7 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use std::ffi::OsStr;
 use std::io::IsTerminal;
 use std::sync::{Arc, Condvar, Mutex};
+use std::thread::ThreadId;
 use std::time::{Duration, Instant};
 
 use flow_engine::{Dag, Event, Reporter, TaskKey};
@@ -65,7 +66,7 @@ impl Progress {
                     ProgressDrawTarget::stderr(),
                 );
                 b.set_style(
-                    ProgressStyle::with_template("{bar:30} {pos}/{len} tasks  {msg}")
+                    ProgressStyle::with_template("{bar:20} {pos}/{len} tasks, {wide_msg}")
                         .unwrap_or_else(|_| ProgressStyle::default_bar()),
                 );
                 Display::Bar(b)
@@ -164,7 +165,7 @@ impl Reporter for Progress {
             Display::Off => {}
             Display::Bar(b) => {
                 b.set_position(t.done.len() as u64);
-                b.set_message(t.counts_text());
+                b.set_message(t.status_text());
             }
             Display::Redraw(state) => {
                 let mut st = state.lock().unwrap_or_else(|p| p.into_inner());
@@ -210,8 +211,10 @@ struct Tally {
     stage_cached: BTreeMap<String, usize>,
     /// Of `done`, failed or skipped.
     failed: usize,
-    /// Started and not yet finished, on any worker thread (planned or not).
-    running: HashSet<TaskKey>,
+    /// Started and not yet finished (planned or not), and the thread computing each. A
+    /// stage that asks for a task computes it on its own thread while it waits, so a
+    /// thread may hold two; "running" counts threads, never more than the jobs.
+    running: HashMap<TaskKey, ThreadId>,
     /// Tasks a stage asked for at run time that are not in the plan.
     extra: HashSet<TaskKey>,
     extra_done: HashSet<TaskKey>,
@@ -239,7 +242,7 @@ impl Tally {
             cached: HashSet::new(),
             stage_cached: BTreeMap::new(),
             failed: 0,
-            running: HashSet::new(),
+            running: HashMap::new(),
             extra: HashSet::new(),
             extra_done: HashSet::new(),
             means: BTreeMap::new(),
@@ -248,8 +251,13 @@ impl Tally {
         }
     }
 
-    /// Applies one event; returns a line to print off a terminal, if this event is worth one.
+    /// Applies one event, sent from the thread it happened on (the runner reports
+    /// synchronously); returns a line to print off a terminal, if this event is worth one.
     fn event(&mut self, e: &Event, now: Instant) -> Option<String> {
+        self.event_on(e, now, std::thread::current().id())
+    }
+
+    fn event_on(&mut self, e: &Event, now: Instant, thread: ThreadId) -> Option<String> {
         let line = match e {
             Event::Planned { cached, .. } => {
                 self.to_run = self.planned.len().saturating_sub(*cached);
@@ -268,7 +276,7 @@ impl Tally {
                 None
             }
             Event::Started { key, .. } => {
-                self.running.insert(*key);
+                self.running.insert(*key, thread);
                 None
             }
             Event::Cached { key, .. } => {
@@ -293,7 +301,11 @@ impl Tally {
                 self.complete(key)
             }
             Event::Failed { key, .. } => {
+                // The executor reports a failure once the task's thread is back from it, so
+                // whatever that thread started is over, a run-time task that failed inside
+                // it included (it sends no event of its own).
                 self.running.remove(key);
+                self.running.retain(|_, t| *t != thread);
                 if self.planned.contains_key(key) && !self.done.contains(key) {
                     self.failed += 1;
                 }
@@ -334,19 +346,28 @@ impl Tally {
         Some(format!("flow: {}", self.counts_text()))
     }
 
-    /// `288/478 tasks, cached 0, running 2, failed 0[, +3 at run time (1 done)][, ETA 4 s]`.
+    /// `288/478 tasks, ` and [`Tally::status_text`].
     fn counts_text(&self) -> String {
-        let mut s = format!(
-            "{}/{} tasks, cached {}, running {}, failed {}",
+        format!(
+            "{}/{} tasks, {}",
             self.done.len(),
             self.planned.len(),
+            self.status_text()
+        )
+    }
+
+    /// `cached 0, running 2, failed 0[, +3 found at run time (1 done)][, ETA 4 s]`.
+    fn status_text(&self) -> String {
+        let threads: HashSet<&ThreadId> = self.running.values().collect();
+        let mut s = format!(
+            "cached {}, running {}, failed {}",
             self.cached.len(),
-            self.running.len(),
+            threads.len(),
             self.failed
         );
         if !self.extra.is_empty() {
             s.push_str(&format!(
-                ", +{} required at run time ({} done)",
+                ", +{} found at run time ({} done)",
                 self.extra.len(),
                 self.extra_done.len()
             ));
@@ -518,45 +539,64 @@ mod tests {
         )
     }
 
+    /// Ids of `n` distinct threads (each spawned and joined).
+    fn threads(n: usize) -> Vec<ThreadId> {
+        (0..n)
+            .map(|_| {
+                std::thread::spawn(|| std::thread::current().id())
+                    .join()
+                    .unwrap()
+            })
+            .collect()
+    }
+
     #[test]
-    fn running_counts_every_thread_and_the_total_never_grows() {
+    fn running_counts_busy_threads_and_the_total_never_grows() {
         let t0 = Instant::now();
         let mut t = tally(2, t0);
-        t.event(
-            &Event::Planned {
-                total: 20,
-                cached: 0,
-            },
-            t0,
-        );
-        t.event(&started(0, "split"), t0);
-        t.event(&started(1, "split"), t0);
-        assert!(
-            t.counts_text()
-                .starts_with("0/20 tasks, cached 0, running 2,")
-        );
-        t.event(&finished(0, "split", 0.1), t0);
-        assert!(t.counts_text().contains("running 1"));
-        // A stage asks for a task outside the plan (retrain's final training).
-        t.event(&Event::Discovered { key: key(99) }, t0);
-        t.event(&started(99, "train"), t0);
-        assert!(t.counts_text().contains("running 2"), "{}", t.counts_text());
-        t.event(&finished(99, "train", 0.1), t0);
+        let [a, b] = threads(2)[..] else {
+            unreachable!()
+        };
+        let planned = Event::Planned {
+            total: 20,
+            cached: 0,
+        };
+        t.event_on(&planned, t0, a);
+        t.event_on(&started(0, "split"), t0, a);
+        t.event_on(&started(1, "split"), t0, b);
         let text = t.counts_text();
         assert!(
-            text.starts_with("1/20 tasks") && text.contains("+1 required at run time (1 done)"),
+            text.starts_with("0/20 tasks, cached 0, running 2,"),
+            "{text}"
+        );
+        t.event_on(&finished(0, "split", 0.1), t0, a);
+        assert!(t.counts_text().contains("running 1"));
+        // A stage on thread a asks for a task outside the plan (retrain's training on all
+        // data) and computes it on a while it waits: a is still one busy thread.
+        t.event_on(&started(6, "train"), t0, a);
+        t.event_on(&Event::Discovered { key: key(99) }, t0, a);
+        t.event_on(&started(99, "train"), t0, a);
+        let text = t.counts_text();
+        assert!(text.contains("running 2,"), "{text}");
+        t.event_on(&finished(99, "train", 0.1), t0, a);
+        t.event_on(&finished(6, "train", 0.1), t0, a);
+        let text = t.counts_text();
+        assert!(
+            text.starts_with("2/20 tasks, cached 0, running 1,")
+                && text.contains("+1 found at run time (1 done)"),
             "{text}"
         );
         // A planned task a stage asked for early, then seen cached by the executor.
-        t.event(&Event::Discovered { key: key(5) }, t0);
-        t.event(&started(5, "train"), t0);
-        t.event(&finished(5, "train", 0.1), t0);
-        t.event(&cached(5, "train"), t0);
+        t.event_on(&Event::Discovered { key: key(5) }, t0, a);
+        t.event_on(&started(5, "train"), t0, a);
+        t.event_on(&finished(5, "train", 0.1), t0, a);
+        t.event_on(&cached(5, "train"), t0, a);
+        let text = t.counts_text();
         assert!(
-            t.counts_text()
-                .starts_with("2/20 tasks, cached 0, running 1,")
+            text.starts_with("3/20 tasks, cached 0, running 1,"),
+            "{text}"
         );
-        assert!(t.counts_text().contains("+1 required"));
+        assert!(text.contains("+1 found"), "{text}");
     }
 
     #[test]
@@ -642,11 +682,27 @@ mod tests {
         };
         t.event(&failed(4), t0);
         t.event(&failed(4), t0);
+        // A run-time task that failed inside a stage on thread a sends no event; the
+        // stage's own failure, reported on a, ends it too.
+        let [a, b] = threads(2)[..] else {
+            unreachable!()
+        };
+        t.event_on(&started(8, "train"), t0, a);
+        t.event_on(&started(98, "train"), t0, a);
+        t.event_on(&started(9, "train"), t0, b);
+        t.event_on(&failed(8), t0, a);
+        assert!(
+            t.counts_text().contains("running 1,"),
+            "{}",
+            t.counts_text()
+        );
+        t.event_on(&failed(9), t0, b);
         // Skipped dependents never started: running must not go below zero.
         t.event(&failed(5), t0);
+        let text = t.counts_text();
         assert!(
-            t.counts_text()
-                .starts_with("2/20 tasks, cached 0, running 0, failed 2")
+            text.starts_with("4/20 tasks, cached 0, running 0, failed 4"),
+            "{text}"
         );
     }
 

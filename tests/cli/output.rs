@@ -363,7 +363,7 @@ fn piped_progress_is_a_line_per_stage_with_a_fixed_total() {
         .parse()
         .unwrap();
     assert!(
-        last_line.contains(&format!("+{extra} required at run time ({extra} done)")),
+        last_line.contains(&format!("+{extra} found at run time ({extra} done)")),
         "{last_line}"
     );
     assert!(
