@@ -1,117 +1,424 @@
-//! Progress: a live bar on a terminal, plain `tracing` lines otherwise.
+//! Progress: a live bar on a terminal, a few short lines otherwise; colour choice; human
+//! readable times.
 
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::ffi::OsStr;
 use std::io::IsTerminal;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::thread::ThreadId;
+use std::time::{Duration, Instant};
 
-use flow_engine::{Event, Reporter};
+use flow_engine::{Dag, Event, Reporter, TaskKey};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-/// Draws [`Event`]s: done/total, cached, running and ETA.
+use crate::cli::ColorChoice;
+
+/// Off a terminal, a progress line at least this often while nothing else is printed.
+const LINE_EVERY: Duration = Duration::from_secs(10);
+/// On a terminal without colour, the redrawn line is updated at most this often.
+const REDRAW_EVERY: Duration = Duration::from_millis(100);
+/// Longer lines would wrap, and a carriage return cannot go back up a line.
+const REDRAW_WIDTH: usize = 79;
+
+/// How progress is shown.
+enum Display {
+    /// `-q`: nothing.
+    Off,
+    /// A terminal with colour: a live bar.
+    Bar(ProgressBar),
+    /// A terminal without colour (`NO_COLOR`, `--color never`): one line redrawn with a
+    /// carriage return, so the output holds no escape codes at all. Holds the last draw
+    /// time and width.
+    Redraw(Mutex<(Option<Instant>, usize)>),
+    /// Not a terminal (a CI log, a file): a line per finished stage kind and one every
+    /// [`LINE_EVERY`], so the log stays short but never silent for long.
+    Lines,
+}
+
+/// Draws [`Event`]s as a bar or as lines; see [`Display`].
 pub struct Progress {
-    bar: Option<ProgressBar>,
-    total: AtomicUsize,
-    done: AtomicUsize,
-    cached: AtomicUsize,
-    running: AtomicUsize,
-    failed: AtomicUsize,
-    last_log: Mutex<std::time::Instant>,
+    display: Display,
+    shared: Arc<Shared>,
+    ticker: Mutex<Option<std::thread::JoinHandle<()>>>,
+}
+
+struct Shared {
+    tally: Mutex<Tally>,
+    /// Set by [`Progress::finish`]; wakes the ticker.
+    stop: Mutex<bool>,
+    wake: Condvar,
 }
 
 impl Progress {
-    /// A bar when stderr is a terminal and not `quiet`; log lines otherwise.
-    pub fn new(quiet: bool) -> Progress {
-        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
-            let b = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::stderr());
-            b.set_style(
-                ProgressStyle::with_template("{bar:30} {pos}/{len} tasks  {msg}  ETA {eta}")
-                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
-            );
-            b
+    /// `dag` fixes the total: tasks that stages ask for at run time are counted apart.
+    /// `jobs` (default: all cores) spreads the ETA.
+    pub fn new(quiet: bool, color: bool, dag: &Dag, jobs: Option<usize>) -> Progress {
+        let jobs = jobs.unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        });
+        let display = match (quiet, std::io::stderr().is_terminal(), color) {
+            (true, _, _) => Display::Off,
+            (false, true, true) => {
+                let b = ProgressBar::with_draw_target(
+                    Some(dag.len() as u64),
+                    ProgressDrawTarget::stderr(),
+                );
+                b.set_style(
+                    ProgressStyle::with_template("{bar:20} {pos}/{len} tasks, {wide_msg}")
+                        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+                );
+                Display::Bar(b)
+            }
+            (false, true, false) => Display::Redraw(Mutex::new((None, 0))),
+            (false, false, _) => Display::Lines,
+        };
+        let shared = Arc::new(Shared {
+            tally: Mutex::new(Tally::new(
+                dag.tasks().map(|t| (t.key(), t.stage().to_string())),
+                jobs,
+                Instant::now(),
+            )),
+            stop: Mutex::new(false),
+            wake: Condvar::new(),
+        });
+        // A stage can run for minutes without an event: a thread keeps the log alive.
+        let ticker = matches!(display, Display::Lines).then(|| {
+            let s = shared.clone();
+            std::thread::spawn(move || {
+                let mut stop = s.stop.lock().unwrap_or_else(|p| p.into_inner());
+                while !*stop {
+                    stop = s
+                        .wake
+                        .wait_timeout(stop, Duration::from_secs(1))
+                        .map(|r| r.0)
+                        .unwrap_or_else(|p| p.into_inner().0);
+                    if *stop {
+                        break;
+                    }
+                    // Printed under the lock, so lines never leave their order.
+                    let mut t = s.lock_tally();
+                    if let Some(l) = t.tick(Instant::now()) {
+                        crate::commands::emit_err(&format!("{l}\n"));
+                    }
+                }
+            })
         });
         Progress {
-            bar,
-            total: AtomicUsize::new(0),
-            done: AtomicUsize::new(0),
-            cached: AtomicUsize::new(0),
-            running: AtomicUsize::new(0),
-            failed: AtomicUsize::new(0),
-            last_log: Mutex::new(std::time::Instant::now()),
+            display,
+            shared,
+            ticker: Mutex::new(ticker),
         }
     }
 
-    fn refresh(&self) {
-        let msg = format!(
-            "cached {}, running {}, failed {}",
-            self.cached.load(Ordering::Relaxed),
-            self.running.load(Ordering::Relaxed),
-            self.failed.load(Ordering::Relaxed)
-        );
-        if let Some(b) = &self.bar {
-            b.set_length(self.total.load(Ordering::Relaxed) as u64);
-            b.set_position(self.done.load(Ordering::Relaxed) as u64);
-            b.set_message(msg);
-        } else {
-            let mut last = self.last_log.lock().unwrap_or_else(|p| p.into_inner());
-            if last.elapsed().as_secs_f64() >= 2.0 {
-                *last = std::time::Instant::now();
-                tracing::info!(
-                    "{}/{} tasks, {msg}",
-                    self.done.load(Ordering::Relaxed),
-                    self.total.load(Ordering::Relaxed)
-                );
-            }
-        }
-    }
-
-    /// Removes the bar.
+    /// Removes the bar or line, stops the ticker. Idempotent.
     pub fn finish(&self) {
-        if let Some(b) = &self.bar {
-            b.finish_and_clear();
+        match &self.display {
+            Display::Bar(b) => b.finish_and_clear(),
+            Display::Redraw(state) => {
+                let mut st = state.lock().unwrap_or_else(|p| p.into_inner());
+                if st.1 > 0 {
+                    crate::commands::emit_err(&format!("\r{}\r", " ".repeat(st.1)));
+                    st.1 = 0;
+                }
+            }
+            Display::Off | Display::Lines => {}
         }
+        *self.shared.stop.lock().unwrap_or_else(|p| p.into_inner()) = true;
+        self.shared.wake.notify_all();
+        let handle = self.ticker.lock().unwrap_or_else(|p| p.into_inner()).take();
+        if let Some(h) = handle {
+            let _ = h.join();
+        }
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        self.finish();
+    }
+}
+
+impl Shared {
+    fn lock_tally(&self) -> std::sync::MutexGuard<'_, Tally> {
+        self.tally.lock().unwrap_or_else(|p| p.into_inner())
     }
 }
 
 impl Reporter for Progress {
     fn event(&self, e: &Event) {
         match e {
-            Event::Planned { total, .. } => {
-                self.total.store(*total, Ordering::Relaxed);
-            }
-            Event::Discovered { .. } => {
-                self.total.fetch_add(1, Ordering::Relaxed);
-            }
-            Event::Cached { .. } => {
-                self.cached.fetch_add(1, Ordering::Relaxed);
-                self.done.fetch_add(1, Ordering::Relaxed);
-            }
-            Event::Started { label, .. } => {
-                self.running.fetch_add(1, Ordering::Relaxed);
-                tracing::debug!("start {label}");
-            }
+            Event::Started { label, .. } => tracing::debug!("start {label}"),
             Event::Finished { label, seconds, .. } => {
-                self.running.fetch_sub(1, Ordering::Relaxed);
-                self.done.fetch_add(1, Ordering::Relaxed);
-                tracing::debug!("done {label} in {seconds:.3}s");
+                tracing::debug!("done {label} in {}", duration(*seconds));
             }
-            Event::Failed { label, error, .. } => {
-                if !error.starts_with("skipped") {
-                    self.running.fetch_sub(1, Ordering::Relaxed);
-                }
-                self.failed.fetch_add(1, Ordering::Relaxed);
-                self.done.fetch_add(1, Ordering::Relaxed);
-                tracing::debug!("failed {label}: {error}");
-            }
+            Event::Failed { label, error, .. } => tracing::debug!("failed {label}: {error}"),
             Event::Corrupt { label, .. } => {
                 tracing::warn!("cached artifact of `{label}` is corrupt; recomputing");
             }
+            Event::Planned { .. } | Event::Cached { .. } | Event::Discovered { .. } => {}
         }
-        self.refresh();
+        let mut t = self.shared.lock_tally();
+        let line = t.event(e, Instant::now());
+        match &self.display {
+            Display::Off => {}
+            Display::Bar(b) => {
+                b.set_position(t.done.len() as u64);
+                b.set_message(t.status_text());
+            }
+            Display::Redraw(state) => {
+                let mut st = state.lock().unwrap_or_else(|p| p.into_inner());
+                let now = Instant::now();
+                if st.0.is_none_or(|at| now.duration_since(at) >= REDRAW_EVERY) {
+                    let text: String = t.counts_text().chars().take(REDRAW_WIDTH).collect();
+                    let width = text.chars().count();
+                    let pad = " ".repeat(st.1.saturating_sub(width));
+                    crate::commands::emit_err(&format!("\r{text}{pad}"));
+                    *st = (Some(now), width);
+                }
+            }
+            Display::Lines => {
+                if let Some(l) = line {
+                    crate::commands::emit_err(&format!("{l}\n"));
+                }
+            }
+        }
+    }
+}
+
+/// Per-stage mean of computed (not cached) task durations.
+#[derive(Debug, Default, Clone, Copy)]
+struct Mean {
+    sum: f64,
+    n: usize,
+}
+
+/// The counts behind the bar and the lines, fed one event at a time. Sets of keys, not
+/// counters, so that an event seen twice for a task (a planned task a stage computed
+/// early, then found cached by the executor) never counts it twice.
+#[derive(Debug)]
+struct Tally {
+    /// Every planned task and its stage kind: the total never changes.
+    planned: HashMap<TaskKey, String>,
+    /// Planned tasks per stage kind.
+    stage_total: BTreeMap<String, usize>,
+    /// Planned tasks that finished, were cached or failed.
+    done: HashSet<TaskKey>,
+    stage_done: BTreeMap<String, usize>,
+    /// Of `done`, found in the cache.
+    cached: HashSet<TaskKey>,
+    stage_cached: BTreeMap<String, usize>,
+    /// Of `done`, failed or skipped.
+    failed: usize,
+    /// Started and not yet finished (planned or not), and the thread computing each. A
+    /// stage that asks for a task computes it on its own thread while it waits, so a
+    /// thread may hold two; "running" counts threads, never more than the jobs.
+    running: HashMap<TaskKey, ThreadId>,
+    /// Tasks a stage asked for at run time that are not in the plan.
+    extra: HashSet<TaskKey>,
+    extra_done: HashSet<TaskKey>,
+    /// Durations of computed tasks, per stage kind, for the ETA.
+    means: BTreeMap<String, Mean>,
+    /// Planned tasks that were not cached when the run began.
+    to_run: usize,
+    jobs: usize,
+    last_line: Instant,
+}
+
+impl Tally {
+    fn new(planned: impl Iterator<Item = (TaskKey, String)>, jobs: usize, now: Instant) -> Tally {
+        let planned: HashMap<TaskKey, String> = planned.collect();
+        let mut stage_total = BTreeMap::new();
+        for s in planned.values() {
+            *stage_total.entry(s.clone()).or_insert(0) += 1;
+        }
+        Tally {
+            to_run: planned.len(),
+            planned,
+            stage_total,
+            done: HashSet::new(),
+            stage_done: BTreeMap::new(),
+            cached: HashSet::new(),
+            stage_cached: BTreeMap::new(),
+            failed: 0,
+            running: HashMap::new(),
+            extra: HashSet::new(),
+            extra_done: HashSet::new(),
+            means: BTreeMap::new(),
+            jobs: jobs.max(1),
+            last_line: now,
+        }
+    }
+
+    /// Applies one event, sent from the thread it happened on (the runner reports
+    /// synchronously); returns a line to print off a terminal, if this event is worth one.
+    fn event(&mut self, e: &Event, now: Instant) -> Option<String> {
+        self.event_on(e, now, std::thread::current().id())
+    }
+
+    fn event_on(&mut self, e: &Event, now: Instant, thread: ThreadId) -> Option<String> {
+        let line = match e {
+            Event::Planned { cached, .. } => {
+                self.to_run = self.planned.len().saturating_sub(*cached);
+                Some(format!(
+                    "flow: {} tasks, {} cached, {} to run on {} jobs",
+                    self.planned.len(),
+                    cached,
+                    self.to_run,
+                    self.jobs
+                ))
+            }
+            Event::Discovered { key } => {
+                if !self.planned.contains_key(key) {
+                    self.extra.insert(*key);
+                }
+                None
+            }
+            Event::Started { key, .. } => {
+                self.running.insert(*key, thread);
+                None
+            }
+            Event::Cached { key, .. } => {
+                self.running.remove(key);
+                if self.planned.contains_key(key) && !self.done.contains(key) {
+                    self.cached.insert(*key);
+                    let stage = &self.planned[key];
+                    *self.stage_cached.entry(stage.clone()).or_insert(0) += 1;
+                }
+                self.complete(key)
+            }
+            Event::Finished {
+                key,
+                stage,
+                seconds,
+                ..
+            } => {
+                self.running.remove(key);
+                let m = self.means.entry(stage.clone()).or_default();
+                m.sum += seconds;
+                m.n += 1;
+                self.complete(key)
+            }
+            Event::Failed { key, .. } => {
+                // The executor reports a failure once the task's thread is back from it, so
+                // whatever that thread started is over, a run-time task that failed inside
+                // it included (it sends no event of its own).
+                self.running.remove(key);
+                self.running.retain(|_, t| *t != thread);
+                if self.planned.contains_key(key) && !self.done.contains(key) {
+                    self.failed += 1;
+                }
+                self.complete(key)
+            }
+            Event::Corrupt { .. } => None,
+        };
+        if line.is_some() {
+            self.last_line = now;
+        }
+        line
+    }
+
+    /// Marks a task done; a line when it was the last of a stage kind that had work to do.
+    fn complete(&mut self, key: &TaskKey) -> Option<String> {
+        let Some(stage) = self.planned.get(key).cloned() else {
+            if self.extra.contains(key) {
+                self.extra_done.insert(*key);
+            }
+            return None;
+        };
+        if !self.done.insert(*key) {
+            return None;
+        }
+        let n = self.stage_done.entry(stage.clone()).or_insert(0);
+        *n += 1;
+        let total = self.stage_total.get(&stage).copied().unwrap_or(0);
+        let all_cached = self.stage_cached.get(&stage).copied().unwrap_or(0) == total;
+        (*n == total && !all_cached).then(|| format!("flow: {stage} done; {}", self.counts_text()))
+    }
+
+    /// A line if none was printed for [`LINE_EVERY`].
+    fn tick(&mut self, now: Instant) -> Option<String> {
+        if now.duration_since(self.last_line) < LINE_EVERY {
+            return None;
+        }
+        self.last_line = now;
+        Some(format!("flow: {}", self.counts_text()))
+    }
+
+    /// `288/478 tasks, ` and [`Tally::status_text`].
+    fn counts_text(&self) -> String {
+        format!(
+            "{}/{} tasks, {}",
+            self.done.len(),
+            self.planned.len(),
+            self.status_text()
+        )
+    }
+
+    /// `cached 0, running 2, failed 0[, +3 found at run time (1 done)][, ETA 4 s]`.
+    fn status_text(&self) -> String {
+        let threads: HashSet<&ThreadId> = self.running.values().collect();
+        let mut s = format!(
+            "cached {}, running {}, failed {}",
+            self.cached.len(),
+            threads.len(),
+            self.failed
+        );
+        if !self.extra.is_empty() {
+            s.push_str(&format!(
+                ", +{} found at run time ({} done)",
+                self.extra.len(),
+                self.extra_done.len()
+            ));
+        }
+        if let Some(eta) = self.eta() {
+            s.push_str(&format!(", ETA {}", duration(eta)));
+        }
+        s
+    }
+
+    /// Seconds left: per stage kind, the tasks left times the mean duration of that kind's
+    /// computed tasks (cached ones say nothing about compute time), spread over the jobs.
+    /// `None` until enough tasks were computed for the means to mean something.
+    fn eta(&self) -> Option<f64> {
+        let computed: usize = self.means.values().map(|m| m.n).sum();
+        if computed < (self.to_run / 10).max(5) {
+            return None;
+        }
+        let all = self.means.values().fold(Mean::default(), |a, m| Mean {
+            sum: a.sum + m.sum,
+            n: a.n + m.n,
+        });
+        let overall = all.sum / all.n as f64;
+        let work: f64 = self
+            .stage_total
+            .iter()
+            .map(|(stage, total)| {
+                let left = total - self.stage_done.get(stage).copied().unwrap_or(0);
+                let mean = self
+                    .means
+                    .get(stage)
+                    .map_or(overall, |m| m.sum / m.n as f64);
+                left as f64 * mean
+            })
+            .sum();
+        (work > 0.0).then(|| work / self.jobs as f64)
+    }
+}
+
+/// Whether to colour stderr. An explicit `--color always|never` wins; `auto` colours a
+/// terminal unless `NO_COLOR` is set to anything non-empty (<https://no-color.org>).
+pub fn use_color(choice: ColorChoice, is_terminal: bool, no_color: Option<&OsStr>) -> bool {
+    match choice {
+        ColorChoice::Always => true,
+        ColorChoice::Never => false,
+        ColorChoice::Auto => is_terminal && no_color.is_none_or(|v| v.is_empty()),
     }
 }
 
 /// Installs the stderr subscriber: `FLOW_LOG` wins, else `-q`/`-v` pick the level.
-pub fn init_tracing(verbose: u8, quiet: bool) {
+pub fn init_tracing(verbose: u8, quiet: bool, color: bool) {
     let default = match (quiet, verbose) {
         (true, _) => "error",
         (_, 0) => "info",
@@ -124,7 +431,321 @@ pub fn init_tracing(verbose: u8, quiet: bool) {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .with_target(false)
-        .with_ansi(std::io::stderr().is_terminal())
+        .with_ansi(color)
         .without_time()
         .try_init();
+}
+
+/// `12 ms`, `1.2 s`, `34 s`, `3 min 4 s`, `2 h 5 min`.
+pub fn duration(secs: f64) -> String {
+    let secs = secs.max(0.0);
+    if secs < 0.9995 {
+        let ms = (secs * 1000.0).round();
+        return if ms < 1.0 {
+            "< 1 ms".into()
+        } else {
+            format!("{ms:.0} ms")
+        };
+    }
+    if (secs * 10.0).round() < 100.0 {
+        return format!("{secs:.1} s");
+    }
+    let whole = secs.round() as u64;
+    match whole {
+        0..60 => format!("{whole} s"),
+        60..3600 => match whole % 60 {
+            0 => format!("{} min", whole / 60),
+            s => format!("{} min {s} s", whole / 60),
+        },
+        _ => {
+            let m = (whole % 3600 + 30) / 60;
+            match (whole / 3600, m) {
+                (h, 0) => format!("{h} h"),
+                (h, 60) => format!("{} h", h + 1),
+                (h, m) => format!("{h} h {m} min"),
+            }
+        }
+    }
+}
+
+/// A Unix time as RFC 3339 UTC to the second: `2026-12-16T01:32:30Z`.
+pub fn timestamp(unix: f64) -> String {
+    let secs = unix.floor() as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    let (y, m, d) = civil_from_days(days);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+/// Proleptic Gregorian (year, month, day) of a day count since 1970-01-01 (Howard
+/// Hinnant's `civil_from_days`): 400-year eras, years starting in March so the leap day
+/// comes last.
+fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097); // [0, 146096]
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365; // [0, 399]
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100); // [0, 365]
+    let mp = (5 * doy + 2) / 153; // [0, 11], March = 0
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    (y, m, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(n: u8) -> TaskKey {
+        TaskKey([n; 32])
+    }
+
+    fn finished(n: u8, stage: &str, seconds: f64) -> Event {
+        Event::Finished {
+            key: key(n),
+            stage: stage.into(),
+            label: format!("t{n}"),
+            seconds,
+        }
+    }
+
+    fn started(n: u8, stage: &str) -> Event {
+        Event::Started {
+            key: key(n),
+            stage: stage.into(),
+            label: format!("t{n}"),
+        }
+    }
+
+    fn cached(n: u8, stage: &str) -> Event {
+        Event::Cached {
+            key: key(n),
+            stage: stage.into(),
+            label: format!("t{n}"),
+        }
+    }
+
+    /// Tasks 0..4 are `split`, 4..20 are `train`.
+    fn tally(jobs: usize, t0: Instant) -> Tally {
+        Tally::new(
+            (0..20u8).map(|n| (key(n), if n < 4 { "split" } else { "train" }.to_string())),
+            jobs,
+            t0,
+        )
+    }
+
+    /// Ids of `n` distinct threads (each spawned and joined).
+    fn threads(n: usize) -> Vec<ThreadId> {
+        (0..n)
+            .map(|_| {
+                std::thread::spawn(|| std::thread::current().id())
+                    .join()
+                    .unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn running_counts_busy_threads_and_the_total_never_grows() {
+        let t0 = Instant::now();
+        let mut t = tally(2, t0);
+        let [a, b] = threads(2)[..] else {
+            unreachable!()
+        };
+        let planned = Event::Planned {
+            total: 20,
+            cached: 0,
+        };
+        t.event_on(&planned, t0, a);
+        t.event_on(&started(0, "split"), t0, a);
+        t.event_on(&started(1, "split"), t0, b);
+        let text = t.counts_text();
+        assert!(
+            text.starts_with("0/20 tasks, cached 0, running 2,"),
+            "{text}"
+        );
+        t.event_on(&finished(0, "split", 0.1), t0, a);
+        assert!(t.counts_text().contains("running 1"));
+        // A stage on thread a asks for a task outside the plan (retrain's training on all
+        // data) and computes it on a while it waits: a is still one busy thread.
+        t.event_on(&started(6, "train"), t0, a);
+        t.event_on(&Event::Discovered { key: key(99) }, t0, a);
+        t.event_on(&started(99, "train"), t0, a);
+        let text = t.counts_text();
+        assert!(text.contains("running 2,"), "{text}");
+        t.event_on(&finished(99, "train", 0.1), t0, a);
+        t.event_on(&finished(6, "train", 0.1), t0, a);
+        let text = t.counts_text();
+        assert!(
+            text.starts_with("2/20 tasks, cached 0, running 1,")
+                && text.contains("+1 found at run time (1 done)"),
+            "{text}"
+        );
+        // A planned task a stage asked for early, then seen cached by the executor.
+        t.event_on(&Event::Discovered { key: key(5) }, t0, a);
+        t.event_on(&started(5, "train"), t0, a);
+        t.event_on(&finished(5, "train", 0.1), t0, a);
+        t.event_on(&cached(5, "train"), t0, a);
+        let text = t.counts_text();
+        assert!(
+            text.starts_with("3/20 tasks, cached 0, running 1,"),
+            "{text}"
+        );
+        assert!(text.contains("+1 found"), "{text}");
+    }
+
+    #[test]
+    fn a_line_per_finished_stage_kind_and_every_ten_seconds() {
+        let t0 = Instant::now();
+        let mut t = tally(2, t0);
+        let planned = t.event(
+            &Event::Planned {
+                total: 20,
+                cached: 2,
+            },
+            t0,
+        );
+        assert_eq!(
+            planned.as_deref(),
+            Some("flow: 20 tasks, 2 cached, 18 to run on 2 jobs")
+        );
+        assert_eq!(t.event(&cached(0, "split"), t0), None);
+        assert_eq!(t.event(&cached(1, "split"), t0), None);
+        assert_eq!(t.event(&finished(2, "split", 0.5), t0), None);
+        let at = t0 + Duration::from_secs(3);
+        let line = t.event(&finished(3, "split", 0.5), at);
+        assert_eq!(
+            line.as_deref(),
+            Some("flow: split done; 4/20 tasks, cached 2, running 0, failed 0")
+        );
+        assert_eq!(t.tick(at + Duration::from_secs(9)), None);
+        let line = t.tick(at + Duration::from_secs(10));
+        assert!(line.is_some_and(|l| l.starts_with("flow: 4/20 tasks")));
+        assert_eq!(t.tick(at + Duration::from_secs(15)), None);
+    }
+
+    #[test]
+    fn a_stage_found_all_cached_gets_no_line() {
+        let t0 = Instant::now();
+        let mut t = tally(1, t0);
+        t.event(
+            &Event::Planned {
+                total: 20,
+                cached: 4,
+            },
+            t0,
+        );
+        for n in 0..4 {
+            assert_eq!(t.event(&cached(n, "split"), t0), None);
+        }
+    }
+
+    #[test]
+    fn the_eta_waits_for_computed_tasks_and_ignores_cached_ones() {
+        let t0 = Instant::now();
+        let mut t = tally(2, t0);
+        t.event(
+            &Event::Planned {
+                total: 20,
+                cached: 4,
+            },
+            t0,
+        );
+        for n in 0..4 {
+            t.event(&cached(n, "split"), t0);
+        }
+        for n in 4..8 {
+            t.event(&finished(n, "train", 2.0), t0);
+        }
+        assert_eq!(t.eta(), None, "four computed tasks are not enough");
+        t.event(&finished(8, "train", 2.0), t0);
+        // 11 train tasks left at 2 s each, over 2 jobs.
+        assert_eq!(t.eta(), Some(11.0));
+        assert!(t.counts_text().ends_with("ETA 11 s"), "{}", t.counts_text());
+    }
+
+    #[test]
+    fn failures_count_once_and_leave_running() {
+        let t0 = Instant::now();
+        let mut t = tally(2, t0);
+        t.event(&started(4, "train"), t0);
+        let failed = |n: u8| Event::Failed {
+            key: key(n),
+            stage: "train".into(),
+            label: format!("t{n}"),
+            error: "boom".into(),
+        };
+        t.event(&failed(4), t0);
+        t.event(&failed(4), t0);
+        // A run-time task that failed inside a stage on thread a sends no event; the
+        // stage's own failure, reported on a, ends it too.
+        let [a, b] = threads(2)[..] else {
+            unreachable!()
+        };
+        t.event_on(&started(8, "train"), t0, a);
+        t.event_on(&started(98, "train"), t0, a);
+        t.event_on(&started(9, "train"), t0, b);
+        t.event_on(&failed(8), t0, a);
+        assert!(
+            t.counts_text().contains("running 1,"),
+            "{}",
+            t.counts_text()
+        );
+        t.event_on(&failed(9), t0, b);
+        // Skipped dependents never started: running must not go below zero.
+        t.event(&failed(5), t0);
+        let text = t.counts_text();
+        assert!(
+            text.starts_with("4/20 tasks, cached 0, running 0, failed 4"),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn no_color_is_honoured_unless_a_flag_says_otherwise() {
+        let set = Some(OsStr::new("1"));
+        let empty = Some(OsStr::new(""));
+        assert!(use_color(ColorChoice::Auto, true, None));
+        assert!(use_color(ColorChoice::Auto, true, empty));
+        assert!(!use_color(ColorChoice::Auto, true, set));
+        assert!(!use_color(ColorChoice::Auto, false, None));
+        assert!(use_color(ColorChoice::Always, false, set));
+        assert!(!use_color(ColorChoice::Never, true, None));
+    }
+
+    #[test]
+    fn durations_read_like_a_person_would_say_them() {
+        let cases = [
+            (0.0, "< 1 ms"),
+            (0.0004, "< 1 ms"),
+            (0.012, "12 ms"),
+            (0.9996, "1.0 s"),
+            (1.23, "1.2 s"),
+            (9.94, "9.9 s"),
+            (9.96, "10 s"),
+            (34.4, "34 s"),
+            (59.6, "1 min"),
+            (184.0, "3 min 4 s"),
+            (3599.6, "1 h"),
+            (7500.0, "2 h 5 min"),
+            (7199.0, "2 h"),
+        ];
+        for (secs, want) in cases {
+            assert_eq!(duration(secs), want, "{secs}");
+        }
+    }
+
+    #[test]
+    fn timestamps_are_rfc3339_utc() {
+        assert_eq!(timestamp(0.0), "1970-01-01T00:00:00Z");
+        assert_eq!(timestamp(951_782_400.0), "2000-02-29T00:00:00Z");
+        assert_eq!(timestamp(1_797_384_750.4), "2026-12-16T01:32:30Z");
+        assert_eq!(timestamp(4_107_542_399.0), "2100-02-28T23:59:59Z");
+        assert_eq!(timestamp(-1.0), "1969-12-31T23:59:59Z");
+    }
 }

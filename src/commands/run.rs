@@ -7,14 +7,14 @@ use anyhow::Context;
 use flow_engine::{Cache, Executor, LocalExecutor, RunSummary, Runner};
 use flow_stages::stage::ReportFiles;
 
-use super::{Failure, Outcome, load_pipeline};
+use super::{Failure, Outcome, load_pipeline, outln};
 use crate::cli::RunArgs;
 use crate::exit_code;
 use crate::reporter::Progress;
 
 /// `flow run`: check the pipeline, ingest its data file, run what is not cached, write
 /// `results/<name>/`.
-pub fn run(a: RunArgs, quiet: bool) -> Outcome {
+pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     if a.jobs == Some(0) {
         return Err(Failure::BadInput("error: --jobs must be at least 1".into()));
     }
@@ -28,7 +28,7 @@ pub fn run(a: RunArgs, quiet: bool) -> Outcome {
     );
     let cancel = Arc::new(AtomicBool::new(false));
     install_ctrlc(cancel.clone());
-    let progress = Arc::new(Progress::new(quiet));
+    let progress = Arc::new(Progress::new(quiet, color, &expanded.dag, a.jobs));
     let registry = Arc::new(flow_stages::stage::registry());
     let runner = Runner::new(cache.clone(), registry, progress.clone()).with_cancel(cancel.clone());
     for ext in &expanded.external {
@@ -73,11 +73,11 @@ pub fn run(a: RunArgs, quiet: bool) -> Outcome {
             std::fs::write(&p, content).with_context(|| format!("writing {}", p.display()))?;
         }
         if let Some(md) = files.files.get("summary.md") {
-            println!("{md}");
+            outln!("{md}");
         }
-        println!("results in {}", out_dir.display());
+        outln!("results in {}", out_dir.display());
     }
-    println!("{}", summary.line());
+    outln!("{}", summary.line());
     if !complete && summary.failures.is_empty() && !summary.interrupted {
         eprintln!(
             "error: {} tasks were never started; this is a bug in flow's scheduler",

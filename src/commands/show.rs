@@ -68,11 +68,11 @@ fn provenance(cache: &Cache, spec: &TaskSpec) -> Outcome {
         Some(r) => {
             out += &format!("artifact: {} ({} bytes)\n", r.artifact, r.size);
             out += &format!(
-                "computed: {:.3}s on {} (pid {}), finished at unix {:.0}\n",
-                r.finished - r.started,
+                "computed: {} on {} (pid {}), finished {}\n",
+                crate::reporter::duration(r.finished - r.started),
                 r.host,
                 r.pid,
-                r.finished
+                crate::reporter::timestamp(r.finished)
             );
         }
         None => out += "artifact: none (pending)\n",
