@@ -76,8 +76,8 @@ pub enum Command {
 pub struct RunArgs {
     /// The pipeline file.
     pub pipeline: PathBuf,
-    /// Worker threads (default: all cores).
-    #[arg(short, long, env = "FLOW_JOBS")]
+    /// Worker threads, 1 to 256 (default: all cores).
+    #[arg(short, long, env = "FLOW_JOBS", value_parser = jobs)]
     pub jobs: Option<usize>,
     #[command(flatten)]
     pub cache: CacheArgs,
@@ -217,8 +217,8 @@ pub enum EnvCommand {
     Sample {
         #[command(flatten)]
         what: EnvPolicy,
-        /// Number of trajectories.
-        #[arg(long)]
+        /// Number of trajectories (at most 200000).
+        #[arg(long, value_parser = trajectories)]
         trajectories: usize,
         /// Seed.
         #[arg(long, default_value_t = 0)]
@@ -235,4 +235,25 @@ pub enum EnvCommand {
         #[arg(long)]
         format: Option<String>,
     },
+}
+
+/// Most worker threads `--jobs` accepts.
+pub const MAX_JOBS: usize = 256;
+
+fn bounded(s: &str, min: usize, max: usize) -> Result<usize, String> {
+    let n: usize = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a whole number"))?;
+    if n < min || n > max {
+        return Err(format!("{n} is outside {min}..={max}"));
+    }
+    Ok(n)
+}
+
+fn jobs(s: &str) -> Result<usize, String> {
+    bounded(s, 1, MAX_JOBS)
+}
+
+fn trajectories(s: &str) -> Result<usize, String> {
+    bounded(s, 1, flow_stages::pipeline::limits::MAX_TRAJECTORIES)
 }

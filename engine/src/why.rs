@@ -214,7 +214,11 @@ fn param_changes(old: &Value, new: &Value, path: &str, out: &mut Vec<Change>) {
         }
         (a, b) if crate::canon::equal(a, b) => {}
         (a, b) => out.push(Change::Param {
-            path: if path.is_empty() { "params".into() } else { path.into() },
+            path: if path.is_empty() {
+                "params".into()
+            } else {
+                path.into()
+            },
             old: Some(a.clone()),
             new: Some(b.clone()),
         }),
@@ -434,7 +438,13 @@ mod tests {
     use crate::Fingerprint;
     use serde_json::json;
 
-    fn spec(stage: &str, version: &str, params: Value, inputs: Vec<TaskKey>, label: &str) -> TaskSpec {
+    fn spec(
+        stage: &str,
+        version: &str,
+        params: Value,
+        inputs: Vec<TaskKey>,
+        label: &str,
+    ) -> TaskSpec {
         TaskSpec::new(Fingerprint::new(stage, version, params, inputs), label)
     }
 
@@ -480,16 +490,25 @@ mod tests {
         let (before, _) = world(15, "1", 7);
         let h = history(before);
         let (_, dag) = world(20, "1", 7);
-        let train = dag.tasks().find(|t| t.label == "train bc{epochs=20}").unwrap();
+        let train = dag
+            .tasks()
+            .find(|t| t.label == "train bc{epochs=20}")
+            .unwrap();
         let r = h.explain(train, &dag);
         assert_eq!(r.against.as_ref().unwrap().1, "train bc{epochs=15}");
         assert_eq!(r.param_paths(), vec!["params.epochs".to_string()]);
         let text = r.render(2);
         assert!(text.contains("params.epochs: 15 -> 20"), "{text}");
         // The evaluation reruns because its input did.
-        let eval = dag.tasks().find(|t| t.label == "eval bc{epochs=20}").unwrap();
+        let eval = dag
+            .tasks()
+            .find(|t| t.label == "eval bc{epochs=20}")
+            .unwrap();
         let r = h.explain(eval, &dag);
-        assert!(matches!(r.changes[0], Change::Input { index: 0, .. }), "{r:?}");
+        assert!(
+            matches!(r.changes[0], Change::Input { index: 0, .. }),
+            "{r:?}"
+        );
         assert_eq!(r.param_paths(), vec!["params.epochs".to_string()]);
     }
 
@@ -498,9 +517,15 @@ mod tests {
         let (before, _) = world(15, "1+bc.1", 7);
         let h = history(before);
         let (_, dag) = world(15, "1+bc.2", 7);
-        let train = dag.tasks().find(|t| t.stage() == "train" && t.label.contains("bc")).unwrap();
+        let train = dag
+            .tasks()
+            .find(|t| t.stage() == "train" && t.label.contains("bc"))
+            .unwrap();
         let r = h.explain(train, &dag);
-        assert_eq!(r.versions(), vec![("1+bc.1".to_string(), "1+bc.2".to_string())]);
+        assert_eq!(
+            r.versions(),
+            vec![("1+bc.1".to_string(), "1+bc.2".to_string())]
+        );
         assert!(r.render(0).contains("version: 1+bc.1 -> 1+bc.2"));
     }
 
@@ -512,7 +537,10 @@ mod tests {
         let eval = dag.tasks().find(|t| t.stage() == "eval").unwrap();
         let r = h.explain(eval, &dag);
         // eval <- train <- data(seed): the seed is named, two inputs deep.
-        assert_eq!(r.param_paths(), vec!["seed".to_string(), "seed".to_string()]);
+        assert_eq!(
+            r.param_paths(),
+            vec!["seed".to_string(), "seed".to_string()]
+        );
         assert!(r.render(0).contains("seed: 7 -> 8"), "{}", r.render(0));
     }
 
@@ -529,7 +557,12 @@ mod tests {
     #[test]
     fn lists_are_diffed_by_position_and_long_diffs_are_cut() {
         let mut out = Vec::new();
-        param_changes(&json!({"h": [32, 32]}), &json!({"h": [32, 64]}), "", &mut out);
+        param_changes(
+            &json!({"h": [32, 32]}),
+            &json!({"h": [32, 64]}),
+            "",
+            &mut out,
+        );
         assert_eq!(
             out,
             vec![Change::Param {

@@ -150,20 +150,10 @@ pub fn main() -> i32 {
     }
 }
 
-/// Loads and checks a pipeline, and parses its data file if it has one, so bad input is
-/// reported before anything touches the cache.
+/// Loads and checks a pipeline (its data file included), so bad input is reported before
+/// anything touches the cache.
 pub fn load_pipeline(path: &Path) -> Result<flow_stages::pipeline::Pipeline, Failure> {
-    let p = flow_stages::pipeline::load(path)?;
-    if let flow_stages::pipeline::Source::Csv {
-        path,
-        format,
-        bytes,
-    } = &p.source
-    {
-        flow_stages::stage::read_csv_bytes(bytes, *format, &path.display().to_string())
-            .map_err(|e| Failure::BadInput(format!("error: {e}")))?;
-    }
-    Ok(p)
+    Ok(flow_stages::pipeline::load(path)?)
 }
 
 /// How every command counts the cache, in the same words: a *result* is a finished task's

@@ -15,9 +15,6 @@ use crate::reporter::Progress;
 /// `flow run`: check the pipeline, ingest its data file, run what is not cached, write
 /// `results/<name>/`.
 pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
-    if a.jobs == Some(0) {
-        return Err(Failure::BadInput("error: --jobs must be at least 1".into()));
-    }
     let pipeline = load_pipeline(&a.pipeline)?;
     let expanded = pipeline.expand().map_err(|e| Failure::Other(e.into()))?;
 

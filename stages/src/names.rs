@@ -94,7 +94,10 @@ mod tests {
         for &c in Colour::ALL {
             assert_eq!(c.name().parse::<Colour>().unwrap(), c);
             assert_eq!(serde_json::to_string(&c).unwrap(), format!("\"{c}\""));
-            assert_eq!(serde_json::from_str::<Colour>(&format!("\"{c}\"")).unwrap(), c);
+            assert_eq!(
+                serde_json::from_str::<Colour>(&format!("\"{c}\"")).unwrap(),
+                c
+            );
         }
         let e = "green".parse::<Colour>().unwrap_err().to_string();
         assert_eq!(e, "unknown colour `green`, expected one of red, dark-blue");

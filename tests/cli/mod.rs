@@ -2,6 +2,7 @@
 
 mod algorithms;
 mod bad_yaml;
+mod checks;
 mod env;
 mod output;
 mod pipelines;

@@ -14,7 +14,9 @@ fn ok(sb: &Sandbox, args: &[&str]) -> String {
 
 /// The lines of `flow plan --why` that explain the pending task labelled `label`.
 fn reason<'a>(plan: &'a str, label: &str) -> Vec<&'a str> {
-    let mut lines = plan.lines().skip_while(|l| !(l.starts_with("pending") && l.ends_with(label)));
+    let mut lines = plan
+        .lines()
+        .skip_while(|l| !(l.starts_with("pending") && l.ends_with(label)));
     assert!(lines.next().is_some(), "no pending `{label}` in:\n{plan}");
     lines.take_while(|l| l.starts_with("    ")).collect()
 }
@@ -34,17 +36,36 @@ fn an_edited_ah_names_its_parameter_and_a_new_seed_names_the_seed() {
     let plan = ok(&sb, &["plan", "p2.yaml", "--why"]);
     let train = reason(&plan, "train bcq{epochs=2,hidden=[16,16]} on rrs-1/train");
     assert!(
-        train.iter().any(|l| l.contains("compared with") && l.contains("train bcq{epochs=1")),
+        train
+            .iter()
+            .any(|l| l.contains("compared with") && l.contains("train bcq{epochs=1")),
         "{train:?}"
     );
-    assert!(train.iter().any(|l| l.trim() == "epochs: 1 -> 2"), "{train:?}");
+    assert!(
+        train.iter().any(|l| l.trim() == "epochs: 1 -> 2"),
+        "{train:?}"
+    );
     // The evaluation reruns because its input did, and says so.
-    let eval = reason(&plan, "evaluate bcq{epochs=2,hidden=[16,16]} on rrs-1/valid (wis)");
-    assert!(eval.iter().any(|l| l.contains("input 0 changed")), "{eval:?}");
-    assert!(eval.iter().any(|l| l.trim() == "epochs: 1 -> 2"), "{eval:?}");
+    let eval = reason(
+        &plan,
+        "evaluate bcq{epochs=2,hidden=[16,16]} on rrs-1/valid (wis)",
+    );
+    assert!(
+        eval.iter().any(|l| l.contains("input 0 changed")),
+        "{eval:?}"
+    );
+    assert!(
+        eval.iter().any(|l| l.trim() == "epochs: 1 -> 2"),
+        "{eval:?}"
+    );
     // Cached tasks get no explanation; the JSON plan carries the same text.
-    assert!(!plan.lines().any(|l| l.starts_with("cached") && l.contains("bcq{epochs=2")));
-    let json: Value = serde_json::from_str(&ok(&sb, &["plan", "p2.yaml", "--why", "--json"])).unwrap();
+    assert!(
+        !plan
+            .lines()
+            .any(|l| l.starts_with("cached") && l.contains("bcq{epochs=2"))
+    );
+    let json: Value =
+        serde_json::from_str(&ok(&sb, &["plan", "p2.yaml", "--why", "--json"])).unwrap();
     let why = json["tasks"]
         .as_array()
         .unwrap()
@@ -59,10 +80,16 @@ fn an_edited_ah_names_its_parameter_and_a_new_seed_names_the_seed() {
     sb.write("p3.yaml", &SMALL.replace("seed: 11", "seed: 12"));
     let plan = ok(&sb, &["plan", "p3.yaml", "--why"]);
     let data = reason(&plan, "simulate sepsis-pomdp x120 (behavior, epsilon 0.05)");
-    assert!(data.iter().any(|l| l.trim() == "seed: 11 -> 12"), "{data:?}");
+    assert!(
+        data.iter().any(|l| l.trim() == "seed: 11 -> 12"),
+        "{data:?}"
+    );
     // A training deep in the graph names the first cause, through its inputs.
     let train = reason(&plan, "train pmdp{beta=0.5} on rrs-2/train");
-    assert!(train.iter().any(|l| l.trim() == "seed: 11 -> 12"), "{train:?}");
+    assert!(
+        train.iter().any(|l| l.trim() == "seed: 11 -> 12"),
+        "{train:?}"
+    );
 }
 
 #[test]

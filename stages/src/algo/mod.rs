@@ -32,8 +32,8 @@ use serde::{Deserialize, Serialize};
 
 pub use command::{CommandContext, train_command};
 pub use params::{
-    BcParams, BcqParams, CommandParams, HorizonParams, Hyperparams, MbsqiParams, MopoParams,
-    PmdpParams, PoisParams,
+    BcParams, BcqParams, CommandParams, HorizonParams, Hyperparams, MAX_BATCH, MAX_ENSEMBLES,
+    MAX_EPOCHS, MAX_ITERATIONS, MAX_LAYERS, MbsqiParams, MopoParams, PmdpParams, PoisParams,
 };
 
 use crate::data::{Dataset, Policy};
@@ -66,6 +66,11 @@ macro_rules! algorithms {
             /// The algorithm's implementation version.
             pub fn version(&self) -> &'static str {
                 match self { $(AlgoConfig::$variant(_) => $version,)* }
+            }
+
+            /// Whether the algorithm needs a tabular domain.
+            pub fn tabular_only(&self) -> bool {
+                match self { $(AlgoConfig::$variant(_) => <$params as Hyperparams>::TABULAR_ONLY,)* }
             }
 
             /// Range checks of the hyperparameters.

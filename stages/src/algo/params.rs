@@ -238,6 +238,9 @@ impl AlgoConfig {
         params: &serde_json::Map<String, serde_json::Value>,
     ) -> Result<AlgoConfig> {
         let mut params = params.clone();
+        for v in params.values_mut() {
+            fold_negative_zero(v);
+        }
         if let Some(serde_json::Value::Number(n)) = params.get("hidden") {
             let n = n.clone();
             params.insert("hidden".into(), serde_json::json!([n, n]));
@@ -305,10 +308,65 @@ impl AlgoConfig {
     }
 }
 
+/// `-0.0` becomes `0.0`: keys already treat them alike, and AH ids must too, or one pair
+/// would be ranked twice under two names.
+fn fold_negative_zero(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Number(n) if n.as_f64() == Some(0.0) && n.is_f64() => {
+            *v = serde_json::json!(0.0);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(fold_negative_zero),
+        serde_json::Value::Object(o) => o.values_mut().for_each(fold_negative_zero),
+        _ => {}
+    }
+}
+
+/// Passes over the data of the neural algorithms.
+pub const MAX_EPOCHS: usize = 10_000;
+/// Iterations of P-MDP and MOPO.
+pub const MAX_ITERATIONS: usize = 1_000_000;
+/// Models in an ensemble.
+pub const MAX_ENSEMBLES: usize = 100;
+/// Hidden layers of a network.
+pub const MAX_LAYERS: usize = 8;
+/// Minibatch size.
+pub const MAX_BATCH: usize = 1_000_000;
+
 /// Range checks of one algorithm's hyperparameters, run when a pipeline is loaded.
 pub trait Hyperparams {
+    /// Whether the algorithm needs discrete observations (a tabular domain).
+    const TABULAR_ONLY: bool = false;
     /// `Err(Error::Param)` naming the field that is out of range.
     fn check(&self) -> Result<()>;
+}
+
+fn epochs(n: usize) -> Result<()> {
+    pos(
+        "epochs",
+        n > 0 && n <= MAX_EPOCHS,
+        &format!("must be in 1..={MAX_EPOCHS}"),
+    )
+}
+fn iterations(n: usize) -> Result<()> {
+    pos(
+        "iterations",
+        n > 0 && n <= MAX_ITERATIONS,
+        &format!("must be in 1..={MAX_ITERATIONS}"),
+    )
+}
+fn ensembles(n: usize) -> Result<()> {
+    pos(
+        "ensembles",
+        n > 0 && n <= MAX_ENSEMBLES,
+        &format!("must be in 1..={MAX_ENSEMBLES}"),
+    )
+}
+fn batch(n: usize, zero_ok: bool) -> Result<()> {
+    pos(
+        "batch",
+        (zero_ok || n > 0) && n <= MAX_BATCH,
+        &format!("must be in {}..={MAX_BATCH}", if zero_ok { 0 } else { 1 }),
+    )
 }
 
 fn pos(field: &str, ok: bool, msg: &str) -> Result<()> {
@@ -324,8 +382,8 @@ fn pos(field: &str, ok: bool, msg: &str) -> Result<()> {
 fn hidden(h: &[usize]) -> Result<()> {
     pos(
         "hidden",
-        !h.is_empty() && h.iter().all(|&w| w > 0 && w <= 4096),
-        "needs 1+ widths in 1..=4096",
+        !h.is_empty() && h.len() <= MAX_LAYERS && h.iter().all(|&w| w > 0 && w <= 4096),
+        &format!("needs 1 to {MAX_LAYERS} widths in 1..=4096"),
     )
 }
 fn prob(field: &str, x: f64) -> Result<()> {
@@ -336,10 +394,10 @@ impl Hyperparams for BcParams {
     fn check(&self) -> Result<()> {
         let p = self;
         hidden(&p.hidden)?;
-        pos("epochs", p.epochs > 0, "must be positive")?;
+        epochs(p.epochs)?;
         prob("safety", p.safety)?;
         pos("lr", p.lr > 0.0, "must be positive")?;
-        pos("batch", p.batch > 0, "must be positive")
+        batch(p.batch, false)
     }
 }
 
@@ -347,10 +405,10 @@ impl Hyperparams for BcqParams {
     fn check(&self) -> Result<()> {
         let p = self;
         hidden(&p.hidden)?;
-        pos("epochs", p.epochs > 0, "must be positive")?;
+        epochs(p.epochs)?;
         prob("threshold", p.threshold)?;
         pos("lr", p.lr > 0.0, "must be positive")?;
-        pos("batch", p.batch > 0, "must be positive")
+        batch(p.batch, false)
     }
 }
 
@@ -358,11 +416,11 @@ impl Hyperparams for MbsqiParams {
     fn check(&self) -> Result<()> {
         let p = self;
         hidden(&p.hidden)?;
-        pos("epochs", p.epochs > 0, "must be positive")?;
+        epochs(p.epochs)?;
         prob("threshold", p.threshold)?;
         pos("beta", p.beta >= 0.0, "must be non-negative")?;
         pos("lr", p.lr > 0.0, "must be positive")?;
-        pos("batch", p.batch > 0, "must be positive")
+        batch(p.batch, false)
     }
 }
 
@@ -370,44 +428,53 @@ impl Hyperparams for PoisParams {
     fn check(&self) -> Result<()> {
         let p = self;
         hidden(&p.hidden)?;
-        pos("epochs", p.epochs > 0, "must be positive")?;
+        epochs(p.epochs)?;
         prob("safety", p.safety)?;
         pos("ess_penalty", p.ess_penalty >= 0.0, "must be non-negative")?;
-        pos("lr", p.lr > 0.0, "must be positive")
+        pos("lr", p.lr > 0.0, "must be positive")?;
+        batch(p.batch, true)
     }
 }
 
 impl Hyperparams for PmdpParams {
+    const TABULAR_ONLY: bool = true;
     fn check(&self) -> Result<()> {
         let p = self;
-        pos("iterations", p.iterations > 0, "must be positive")?;
+        iterations(p.iterations)?;
         pos("beta", p.beta >= 0.0, "must be non-negative")?;
-        pos("ensembles", p.ensembles > 0, "must be positive")?;
+        ensembles(p.ensembles)?;
         pos("temperature", p.temperature > 0.0, "must be positive")
     }
 }
 
 impl Hyperparams for MopoParams {
+    const TABULAR_ONLY: bool = true;
     fn check(&self) -> Result<()> {
         let p = self;
         hidden(&p.hidden)?;
-        pos("iterations", p.iterations > 0, "must be positive")?;
+        iterations(p.iterations)?;
         pos("lambda", p.lambda >= 0.0, "must be non-negative")?;
-        pos("ensembles", p.ensembles > 0, "must be positive")?;
+        ensembles(p.ensembles)?;
         pos("lr", p.lr > 0.0, "must be positive")?;
-        pos("batch", p.batch > 0, "must be positive")
+        batch(p.batch, false)
     }
 }
 
 impl Hyperparams for HorizonParams {
+    const TABULAR_ONLY: bool = true;
     fn check(&self) -> Result<()> {
         pos("h", (1..=6).contains(&self.h), "must be in 1..=6")
     }
 }
 
 impl Hyperparams for CommandParams {
+    const TABULAR_ONLY: bool = true;
     fn check(&self) -> Result<()> {
-        pos("command", !self.command.trim().is_empty(), "must not be empty")
+        pos(
+            "command",
+            !self.command.trim().is_empty(),
+            "must not be empty",
+        )
     }
 }
 

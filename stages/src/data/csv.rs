@@ -317,6 +317,7 @@ impl Parser {
         }
         let beh_names: Vec<String> = (0..8).map(|k| format!("beh_p_{k}")).collect();
         let behavior = self.probs(rec, row, &beh_names)?;
+        self.logged_action_possible(&behavior, action as usize, row, &beh_names)?;
         let mut features: Vec<f64> = lv.iter().map(|&v| f64::from(v)).collect();
         let (obs, full_state) = if self.format == Format::SsrSepsisFull {
             let gl = self.int(rec, row, "glucose_state", 0, 5)? as u32;
@@ -378,6 +379,7 @@ impl Parser {
         let reward = self.num(rec, row, "reward")?;
         let names: Vec<String> = TUTOR_PROBS.iter().map(|s| s.to_string()).collect();
         let behavior = self.probs(rec, row, &names)?;
+        self.logged_action_possible(&behavior, action as usize, row, &names)?;
         Ok(Step {
             obs: 0,
             features,
@@ -386,6 +388,27 @@ impl Parser {
             behavior,
             full_state: None,
         })
+    }
+
+    /// A logged action the behaviour policy could not take makes every importance weight
+    /// of its trajectory undefined: refuse the row.
+    fn logged_action_possible(
+        &self,
+        behavior: &[f64],
+        action: usize,
+        row: usize,
+        names: &[String],
+    ) -> Result<()> {
+        match behavior.get(action) {
+            Some(&p) if p > 0.0 => Ok(()),
+            _ => Err(self.err(
+                row,
+                names.get(action).map(String::as_str).unwrap_or("action"),
+                format!(
+                    "the logged action {action} has behaviour probability 0, so importance weights are undefined"
+                ),
+            )),
+        }
     }
 
     fn close(&mut self) -> Result<()> {

@@ -65,10 +65,15 @@ impl Pipeline {
                     epsilon: *epsilon,
                     seed: self.seed,
                 };
-                let label = format!("simulate {domain} x{trajectories} ({policy}, epsilon {epsilon})");
+                let label =
+                    format!("simulate {domain} x{trajectories} ({policy}, epsilon {epsilon})");
                 dag.add(DatasetStage::task(&p, vec![], label)?)?
             }
-            Source::Csv { path, format, bytes } => {
+            Source::Csv {
+                path,
+                format,
+                bytes,
+            } => {
                 let name = path
                     .file_name()
                     .map(|n| n.to_string_lossy().to_string())
@@ -80,7 +85,11 @@ impl Pipeline {
                     bytes: bytes.clone(),
                 });
                 let p = DatasetParams::Import { format: *format };
-                dag.add(DatasetStage::task(&p, vec![file_key], format!("import {name} ({format})"))?)?
+                dag.add(DatasetStage::task(
+                    &p,
+                    vec![file_key],
+                    format!("import {name} ({format})"),
+                )?)?
             }
         };
 
@@ -103,7 +112,11 @@ impl Pipeline {
                     valid_fraction,
                     seed: self.seed,
                 };
-                let split = dag.add(SplitStage::task(&p, vec![dataset], format!("split rrs-{}", k + 1))?)?;
+                let split = dag.add(SplitStage::task(
+                    &p,
+                    vec![dataset],
+                    format!("split rrs-{}", k + 1),
+                )?)?;
                 let tr = subset(
                     &mut dag,
                     SubsetParams::Train,
@@ -125,7 +138,11 @@ impl Pipeline {
                 folds: m,
                 seed: self.seed,
             };
-            let split = dag.add(SplitStage::task(&p, vec![dataset], format!("split cv-{m}"))?)?;
+            let split = dag.add(SplitStage::task(
+                &p,
+                vec![dataset],
+                format!("split cv-{m}"),
+            )?)?;
             let mut v = Vec::new();
             for j in 0..m {
                 let tr = subset(
@@ -148,9 +165,23 @@ impl Pipeline {
         // Every (train subset, evaluation subset, role) an AH needs.
         let mut jobs: Vec<(&Subset, Option<&Subset>, Role)> = Vec::new();
         for (k, (tr, va)) in rrs.iter().enumerate() {
-            jobs.push((tr, Some(va), Role::Rrs { split: k, swap: false }));
+            jobs.push((
+                tr,
+                Some(va),
+                Role::Rrs {
+                    split: k,
+                    swap: false,
+                },
+            ));
             if self.needs_swaps() {
-                jobs.push((va, Some(tr), Role::Rrs { split: k, swap: true }));
+                jobs.push((
+                    va,
+                    Some(tr),
+                    Role::Rrs {
+                        split: k,
+                        swap: true,
+                    },
+                ));
             }
         }
         for (m, v) in &folds {
@@ -165,7 +196,9 @@ impl Pipeline {
 
         let mut layout = Vec::new();
         let mut score_inputs = Vec::new();
-        let est = EvaluateParams { estimator: self.ope };
+        let est = EvaluateParams {
+            estimator: self.ope,
+        };
         for ah in &self.ahs {
             for &(tr, va, role) in &jobs {
                 let train = train_task(&ah.config, tr.key, &tr.label)?;
@@ -182,12 +215,19 @@ impl Pipeline {
                 };
                 if let Some(va) = va {
                     let label = format!("evaluate {} on {} ({})", ah.id, va.label, self.ope);
-                    let ev = EvaluateStage::task(&est, vec![train_key, va.key], label)?.with_ah(&ah.id);
+                    let ev =
+                        EvaluateStage::task(&est, vec![train_key, va.key], label)?.with_ah(&ah.id);
                     let ev_key = dag.add(ev)?;
                     entry.eval = Some(va.label.clone());
                     entry.score_input = Some(score_inputs.len());
                     score_inputs.push(ev_key);
-                    if bca && role == (Role::Rrs { split: 0, swap: false }) {
+                    if bca
+                        && role
+                            == (Role::Rrs {
+                                split: 0,
+                                swap: false,
+                            })
+                    {
                         let label = format!("bca {} on {}", ah.id, va.label);
                         let b = BcaStage::task(&self.bca, vec![ev_key], label)?.with_ah(&ah.id);
                         entry.bca_input = Some(score_inputs.len());
@@ -217,7 +257,11 @@ impl Pipeline {
 
         let mut report_inputs = vec![scores];
         for &selector in &self.selectors {
-            let s = SelectStage::task(&SelectParams { selector }, vec![scores], format!("select {selector}"))?;
+            let s = SelectStage::task(
+                &SelectParams { selector },
+                vec![scores],
+                format!("select {selector}"),
+            )?;
             let s = dag.add(s)?;
             let p = RetrainParams {
                 selector,
@@ -335,15 +379,33 @@ mod tests {
             .iter()
             .filter(|t| t.stage == "train" && t.status == flow_engine::TaskStatus::Pending)
             .collect();
-        assert_eq!(pending_trains.len(), 2 * (3 + 5 + 1), "the two bc pairs, every subset");
-        assert!(pending_trains.iter().all(|t| t.ah.as_deref().unwrap().starts_with("bc{")));
-        assert!(plan.tasks.iter().filter(|t| t.ah.as_deref() == Some("pmdp")).all(|t| t.status == flow_engine::TaskStatus::Cached));
+        assert_eq!(
+            pending_trains.len(),
+            2 * (3 + 5 + 1),
+            "the two bc pairs, every subset"
+        );
+        assert!(
+            pending_trains
+                .iter()
+                .all(|t| t.ah.as_deref().unwrap().starts_with("bc{"))
+        );
+        assert!(
+            plan.tasks
+                .iter()
+                .filter(|t| t.ah.as_deref() == Some("pmdp"))
+                .all(|t| t.status == flow_engine::TaskStatus::Cached)
+        );
 
         let computed = before.tasks().map(|t| (t.key(), 1.0)).collect();
         let history = flow_engine::why::History::new(before.tasks().cloned().collect(), computed);
         for t in &pending_trains {
             let r = history.explain(now.dag.get(&t.key).unwrap(), &now.dag);
-            assert_eq!(r.versions(), vec![("1+bc.0".to_string(), "1+bc.1".to_string())], "{}", t.label);
+            assert_eq!(
+                r.versions(),
+                vec![("1+bc.0".to_string(), "1+bc.1".to_string())],
+                "{}",
+                t.label
+            );
             assert!(r.param_paths().is_empty());
         }
     }
@@ -366,12 +428,21 @@ mod tests {
         // A planner that spelled a field differently from the stage.
         let mut f = ev.fingerprint.clone();
         f.params = serde_json::json!({"estimatr": "wis"});
-        let err = registry.check(&TaskSpec::new(f, "bad")).unwrap_err().to_string();
-        assert!(err.contains("estimatr") && err.contains("evaluate"), "{err}");
+        let err = registry
+            .check(&TaskSpec::new(f, "bad"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("estimatr") && err.contains("evaluate"),
+            "{err}"
+        );
         // One built for an older implementation.
         let mut f = ev.fingerprint.clone();
         f.version = "0".into();
-        let err = registry.check(&TaskSpec::new(f, "old")).unwrap_err().to_string();
+        let err = registry
+            .check(&TaskSpec::new(f, "old"))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("version 0"), "{err}");
     }
 

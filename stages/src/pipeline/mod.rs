@@ -3,6 +3,7 @@
 //! [`crate::stage`]; the stages never import the pipeline.
 
 mod expand;
+pub mod limits;
 mod spec;
 mod validate;
 

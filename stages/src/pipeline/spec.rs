@@ -127,4 +127,3 @@ pub struct AlgoEntry {
     #[serde(default)]
     pub params: BTreeMap<String, serde_json::Value>,
 }
-

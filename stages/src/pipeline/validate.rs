@@ -3,6 +3,7 @@ use std::path::{Path, PathBuf};
 
 use flow_engine::spec::{SourceMap, SpecError, load_yaml};
 
+use super::limits;
 use super::spec::PipelineFile;
 use crate::algo::{ALGORITHMS, AlgoConfig};
 use crate::data::DomainKind;
@@ -90,15 +91,11 @@ pub fn load(path: &Path) -> Result<Pipeline, SpecError> {
 
 fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, SpecError> {
     let err = |field: &str, msg: String| map.error(field, msg);
-    if f.name.trim().is_empty() || f.name.contains(['/', '\\']) || f.name.starts_with('.') {
-        return Err(err(
-            "name",
-            "must be a plain, non-empty directory name".into(),
-        ));
-    }
+    check_name(&f.name).map_err(|m| err("name", m))?;
 
     // dataset
     let d = &f.dataset;
+    let mut n_trajectories = d.trajectories.unwrap_or(0);
     let (domain, source) = match (&d.env, &d.csv) {
         (Some(_), Some(_)) => {
             return Err(err(
@@ -129,6 +126,8 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                     "needs at least 2 trajectories".into(),
                 ));
             }
+            limits::at_most("trajectories", n, limits::MAX_TRAJECTORIES)
+                .map_err(|m| err("dataset.trajectories", m))?;
             let b = d.behavior.clone().unwrap_or_default();
             let policy = match b.policy.as_str() {
                 "optimal" => {
@@ -184,6 +183,21 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                     format!("cannot read {}: {e}", resolved.display()),
                 )
             })?;
+            // Parsed now, so a malformed row or too few trajectories stop the run before
+            // the cache is touched.
+            let data = crate::data::csv::read_from(bytes.as_slice(), &resolved, format)
+                .map_err(|e| err("dataset.csv", e.to_string()))?;
+            n_trajectories = data.trajectories.len();
+            if n_trajectories < 2 {
+                return Err(err(
+                    "dataset.csv",
+                    format!(
+                        "{} holds {} trajectory; a split needs at least 2",
+                        resolved.display(),
+                        data.trajectories.len()
+                    ),
+                ));
+            }
             (
                 domain,
                 Source::Csv {
@@ -202,6 +216,8 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
             if r.repeats == 0 {
                 return Err(err("splits.rrs.repeats", "must be at least 1".into()));
             }
+            limits::at_most("repeats", r.repeats, limits::MAX_REPEATS)
+                .map_err(|m| err("splits.rrs.repeats", m))?;
             if !(r.valid_fraction > 0.0 && r.valid_fraction < 1.0) {
                 return Err(err(
                     "splits.rrs.valid_fraction",
@@ -217,6 +233,16 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
             return Err(err(
                 &format!("splits.cv[{i}]"),
                 format!("{m}-fold CV needs at least 2 folds"),
+            ));
+        }
+        limits::at_most("folds", m, limits::MAX_FOLDS)
+            .map_err(|msg| err(&format!("splits.cv[{i}]"), msg))?;
+        if m > n_trajectories {
+            return Err(err(
+                &format!("splits.cv[{i}]"),
+                format!(
+                    "{m}-fold CV needs at least {m} trajectories, the data have {n_trajectories}"
+                ),
             ));
         }
         if m == 2 && rrs.is_none() {
@@ -261,6 +287,20 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                 ));
             }
         }
+        let points = entry
+            .grid
+            .values()
+            .try_fold(1usize, |acc, v| acc.checked_mul(v.len()))
+            .unwrap_or(usize::MAX);
+        if ahs.len().saturating_add(points) > limits::MAX_AH_PAIRS {
+            return Err(err(
+                &format!("{at}.grid"),
+                format!(
+                    "the grids expand to more than {} AH pairs (this entry alone: {points})",
+                    limits::MAX_AH_PAIRS
+                ),
+            ));
+        }
         for point in grid_points(&entry.grid) {
             let mut params: serde_json::Map<String, serde_json::Value> = entry
                 .params
@@ -291,10 +331,13 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                     err(&where_, format!("{}: {msg}", entry.algo))
                 }
             })?;
-            if entry.algo == "command" && domain.n_obs().is_none() {
+            if config.tabular_only() && domain.n_obs().is_none() {
                 return Err(err(
-                    &at,
-                    "`command` algorithms need a tabular domain".into(),
+                    &format!("{at}.algo"),
+                    format!(
+                        "`{}` needs a tabular domain; {domain} has continuous observations",
+                        entry.algo
+                    ),
                 ));
             }
             let id = config.id();
@@ -363,6 +406,11 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
     if f.bca.resamples < 2 {
         return Err(err("bca.resamples", "needs at least 2 resamples".into()));
     }
+    limits::at_most("resamples", f.bca.resamples, limits::MAX_RESAMPLES)
+        .map_err(|m| err("bca.resamples", m))?;
+    if let Truth::Rollouts(r) = truth {
+        limits::at_most("rollouts", r, limits::MAX_ROLLOUTS).map_err(|m| err("truth", m))?;
+    }
     if !(f.bca.alpha > 0.0 && f.bca.alpha < 0.5) {
         return Err(err("bca.alpha", "must be in (0, 0.5)".into()));
     }
@@ -381,6 +429,33 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         truth,
         bca: f.bca,
     })
+}
+
+/// A pipeline name becomes a folder under `results/`: letters, digits, `.`, `_` and `-`,
+/// not starting with `.`, at most [`limits::MAX_NAME_LEN`] characters.
+fn check_name(name: &str) -> Result<(), String> {
+    if name.is_empty() {
+        return Err("must not be empty".into());
+    }
+    if name.chars().count() > limits::MAX_NAME_LEN {
+        return Err(format!(
+            "is {} characters long, the limit is {}",
+            name.chars().count(),
+            limits::MAX_NAME_LEN
+        ));
+    }
+    if name.starts_with('.') {
+        return Err("must not start with `.` (it names a folder under results/)".into());
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-')))
+    {
+        return Err(format!(
+            "{c:?} is not allowed: use letters, digits, `.`, `_` and `-` (it names a folder under results/)"
+        ));
+    }
+    Ok(())
 }
 
 /// The field name inside serde's "unknown field `x`" message.
@@ -464,7 +539,11 @@ truth: exact
         let (_d2, p2) = write(&GOOD.replace("policy: behavior", "policy: optimal"));
         let old = load(&p2).unwrap();
         assert_eq!(old.source, new.source);
-        bad(("policy: behavior", "policy: greedy"), 6, "unknown behaviour policy `greedy`");
+        bad(
+            ("policy: behavior", "policy: greedy"),
+            6,
+            "unknown behaviour policy `greedy`",
+        );
     }
 
     #[test]

@@ -58,7 +58,10 @@ impl<'de> serde::Deserialize<'de> for Truth {
                     ))),
                 }
             }
-            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut m: A) -> std::result::Result<Truth, A::Error> {
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut m: A,
+            ) -> std::result::Result<Truth, A::Error> {
                 let mut n = None;
                 while let Some(k) = m.next_key::<String>()? {
                     if k != "rollouts" {

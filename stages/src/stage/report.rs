@@ -7,10 +7,10 @@ use serde_json::json;
 
 use super::artifact::{ReportFiles, RetrainResult, ScoresArtifact};
 use crate::ope::Estimator;
-use crate::sim::Truth;
 use crate::select::{
     Selector, SplitPool, kendall_tau_b, resampled_true_value, spearman_rho, top_k_regret,
 };
+use crate::sim::Truth;
 
 /// The files of `results/<name>/`: `scores.csv`, `selection.json`, `ah.csv`, `summary.md`.
 /// Built from artifacts only, so they are byte-identical for any `--jobs` or machine.

@@ -42,8 +42,8 @@ impl TaskKind for RetrainStage {
         let true_value = match p.truth {
             Truth::None => None,
             t => {
-                let task = truth_task(t, p.domain, &train)
-                    .map_err(|e| StageError::msg(e.to_string()))?;
+                let task =
+                    truth_task(t, p.domain, &train).map_err(|e| StageError::msg(e.to_string()))?;
                 serde_json::from_slice::<Option<f64>>(&ctx.require(task)?)
                     .map_err(|e| StageError::wrap("decoding true value", e))?
             }

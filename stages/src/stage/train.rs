@@ -17,7 +17,12 @@ impl TaskKind for TrainStage {
     type Params = AlgoConfig;
 
     fn version(cfg: &AlgoConfig) -> Cow<'static, str> {
-        Cow::Owned(format!("{}+{}.{}", Self::VERSION, cfg.name(), cfg.version()))
+        Cow::Owned(format!(
+            "{}+{}.{}",
+            Self::VERSION,
+            cfg.name(),
+            cfg.version()
+        ))
     }
 
     fn run(&self, cfg: AlgoConfig, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
@@ -50,10 +55,7 @@ pub fn train_task(
     subset_label: &str,
 ) -> flow_engine::Result<TaskSpec> {
     let id = cfg.id();
-    Ok(
-        TrainStage::task(cfg, vec![subset], format!("train {id} on {subset_label}"))?
-            .with_ah(id),
-    )
+    Ok(TrainStage::task(cfg, vec![subset], format!("train {id} on {subset_label}"))?.with_ah(id))
 }
 
 pub use super::truth::truth_task;
