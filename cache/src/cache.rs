@@ -1,7 +1,11 @@
 use std::path::{Path, PathBuf};
 
-use crate::error::{Result, io};
+use crate::error::{Error, Result, io};
 use crate::{Index, Store};
+
+/// Set (to anything but `0`) to open every cache read-only, as if its directory were not
+/// writable. It exists because a process running as root writes through `chmod a-w`.
+pub const READ_ONLY_ENV: &str = "FLOW_CACHE_READ_ONLY";
 
 /// A cache directory: `objects/` and `tmp/` (the [`Store`]) and `index.sqlite` (the
 /// [`Index`]).
@@ -13,9 +17,32 @@ pub struct Cache {
 }
 
 impl Cache {
-    /// Opens (creating) the cache at `root`.
+    /// Opens (creating) the cache at `root` for reading and writing. A `root` that is a
+    /// file gives [`Error::NotADirectory`]; one that cannot be written,
+    /// [`Error::ReadOnly`].
     pub fn open(root: &Path) -> Result<Cache> {
-        std::fs::create_dir_all(root).map_err(io(root))?;
+        not_a_file(root)?;
+        std::fs::create_dir_all(root).map_err(|e| {
+            if matches!(
+                e.kind(),
+                std::io::ErrorKind::AlreadyExists | std::io::ErrorKind::NotADirectory
+            ) {
+                Error::NotADirectory {
+                    path: root.to_path_buf(),
+                }
+            } else if is_read_only_error(&e) {
+                Error::ReadOnly {
+                    path: root.to_path_buf(),
+                }
+            } else {
+                io(root)(e)
+            }
+        })?;
+        if !writable(root) {
+            return Err(Error::ReadOnly {
+                path: root.to_path_buf(),
+            });
+        }
         let store = Store::open(root)?;
         let index = Index::open(&root.join("index.sqlite"))?;
         Ok(Cache {
@@ -23,6 +50,32 @@ impl Cache {
             store,
             index,
         })
+    }
+
+    /// Opens the cache at `root` if it exists (`None` if it does not, so reading never
+    /// creates one). A cache this process cannot write, or any cache while
+    /// [`READ_ONLY_ENV`] is set, is opened read-only: nothing is created in it, and
+    /// nothing is repaired ([`Index::forget`] and [`Store::remove`] only report).
+    pub fn open_existing(root: &Path) -> Result<Option<Cache>> {
+        not_a_file(root)?;
+        let index_path = root.join("index.sqlite");
+        if !index_path.is_file() {
+            return Ok(None);
+        }
+        if writable(root) {
+            return Cache::open(root).map(Some);
+        }
+        tracing::debug!("opening {} read-only", root.display());
+        Ok(Some(Cache {
+            root: root.to_path_buf(),
+            store: Store::open_read_only(root),
+            index: Index::open_read_only(&index_path)?,
+        }))
+    }
+
+    /// Whether the cache was opened read-only.
+    pub fn is_read_only(&self) -> bool {
+        self.index.is_read_only()
     }
 
     /// The cache directory.
@@ -38,5 +91,129 @@ impl Cache {
     /// The index.
     pub fn index(&self) -> &Index {
         &self.index
+    }
+}
+
+fn not_a_file(root: &Path) -> Result<()> {
+    match std::fs::metadata(root) {
+        Ok(m) if !m.is_dir() => Err(Error::NotADirectory {
+            path: root.to_path_buf(),
+        }),
+        _ => Ok(()),
+    }
+}
+
+fn forced_read_only() -> bool {
+    std::env::var_os(READ_ONLY_ENV).is_some_and(|v| !v.is_empty() && v != "0")
+}
+
+fn is_read_only_error(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::PermissionDenied | std::io::ErrorKind::ReadOnlyFilesystem
+    )
+}
+
+/// Whether this process may create files in `dir`. The mode bits are consulted first, so
+/// `chmod -R a-w` makes a cache read-only even for root; a read-only mount or another
+/// user's directory shows only when a file is tried, so one is created and removed.
+fn writable(dir: &Path) -> bool {
+    if forced_read_only() {
+        return false;
+    }
+    match std::fs::metadata(dir) {
+        Ok(m) if m.permissions().readonly() => return false,
+        Err(_) => return false,
+        Ok(_) => {}
+    }
+    let probe = dir.join(format!(".write-probe-{}", std::process::id()));
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            true
+        }
+        Err(e) => !is_read_only_error(&e),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_is_not_a_cache() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("f");
+        std::fs::write(&f, b"x").unwrap();
+        for r in [
+            Cache::open(&f).map(drop),
+            Cache::open_existing(&f).map(drop),
+        ] {
+            let e = r.unwrap_err();
+            assert!(matches!(e, Error::NotADirectory { .. }), "{e}");
+            assert_eq!(
+                e.to_string(),
+                format!("{} is a file, expected a directory", f.display())
+            );
+        }
+        let e = Cache::open(&f.join("below")).unwrap_err();
+        assert!(matches!(e, Error::NotADirectory { .. }), "{e}");
+    }
+
+    #[test]
+    fn a_write_protected_cache_opens_read_only_and_stays_untouched() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("c");
+        {
+            let c = Cache::open(&root).unwrap();
+            let h = c.store().put(b"x").unwrap();
+            c.index()
+                .record(&crate::ResultRow {
+                    key: crate::TaskKey::of(b"k"),
+                    stage: "s".into(),
+                    label: "l".into(),
+                    artifact: h,
+                    size: 1,
+                    started: 0.0,
+                    finished: 0.0,
+                    host: "h".into(),
+                    pid: 1,
+                })
+                .unwrap();
+        }
+        let listing = || {
+            let mut v: Vec<String> = std::fs::read_dir(&root)
+                .unwrap()
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect();
+            v.sort();
+            v
+        };
+        let before = listing();
+        assert!(!before.iter().any(|n| n.ends_with("-wal")), "{before:?}");
+        std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o555)).unwrap();
+        let c = Cache::open_existing(&root).unwrap().unwrap();
+        assert!(c.is_read_only());
+        assert_eq!(c.index().all_results().unwrap().len(), 1);
+        c.index().forget(&crate::TaskKey::of(b"k")).unwrap();
+        assert_eq!(
+            c.index().all_results().unwrap().len(),
+            1,
+            "nothing repaired"
+        );
+        let e = c
+            .index()
+            .claim(&crate::TaskKey::of(b"j"), &crate::Owner::current());
+        assert!(matches!(e, Err(Error::ReadOnly { .. })), "{e:?}");
+        drop(c);
+        assert_eq!(listing(), before);
+        assert!(matches!(Cache::open(&root), Err(Error::ReadOnly { .. })));
+        std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o755)).unwrap();
     }
 }

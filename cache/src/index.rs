@@ -1,10 +1,12 @@
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
+use rusqlite::{Connection, OpenFlags, OptionalExtension, TransactionBehavior, params};
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, sql};
 use crate::owner::now;
 use crate::{ContentHash, Owner, TaskKey};
 
@@ -68,6 +70,50 @@ pub enum Claim {
 pub struct Index {
     path: PathBuf,
     conn: Mutex<Connection>,
+    read_only: bool,
+    /// Runs begun through this index and not yet ended: every task it registers joins
+    /// their root sets, so tasks a stage asks for at run time are held like planned ones.
+    live: Mutex<Vec<i64>>,
+    /// Claims of other hosts this process already said it is waiting for.
+    announced: Mutex<HashSet<(String, String, u32)>>,
+    /// Whether a read-only index already said that it repairs nothing.
+    said_read_only: AtomicBool,
+}
+
+/// A `flow run` in progress, registered in the index so that `flow gc` spares every
+/// result it holds. Dropping it (at the end of the run) releases the root set; a run that
+/// is killed leaves its row behind, and gc judges it dead the way claims are judged.
+#[derive(Debug)]
+pub struct LiveRun<'a> {
+    index: &'a Index,
+    id: i64,
+}
+
+impl LiveRun<'_> {
+    /// The run's row id.
+    pub fn id(&self) -> i64 {
+        self.id
+    }
+}
+
+impl Drop for LiveRun<'_> {
+    fn drop(&mut self) {
+        if let Err(e) = self.index.end_run(self.id) {
+            tracing::warn!("releasing the run's hold on the cache: {e}");
+        }
+    }
+}
+
+/// What [`Index::forget_unreachable`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Forgotten {
+    /// Results forgotten.
+    pub dropped: usize,
+    /// Results kept only because a live run holds them or they were recorded after the
+    /// collection started.
+    pub held: usize,
+    /// Live runs whose root sets were honoured.
+    pub live_runs: usize,
 }
 
 const SCHEMA: &str = "
@@ -75,13 +121,50 @@ CREATE TABLE IF NOT EXISTS tasks (
     key TEXT PRIMARY KEY, stage TEXT NOT NULL, label TEXT NOT NULL, ah TEXT, fingerprint TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS results (
     key TEXT PRIMARY KEY, stage TEXT NOT NULL, label TEXT NOT NULL, artifact TEXT NOT NULL,
-    size INTEGER NOT NULL, started REAL NOT NULL, finished REAL NOT NULL, host TEXT NOT NULL, pid INTEGER NOT NULL);
+    size INTEGER NOT NULL, started REAL NOT NULL, finished REAL NOT NULL, host TEXT NOT NULL, pid INTEGER NOT NULL,
+    recorded REAL);
 CREATE TABLE IF NOT EXISTS claims (
     key TEXT PRIMARY KEY, host TEXT NOT NULL, pid INTEGER NOT NULL, start INTEGER NOT NULL, heartbeat REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS executions (
     key TEXT NOT NULL, stage TEXT NOT NULL, host TEXT NOT NULL, pid INTEGER NOT NULL,
     started REAL NOT NULL, finished REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS runs (
+    id INTEGER PRIMARY KEY AUTOINCREMENT, host TEXT NOT NULL, pid INTEGER NOT NULL, start INTEGER NOT NULL,
+    started REAL NOT NULL, heartbeat REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS run_roots (
+    run INTEGER NOT NULL, key TEXT NOT NULL, PRIMARY KEY (run, key)) WITHOUT ROWID;
 ";
+
+/// Whether the holder of a claim or a run is alive: on this host the process table is the
+/// truth (a long task without heartbeats is alive); on other hosts only the heartbeat can
+/// tell.
+fn alive(holder: &Owner, heartbeat: f64) -> bool {
+    if holder.host == crate::owner::hostname() {
+        !holder.is_dead_locally()
+    } else {
+        now() - heartbeat <= STALE_AFTER_SECS
+    }
+}
+
+/// `HH:MM:SS UTC` of a Unix time, for log lines.
+fn clock(t: f64) -> String {
+    let s = t.max(0.0) as u64 % 86_400;
+    format!("{:02}:{:02}:{:02} UTC", s / 3600, s / 60 % 60, s % 60)
+}
+
+/// What a process says once when it starts waiting for another host's claim.
+fn remote_wait_message(key: &TaskKey, holder: &Owner, heartbeat: f64, at: f64) -> String {
+    let until = heartbeat + STALE_AFTER_SECS;
+    format!(
+        "task {} is being computed on host {} (pid {}): waiting for its result; if that host \
+         stops sending heartbeats, its claim is taken over at {} (in {:.0} s)",
+        key.short(),
+        holder.host,
+        holder.pid,
+        clock(until),
+        (until - at).max(0.0)
+    )
+}
 
 impl Index {
     /// Opens (creating) the index at `path`.
@@ -100,19 +183,29 @@ impl Index {
                     attempt += 1;
                     std::thread::sleep(Duration::from_millis(50));
                 }
-                Err(source) => {
-                    return Err(Error::Sql {
-                        path: path.to_path_buf(),
-                        source,
-                    });
-                }
-                Ok(conn) => {
-                    return Ok(Index {
-                        path: path.to_path_buf(),
-                        conn: Mutex::new(conn),
-                    });
-                }
+                Err(e) => return Err(sql(path, e)),
+                Ok(conn) => return Ok(Index::with_conn(path, conn, false)),
             }
+        }
+    }
+
+    /// Opens an existing index without writing anything beside it: no journal, no shared
+    /// memory file, no schema change. For a cache on a read-only mount or in a directory
+    /// this process may not write. Writes fail with [`Error::ReadOnly`]; [`Index::forget`]
+    /// only logs.
+    pub fn open_read_only(path: &Path) -> Result<Index> {
+        let conn = Self::try_open_read_only(path).map_err(|e| sql(path, e))?;
+        Ok(Index::with_conn(path, conn, true))
+    }
+
+    fn with_conn(path: &Path, conn: Connection, read_only: bool) -> Index {
+        Index {
+            path: path.to_path_buf(),
+            conn: Mutex::new(conn),
+            read_only,
+            live: Mutex::new(Vec::new()),
+            announced: Mutex::new(HashSet::new()),
+            said_read_only: AtomicBool::new(false),
         }
     }
 
@@ -122,19 +215,67 @@ impl Index {
         conn.pragma_update(None, "journal_mode", "WAL")?;
         conn.pragma_update(None, "synchronous", "FULL")?;
         conn.execute_batch(SCHEMA)?;
+        // Caches made before results had a record time gain the column (NULL: long ago).
+        let has_recorded: bool = conn.query_row(
+            "SELECT COUNT(*) FROM pragma_table_info('results') WHERE name = 'recorded'",
+            [],
+            |r| r.get::<_, i64>(0).map(|n| n > 0),
+        )?;
+        if !has_recorded
+            && let Err(e) = conn.execute("ALTER TABLE results ADD COLUMN recorded REAL", [])
+            && !e.to_string().contains("duplicate column")
+        {
+            return Err(e);
+        }
         Ok(conn)
+    }
+
+    fn try_open_read_only(path: &Path) -> rusqlite::Result<Connection> {
+        let sidecar = |ext: &str| {
+            let mut p = path.as_os_str().to_owned();
+            p.push(ext);
+            PathBuf::from(p)
+        };
+        let wal_len = std::fs::metadata(sidecar("-wal")).map_or(0, |m| m.len());
+        let flags = OpenFlags::SQLITE_OPEN_READ_ONLY
+            | OpenFlags::SQLITE_OPEN_NO_MUTEX
+            | OpenFlags::SQLITE_OPEN_URI;
+        let conn = if wal_len > 0 && sidecar("-shm").is_file() {
+            // Committed writes still in the WAL are read through the existing -shm file.
+            Connection::open_with_flags(path, flags)?
+        } else {
+            if wal_len > 0 {
+                tracing::warn!(
+                    "{}-wal holds writes that cannot be read without write access to the cache; \
+                     showing the index as it was before them",
+                    path.display()
+                );
+            }
+            // `immutable`: no locks and no -shm, which a reader could not create here.
+            Connection::open_with_flags(immutable_uri(path), flags)?
+        };
+        conn.busy_timeout(Duration::from_secs(60))?;
+        // Damage shows here rather than in the middle of a command.
+        conn.query_row("SELECT COUNT(*) FROM sqlite_master", [], |r| {
+            r.get::<_, i64>(0)
+        })?;
+        Ok(conn)
+    }
+
+    /// Whether this index was opened read-only.
+    pub fn is_read_only(&self) -> bool {
+        self.read_only
     }
 
     fn with<T>(&self, f: impl FnOnce(&mut Connection) -> rusqlite::Result<T>) -> Result<T> {
         let mut conn = self.conn.lock().unwrap_or_else(|p| p.into_inner());
-        f(&mut conn).map_err(|source| Error::Sql {
-            path: self.path.clone(),
-            source,
-        })
+        f(&mut conn).map_err(|e| sql(&self.path, e))
     }
 
-    /// Records task fingerprints (idempotent).
+    /// Records task fingerprints (idempotent). While a [`LiveRun`] of this index is in
+    /// progress the tasks also join its root set.
     pub fn register(&self, rows: &[TaskRow]) -> Result<()> {
+        let live = self.live.lock().unwrap_or_else(|p| p.into_inner()).clone();
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             {
@@ -144,8 +285,156 @@ impl Index {
                 for r in rows {
                     st.execute(params![r.key.to_hex(), r.stage, r.label, r.ah, r.fingerprint])?;
                 }
+                let mut root =
+                    tx.prepare_cached("INSERT OR IGNORE INTO run_roots (run, key) VALUES (?1, ?2)")?;
+                for run in &live {
+                    for r in rows {
+                        root.execute(params![run, r.key.to_hex()])?;
+                    }
+                }
             }
             tx.commit()
+        })
+    }
+
+    /// Registers a run in progress with `keys` (its plan) as its root set, before it reads
+    /// anything: from then on `flow gc` forgets none of those results, nor any task this
+    /// index registers until the returned guard is dropped.
+    pub fn begin_run(&self, owner: &Owner, keys: &[TaskKey]) -> Result<LiveRun<'_>> {
+        let id = self.with(|c| {
+            let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
+            sweep_dead_runs(&tx)?;
+            let t = now();
+            tx.execute(
+                "INSERT INTO runs (host, pid, start, started, heartbeat) VALUES (?1, ?2, ?3, ?4, ?4)",
+                params![owner.host, owner.pid, owner.start as i64, t],
+            )?;
+            let id = tx.last_insert_rowid();
+            {
+                let mut root =
+                    tx.prepare_cached("INSERT OR IGNORE INTO run_roots (run, key) VALUES (?1, ?2)")?;
+                for k in keys {
+                    root.execute(params![id, k.to_hex()])?;
+                }
+            }
+            tx.commit()?;
+            Ok(id)
+        })?;
+        self.live.lock().unwrap_or_else(|p| p.into_inner()).push(id);
+        Ok(LiveRun { index: self, id })
+    }
+
+    fn end_run(&self, id: i64) -> Result<()> {
+        self.live
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .retain(|r| *r != id);
+        self.with(|c| {
+            let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
+            tx.execute("DELETE FROM run_roots WHERE run = ?1", [id])?;
+            tx.execute("DELETE FROM runs WHERE id = ?1", [id])?;
+            tx.commit()
+        })
+    }
+
+    /// The runs registered as in progress whose process is alive, with their start times.
+    pub fn live_runs(&self) -> Result<Vec<(Owner, f64)>> {
+        let rows: Vec<(String, i64, i64, f64, f64)> = self.with(|c| {
+            let mut st =
+                c.prepare("SELECT host, pid, start, started, heartbeat FROM runs ORDER BY id")?;
+            st.query_map([], |r| {
+                Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
+            })?
+            .collect()
+        })?;
+        Ok(rows
+            .into_iter()
+            .map(|(host, pid, start, started, heartbeat)| {
+                (
+                    Owner {
+                        host,
+                        pid: pid as u32,
+                        start: start as u64,
+                    },
+                    started,
+                    heartbeat,
+                )
+            })
+            .filter(|(o, _, hb)| alive(o, *hb))
+            .map(|(o, started, _)| (o, started))
+            .collect())
+    }
+
+    /// Forgets every result that is not in `keep`, not held by a live run and not recorded
+    /// at or after `since` (when the collection started), in one transaction: a run that
+    /// registers after it sees the results already gone and computes them; one registered
+    /// before it keeps everything it holds.
+    ///
+    /// A live run holds its root set (its plan and every task it registered) and every
+    /// task computed only from tasks it holds, by `inputs` (a task's input keys, from its
+    /// registered fingerprint): those are what its stages may still ask for at run time,
+    /// such as a retraining on all data.
+    pub fn forget_unreachable(
+        &self,
+        keep: &HashSet<TaskKey>,
+        inputs: &std::collections::HashMap<TaskKey, Vec<TaskKey>>,
+        since: f64,
+    ) -> Result<Forgotten> {
+        self.with(|c| {
+            let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
+            sweep_dead_runs(&tx)?;
+            let live_runs: i64 = tx.query_row("SELECT COUNT(*) FROM runs", [], |r| r.get(0))?;
+            let mut held: HashSet<TaskKey> = {
+                let mut st = tx.prepare("SELECT DISTINCT key FROM run_roots")?;
+                st.query_map([], |r| r.get::<_, String>(0))?
+                    .filter_map(|k| k.map(|k| k.parse().ok()).transpose())
+                    .collect::<rusqlite::Result<_>>()?
+            };
+            if !held.is_empty() {
+                loop {
+                    let grown: Vec<TaskKey> = inputs
+                        .iter()
+                        .filter(|(k, ins)| {
+                            !ins.is_empty()
+                                && !held.contains(*k)
+                                && ins.iter().all(|i| held.contains(i))
+                        })
+                        .map(|(k, _)| *k)
+                        .collect();
+                    if grown.is_empty() {
+                        break;
+                    }
+                    held.extend(grown);
+                }
+            }
+            let roots: HashSet<String> = held.iter().map(TaskKey::to_hex).collect();
+            let keep: HashSet<String> = keep.iter().map(TaskKey::to_hex).collect();
+            let rows: Vec<(String, Option<f64>)> = {
+                let mut st = tx.prepare("SELECT key, recorded FROM results")?;
+                st.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
+                    .collect::<rusqlite::Result<_>>()?
+            };
+            let (mut dropped, mut held) = (0, 0);
+            {
+                let mut del = tx.prepare("DELETE FROM results WHERE key = ?1")?;
+                for (key, recorded) in rows {
+                    if keep.contains(&key) {
+                        continue;
+                    }
+                    if roots.contains(&key) || recorded.unwrap_or(0.0) >= since {
+                        held += 1;
+                        continue;
+                    }
+                    del.execute([&key])?;
+                    dropped += 1;
+                }
+            }
+            tx.commit()?;
+            Ok(Forgotten {
+                dropped,
+                held,
+                live_runs: live_runs as usize,
+            })
         })
     }
 
@@ -291,14 +580,10 @@ impl Index {
                 .optional()?;
             if let Some((host, pid, start, heartbeat)) = held {
                 let holder = Owner { host, pid: pid as u32, start: start as u64 };
-                // Same host: the process table is the truth (a long task without heartbeats is
-                // alive). Other hosts: only the heartbeat can tell.
-                let stale = if holder.host == crate::owner::hostname() {
-                    holder.is_dead_locally()
-                } else {
-                    now() - heartbeat > STALE_AFTER_SECS
-                };
-                if holder != *owner && !stale {
+                if holder != *owner && alive(&holder, heartbeat) {
+                    if holder.host != owner.host {
+                        self.announce_remote_wait(key, &holder, heartbeat);
+                    }
                     return Ok(Claim::HeldBy(holder));
                 }
                 if holder != *owner {
@@ -314,6 +599,20 @@ impl Index {
         })
     }
 
+    /// Says once per (task, holder) that this process waits for another host's claim, and
+    /// until when at the latest: silence for two minutes looks like a hang.
+    fn announce_remote_wait(&self, key: &TaskKey, holder: &Owner, heartbeat: f64) -> bool {
+        let first = self
+            .announced
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .insert((key.to_hex(), holder.host.clone(), holder.pid));
+        if first {
+            tracing::info!("{}", remote_wait_message(key, holder, heartbeat, now()));
+        }
+        first
+    }
+
     /// Gives a claim back without a result (the task failed or the run was interrupted).
     pub fn release(&self, key: &TaskKey, owner: &Owner) -> Result<()> {
         self.with(|c| {
@@ -325,12 +624,17 @@ impl Index {
         })
     }
 
-    /// Refreshes the heartbeat of every claim `owner` holds.
+    /// Refreshes the heartbeat of every claim and live run `owner` holds.
     pub fn heartbeat(&self, owner: &Owner) -> Result<()> {
         self.with(|c| {
+            let t = now();
             c.execute(
                 "UPDATE claims SET heartbeat = ?1 WHERE host = ?2 AND pid = ?3",
-                params![now(), owner.host, owner.pid],
+                params![t, owner.host, owner.pid],
+            )?;
+            c.execute(
+                "UPDATE runs SET heartbeat = ?1 WHERE host = ?2 AND pid = ?3 AND start = ?4",
+                params![t, owner.host, owner.pid, owner.start as i64],
             )
             .map(drop)
         })
@@ -342,8 +646,8 @@ impl Index {
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             tx.execute(
-                "INSERT OR REPLACE INTO results (key, stage, label, artifact, size, started, finished, host, pid)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+                "INSERT OR REPLACE INTO results (key, stage, label, artifact, size, started, finished, host, pid, recorded)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
                 params![
                     row.key.to_hex(),
                     row.stage,
@@ -353,7 +657,8 @@ impl Index {
                     row.started,
                     row.finished,
                     row.host,
-                    row.pid
+                    row.pid,
+                    now()
                 ],
             )?;
             tx.execute(
@@ -370,7 +675,17 @@ impl Index {
     }
 
     /// Forgets a result (its artifact was found corrupt or missing), so it is recomputed.
+    /// A read-only index only says, once, that it repairs nothing.
     pub fn forget(&self, key: &TaskKey) -> Result<()> {
+        if self.read_only {
+            if !self.said_read_only.swap(true, Ordering::Relaxed) {
+                tracing::warn!(
+                    "{} is read-only: damaged entries are reported, not forgotten",
+                    self.path.display()
+                );
+            }
+            return Ok(());
+        }
         self.with(|c| {
             c.execute("DELETE FROM results WHERE key = ?1", [key.to_hex()])
                 .map(drop)
@@ -389,6 +704,45 @@ impl Index {
             .map(|(k, n)| Ok((parse_key(&k)?, n as u64)))
             .collect()
     }
+}
+
+/// Deletes the rows of runs whose process is gone, and their root sets.
+fn sweep_dead_runs(tx: &rusqlite::Transaction<'_>) -> rusqlite::Result<()> {
+    let rows: Vec<(i64, String, i64, i64, f64)> = {
+        let mut st = tx.prepare("SELECT id, host, pid, start, heartbeat FROM runs")?;
+        st.query_map([], |r| {
+            Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
+        })?
+        .collect::<rusqlite::Result<_>>()?
+    };
+    for (id, host, pid, start, heartbeat) in rows {
+        let owner = Owner {
+            host,
+            pid: pid as u32,
+            start: start as u64,
+        };
+        if !alive(&owner, heartbeat) {
+            tracing::debug!(?owner, "forgetting the hold of a run that is gone");
+            tx.execute("DELETE FROM run_roots WHERE run = ?1", [id])?;
+            tx.execute("DELETE FROM runs WHERE id = ?1", [id])?;
+        }
+    }
+    Ok(())
+}
+
+/// `file:<path>?immutable=1`, percent-encoding every byte a URI path may not hold.
+fn immutable_uri(path: &Path) -> String {
+    let abs = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut uri = String::from("file:");
+    for &b in abs.as_os_str().as_encoded_bytes() {
+        if b.is_ascii_alphanumeric() || b"/-._~".contains(&b) {
+            uri.push(b as char);
+        } else {
+            uri.push_str(&format!("%{b:02X}"));
+        }
+    }
+    uri.push_str("?immutable=1");
+    uri
 }
 
 /// A results row as SQLite returns it, before parsing keys.
@@ -512,6 +866,233 @@ mod tests {
         ix.forget(&k).unwrap();
         assert!(ix.result(&k).unwrap().is_none());
         assert_eq!(ix.execution_counts().unwrap(), vec![(k, 1)]);
+    }
+
+    fn task(key: TaskKey) -> TaskRow {
+        TaskRow {
+            key,
+            stage: "s".into(),
+            label: "l".into(),
+            ah: None,
+            fingerprint: "{}".into(),
+        }
+    }
+
+    #[test]
+    fn gc_spares_what_a_live_run_holds_and_what_was_recorded_since_it_started() {
+        let dir = tempfile::tempdir().unwrap();
+        let ix = Index::open(&dir.path().join("index.sqlite")).unwrap();
+        let [planned, dynamic, late, kept, loose] =
+            [b"planned", b"dynamic", b"late!!!", b"kept!!!", b"loose!!"].map(|b| TaskKey::of(b));
+        for k in [planned, dynamic, kept, loose] {
+            ix.record(&row(k)).unwrap();
+        }
+        let run = ix.begin_run(&Owner::current(), &[planned]).unwrap();
+        // A task registered during the run (one a stage asked for) joins its root set.
+        ix.register(&[task(dynamic)]).unwrap();
+        assert_eq!(ix.live_runs().unwrap().len(), 1);
+        let since = now();
+        ix.record(&row(late)).unwrap();
+        let keep: HashSet<TaskKey> = [kept].into();
+        let f = ix
+            .forget_unreachable(&keep, &Default::default(), since)
+            .unwrap();
+        assert_eq!(
+            f,
+            Forgotten {
+                dropped: 1,
+                held: 3,
+                live_runs: 1
+            }
+        );
+        let left: HashSet<TaskKey> = ix.all_results().unwrap().iter().map(|r| r.key).collect();
+        assert_eq!(left, [planned, dynamic, late, kept].into());
+        // Once the run ends its hold is gone.
+        drop(run);
+        assert!(ix.live_runs().unwrap().is_empty());
+        let f = ix
+            .forget_unreachable(&keep, &Default::default(), now())
+            .unwrap();
+        assert_eq!(f.dropped, 3);
+        ix.register(&[task(loose)]).unwrap();
+        let n: i64 = ix
+            .with(|c| c.query_row("SELECT COUNT(*) FROM run_roots", [], |r| r.get(0)))
+            .unwrap();
+        assert_eq!(n, 0, "registering outside a run holds nothing");
+    }
+
+    #[test]
+    fn a_live_run_holds_what_is_computed_only_from_what_it_holds() {
+        let dir = tempfile::tempdir().unwrap();
+        let ix = Index::open(&dir.path().join("index.sqlite")).unwrap();
+        let [data, all, train_all, truth, mixed, foreign, source] =
+            [b"d", b"a", b"t", b"v", b"m", b"f", b"s"].map(|b| TaskKey::of(b));
+        for k in [data, all, train_all, truth, mixed, foreign, source] {
+            ix.record(&row(k)).unwrap();
+        }
+        let inputs: std::collections::HashMap<TaskKey, Vec<TaskKey>> = [
+            (all, vec![data]),
+            (train_all, vec![all]),
+            (truth, vec![train_all, data]),
+            (mixed, vec![train_all, foreign]),
+            (foreign, vec![]),
+            (source, vec![]),
+        ]
+        .into();
+        let _run = ix.begin_run(&Owner::current(), &[data, all]).unwrap();
+        let f = ix
+            .forget_unreachable(&HashSet::new(), &inputs, now() + 1.0)
+            .unwrap();
+        let left: HashSet<TaskKey> = ix.all_results().unwrap().iter().map(|r| r.key).collect();
+        assert_eq!(left, [data, all, train_all, truth].into(), "{f:?}");
+    }
+
+    #[test]
+    fn runs_whose_process_is_gone_or_whose_host_is_silent_hold_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let ix = Index::open(&dir.path().join("index.sqlite")).unwrap();
+        let me = Owner::current();
+        let ghost = Owner {
+            pid: u32::MAX - 1,
+            ..me.clone()
+        };
+        let remote = Owner {
+            host: "node-b".into(),
+            pid: 7,
+            start: 7,
+        };
+        let [a, b] = [b"a", b"b"].map(|x| TaskKey::of(x));
+        ix.record(&row(a)).unwrap();
+        ix.record(&row(b)).unwrap();
+        std::mem::forget(ix.begin_run(&ghost, &[a]).unwrap()); // killed: never released
+        let remote_run = ix.begin_run(&remote, &[b]).unwrap();
+        ix.live.lock().unwrap().clear(); // these "runs" belong to other processes
+        let live: Vec<Owner> = ix.live_runs().unwrap().into_iter().map(|r| r.0).collect();
+        assert_eq!(live, vec![remote.clone()], "the dead local run is not live");
+        let f = ix
+            .forget_unreachable(&HashSet::new(), &Default::default(), now() + 1.0)
+            .unwrap();
+        assert_eq!((f.dropped, f.held, f.live_runs), (1, 1, 1), "{f:?}");
+        // The remote run stops sending heartbeats.
+        ix.with(|c| c.execute("UPDATE runs SET heartbeat = 0", []).map(drop))
+            .unwrap();
+        let f = ix
+            .forget_unreachable(&HashSet::new(), &Default::default(), now() + 1.0)
+            .unwrap();
+        assert_eq!((f.dropped, f.live_runs), (1, 0), "{f:?}");
+        drop(remote_run);
+        // A heartbeat of this process refreshes its run.
+        let mine = ix.begin_run(&me, &[]).unwrap();
+        ix.with(|c| c.execute("UPDATE runs SET heartbeat = 0", []).map(drop))
+            .unwrap();
+        ix.heartbeat(&me).unwrap();
+        let hb: f64 = ix
+            .with(|c| {
+                c.query_row(
+                    "SELECT heartbeat FROM runs WHERE id = ?1",
+                    [mine.id()],
+                    |r| r.get(0),
+                )
+            })
+            .unwrap();
+        assert!(now() - hb < 60.0);
+    }
+
+    #[test]
+    fn waiting_for_another_hosts_claim_is_said_once_with_its_deadline() {
+        let dir = tempfile::tempdir().unwrap();
+        let ix = Index::open(&dir.path().join("index.sqlite")).unwrap();
+        let remote = Owner {
+            host: "node-b".into(),
+            pid: 7,
+            start: 7,
+        };
+        let k = TaskKey::of(b"remote");
+        assert_eq!(ix.claim(&k, &remote).unwrap(), Claim::Acquired);
+        let hb = 86_400.0 * 20_000.0 + 3600.0 * 13.0 + 60.0 * 50.0 + 43.0;
+        let msg = remote_wait_message(&k, &remote, hb, hb + 20.0);
+        assert!(
+            msg.contains("host node-b")
+                && msg.contains("pid 7")
+                && msg.contains(&k.short())
+                && msg.contains(&clock(hb + STALE_AFTER_SECS))
+                && msg.contains("in 100 s"),
+            "{msg}"
+        );
+        assert_eq!(clock(hb), "13:50:43 UTC");
+        assert_eq!(clock(hb + STALE_AFTER_SECS), "13:52:43 UTC");
+        let me = Owner::current();
+        assert!(matches!(ix.claim(&k, &me).unwrap(), Claim::HeldBy(_)));
+        assert!(
+            !ix.announce_remote_wait(&k, &remote, hb),
+            "announced on the first claim"
+        );
+        assert!(matches!(ix.claim(&k, &me).unwrap(), Claim::HeldBy(_)));
+        assert!(ix.announce_remote_wait(&TaskKey::of(b"other"), &remote, hb));
+    }
+
+    #[test]
+    fn a_damaged_index_says_which_file_and_how_to_recover() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("index.sqlite");
+        {
+            let ix = Index::open(&path).unwrap();
+            let rows: Vec<TaskRow> = (0..2000u32)
+                .map(|i| task(TaskKey::of(&i.to_le_bytes())))
+                .collect();
+            ix.register(&rows).unwrap();
+        }
+        let mut bytes = std::fs::read(&path).unwrap();
+        assert!(bytes.len() > 3 * 4096);
+        let n = bytes.len();
+        bytes[4096..n - 4096].fill(0x5a);
+        std::fs::write(&path, &bytes).unwrap();
+        let e = Index::open(&path)
+            .and_then(|ix| ix.all_tasks())
+            .unwrap_err();
+        let msg = e.to_string();
+        assert!(matches!(e, Error::DamagedIndex { .. }), "{msg}");
+        let p = path.display().to_string();
+        assert!(
+            msg.contains(&format!("mv {p} {p}.damaged")) && msg.contains("objects/"),
+            "{msg}"
+        );
+        assert_eq!(msg.matches("malformed").count(), 1, "{msg}");
+        std::fs::write(&path, b"this is not a database, not even close to one....").unwrap();
+        let e = Index::open(&path).unwrap_err();
+        assert!(matches!(e, Error::DamagedIndex { .. }), "{e}");
+    }
+
+    #[test]
+    fn a_read_only_index_never_writes_beside_itself() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("index.sqlite");
+        let k = TaskKey::of(b"x");
+        {
+            let ix = Index::open(&path).unwrap();
+            ix.register(&[task(k)]).unwrap();
+            ix.record(&row(k)).unwrap();
+        }
+        let files = || std::fs::read_dir(dir.path()).unwrap().count();
+        assert_eq!(files(), 1);
+        let ro = Index::open_read_only(&path).unwrap();
+        assert!(ro.is_read_only());
+        assert_eq!(ro.task(&k).unwrap().unwrap().key, k);
+        assert_eq!(ro.result(&k).unwrap().unwrap().key, k);
+        assert!(matches!(
+            ro.register(&[task(k)]),
+            Err(Error::ReadOnly { .. })
+        ));
+        ro.forget(&k).unwrap();
+        assert!(ro.result(&k).unwrap().is_some());
+        drop(ro);
+        assert_eq!(files(), 1);
+        // A WAL with writes not yet checkpointed is read through its -shm.
+        let writer = Index::open(&path).unwrap();
+        let k2 = TaskKey::of(b"y");
+        writer.record(&row(k2)).unwrap();
+        let ro = Index::open_read_only(&path).unwrap();
+        assert!(ro.result(&k2).unwrap().is_some());
     }
 
     #[test]

@@ -8,7 +8,8 @@
 //!   object under its final name. Reads rehash and refuse corrupt bytes.
 //! - [`Index`] is the SQLite database: task fingerprints (so any process can run a task
 //!   given only its key), results (artifact hash, size, timings, host) and claims (which
-//!   live process is computing a task right now).
+//!   live process is computing a task right now), and the root sets of runs in progress,
+//!   which `flow gc` never collects.
 //! - [`Cache`] bundles both under one directory.
 //!
 //! ```
@@ -27,9 +28,9 @@ mod index;
 mod owner;
 mod store;
 
-pub use cache::Cache;
+pub use cache::{Cache, READ_ONLY_ENV};
 pub use error::{Error, Result};
 pub use hash::{ContentHash, TaskKey};
-pub use index::{Claim, Index, ResultRow, TaskRow};
+pub use index::{Claim, Forgotten, Index, LiveRun, ResultRow, STALE_AFTER_SECS, TaskRow};
 pub use owner::{Owner, now};
 pub use store::Store;

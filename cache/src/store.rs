@@ -16,6 +16,7 @@ use crate::{ContentHash, Owner};
 pub struct Store {
     root: PathBuf,
     owner_tag: String,
+    read_only: bool,
 }
 
 /// One counter for the whole process, so two `Store`s on one cache never pick the same
@@ -34,9 +35,21 @@ impl Store {
         let store = Store {
             root: root.to_path_buf(),
             owner_tag: format!("{}-{}", me.pid, me.start),
+            read_only: false,
         };
         store.sweep_tmp();
         Ok(store)
+    }
+
+    /// Opens the store under `root` for reading only: nothing is created, swept or
+    /// removed, and [`Store::put`] fails with [`Error::ReadOnly`].
+    pub fn open_read_only(root: &Path) -> Store {
+        let me = Owner::current();
+        Store {
+            root: root.to_path_buf(),
+            owner_tag: format!("{}-{}", me.pid, me.start),
+            read_only: true,
+        }
     }
 
     /// Removes `tmp/` files whose writer is no longer running. A live writer's file is
@@ -91,11 +104,18 @@ impl Store {
     /// Stores bytes and returns their hash. Storing bytes that are already present is a
     /// no-op.
     pub fn put(&self, bytes: &[u8]) -> Result<ContentHash> {
+        if self.read_only {
+            return Err(Error::ReadOnly {
+                path: self.root.clone(),
+            });
+        }
         let hash = ContentHash::of(bytes);
         let dest = self.path_of(&hash);
         // An existing object is trusted only if it still hashes right; a corrupt one is
-        // overwritten, or the task that found it corrupt would loop forever.
-        if dest.is_file() && self.get(&hash).is_ok() {
+        // overwritten, or the task that found it corrupt would loop forever. It is touched
+        // first: `flow gc` spares objects modified within its grace period, and this one
+        // is about to be recorded again. If gc removed it just now, it is written anew.
+        if dest.is_file() && touch(&dest) && self.get(&hash).is_ok() {
             return Ok(hash);
         }
         let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
@@ -135,7 +155,7 @@ impl Store {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                 return Err(Error::Missing(*hash));
             }
-            Err(e) => return Err(Error::Io { path, source: e }),
+            Err(error) => return Err(Error::Io { path, error }),
         };
         let actual = ContentHash::of(&bytes);
         if actual != *hash {
@@ -147,15 +167,26 @@ impl Store {
         Ok(bytes)
     }
 
-    /// Deletes an object (a corrupt one, or one no pipeline reaches). Missing is fine.
+    /// Deletes an object (a corrupt one, or one no pipeline reaches). Missing is fine. On a
+    /// read-only store this does nothing: a read-only cache is reported on, never repaired.
     pub fn remove(&self, hash: &ContentHash) -> Result<()> {
+        if self.read_only {
+            return Ok(());
+        }
         let path = self.path_of(hash);
         match fs::remove_file(&path) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                Err(Error::Io { path, source: e })
+            Err(error) if error.kind() != std::io::ErrorKind::NotFound => {
+                Err(Error::Io { path, error })
             }
             _ => Ok(()),
         }
+    }
+
+    /// When an object was last written or touched, if it exists.
+    pub fn modified(&self, hash: &ContentHash) -> Option<std::time::SystemTime> {
+        fs::metadata(self.path_of(hash))
+            .and_then(|m| m.modified())
+            .ok()
     }
 
     /// Every object hash in the store and its size in bytes.
@@ -175,6 +206,15 @@ impl Store {
         out.sort();
         Ok(out)
     }
+}
+
+/// Sets a file's modification time to now; `false` if it could not (e.g. it is gone).
+fn touch(path: &Path) -> bool {
+    File::options()
+        .write(true)
+        .open(path)
+        .and_then(|f| f.set_modified(std::time::SystemTime::now()))
+        .is_ok()
 }
 
 #[cfg(test)]
@@ -220,6 +260,38 @@ mod tests {
                 .next()
                 .is_none()
         );
+    }
+
+    #[test]
+    fn storing_existing_bytes_again_refreshes_their_age() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = Store::open(dir.path()).unwrap();
+        let h = s.put(b"old").unwrap();
+        let hour_ago = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+        File::options()
+            .write(true)
+            .open(s.path_of(&h))
+            .unwrap()
+            .set_modified(hour_ago)
+            .unwrap();
+        assert!(s.modified(&h).unwrap() <= hour_ago);
+        assert_eq!(s.put(b"old").unwrap(), h);
+        let age = s.modified(&h).unwrap().elapsed().unwrap_or_default();
+        assert!(age.as_secs() < 60, "touched: {age:?}");
+    }
+
+    #[test]
+    fn a_read_only_store_creates_writes_and_removes_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let h = Store::open(dir.path()).unwrap().put(b"kept").unwrap();
+        let ro = Store::open_read_only(dir.path());
+        assert!(matches!(ro.put(b"new"), Err(Error::ReadOnly { .. })));
+        ro.remove(&h).unwrap();
+        assert_eq!(ro.get(&h).unwrap(), b"kept");
+        let nothing = tempfile::tempdir().unwrap();
+        let gone = nothing.path().join("absent");
+        let _ = Store::open_read_only(&gone);
+        assert!(!gone.exists());
     }
 
     #[test]

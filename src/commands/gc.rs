@@ -1,4 +1,4 @@
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 
 use flow_engine::TaskKey;
 
@@ -6,17 +6,27 @@ use super::{Failure, Outcome, load_pipeline, open_existing_cache};
 use crate::cli::GcArgs;
 
 /// Objects younger than this are never removed: a concurrent run may have stored one and
-/// not yet recorded it.
+/// not yet recorded it (storing bytes that already exist touches them, so this holds for
+/// deduplicated objects too).
 const GRACE: std::time::Duration = std::time::Duration::from_secs(600);
 
 /// `flow gc PIPELINE...`: keep the results of every task the pipelines plan, plus the
-/// run-time tasks their retrain results point to; drop every other result and every
-/// artifact no kept result names.
+/// run-time tasks their retrain results point to, plus everything a live `flow run` holds
+/// and everything recorded since gc started; drop every other result and every artifact
+/// no kept result names.
 pub fn gc(a: GcArgs) -> Outcome {
+    // Anything recorded from now on is kept, whoever recorded it.
+    let since = flow_cache::now();
     let Some(cache) = open_existing_cache(&a.cache.cache)? else {
         println!("no cache at {}", a.cache.cache.display());
         return Ok(crate::exit_code::OK);
     };
+    if cache.is_read_only() {
+        return Err(Failure::BadInput(format!(
+            "error: the cache {} is read-only; gc needs to write to it",
+            a.cache.cache.display()
+        )));
+    }
     let mut keep: HashSet<TaskKey> = HashSet::new();
     for p in &a.pipelines {
         let pipeline = load_pipeline(p)?;
@@ -38,45 +48,43 @@ pub fn gc(a: GcArgs) -> Outcome {
             dynamic.insert(k);
         }
     }
+    // Every registered task's inputs: a live run also holds what is computed from it.
+    let mut inputs: HashMap<TaskKey, Vec<TaskKey>> = HashMap::new();
     for t in index.all_tasks().map_err(anyhow::Error::from)? {
-        if let Ok(spec) = flow_engine::TaskSpec::from_row(&t)
-            && spec.fingerprint.inputs.iter().any(|i| dynamic.contains(i))
-            && spec.stage() == "truth"
-        {
-            dynamic.insert(spec.key());
+        if let Ok(spec) = flow_engine::TaskSpec::from_row(&t) {
+            if spec.fingerprint.inputs.iter().any(|i| dynamic.contains(i))
+                && spec.stage() == "truth"
+            {
+                dynamic.insert(spec.key());
+            }
+            inputs.insert(spec.key(), spec.fingerprint.inputs.clone());
         }
     }
     keep.extend(dynamic);
-    let mut dropped = 0;
-    let mut kept_artifacts = HashSet::new();
-    for r in &results {
-        if keep.contains(&r.key) {
-            kept_artifacts.insert(r.artifact);
-        } else {
-            index.forget(&r.key).map_err(anyhow::Error::from)?;
-            dropped += 1;
-        }
-    }
-    // A run may be writing right now: keep every artifact recorded since the snapshot above
-    // and every object younger than the grace period (stored, but perhaps not yet recorded).
+    // One transaction decides: live runs' root sets are read in it, so a run either
+    // registered before (and is spared) or registers after (and sees what is gone).
+    let forgotten = index
+        .forget_unreachable(&keep, &inputs, since)
+        .map_err(anyhow::Error::from)?;
+    // Artifacts named by any result now, including ones recorded since the snapshot above.
+    let kept_artifacts: HashSet<_> = index
+        .all_results()
+        .map_err(anyhow::Error::from)?
+        .into_iter()
+        .map(|r| r.artifact)
+        .collect();
     let now = std::time::SystemTime::now();
-    kept_artifacts.extend(
-        index
-            .all_results()
-            .map_err(anyhow::Error::from)?
-            .into_iter()
-            .map(|r| r.artifact),
-    );
     let mut freed = 0u64;
     let mut removed = 0;
     for (hash, size) in cache.store().list().map_err(anyhow::Error::from)? {
         if kept_artifacts.contains(&hash) {
             continue;
         }
-        let young = std::fs::metadata(cache.store().path_of(&hash))
-            .and_then(|m| m.modified())
-            .map(|t| now.duration_since(t).map(|d| d < GRACE).unwrap_or(true))
-            .unwrap_or(true);
+        // Stored but perhaps not yet recorded: unknown age counts as young.
+        let young = cache
+            .store()
+            .modified(&hash)
+            .is_none_or(|t| now.duration_since(t).map(|d| d < GRACE).unwrap_or(true));
         if !young {
             cache.store().remove(&hash).map_err(anyhow::Error::from)?;
             freed += size;
@@ -84,8 +92,15 @@ pub fn gc(a: GcArgs) -> Outcome {
         }
     }
     println!(
-        "dropped {dropped} results and {removed} artifacts ({:.1} MiB)",
+        "dropped {} results and {removed} artifacts ({:.1} MiB)",
+        forgotten.dropped,
         freed as f64 / 1048576.0
     );
+    if forgotten.held > 0 {
+        println!(
+            "kept {} results that {} live run(s) hold or that were recorded while gc ran",
+            forgotten.held, forgotten.live_runs
+        );
+    }
     Ok(crate::exit_code::OK)
 }

@@ -124,10 +124,7 @@ pub fn load_pipeline(path: &Path) -> Result<flow_stages::pipeline::Pipeline, Fai
 }
 
 /// Opens the cache for commands that only read: `None` when it does not exist yet, so
-/// that reading never creates it.
-pub fn open_existing_cache(dir: &Path) -> anyhow::Result<Option<flow_engine::Cache>> {
-    if !dir.join("index.sqlite").is_file() {
-        return Ok(None);
-    }
-    Ok(Some(flow_engine::Cache::open(dir)?))
+/// that reading never creates it; read-only when it cannot be written.
+pub fn open_existing_cache(dir: &Path) -> Result<Option<flow_engine::Cache>, Failure> {
+    flow_engine::Cache::open_existing(dir).map_err(|e| run::cache_failure(dir, e))
 }

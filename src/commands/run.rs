@@ -22,10 +22,16 @@ pub fn run(a: RunArgs, quiet: bool) -> Outcome {
     let expanded = pipeline.expand().map_err(|e| Failure::Other(e.into()))?;
 
     // Only now, with every input checked, is the cache touched.
-    let cache = Arc::new(
-        Cache::open(&a.cache.cache)
-            .with_context(|| format!("opening cache {}", a.cache.cache.display()))?,
-    );
+    let cache =
+        Arc::new(Cache::open(&a.cache.cache).map_err(|e| cache_failure(&a.cache.cache, e))?);
+    // Held until this function returns: `flow gc` spares every result of the plan.
+    let plan_keys: Vec<flow_engine::TaskKey> = expanded.dag.tasks().map(|t| t.key()).collect();
+    let _live = cache
+        .index()
+        .begin_run(&flow_cache::Owner::current(), &plan_keys)
+        .map_err(anyhow::Error::from)?;
+    let out_dir = a.out.join(&pipeline.name);
+    let results = ResultsDir::prepare(&out_dir, &expanded.report)?;
     let cancel = Arc::new(AtomicBool::new(false));
     install_ctrlc(cancel.clone());
     let progress = Arc::new(Progress::new(quiet));
@@ -43,39 +49,46 @@ pub fn run(a: RunArgs, quiet: bool) -> Outcome {
     if std::env::var_os("FLOW_REVERSE_READY").is_some() {
         builder = builder.reverse_ready(true); // determinism tests: start ready tasks in reverse
     }
-    let summary = builder
-        .build()
-        .execute(&expanded.dag, &runner)
-        .map_err(|e| Failure::Other(e.into()))?;
+    let summary = match builder.build().execute(&expanded.dag, &runner) {
+        Ok(s) => s,
+        Err(e) => {
+            let e = anyhow::Error::from(e);
+            let _ = results.write_run_json(
+                &RunSummary::default(),
+                Status::Failed,
+                Some(&format!("{e:#}")),
+            );
+            return Err(Failure::Other(e));
+        }
+    };
     progress.finish();
-
-    let out_dir = a.out.join(&pipeline.name);
-    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    write_run_json(&out_dir, &summary)?;
 
     for (label, error) in &summary.failures {
         eprintln!("error: task `{label}` failed: {error}");
     }
     let complete = summary.failures.is_empty() && !summary.interrupted && summary.not_run == 0;
     if complete {
-        let report = cache
-            .index()
-            .result(&expanded.report)
-            .map_err(anyhow::Error::from)?
-            .context("report missing")?;
-        let bytes = cache
-            .store()
-            .get(&report.artifact)
-            .map_err(anyhow::Error::from)?;
-        let files: ReportFiles = serde_json::from_slice(&bytes).context("decoding the report")?;
-        for (name, content) in &files.files {
-            let p = out_dir.join(name);
-            std::fs::write(&p, content).with_context(|| format!("writing {}", p.display()))?;
-        }
+        let files = match report_files(&cache, &expanded.report)
+            .and_then(|files| results.write_files(&files).map(|()| files))
+        {
+            Ok(files) => files,
+            Err(e) => {
+                let _ = results.write_run_json(&summary, Status::Failed, Some(&format!("{e:#}")));
+                return Err(e.into());
+            }
+        };
+        results.write_run_json(&summary, Status::Complete, None)?;
         if let Some(md) = files.files.get("summary.md") {
             println!("{md}");
         }
         println!("results in {}", out_dir.display());
+    } else {
+        let status = if summary.interrupted {
+            Status::Interrupted
+        } else {
+            Status::Failed
+        };
+        results.write_run_json(&summary, status, None)?;
     }
     println!("{}", summary.line());
     if !complete && summary.failures.is_empty() && !summary.interrupted {
@@ -95,24 +108,173 @@ pub fn run(a: RunArgs, quiet: bool) -> Outcome {
     })
 }
 
-fn write_run_json(dir: &Path, s: &RunSummary) -> anyhow::Result<()> {
-    let pick = |f: fn(&flow_engine::StageCounts) -> usize| -> BTreeMap<&str, usize> {
-        s.stages
-            .iter()
-            .map(|(k, c)| (k.as_str(), f(c)))
-            .filter(|(_, n)| *n > 0)
-            .collect()
-    };
-    let v = serde_json::json!({
-        "tasks": s.tasks,
-        "cached": pick(|c| c.cached),
-        "executed": pick(|c| c.executed),
-        "failed": pick(|c| c.failed),
-        "interrupted": s.interrupted,
-    });
-    let p = dir.join("run.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&v)? + "\n")
-        .with_context(|| format!("writing {}", p.display()))
+/// The opening error of the cache in the user's terms: a path that is a file or a cache
+/// that cannot be written is bad input (exit 2).
+pub(super) fn cache_failure(dir: &Path, e: flow_cache::Error) -> Failure {
+    match e {
+        flow_cache::Error::NotADirectory { .. } => Failure::BadInput(format!(
+            "error: --cache {} is a file, expected a directory",
+            dir.display()
+        )),
+        flow_cache::Error::ReadOnly { .. } => Failure::BadInput(format!(
+            "error: the cache {} is read-only (not writable here, or {} is set); \
+             `flow run` must write to it: pass --cache DIR for a writable one",
+            dir.display(),
+            flow_cache::READ_ONLY_ENV
+        )),
+        e => Failure::Other(
+            anyhow::Error::from(e).context(format!("opening cache {}", dir.display())),
+        ),
+    }
+}
+
+/// The report's files, read back from the cache.
+fn report_files(cache: &Cache, report: &flow_engine::TaskKey) -> anyhow::Result<ReportFiles> {
+    let row = cache
+        .index()
+        .result(report)
+        .map_err(anyhow::Error::from)?
+        .context("report missing")?;
+    let bytes = cache
+        .store()
+        .get(&row.artifact)
+        .map_err(anyhow::Error::from)?;
+    serde_json::from_slice(&bytes).context("decoding the report")
+}
+
+/// What `run.json` says of the run.
+#[derive(Clone, Copy)]
+enum Status {
+    Running,
+    Complete,
+    Failed,
+    Interrupted,
+}
+
+impl Status {
+    fn as_str(self) -> &'static str {
+        match self {
+            Status::Running => "running",
+            Status::Complete => "complete",
+            Status::Failed => "failed",
+            Status::Interrupted => "interrupted",
+        }
+    }
+}
+
+/// `results/<name>/`, kept so that every file in it belongs to the plan its `run.json`
+/// names (`report`, the report task's key). Files of another plan are moved to
+/// `results/<name>.previous/` before the run starts, so a run that fails, is interrupted
+/// or is killed never leaves them beside its own `run.json`. Each file is written to a
+/// hidden temporary name, synced and renamed into place, `run.json` last.
+struct ResultsDir {
+    dir: std::path::PathBuf,
+    report: flow_engine::TaskKey,
+    /// Where an older plan's files are, if anywhere.
+    previous: Option<std::path::PathBuf>,
+}
+
+impl ResultsDir {
+    fn prepare(dir: &Path, report: &flow_engine::TaskKey) -> anyhow::Result<ResultsDir> {
+        let name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let previous = dir.with_file_name(format!("{name}.previous"));
+        if dir.is_dir() {
+            let theirs = std::fs::read(dir.join("run.json"))
+                .ok()
+                .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+                .and_then(|v| v["report"].as_str().map(str::to_string));
+            let mut others = false;
+            for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+                let e = e.with_context(|| format!("reading {}", dir.display()))?;
+                let n = e.file_name().to_string_lossy().into_owned();
+                if n.starts_with('.') && n.contains(".tmp-") {
+                    let _ = std::fs::remove_file(e.path()); // a write cut short
+                } else if n != "run.json" {
+                    others = true;
+                }
+            }
+            if others && theirs.as_deref() != Some(report.to_hex().as_str()) {
+                if previous.exists() {
+                    std::fs::remove_dir_all(&previous)
+                        .with_context(|| format!("removing {}", previous.display()))?;
+                }
+                std::fs::rename(dir, &previous).with_context(|| {
+                    format!("moving {} aside to {}", dir.display(), previous.display())
+                })?;
+                tracing::info!("results of another plan moved to {}", previous.display());
+            }
+        }
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let results = ResultsDir {
+            dir: dir.to_path_buf(),
+            report: *report,
+            previous: previous.is_dir().then_some(previous),
+        };
+        results.write_run_json(&RunSummary::default(), Status::Running, None)?;
+        Ok(results)
+    }
+
+    fn write_files(&self, files: &ReportFiles) -> anyhow::Result<()> {
+        for (name, content) in &files.files {
+            self.write(name, content.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// `run.json`: the counts, the status, and the plan the folder's files belong to.
+    fn write_run_json(
+        &self,
+        s: &RunSummary,
+        status: Status,
+        error: Option<&str>,
+    ) -> anyhow::Result<()> {
+        let pick = |f: fn(&flow_engine::StageCounts) -> usize| -> BTreeMap<&str, usize> {
+            s.stages
+                .iter()
+                .map(|(k, c)| (k.as_str(), f(c)))
+                .filter(|(_, n)| *n > 0)
+                .collect()
+        };
+        let mut v = serde_json::json!({
+            "status": status.as_str(),
+            "complete": matches!(status, Status::Complete),
+            "report": self.report.to_hex(),
+            "tasks": s.tasks,
+            "cached": pick(|c| c.cached),
+            "executed": pick(|c| c.executed),
+            "failed": pick(|c| c.failed),
+            "interrupted": s.interrupted,
+        });
+        if let Some(p) = &self.previous {
+            v["previous"] = p.display().to_string().into();
+        }
+        if let Some(e) = error {
+            v["error"] = e.into();
+        }
+        self.write(
+            "run.json",
+            (serde_json::to_string_pretty(&v)? + "\n").as_bytes(),
+        )
+    }
+
+    /// Write to a temporary name, sync, rename, sync the folder: a reader (or a crash)
+    /// sees the old file or the whole new one, never a torn one.
+    fn write(&self, name: &str, bytes: &[u8]) -> anyhow::Result<()> {
+        use std::io::Write;
+        let dest = self.dir.join(name);
+        let tmp = self.dir.join(format!(".{name}.tmp-{}", std::process::id()));
+        let written = std::fs::File::create(&tmp)
+            .and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()))
+            .and_then(|()| std::fs::rename(&tmp, &dest))
+            .and_then(|()| std::fs::File::open(&self.dir).and_then(|d| d.sync_all()));
+        if written.is_err() {
+            let _ = std::fs::remove_file(&tmp);
+        }
+        written.with_context(|| format!("writing {}", dest.display()))
+    }
 }
 
 /// First Ctrl-C: stop starting tasks, let running ones finish and record. Second: leave now
