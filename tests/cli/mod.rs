@@ -5,5 +5,6 @@ mod bad_yaml;
 mod env;
 mod pipelines;
 mod run;
+mod safety;
 mod shipped;
 mod util;

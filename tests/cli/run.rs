@@ -12,7 +12,7 @@ use super::pipelines::{SMALL, SMALL_AHS, SMALL_K, SMALL_SELECTORS, longer};
 use super::util::{Sandbox, text};
 
 /// Every file of `<sandbox>/results/<name>/` except `run.json`, by name.
-fn results(dir: &Path, name: &str) -> BTreeMap<String, Vec<u8>> {
+pub(super) fn results(dir: &Path, name: &str) -> BTreeMap<String, Vec<u8>> {
     results_in(&dir.join("results").join(name))
 }
 
@@ -33,19 +33,19 @@ fn results_in(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     out
 }
 
-fn run_json(dir: &Path, name: &str) -> Value {
+pub(super) fn run_json(dir: &Path, name: &str) -> Value {
     serde_json::from_slice(&std::fs::read(dir.join("results").join(name).join("run.json")).unwrap())
         .unwrap()
 }
 
-fn total(v: &Value, field: &str) -> u64 {
+pub(super) fn total(v: &Value, field: &str) -> u64 {
     v[field]
         .as_object()
         .map(|m| m.values().map(|n| n.as_u64().unwrap()).sum())
         .unwrap_or(0)
 }
 
-fn ok_run(sb: &Sandbox, args: &[&str]) -> (String, String) {
+pub(super) fn ok_run(sb: &Sandbox, args: &[&str]) -> (String, String) {
     let out = sb.run(args);
     let t = text(&out);
     assert_eq!(
@@ -58,7 +58,7 @@ fn ok_run(sb: &Sandbox, args: &[&str]) -> (String, String) {
     t
 }
 
-fn plan_json(sb: &Sandbox, file: &str) -> Value {
+pub(super) fn plan_json(sb: &Sandbox, file: &str) -> Value {
     let (out, _) = ok_run(sb, &["plan", file, "--json"]);
     serde_json::from_str(&out).unwrap()
 }
