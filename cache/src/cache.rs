@@ -27,9 +27,13 @@ impl Cache {
                 e.kind(),
                 std::io::ErrorKind::AlreadyExists | std::io::ErrorKind::NotADirectory
             ) {
-                Error::NotADirectory {
-                    path: root.to_path_buf(),
-                }
+                // Name the file in the way: `root` itself or one of its parents.
+                let file = root
+                    .ancestors()
+                    .find(|a| a.is_file())
+                    .unwrap_or(root)
+                    .to_path_buf();
+                Error::NotADirectory { path: file }
             } else if is_read_only_error(&e) {
                 Error::ReadOnly {
                     path: root.to_path_buf(),
@@ -161,7 +165,10 @@ mod tests {
             );
         }
         let e = Cache::open(&f.join("below")).unwrap_err();
-        assert!(matches!(e, Error::NotADirectory { .. }), "{e}");
+        assert!(
+            matches!(&e, Error::NotADirectory { path } if *path == f),
+            "{e}"
+        );
     }
 
     #[test]

@@ -112,9 +112,14 @@ pub fn run(a: RunArgs, quiet: bool) -> Outcome {
 /// that cannot be written is bad input (exit 2).
 pub(super) fn cache_failure(dir: &Path, e: flow_cache::Error) -> Failure {
     match e {
-        flow_cache::Error::NotADirectory { .. } => Failure::BadInput(format!(
+        flow_cache::Error::NotADirectory { path } if path == dir => Failure::BadInput(format!(
             "error: --cache {} is a file, expected a directory",
             dir.display()
+        )),
+        flow_cache::Error::NotADirectory { path } => Failure::BadInput(format!(
+            "error: --cache {}: {} is a file, expected a directory",
+            dir.display(),
+            path.display()
         )),
         flow_cache::Error::ReadOnly { .. } => Failure::BadInput(format!(
             "error: the cache {} is read-only (not writable here, or {} is set); \

@@ -15,7 +15,7 @@ use super::util::{Sandbox, text};
 /// The key of a pipeline's report task: the plan `run.json` names.
 fn report_key(sb: &Sandbox, file: &str) -> String {
     let plan = plan_json(sb, file);
-    let report = plan["tasks"]
+    plan["tasks"]
         .as_array()
         .unwrap()
         .iter()
@@ -23,8 +23,7 @@ fn report_key(sb: &Sandbox, file: &str) -> String {
         .unwrap()["key"]
         .as_str()
         .unwrap()
-        .to_string();
-    report
+        .to_string()
 }
 
 /// Names of the files in a folder.
@@ -358,7 +357,7 @@ fn a_damaged_index_names_the_file_and_the_way_back() {
         assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
         assert!(
             err.contains("damaged")
-                && err.contains(&format!("mv .flow/index.sqlite .flow/index.sqlite.damaged"))
+                && err.contains("mv .flow/index.sqlite .flow/index.sqlite.damaged")
                 && err.contains("objects/ are kept"),
             "{args:?}: {err}"
         );
@@ -399,7 +398,10 @@ fn a_cache_path_that_is_a_file_is_bad_input() {
     // A directory below a file is no better.
     let out = sb.run(&["run", "p.yaml", "--cache", "afile/sub"]);
     assert_eq!(out.status.code(), Some(2), "{}", text(&out).1);
-    assert_said_once(&text(&out).1);
+    assert_eq!(
+        text(&out).1.trim(),
+        "error: --cache afile/sub: afile is a file, expected a directory"
+    );
 }
 
 #[test]
