@@ -7,6 +7,7 @@ mod env;
 mod output;
 mod pipelines;
 mod run;
+mod safety;
 mod shipped;
 mod util;
 mod why;
