@@ -120,6 +120,7 @@ fn write_run_json(dir: &Path, s: &RunSummary) -> anyhow::Result<()> {
 fn install_ctrlc(cancel: Arc<AtomicBool>) {
     let _ = ctrlc::set_handler(move || {
         if cancel.swap(true, Ordering::SeqCst) {
+            flow_stages::algo::kill_running_commands();
             std::process::exit(exit_code::INTERRUPTED);
         }
         eprintln!("\ninterrupting: waiting for running tasks to finish (Ctrl-C again to stop now)");

@@ -2,6 +2,7 @@
 
 mod algorithms;
 mod bad_yaml;
+mod command;
 mod env;
 mod pipelines;
 mod run;

@@ -17,7 +17,10 @@ mod pois;
 
 use rand_chacha::ChaCha20Rng;
 
-pub use command::{CommandContext, train_command};
+pub use command::{
+    CommandContext, CommandOutcome, DepFile, MAX_DEP_BYTES, MAX_DEP_FILES, check as check_command,
+    dependency_files, kill_running_commands, train_command,
+};
 pub use params::{
     ALGORITHMS, AlgoConfig, BcParams, BcqParams, CommandParams, HorizonParams, MbsqiParams,
     MopoParams, PmdpParams, PoisParams,

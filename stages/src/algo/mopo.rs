@@ -505,21 +505,21 @@ mod tests {
         crate::algo::horizon::train(&crate::algo::HorizonParams { h: 6 }, &data, &mut rng).unwrap();
         println!("horizon (h 6): {:.3} s", t.elapsed().as_secs_f64());
         let dir = std::env::temp_dir().join(format!("flow-timing-{}", std::process::id()));
-        let script = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../examples/command/train.py");
-        let cp = crate::algo::CommandParams {
-            command: "python3 {script} --train {train} --policy {policy} --smoothing 1".into(),
-            vars: [(
-                "script".to_string(),
-                serde_json::json!(script.to_string_lossy()),
-            )]
-            .into_iter()
-            .collect(),
-        };
+        let script = std::fs::read(
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("../examples/command/train.py"),
+        )
+        .unwrap();
+        let mut cp = crate::algo::CommandParams::new(
+            "python3 {script} --train {train} --policy {policy} --smoothing 1",
+        );
+        cp.script = Some("train.py".into());
         let ctx = crate::algo::CommandContext {
             workdir: dir.clone(),
             ah_label: "timing".into(),
             seed: 0,
+            deps: vec![("train.py".into(), script.as_slice())],
+            cancelled: &|| false,
         };
         let t = std::time::Instant::now();
         match crate::algo::train_command(&cp, &data, &ctx) {

@@ -217,15 +217,59 @@ impl HorizonParams {
     }
 }
 
-/// A user's own training program. `command` is a template: `{train}` and `{policy}` are
-/// the input and output files, every other `{name}` is a parameter of this AH pair.
+/// A user's own training program; the protocol is in [`crate::algo::command`]. `command`
+/// is a template: `{train}`, `{policy}` and `{seed}` are filled by flow, `{script}` by the
+/// `script` path, every other `{name}` by the parameter `name` of this AH pair.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CommandParams {
-    /// The command line template, run by `sh -c`.
+    /// The command line template, run by `sh -c` in the task's work directory.
     pub command: String,
+    /// The program, relative to the pipeline file's folder. It is a dependency like every
+    /// `deps` entry (its bytes enter the key) and `{script}` gives its path.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub script: Option<String>,
+    /// Further files or folders the command reads, relative to the pipeline file's folder.
+    /// Each appears at the same relative path inside the work directory.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub deps: Vec<String>,
+    /// Seconds the command may run before its process group is killed. The default is
+    /// left out of the canonical form, so pairs that do not set it keep a short id.
+    #[serde(
+        default = "CommandParams::timeout_default",
+        skip_serializing_if = "CommandParams::is_default_timeout"
+    )]
+    pub timeout: f64,
     /// The remaining parameters, substituted into the template by name.
     #[serde(flatten)]
     pub vars: std::collections::BTreeMap<String, serde_json::Value>,
+}
+
+impl CommandParams {
+    /// `timeout` when the pair does not set one: one hour.
+    pub const TIMEOUT_DEFAULT: f64 = 3600.0;
+    /// The largest `timeout` accepted: one week. A longer run is better split or given
+    /// its own tool than left to a pipeline nobody watches.
+    pub const TIMEOUT_MAX: f64 = 7.0 * 24.0 * 3600.0;
+
+    /// A pair running `command` with no script, no dependencies, no parameters and the
+    /// default timeout.
+    pub fn new(command: impl Into<String>) -> CommandParams {
+        CommandParams {
+            command: command.into(),
+            script: None,
+            deps: Vec::new(),
+            timeout: Self::TIMEOUT_DEFAULT,
+            vars: Default::default(),
+        }
+    }
+
+    fn timeout_default() -> f64 {
+        Self::TIMEOUT_DEFAULT
+    }
+
+    fn is_default_timeout(t: &f64) -> bool {
+        *t == Self::TIMEOUT_DEFAULT
+    }
 }
 
 /// One algorithm with complete, checked hyperparameters: an AH pair.
@@ -388,9 +432,7 @@ impl AlgoConfig {
                 pos("batch", p.batch > 0, "must be positive")
             }
             AlgoConfig::Horizon(p) => pos("h", (1..=6).contains(&p.h), "must be in 1..=6"),
-            AlgoConfig::Command(p) => {
-                pos("command", !p.command.trim().is_empty(), "must not be empty")
-            }
+            AlgoConfig::Command(p) => super::command::check(p),
         }
     }
 }

@@ -1,7 +1,7 @@
 use flow_engine::{Stage, StageError, TaskContext};
 use serde::Deserialize;
 
-use crate::algo::{self, AlgoConfig, CommandContext};
+use crate::algo::{self, AlgoConfig, CommandContext, CommandOutcome};
 use crate::data::{Dataset, Policy};
 
 /// Trains one AH pair on one subset. The output is a [`Policy`] (a full table for tabular
@@ -28,12 +28,21 @@ impl Stage for TrainStage {
         let data: Dataset = ctx.input_json(0)?;
         let policy: Policy = match &cfg {
             AlgoConfig::Command(c) => {
+                // Interim until the planner records `script`/`deps` as inputs: no files.
                 let cctx = CommandContext {
                     workdir: ctx.scratch_dir()?,
                     ah_label: crate::pipeline::ah_id(&cfg),
                     seed: ctx.seed(),
+                    deps: Vec::new(),
+                    cancelled: &|| ctx.cancelled(),
                 };
-                algo::train_command(c, &data, &cctx)
+                match algo::train_command(c, &data, &cctx) {
+                    Ok(CommandOutcome::Trained(p)) => Ok(p),
+                    Ok(CommandOutcome::Cancelled) => {
+                        return Err(flow_engine::Error::Interrupted.into());
+                    }
+                    Err(e) => Err(e),
+                }
             }
             _ => algo::train(&cfg, &data, &mut ctx.rng()),
         }

@@ -1,0 +1,289 @@
+//! `command`: a user's own training algorithm, run as an external program.
+//!
+//! # Protocol
+//!
+//! 0. **Inputs are hermetic.** `script:` and every `deps:` entry are paths relative to
+//!    the pipeline file's folder (absolute paths, `..` components and flow's own file
+//!    names below are refused). At load time the planner lists them with
+//!    [`dependency_files`] (folders walked recursively, symbolic links followed) and
+//!    records each file's bytes in the cache like a CSV dataset, as inputs of the train
+//!    task: editing `train.py` changes the task's key, and nothing depends on the shell's
+//!    working directory. Before the command runs, flow writes those bytes at the same
+//!    relative paths inside the task's private, fresh work directory (mode 0755).
+//! 1. flow writes the training data to `{train}` = `<workdir>/train.json`:
+//!
+//!    ```json
+//!    {"domain": "sepsis-pomdp", "n_obs": 144, "n_actions": 8,
+//!     "trajectories": [{"id": 0, "steps": [
+//!         {"obs": 17, "features": [1.0, 0.0, ...], "action": 3, "reward": 0.0,
+//!          "behavior": [0.01, ...], "full_state": 170}]}]}
+//!    ```
+//!
+//!    `domain` is `sepsis-pomdp`, `sepsis-mdp` or `chain`; `n_obs`/`n_actions` are the
+//!    domain's table size; each trajectory lists its steps in time order, the next
+//!    observation of a step is the following step's and the last step ends the episode.
+//!    `full_state` appears only when known. This is the serde form of [`Dataset`]'s
+//!    trajectories.
+//! 2. flow runs `sh -c <command>` **in the work directory**, stdin closed, stdout and
+//!    stderr going to `<workdir>/stdout.log` and `<workdir>/stderr.log`. Before that,
+//!    every placeholder in the template is replaced: `{train}` and `{policy}` by the
+//!    absolute paths (single-quoted for the shell when they contain anything beyond
+//!    `[A-Za-z0-9_./-]`), `{seed}` by the task's seed, `{script}` by the script's
+//!    normalised relative path (so `python3 {script}` finds it in the work directory),
+//!    and `{name}` by the AH pair's parameter `name`: numbers print canonically (`3`,
+//!    `0.5`), booleans as `true`/`false`, strings as-is (so they may hold shell syntax).
+//!    `{{` and `}}` give literal braces; `${...}` is left to the shell; braces that do
+//!    not enclose a bare `[A-Za-z0-9_]+` name are copied unchanged. [`check`] refuses,
+//!    at load time, an unknown placeholder, a parameter named `train`, `policy` or
+//!    `seed`, an array, object or null parameter used as a placeholder, and `{timeout}`
+//!    or `{deps}` (settings, not placeholders).
+//! 3. The command may run for `timeout` seconds ([`CommandParams::TIMEOUT_DEFAULT`] =
+//!    3600 unless set; more than 0 and at most [`CommandParams::TIMEOUT_MAX`] = one
+//!    week). It is the leader of its own process group. flow waits for it alone, not for
+//!    what it leaves in the background; when it exits, times out, or the run is
+//!    interrupted (first Ctrl-C), whatever is left of its group gets SIGTERM, then
+//!    SIGKILL 2 s later (`process::GRACE`). A second Ctrl-C calls [`kill_running_commands`].
+//! 4. A non-zero exit status is an error. Otherwise flow reads `{policy}`:
+//!
+//!    ```json
+//!    {"n_obs": 144, "n_actions": 8, "probs": [[0.125, ...], ...]}
+//!    ```
+//!
+//!    `probs` has `n_obs` rows (one per observation index, in order) of `n_actions`
+//!    non-negative finite numbers summing to 1 within 1e-6; both sizes must equal the
+//!    domain's. The values are kept exactly as written.
+//! 5. The work directory is removed when the task ends, however it ends.
+//!
+//! Every failure is an [`Error::Command`] with the AH label and the tail (last 8 KiB) of
+//! the command's standard error; only that tail is ever read into memory. Continuous
+//! domains (TutorBot) are not supported: a command would have to return a network, which
+//! this protocol does not describe. `examples/command/` holds a reference script and the
+//! same description.
+
+mod deps;
+mod policy;
+mod process;
+mod template;
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+pub use deps::{DepFile, MAX_DEP_BYTES, MAX_DEP_FILES, dependency_files};
+pub use process::kill_running_commands;
+
+use super::params::CommandParams;
+use crate::data::{Dataset, Policy};
+use crate::error::{Error, Result};
+
+/// What a command task gets from the train stage.
+pub struct CommandContext<'a> {
+    /// A scratch directory owned by this task. It is emptied before the command runs and
+    /// removed when [`train_command`] returns.
+    pub workdir: PathBuf,
+    /// The AH pair's label, for error messages.
+    pub ah_label: String,
+    /// Seed derived from the task key, offered to the command as `{seed}`.
+    pub seed: u64,
+    /// The recorded dependency files as (path relative to the pipeline folder, bytes):
+    /// the `rel` of each [`DepFile`] the planner listed, with the bytes of the matching
+    /// `file` input of the task. Written at those paths in the work directory.
+    pub deps: Vec<(String, &'a [u8])>,
+    /// Whether the run is being interrupted (the train stage passes
+    /// `TaskContext::cancelled`); polled every 50 ms while the command runs.
+    pub cancelled: &'a dyn Fn() -> bool,
+}
+
+/// How a command task ended without failing.
+#[derive(Debug)]
+pub enum CommandOutcome {
+    /// The command wrote a valid policy: a [`Policy::Table`] of the domain's size.
+    Trained(Policy),
+    /// The run was interrupted; the command's group was killed and nothing is to be
+    /// stored. The stage should report an interruption, not a failure.
+    Cancelled,
+}
+
+/// A refused parameter: its YAML name and why.
+#[derive(Debug, PartialEq)]
+struct Invalid {
+    field: String,
+    msg: String,
+}
+
+impl Invalid {
+    fn new(field: &str, msg: String) -> Invalid {
+        Invalid {
+            field: field.to_string(),
+            msg,
+        }
+    }
+}
+
+impl From<Invalid> for Error {
+    fn from(e: Invalid) -> Error {
+        Error::Param {
+            field: e.field,
+            msg: e.msg,
+        }
+    }
+}
+
+/// The file names of the protocol inside the work directory (see [`deps::FLOW_FILES`]).
+const TRAIN_FILE: &str = "train.json";
+const POLICY_FILE: &str = "policy.json";
+const STDOUT_FILE: &str = "stdout.log";
+const STDERR_FILE: &str = "stderr.log";
+/// How much of the command's stderr is kept in an error.
+const STDERR_TAIL: u64 = 8 * 1024;
+
+/// Every load-time rule of a command pair, without touching the disk or running
+/// anything: a non-empty command; `timeout` in (0, [`CommandParams::TIMEOUT_MAX`]];
+/// `script`/`deps` relative paths inside the pipeline folder; and the template rules of
+/// the protocol (step 2). Errors are [`Error::Param`] whose `field` is the parameter at
+/// fault (`command` for the template itself, `script`, `deps`, `timeout`, or the name
+/// of a reserved or unsubstitutable parameter). `AlgoConfig::check` calls it, so every
+/// `AlgoConfig::from_params` of a command pair does.
+pub fn check(p: &CommandParams) -> Result<()> {
+    if p.command.trim().is_empty() {
+        return Err(Invalid::new("command", "must not be empty".into()).into());
+    }
+    if !(p.timeout.is_finite() && p.timeout > 0.0 && p.timeout <= CommandParams::TIMEOUT_MAX) {
+        return Err(Invalid::new(
+            "timeout",
+            format!(
+                "must be more than 0 and at most {} seconds (one week), got {}",
+                CommandParams::TIMEOUT_MAX,
+                p.timeout
+            ),
+        )
+        .into());
+    }
+    deps::check_paths(p)?;
+    template::check(p)?;
+    Ok(())
+}
+
+/// Runs the user's command on `data` (see the module docs) and reads back its policy, a
+/// [`Policy::Table`] of `(domain n_obs, domain n_actions)`.
+pub fn train_command(
+    p: &CommandParams,
+    data: &Dataset,
+    ctx: &CommandContext<'_>,
+) -> Result<CommandOutcome> {
+    let fail = |msg: String, stderr: String| Error::Command {
+        ah: ctx.ah_label.clone(),
+        msg,
+        stderr,
+    };
+    let Some(n_obs) = data.n_obs() else {
+        return Err(fail(
+            format!(
+                "domain {} has continuous observations; commands can only return tables",
+                data.domain.name()
+            ),
+            String::new(),
+        ));
+    };
+    let n_actions = data.n_actions();
+    check(p).map_err(|e| fail(e.to_string(), String::new()))?;
+    if let Some(script) = &p.script {
+        let rel = deps::rel_path(script).unwrap_or_default();
+        if !ctx
+            .deps
+            .iter()
+            .any(|(d, _)| deps::rel_path(d).is_ok_and(|d| d == rel))
+        {
+            return Err(fail(
+                format!(
+                    "the script `{script}` is not among the task's recorded files; the \
+                     planner must ingest it (see `dependency_files`)"
+                ),
+                String::new(),
+            ));
+        }
+    }
+
+    let work = WorkDir::fresh(&ctx.workdir)?;
+    deps::materialise(work.path(), &ctx.deps).map_err(|m| fail(m, String::new()))?;
+    let train_path = work.path().join(TRAIN_FILE);
+    let policy_path = work.path().join(POLICY_FILE);
+    let stderr_path = work.path().join(STDERR_FILE);
+    policy::write_train(&train_path, data, n_obs, n_actions)?;
+    let cmdline = template::expand(p, &train_path, &policy_path, ctx.seed)
+        .map_err(|e| fail(Error::from(e).to_string(), String::new()))?;
+
+    let ended = process::run(
+        &process::REGISTRY,
+        &cmdline,
+        work.path(),
+        &work.path().join(STDOUT_FILE),
+        &stderr_path,
+        Duration::from_secs_f64(p.timeout),
+        ctx.cancelled,
+    )
+    .map_err(|e| {
+        fail(
+            format!("could not start `sh -c {cmdline}`: {e}"),
+            String::new(),
+        )
+    })?;
+    let stderr = process::tail(&stderr_path, STDERR_TAIL);
+    match ended {
+        process::Ended::Cancelled => return Ok(CommandOutcome::Cancelled),
+        process::Ended::TimedOut => {
+            return Err(fail(
+                format!(
+                    "`{cmdline}` was still running after {} s (`timeout`); its process \
+                     group was killed",
+                    p.timeout
+                ),
+                stderr,
+            ));
+        }
+        process::Ended::Exited(status) if !status.success() => {
+            let status = match status.code() {
+                Some(c) => format!("exit status {c}"),
+                None => "a signal".to_string(),
+            };
+            return Err(fail(format!("`{cmdline}` ended with {status}"), stderr));
+        }
+        process::Ended::Exited(_) => {}
+    }
+    match policy::read_policy(&policy_path, n_obs, n_actions) {
+        Ok(policy) => Ok(CommandOutcome::Trained(policy)),
+        Err(msg) => Err(fail(msg, stderr)),
+    }
+}
+
+/// The task's work directory, created empty and removed on drop, however the task ends.
+struct WorkDir(PathBuf);
+
+impl WorkDir {
+    fn fresh(dir: &Path) -> Result<WorkDir> {
+        let io = |source| Error::Io {
+            path: dir.to_path_buf(),
+            source,
+        };
+        let abs = std::path::absolute(dir).map_err(io)?;
+        match std::fs::remove_dir_all(&abs) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io(e)),
+        }
+        std::fs::create_dir_all(&abs).map_err(io)?;
+        Ok(WorkDir(abs))
+    }
+
+    fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for WorkDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+#[cfg(test)]
+mod tests;
