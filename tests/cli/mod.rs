@@ -3,6 +3,7 @@
 mod algorithms;
 mod bad_yaml;
 mod checks;
+mod command;
 mod env;
 mod output;
 mod pipelines;

@@ -42,7 +42,7 @@ fn an_edited_ah_names_its_parameter_and_a_new_seed_names_the_seed() {
         "{train:?}"
     );
     assert!(
-        train.iter().any(|l| l.trim() == "epochs: 1 -> 2"),
+        train.iter().any(|l| l.trim() == "algo.epochs: 1 -> 2"),
         "{train:?}"
     );
     // The evaluation reruns because its input did, and says so.
@@ -55,7 +55,7 @@ fn an_edited_ah_names_its_parameter_and_a_new_seed_names_the_seed() {
         "{eval:?}"
     );
     assert!(
-        eval.iter().any(|l| l.trim() == "epochs: 1 -> 2"),
+        eval.iter().any(|l| l.trim() == "algo.epochs: 1 -> 2"),
         "{eval:?}"
     );
     // Cached tasks get no explanation; the JSON plan carries the same text.
@@ -75,7 +75,7 @@ fn an_edited_ah_names_its_parameter_and_a_new_seed_names_the_seed() {
         .as_str()
         .unwrap()
         .to_string();
-    assert!(why.contains("epochs: 1 -> 2"), "{why}");
+    assert!(why.contains("algo.epochs: 1 -> 2"), "{why}");
 
     sb.write("p3.yaml", &SMALL.replace("seed: 11", "seed: 12"));
     let plan = ok(&sb, &["plan", "p3.yaml", "--why"]);
@@ -112,7 +112,7 @@ fn show_of_two_keys_diffs_their_fingerprints() {
     let a = key("train bc{epochs=1,hidden=[16,16]} on rrs-1/train");
     let b = key("train bc{epochs=2,hidden=[16,16]} on rrs-2/train");
     let out = ok(&sb, &["show", &a, &b]);
-    assert!(out.contains("epochs: 1 -> 2"), "{out}");
+    assert!(out.contains("algo.epochs: 1 -> 2"), "{out}");
     assert!(out.contains("input 0 changed: subset rrs-2/train"), "{out}");
     let same = ok(&sb, &["show", &a, &a]);
     assert!(same.contains("identical fingerprints"), "{same}");

@@ -30,7 +30,10 @@ mod pois;
 use rand_chacha::ChaCha20Rng;
 use serde::{Deserialize, Serialize};
 
-pub use command::{CommandContext, train_command};
+pub use command::{
+    CommandContext, CommandOutcome, DepFile, MAX_DEP_BYTES, MAX_DEP_FILES, check as check_command,
+    dependency_files, kill_running_commands, train_command,
+};
 pub use params::{
     BcParams, BcqParams, CommandParams, HorizonParams, Hyperparams, MAX_BATCH, MAX_ENSEMBLES,
     MAX_EPOCHS, MAX_ITERATIONS, MAX_LAYERS, MbsqiParams, MopoParams, PmdpParams, PoisParams,

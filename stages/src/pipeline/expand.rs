@@ -93,6 +93,16 @@ impl Pipeline {
             }
         };
 
+        // User files (a command pair's script and deps), ingested like a CSV.
+        for (f, bytes) in &self.user_files {
+            let spec = crate::stage::file_task(f)?;
+            dag.add(spec.clone())?;
+            external.push(ExternalInput {
+                spec,
+                bytes: bytes.clone(),
+            });
+        }
+
         let subset = |dag: &mut Dag,
                       side: SubsetParams,
                       inputs: Vec<TaskKey>,
@@ -200,8 +210,9 @@ impl Pipeline {
             estimator: self.ope,
         };
         for ah in &self.ahs {
+            let train_params = ah.train_params();
             for &(tr, va, role) in &jobs {
-                let train = train_task(&ah.config, tr.key, &tr.label)?;
+                let train = train_task(&train_params, tr.key, &tr.label)?;
                 let train_key = dag.add(train.clone())?;
                 let mut entry = Entry {
                     ah: ah.id.clone(),
@@ -245,7 +256,7 @@ impl Pipeline {
         let configs = self
             .ahs
             .iter()
-            .map(|a| (a.id.clone(), a.config.clone()))
+            .map(|a| (a.id.clone(), a.train_params()))
             .collect();
         let scores_params = ScoresParams {
             layout,
@@ -414,7 +425,11 @@ mod tests {
     fn train_versions_name_only_their_own_algorithm() {
         for name in crate::algo::ALGORITHMS.iter().filter(|n| **n != "command") {
             let cfg = AlgoConfig::from_params(name, &Default::default()).unwrap();
-            let v = <crate::stage::train::TrainStage as TaskKind>::version(&cfg);
+            let p = crate::stage::TrainParams {
+                algo: cfg.clone(),
+                files: Vec::new(),
+            };
+            let v = <crate::stage::train::TrainStage as TaskKind>::version(&p);
             assert_eq!(v, format!("1+{name}.{}", cfg.version()));
         }
     }

@@ -11,7 +11,7 @@ use crate::data::csv::Format;
 use crate::ope::Estimator;
 use crate::select::Selector;
 use crate::sim::Truth;
-use crate::stage::{BcaParams, BehaviorPolicy};
+use crate::stage::{BcaParams, BehaviorPolicy, FileParams, FileRef, TrainParams};
 
 /// Where a checked pipeline's data come from.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,6 +45,18 @@ pub struct Ah {
     pub id: String,
     /// Complete configuration.
     pub config: AlgoConfig,
+    /// User files its training reads (a `command` pair's `script` and `deps`), by content.
+    pub files: Vec<FileRef>,
+}
+
+impl Ah {
+    /// The parameters of its train tasks.
+    pub fn train_params(&self) -> TrainParams {
+        TrainParams {
+            algo: self.config.clone(),
+            files: self.files.clone(),
+        }
+    }
 }
 
 /// A checked pipeline: every name resolved, every default filled.
@@ -74,6 +86,9 @@ pub struct Pipeline {
     pub truth: Truth,
     /// BCa settings.
     pub bca: BcaParams,
+    /// The bytes of every user file an AH pair reads, read at load time; `flow run`
+    /// records them in the cache before anything runs.
+    pub user_files: Vec<(FileRef, Vec<u8>)>,
 }
 
 impl Pipeline {
@@ -261,6 +276,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         return Err(err("algorithms", "lists no algorithm".into()));
     }
     let mut ahs: Vec<Ah> = Vec::new();
+    let mut user_files: Vec<(FileRef, Vec<u8>)> = Vec::new();
     for (i, entry) in f.algorithms.iter().enumerate() {
         let at = format!("algorithms[{i}]");
         if !ALGORITHMS.contains(&entry.algo.as_str()) {
@@ -341,9 +357,42 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                 ));
             }
             let id = config.id();
-            if !ahs.iter().any(|a| a.id == id) {
-                ahs.push(Ah { id, config });
+            if ahs.iter().any(|a| a.id == id) {
+                continue;
             }
+            let mut files = Vec::new();
+            if let AlgoConfig::Command(c) = &config {
+                let dir = path.parent().unwrap_or(Path::new("."));
+                let located = |e: crate::Error| {
+                    let (field, msg) = match &e {
+                        crate::Error::Param { field, msg } => (field.clone(), msg.clone()),
+                        other => (String::new(), other.to_string()),
+                    };
+                    let where_ = if entry.grid.contains_key(&field) {
+                        format!("{at}.grid.{field}")
+                    } else {
+                        format!("{at}.params.{field}")
+                    };
+                    err(&where_, msg)
+                };
+                for dep in crate::algo::dependency_files(dir, c).map_err(located)? {
+                    let bytes = std::fs::read(&dep.abs).map_err(|e| {
+                        err(
+                            &format!("{at}.params"),
+                            format!("cannot read {}: {e}", dep.abs.display()),
+                        )
+                    })?;
+                    let file = FileRef {
+                        path: dep.rel,
+                        file: FileParams::of(&bytes),
+                    };
+                    if !user_files.iter().any(|(f, _)| f == &file) {
+                        user_files.push((file.clone(), bytes));
+                    }
+                    files.push(file);
+                }
+            }
+            ahs.push(Ah { id, config, files });
         }
     }
 
@@ -428,6 +477,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         selectors,
         truth,
         bca: f.bca,
+        user_files,
     })
 }
 

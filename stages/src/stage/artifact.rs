@@ -67,6 +67,9 @@ pub struct SelectArtifact {
     pub algo: String,
     /// Its complete parameters.
     pub params: serde_json::Value,
+    /// The user files its training reads (`command` pairs).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub files: Vec<super::train::FileRef>,
     /// Its selection score.
     pub score: f64,
 }

@@ -6,9 +6,9 @@ use serde::{Deserialize, Serialize};
 pub(crate) struct FileStage;
 
 /// A file is known by its content alone.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub(crate) struct FileParams {
+pub struct FileParams {
     /// blake3 of the bytes, hex.
     pub blake3: String,
     /// Length in bytes.
@@ -17,7 +17,7 @@ pub(crate) struct FileParams {
 
 impl FileParams {
     /// The parameters of a file with these bytes.
-    pub(crate) fn of(bytes: &[u8]) -> FileParams {
+    pub fn of(bytes: &[u8]) -> FileParams {
         FileParams {
             blake3: blake3::hash(bytes).to_hex().to_string(),
             len: bytes.len(),

@@ -26,7 +26,8 @@ pub use artifact::{
 pub use bca::BcaParams;
 pub use bridge::read_csv_bytes;
 pub use dataset::{BehaviorPolicy, DatasetParams};
-pub use train::{train_task, truth_task};
+pub use file::FileParams;
+pub use train::{FileRef, TrainParams, file_task, train_task, truth_task};
 
 /// Every task kind this crate provides.
 pub fn registry() -> flow_engine::StageRegistry {

@@ -2,7 +2,7 @@ use flow_engine::{StageError, TaskContext, TaskKind};
 use serde::{Deserialize, Serialize};
 
 use super::artifact::{RetrainResult, SelectArtifact};
-use super::train::{train_task, truth_task};
+use super::train::{TrainParams, train_task, truth_task};
 use crate::algo::AlgoConfig;
 use crate::data::DomainKind;
 use crate::select::Selector;
@@ -37,7 +37,11 @@ impl TaskKind for RetrainStage {
             .ok_or_else(|| StageError::msg("retrain needs the `all` subset"))?;
         let params = choice.params.as_object().cloned().unwrap_or_default();
         let cfg = AlgoConfig::from_params(&choice.algo, &params).map_err(super::fail)?;
-        let train = train_task(&cfg, all, "all").map_err(|e| StageError::msg(e.to_string()))?;
+        let p_train = TrainParams {
+            algo: cfg,
+            files: choice.files.clone(),
+        };
+        let train = train_task(&p_train, all, "all").map_err(|e| StageError::msg(e.to_string()))?;
         ctx.require(train.clone())?;
         let true_value = match p.truth {
             Truth::None => None,

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::artifact::{ScoreRow, ScoresArtifact};
 use super::evaluate::EvalArtifact;
-use crate::algo::AlgoConfig;
+use super::train::TrainParams;
 use crate::ope::Estimator;
 use crate::select::{AhScores, ScoreTable};
 
@@ -65,8 +65,8 @@ pub(crate) struct ScoresParams {
     pub layout: Vec<Entry>,
     /// The estimator of every evaluation.
     pub estimator: Estimator,
-    /// AH id -> complete configuration.
-    pub configs: BTreeMap<String, AlgoConfig>,
+    /// AH id -> complete configuration and user files.
+    pub configs: BTreeMap<String, TrainParams>,
 }
 
 fn set(v: &mut Vec<f64>, i: usize, x: f64) {
@@ -134,8 +134,9 @@ impl TaskKind for ScoresStage {
             configs: p
                 .configs
                 .iter()
-                .map(|(id, c)| {
-                    let v = serde_json::json!({"algo": c.name(), "params": c.canonical_params()});
+                .map(|(id, t)| {
+                    let (c, files) = (&t.algo, &t.files);
+                    let v = serde_json::json!({"algo": c.name(), "params": c.canonical_params(), "files": files});
                     (id.clone(), v)
                 })
                 .collect(),

@@ -32,6 +32,8 @@ impl TaskKind for SelectStage {
             ah: choice.ah.0.clone(),
             algo: config["algo"].as_str().unwrap_or_default().to_string(),
             params: config["params"].clone(),
+            files: serde_json::from_value(config["files"].clone())
+                .map_err(|e| StageError::wrap("the chosen pair's files", e))?,
             score: choice.score,
         })
     }

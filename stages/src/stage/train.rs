@@ -1,9 +1,35 @@
 use std::borrow::Cow;
 
 use flow_engine::{StageError, TaskContext, TaskKey, TaskKind, TaskSpec};
+use serde::{Deserialize, Serialize};
 
-use crate::algo::{self, AlgoConfig, CommandContext};
+use super::file::{FileParams, FileStage};
+use crate::algo::{self, AlgoConfig, CommandContext, CommandOutcome};
 use crate::data::{Dataset, Policy};
+
+/// A user file a training reads (a `command` pair's `script` and `deps`): where it goes
+/// in the work directory, and its content's identity. Its bytes are the `file` task input
+/// of the same position.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileRef {
+    /// Path relative to the pipeline file's folder.
+    pub path: String,
+    /// The `file` task's parameters.
+    pub file: FileParams,
+}
+
+/// An AH pair as trained: its configuration and the user files it reads. Inputs: the
+/// subset, then one `file` task per entry of `files`, in order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainParams {
+    /// The complete configuration, `{"algo": NAME, ...parameters}`.
+    pub algo: AlgoConfig,
+    /// Files the training reads, by content.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub files: Vec<FileRef>,
+}
 
 /// Trains one AH pair on one subset. The output is a [`Policy`] (a full table for tabular
 /// domains), checked before it is stored. Versioned per algorithm:
@@ -13,29 +39,43 @@ pub(crate) struct TrainStage;
 impl TaskKind for TrainStage {
     const NAME: &'static str = "train";
     const VERSION: &'static str = "1";
-    /// The complete configuration, `{"algo": NAME, ...parameters}`.
-    type Params = AlgoConfig;
+    type Params = TrainParams;
 
-    fn version(cfg: &AlgoConfig) -> Cow<'static, str> {
+    fn version(p: &TrainParams) -> Cow<'static, str> {
         Cow::Owned(format!(
             "{}+{}.{}",
             Self::VERSION,
-            cfg.name(),
-            cfg.version()
+            p.algo.name(),
+            p.algo.version()
         ))
     }
 
-    fn run(&self, cfg: AlgoConfig, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+    fn run(&self, p: TrainParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        let cfg = p.algo;
         cfg.check().map_err(super::fail)?;
         let data: Dataset = ctx.input_json(0)?;
         let policy: Policy = match &cfg {
             AlgoConfig::Command(c) => {
+                let deps = p
+                    .files
+                    .iter()
+                    .enumerate()
+                    .map(|(i, f)| Ok((f.path.clone(), ctx.input(1 + i)?)))
+                    .collect::<Result<Vec<_>, StageError>>()?;
                 let cctx = CommandContext {
                     workdir: ctx.scratch_dir()?,
                     ah_label: cfg.id(),
                     seed: ctx.seed(),
+                    deps,
+                    cancelled: &|| ctx.cancelled(),
                 };
-                algo::train_command(c, &data, &cctx)
+                match algo::train_command(c, &data, &cctx) {
+                    Ok(CommandOutcome::Trained(p)) => Ok(p),
+                    Ok(CommandOutcome::Cancelled) => {
+                        return Err(flow_engine::Error::Interrupted.into());
+                    }
+                    Err(e) => Err(e),
+                }
             }
             _ => algo::train(&cfg, &data, &mut ctx.rng()),
         }
@@ -50,12 +90,22 @@ impl TaskKind for TrainStage {
 /// The train task of an AH pair on a subset. The planner and the retrain stage both build
 /// train tasks through here, so a selector's retraining is the very task the oracle plans.
 pub fn train_task(
-    cfg: &AlgoConfig,
+    p: &TrainParams,
     subset: TaskKey,
     subset_label: &str,
 ) -> flow_engine::Result<TaskSpec> {
-    let id = cfg.id();
-    Ok(TrainStage::task(cfg, vec![subset], format!("train {id} on {subset_label}"))?.with_ah(id))
+    let id = p.algo.id();
+    let mut inputs = vec![subset];
+    for f in &p.files {
+        inputs.push(file_task(f)?.key());
+    }
+    let label = format!("train {id} on {subset_label}");
+    Ok(TrainStage::task(p, inputs, label)?.with_ah(id))
+}
+
+/// The `file` task holding a training's user file, ingested by `flow run`.
+pub fn file_task(f: &FileRef) -> flow_engine::Result<TaskSpec> {
+    FileStage::task(&f.file, vec![], format!("file {}", f.path))
 }
 
 pub use super::truth::truth_task;
