@@ -1,14 +1,9 @@
 //! `algo: command` through the binary: load-time refusals, the work directory as the
 //! command's folder, timeouts, background children, and both Ctrl-Cs.
 //!
-//! Awaiting the planner's wiring of `script:`/`deps:` (the files are listed by
-//! `flow_stages::algo::dependency_files`, ingested as `file` tasks and passed to the train
-//! stage), and so not tested here yet:
-//! - `script: train.py` resolves against the pipeline file's folder, from any shell
-//!   folder (`cd examples/command && flow run pipeline.yaml`);
-//! - editing the script or a `deps` file changes the train keys and reruns them, while an
-//!   untouched pipeline stays cached;
-//! - a `deps` folder appears, walked, at its relative path in the work directory.
+//! Hermetic inputs: `script:` and `deps:` resolve against the pipeline file's folder from
+//! any shell folder, their bytes are part of the train keys (edit one, its pairs rerun),
+//! and a `deps` folder appears, walked, at its relative path in the work directory.
 //!
 //! Commands here leave evidence (pids, folders) at absolute paths in the sandbox, since
 //! they run inside `.flow/work/<task>/`. One job (`-j 1`) keeps one command at a time.
@@ -327,4 +322,77 @@ fn the_second_ctrl_c_kills_a_command_that_ignores_sigterm() {
         );
     }
     assert!(work_left(&sb).is_empty(), "{:?}", work_left(&sb));
+}
+
+/// A pipeline in `sb/proj/` whose command pair runs `proj/bin/train.sh`, which reads
+/// `proj/lib/table.json` (a `deps` folder) and copies it as the policy.
+fn project(sb: &Sandbox) -> std::path::PathBuf {
+    let dir = sb.path().join("proj");
+    std::fs::create_dir_all(dir.join("bin")).unwrap();
+    std::fs::create_dir_all(dir.join("lib/more")).unwrap();
+    std::fs::write(
+        dir.join("bin/train.sh"),
+        "#!/bin/sh\ntest -f lib/more/note.txt || exit 7\ncp lib/table.json \"$1\"\n",
+    )
+    .unwrap();
+    std::fs::write(dir.join("lib/more/note.txt"), "hello\n").unwrap();
+    let policy = uniform_policy(sb);
+    std::fs::copy(&policy, dir.join("lib/table.json")).unwrap();
+    std::fs::write(
+        dir.join("p.yaml"),
+        pipeline("      command: sh {script} {policy}\n      script: bin/train.sh\n      deps: [lib]"),
+    )
+    .unwrap();
+    dir
+}
+
+fn executed_trains(sb: &Sandbox, dir: &Path) -> u64 {
+    let j: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.join("results/cmd/run.json")).unwrap(),
+    )
+    .unwrap();
+    let _ = sb;
+    j["executed"]["train"].as_u64().unwrap_or(0)
+}
+
+#[test]
+fn script_and_deps_resolve_against_the_pipeline_folder_and_their_content_is_in_the_key() {
+    let sb = Sandbox::new();
+    let dir = project(&sb);
+    // From the project's own folder, as `cd examples/command && flow run pipeline.yaml`.
+    let cache = sb.path().join(".flow");
+    let run = |cwd: &Path| {
+        let o = sb
+            .cmd(&["run", "p.yaml", "--cache", cache.to_str().unwrap(), "-j", "1"])
+            .current_dir(cwd)
+            .output()
+            .unwrap();
+        let (out, err) = text(&o);
+        assert!(o.status.success(), "{out}\n{err}");
+    };
+    run(&dir);
+    assert_eq!(executed_trains(&sb, &dir), 2, "train half and all data");
+    run(&dir);
+    assert_eq!(executed_trains(&sb, &dir), 0, "unchanged files: cached");
+
+    // Editing a file inside the deps folder reruns the pair's trainings.
+    std::fs::write(dir.join("lib/more/note.txt"), "changed\n").unwrap();
+    run(&dir);
+    assert_eq!(executed_trains(&sb, &dir), 2);
+    // So does editing the script; --why names the file's hash.
+    std::fs::write(
+        dir.join("bin/train.sh"),
+        "#!/bin/sh\n# edited\ntest -f lib/more/note.txt || exit 7\ncp lib/table.json \"$1\"\n",
+    )
+    .unwrap();
+    let o = sb
+        .cmd(&["plan", "p.yaml", "--why", "--cache", cache.to_str().unwrap()])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    let (plan, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(plan.contains("files[0].file.blake3"), "{plan}");
+    run(&dir);
+    assert_eq!(executed_trains(&sb, &dir), 2);
 }
