@@ -1,135 +1,60 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use yaml_rust2::parser::{Event, MarkedEventReceiver, Parser};
-use yaml_rust2::scanner::Marker;
-
 use super::SpecError;
+use super::de::join;
+use super::yaml::{Kind, Node, Span};
 
-/// Where each field path of a YAML document starts: the position of a mapping key, or of
-/// a sequence item. Paths are written like `algorithms[1].grid.epochs`.
+/// Where each field path of a YAML document is: the span of a mapping key or sequence
+/// item (`spots`) and of a value (`values`). Paths are written like
+/// `algorithms[1].grid.epochs`. Built from the same node tree the values were read from.
 #[derive(Debug, Clone)]
 pub struct SourceMap {
     file: PathBuf,
     text: String,
-    spots: BTreeMap<String, (usize, usize, usize)>,
-    values: BTreeMap<String, (usize, usize, usize)>,
+    spots: BTreeMap<String, Span>,
+    values: BTreeMap<String, Span>,
 }
 
-enum Frame {
-    Map {
-        path: String,
-        next_is_key: bool,
-        key: Option<String>,
-    },
-    Seq {
-        path: String,
-        index: usize,
-    },
-}
-
-struct Collector {
-    stack: Vec<Frame>,
-    spots: BTreeMap<String, (usize, usize, usize)>,
-    values: BTreeMap<String, (usize, usize, usize)>,
-}
-
-fn join(parent: &str, key: &str) -> String {
-    if parent.is_empty() {
-        key.to_string()
-    } else {
-        format!("{parent}.{key}")
-    }
-}
-
-impl Collector {
-    /// The path of the node that starts now, recording its position, and advancing the
-    /// parent's key/value or index state.
-    fn node_path(&mut self, mark: Marker, scalar: Option<&str>) -> Option<String> {
-        let spot = (mark.line(), mark.col() + 1, mark.index());
-        match self.stack.last_mut() {
-            None => Some(String::new()),
-            Some(Frame::Map {
-                path,
-                next_is_key,
-                key,
-            }) => {
-                if *next_is_key {
-                    *next_is_key = false;
-                    let k = scalar.unwrap_or("?").to_string();
-                    let p = join(path, &k);
-                    self.spots.entry(p).or_insert(spot);
-                    *key = Some(k);
-                    None
-                } else {
-                    *next_is_key = true;
-                    let p = join(path, key.as_deref().unwrap_or("?"));
-                    self.values.entry(p.clone()).or_insert(spot);
-                    Some(p)
-                }
-            }
-            Some(Frame::Seq { path, index }) => {
-                let p = format!("{path}[{index}]");
-                *index += 1;
-                self.spots.entry(p.clone()).or_insert(spot);
-                Some(p)
+fn index(node: &Node, path: &str, spots: &mut BTreeMap<String, Span>, values: &mut BTreeMap<String, Span>) {
+    values.insert(path.to_string(), node.span);
+    match &node.kind {
+        Kind::Scalar(_) => {}
+        Kind::Seq(items) => {
+            for (i, item) in items.iter().enumerate() {
+                let p = format!("{path}[{i}]");
+                spots.insert(p.clone(), item.span);
+                index(item, &p, spots, values);
             }
         }
-    }
-}
-
-impl MarkedEventReceiver for Collector {
-    fn on_event(&mut self, ev: Event, mark: Marker) {
-        match ev {
-            Event::Scalar(s, ..) => {
-                self.node_path(mark, Some(&s));
+        Kind::Map(entries) => {
+            for (k, v) in entries {
+                let key = match &k.kind {
+                    Kind::Scalar(s) => s.text.as_str(),
+                    _ => "?",
+                };
+                let p = join(path, key);
+                spots.insert(p.clone(), k.span);
+                index(v, &p, spots, values);
             }
-            Event::Alias(_) => {
-                self.node_path(mark, None);
-            }
-            Event::MappingStart(..) => {
-                if let Some(path) = self.node_path(mark, None) {
-                    self.stack.push(Frame::Map {
-                        path,
-                        next_is_key: true,
-                        key: None,
-                    });
-                } else {
-                    // a mapping used as a key: track it so the structure stays balanced
-                    self.stack.push(Frame::Map {
-                        path: "?".into(),
-                        next_is_key: true,
-                        key: None,
-                    });
-                }
-            }
-            Event::SequenceStart(..) => {
-                let path = self.node_path(mark, None).unwrap_or_else(|| "?".into());
-                self.stack.push(Frame::Seq { path, index: 0 });
-            }
-            Event::MappingEnd | Event::SequenceEnd => {
-                self.stack.pop();
-            }
-            _ => {}
         }
     }
 }
 
 impl SourceMap {
-    /// Indexes `text`. A document that does not parse yields an empty map (serde reports
-    /// the syntax error with its own location).
-    pub fn new(file: &Path, text: String) -> SourceMap {
-        let mut c = Collector {
-            stack: Vec::new(),
-            spots: BTreeMap::new(),
-            values: BTreeMap::new(),
-        };
-        let _ = Parser::new_from_str(&text).load(&mut c, false);
+    /// Indexes a parsed document (`None` when it did not parse: every path then falls
+    /// back to the start of the file).
+    pub(crate) fn from_node(file: &Path, text: String, root: Option<&Node>) -> SourceMap {
+        let mut spots = BTreeMap::new();
+        let mut values = BTreeMap::new();
+        if let Some(root) = root {
+            index(root, "", &mut spots, &mut values);
+        }
         SourceMap {
             file: file.to_path_buf(),
             text,
-            spots: c.spots,
-            values: c.values,
+            spots,
+            values,
         }
     }
 
@@ -138,44 +63,53 @@ impl SourceMap {
         &self.file
     }
 
-    /// The text.
+    /// The text (without a byte-order mark).
     pub fn text(&self) -> &str {
         &self.text
+    }
+
+    /// The span of the value at `path` (of its key when the value is absent), falling back
+    /// to the nearest ancestor that exists in the document.
+    fn span(&self, path: &str) -> Span {
+        let mut p = path;
+        loop {
+            if let Some(s) = self.values.get(p).or_else(|| self.spots.get(p)) {
+                return *s;
+            }
+            match p.rfind(['.', '[']) {
+                Some(i) => p = &p[..i],
+                None => {
+                    return self.values.get("").copied().unwrap_or(Span {
+                        start: 0,
+                        end: 0,
+                        line: 1,
+                        column: 1,
+                    });
+                }
+            }
+        }
     }
 
     /// Line, column (1-based) and byte offset of the value at `path` (of its key when the
     /// value is absent), falling back to the nearest ancestor that exists in the document.
     pub fn locate(&self, path: &str) -> (usize, usize, usize) {
-        let mut p = path.to_string();
-        loop {
-            if let Some(s) = self.values.get(&p).or_else(|| self.spots.get(&p)) {
-                return *s;
-            }
-            match p.rfind(['.', '[']) {
-                Some(i) => p.truncate(i),
-                None => return (1, 1, 0),
-            }
-        }
+        let s = self.span(path);
+        (s.line, s.column, s.start)
     }
 
     /// A located error about the name of the field at `path` (an unknown key): points at
     /// the key rather than its value.
     pub fn key_error(&self, path: &str, msg: impl Into<String>) -> SpecError {
-        let (line, column, offset) = self
-            .spots
-            .get(path)
-            .copied()
-            .unwrap_or_else(|| self.locate(path));
-        self.make(path, line, column, offset, msg.into())
+        let span = self.spots.get(path).copied().unwrap_or_else(|| self.span(path));
+        self.at(path, span, msg)
     }
 
     /// A located error about the field at `path`.
     pub fn error(&self, path: &str, msg: impl Into<String>) -> SpecError {
-        let (line, column, offset) = self.locate(path);
-        self.make(path, line, column, offset, msg.into())
+        self.at(path, self.span(path), msg)
     }
 
-    /// An error at an explicit position (serde's own location).
+    /// An error at an explicit 1-based line and column (in characters).
     pub fn error_at(
         &self,
         path: &str,
@@ -183,31 +117,38 @@ impl SourceMap {
         column: usize,
         msg: impl Into<String>,
     ) -> SpecError {
-        let offset = self
+        let line_start: usize = self
             .text
             .split_inclusive('\n')
             .take(line.saturating_sub(1))
             .map(str::len)
-            .sum::<usize>()
-            + column.saturating_sub(1);
-        self.make(path, line, column, offset.min(self.text.len()), msg.into())
-    }
-
-    fn make(
-        &self,
-        path: &str,
-        line: usize,
-        column: usize,
-        offset: usize,
-        msg: String,
-    ) -> SpecError {
-        SpecError {
-            file: self.file.clone(),
+            .sum();
+        let offset = self.text[line_start.min(self.text.len())..]
+            .char_indices()
+            .nth(column.saturating_sub(1))
+            .map_or(self.text.len(), |(i, _)| line_start + i);
+        let span = Span {
+            start: offset,
+            end: offset,
             line,
             column,
+        };
+        self.at(path, span, msg)
+    }
+
+    pub(crate) fn at(&self, path: &str, span: Span, msg: impl Into<String>) -> SpecError {
+        let start = span.start.min(self.text.len());
+        // The label covers the span's first line: a whole block mapping would be noise.
+        let end = span.end.clamp(start, self.text.len());
+        let len = self.text[start..end].find('\n').unwrap_or(end - start);
+        SpecError {
+            file: self.file.clone(),
+            line: span.line,
+            column: span.column,
             field: path.to_string(),
-            msg,
-            offset,
+            msg: msg.into(),
+            offset: start,
+            len,
             source_text: self.text.clone(),
         }
     }
