@@ -38,19 +38,43 @@ impl From<SpecError> for Failure {
     }
 }
 
-/// `file:line:col: field: message`, then the offending line with a caret under the column.
+/// `error: file:line:col: field: message` (the line scripts and tests grep for), then
+/// miette's graphical snippet of the file with a label at the span. Colour only when
+/// stderr is a terminal and `NO_COLOR` is unset, so logs and pipes get plain text.
 pub fn render_spec_error(e: &SpecError) -> String {
-    let mut s = format!("error: {e}");
-    if e.line > 0
-        && let Some(text) = e.source_text.lines().nth(e.line - 1)
-    {
-        let gutter = format!("{} | ", e.line);
-        s.push_str(&format!(
-            "\n{gutter}{text}\n{}^",
-            " ".repeat(gutter.len() + e.column.saturating_sub(1))
-        ));
+    use std::io::IsTerminal;
+    let head = format!("error: {e}");
+    // No snippet for an unread file, or for a line too long to show (`[[[[...`).
+    let line_len = e
+        .source_text
+        .lines()
+        .nth(e.line.saturating_sub(1))
+        .map_or(0, str::len);
+    if e.line == 0 || line_len > 300 || e.source_text.trim().is_empty() {
+        return head;
     }
-    s
+    let colour = std::io::stderr().is_terminal()
+        && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
+    let theme = if colour {
+        miette::GraphicalTheme::unicode()
+    } else {
+        miette::GraphicalTheme::unicode_nocolor()
+    };
+    let handler = miette::GraphicalReportHandler::new_themed(theme)
+        .with_links(false)
+        .with_wrap_lines(false)
+        .with_context_lines(1);
+    let mut report = String::new();
+    if handler.render_report(&mut report, e).is_err() {
+        return head;
+    }
+    // miette's own header repeats the message as `  × ...`; `head` replaces it.
+    let snippet: Vec<&str> = report
+        .lines()
+        .skip(e.to_string().lines().count())
+        .skip_while(|l| l.trim().is_empty())
+        .collect();
+    format!("{head}\n{}", snippet.join("\n").trim_end())
 }
 
 /// Prints to stdout; a closed pipe (`flow plan | head`) ends the process quietly instead

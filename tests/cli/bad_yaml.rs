@@ -87,3 +87,182 @@ fn a_malformed_data_file_is_refused_before_the_cache_is_touched() {
         assert!(!sb.path().join(".flow").exists());
     }
 }
+
+/// A pipeline that `flow plan` accepts; the cases below break one thing in it. Lines:
+/// 1 name, 2 seed, 3 dataset, 6 splits, 9 algorithms, 11 grid, 13 selectors.
+const GOOD: &str = "name: good
+seed: 1
+dataset:
+  env: sepsis-pomdp
+  trajectories: 40
+splits:
+  rrs: {repeats: 2, valid_fraction: 0.5}
+  cv: [5]
+algorithms:
+  - algo: pmdp
+    grid: {beta: [0, 0.1]}
+ope: wis
+selectors: [one-split, rrs-2, cv-5, oracle]
+";
+
+/// Runs `flow run` and `flow plan` on `body` and checks exit 2, `p.yaml:LOC` on the first
+/// line, `needle` in the message, a source snippet without escape codes, and no cache.
+fn refused(case: &str, body: &[u8], loc: &str, needle: &str) -> Vec<String> {
+    let mut problems = Vec::new();
+    for cmd in ["run", "plan"] {
+        let sb = Sandbox::new();
+        std::fs::write(sb.path().join("p.yaml"), body).unwrap();
+        let out = sb.run(&[cmd, "p.yaml"]);
+        let (_, err) = text(&out);
+        let first = err.lines().next().unwrap_or_default();
+        let want = format!("error: p.yaml:{loc}");
+        if out.status.code() != Some(2)
+            || !first.starts_with(&want)
+            || !err.contains(needle)
+            || err.contains("panicked")
+            || err.contains('\x1b')
+        {
+            problems.push(format!(
+                "{case}: flow {cmd}: exit {:?}, wanted `{want}` first and `{needle}` in:\n{err}",
+                out.status.code()
+            ));
+        }
+        if sb.path().join(".flow").exists() || sb.path().join("results").exists() {
+            problems.push(format!("{case}: flow {cmd}: wrote a cache or results"));
+        }
+    }
+    problems
+}
+
+#[test]
+fn yaml_structure_errors_are_located() {
+    let deep = format!("name: good\nseed: {}\n", "[".repeat(100_000));
+    let cases: Vec<(&str, Vec<u8>, &str, &str)> = vec![
+        (
+            "duplicate key",
+            GOOD.replace("seed: 1\n", "seed: 1\nseed: 2\n").into_bytes(),
+            "3:1:",
+            "duplicate key `seed` (first given on line 2)",
+        ),
+        (
+            "two documents",
+            format!("{GOOD}---\nname: other\n").into_bytes(),
+            "14:1:",
+            "a second YAML document starts here",
+        ),
+        ("empty file", Vec::new(), "1:1:", "holds no YAML document"),
+        (
+            "only a comment",
+            b"# nothing yet\n".to_vec(),
+            "1:1:",
+            "holds no YAML document",
+        ),
+        (
+            "top-level list",
+            b"- name: good\n- seed: 1\n".to_vec(),
+            "1:1:",
+            "invalid type: sequence",
+        ),
+        (
+            "tab indentation",
+            GOOD.replace("  env: sepsis-pomdp", "\tenv: sepsis-pomdp")
+                .into_bytes(),
+            "4:2:",
+            "tabs disallowed",
+        ),
+        (
+            "unterminated quote",
+            GOOD.replace("name: good", "name: \"good").into_bytes(),
+            "1:7:",
+            "is a closing quote missing?",
+        ),
+        (
+            "deep nesting",
+            deep.into_bytes(),
+            "2:70:",
+            "nesting deeper than 64 levels",
+        ),
+        (
+            "not UTF-8",
+            GOOD.replace("ope: wis", "ope: w\u{7f}s")
+                .bytes()
+                .map(|b| if b == 0x7f { 0xff } else { b })
+                .collect(),
+            "12:7:",
+            "not valid UTF-8",
+        ),
+    ];
+    let mut problems = Vec::new();
+    for (case, body, loc, needle) in &cases {
+        problems.extend(refused(case, body, loc, needle));
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n\n"));
+}
+
+#[test]
+fn a_byte_order_mark_is_accepted() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", &format!("\u{feff}{GOOD}"));
+    let out = sb.run(&["plan", "p.yaml"]);
+    let (stdout, err) = text(&out);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert!(!err.contains("missing field"), "{err}");
+    assert!(!stdout.is_empty());
+}
+
+#[test]
+fn a_wrong_type_deep_in_a_grid_names_the_grid_key_and_its_line() {
+    let body = GOOD.replace("beta: [0, 0.1]", "beta: [[0, 0.1]]");
+    let problems = refused(
+        "nested grid value",
+        body.as_bytes(),
+        "11:",
+        "algorithms[0].grid.beta",
+    );
+    assert!(problems.is_empty(), "{}", problems.join("\n\n"));
+}
+
+#[test]
+fn an_oversized_file_is_refused_before_parsing() {
+    let sb = Sandbox::new();
+    let big = format!("{GOOD}#{}\n", "x".repeat(16 << 20));
+    sb.write("p.yaml", &big);
+    for cmd in ["run", "plan"] {
+        let out = sb.run(&[cmd, "p.yaml"]);
+        let (_, err) = text(&out);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.starts_with("error: p.yaml: "), "{err}");
+        assert!(err.contains("larger than 16 MiB"), "{err}");
+        assert!(!sb.path().join(".flow").exists());
+    }
+}
+
+#[test]
+fn the_message_shows_the_line_with_a_label_under_the_value() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", &GOOD.replace("seed: 1", "seed: lots"));
+    let out = sb.run(&["plan", "p.yaml"]);
+    let (_, err) = text(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    let lines: Vec<&str> = err.lines().collect();
+    assert!(
+        lines[0].starts_with("error: p.yaml:2:7: `seed`: invalid type"),
+        "{err}"
+    );
+    assert!(
+        err.contains("[p.yaml:2:7]"),
+        "the snippet names the file: {err}"
+    );
+    let src = lines.iter().position(|l| l.contains("2 │ seed: lots"));
+    let src = src.unwrap_or_else(|| panic!("no source line in:\n{err}"));
+    let label = lines[src + 1];
+    let col = label
+        .find('─')
+        .unwrap_or_else(|| panic!("no label under the line:\n{err}"));
+    assert_eq!(
+        label.chars().count() - label[col..].chars().count(),
+        lines[src].chars().count() - "lots".chars().count(),
+        "the label starts under `lots`:\n{err}"
+    );
+    assert!(!err.contains('\x1b'), "no colour off a terminal: {err}");
+}

@@ -251,7 +251,11 @@ impl<'de, 'a: 'de> de::Deserializer<'de> for De<'a> {
         Self::locate(span, &path, visitor.visit_newtype_struct(self))
     }
 
-    fn deserialize_tuple<V: Visitor<'de>>(self, _len: usize, visitor: V) -> Result<V::Value, Error> {
+    fn deserialize_tuple<V: Visitor<'de>>(
+        self,
+        _len: usize,
+        visitor: V,
+    ) -> Result<V::Value, Error> {
         self.any(visitor)
     }
 

@@ -1,5 +1,6 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use super::SpecError;
 use super::de::join;
@@ -11,12 +12,17 @@ use super::yaml::{Kind, Node, Span};
 #[derive(Debug, Clone)]
 pub struct SourceMap {
     file: PathBuf,
-    text: String,
+    text: Arc<str>,
     spots: BTreeMap<String, Span>,
     values: BTreeMap<String, Span>,
 }
 
-fn index(node: &Node, path: &str, spots: &mut BTreeMap<String, Span>, values: &mut BTreeMap<String, Span>) {
+fn index(
+    node: &Node,
+    path: &str,
+    spots: &mut BTreeMap<String, Span>,
+    values: &mut BTreeMap<String, Span>,
+) {
     values.insert(path.to_string(), node.span);
     match &node.kind {
         Kind::Scalar(_) => {}
@@ -52,7 +58,7 @@ impl SourceMap {
         }
         SourceMap {
             file: file.to_path_buf(),
-            text,
+            text: text.into(),
             spots,
             values,
         }
@@ -100,7 +106,11 @@ impl SourceMap {
     /// A located error about the name of the field at `path` (an unknown key): points at
     /// the key rather than its value.
     pub fn key_error(&self, path: &str, msg: impl Into<String>) -> SpecError {
-        let span = self.spots.get(path).copied().unwrap_or_else(|| self.span(path));
+        let span = self
+            .spots
+            .get(path)
+            .copied()
+            .unwrap_or_else(|| self.span(path));
         self.at(path, span, msg)
     }
 

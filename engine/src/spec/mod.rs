@@ -48,8 +48,13 @@ pub fn load_yaml<T: DeserializeOwned>(path: &Path) -> Result<(T, SourceMap), Spe
             let text = String::from_utf8_lossy(e.as_bytes()).into_owned();
             let before = &e.as_bytes()[..valid];
             let line = 1 + before.iter().filter(|&&b| b == b'\n').count();
-            let line_start = before.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-            let column = 1 + String::from_utf8_lossy(&before[line_start..]).chars().count();
+            let line_start = before
+                .iter()
+                .rposition(|&b| b == b'\n')
+                .map_or(0, |i| i + 1);
+            let column = 1 + String::from_utf8_lossy(&before[line_start..])
+                .chars()
+                .count();
             let map = SourceMap::from_node(path, text, None);
             return Err(map.error_at("", line, column, "the file is not valid UTF-8"));
         }
@@ -238,7 +243,10 @@ mod tests {
     #[test]
     fn the_schema_reads_defaults_options_and_string_or_map_values() {
         let (p, _) = pipe(PIPE).unwrap();
-        assert_eq!((p.name.as_str(), p.seed, p.dataset.env.as_str()), ("p", 3, "chain"));
+        assert_eq!(
+            (p.name.as_str(), p.seed, p.dataset.env.as_str()),
+            ("p", 3, "chain")
+        );
         assert_eq!(p.dataset.trajectories, Some(40));
         assert_eq!(p.truth, None);
         let (p, _) = pipe(&format!("{PIPE}truth: exact\n")).unwrap();
@@ -248,7 +256,11 @@ mod tests {
         let (p, _) = pipe(&format!("{PIPE}truth:\n")).unwrap();
         assert_eq!(p.truth, None, "an empty value is null");
         let e = pipe_err(&format!("{PIPE}truth: {{rollouts: 7, n: 1}}\n"));
-        assert_eq!((e.line, e.column, e.field.as_str()), (6, 22, "truth.n"), "{e}");
+        assert_eq!(
+            (e.line, e.column, e.field.as_str()),
+            (6, 22, "truth.n"),
+            "{e}"
+        );
         let e = pipe_err(&format!("{PIPE}truth: {{}}\n"));
         assert!(e.msg.contains("missing field `rollouts`"), "{e}");
         assert_eq!((e.line, e.column), (6, 8), "{e}");
@@ -267,7 +279,10 @@ mod tests {
         );
         let (p, _) = pipe(&text).unwrap();
         let epochs = &p.grid["epochs"];
-        assert!(epochs[0].is_u64() && epochs[0] == serde_json::json!(15), "{epochs:?}");
+        assert!(
+            epochs[0].is_u64() && epochs[0] == serde_json::json!(15),
+            "{epochs:?}"
+        );
         assert!(epochs[1].is_i64() && epochs[1] == serde_json::json!(-3));
         assert_eq!(epochs[2], serde_json::json!(16));
         let lr = &p.grid["lr"];
@@ -276,7 +291,10 @@ mod tests {
         assert!(lr[1].is_f64() && neg_zero == 0.0 && neg_zero.is_sign_negative());
         assert!(lr[2].is_f64() && lr[2].as_f64() == Some(1000.0));
         assert!(lr[3].is_null(), "JSON has no infinity: {lr:?}");
-        assert_eq!(p.grid["hidden"], vec![serde_json::json!([32, 32]), serde_json::json!([64])]);
+        assert_eq!(
+            p.grid["hidden"],
+            vec![serde_json::json!([32, 32]), serde_json::json!([64])]
+        );
         assert_eq!(
             p.grid["s"],
             vec![
@@ -295,19 +313,30 @@ mod tests {
         assert_eq!((e.line, e.column, e.field.as_str()), (2, 7, "seed"), "{e}");
         assert!(e.msg.contains("invalid type"), "{e}");
         let e = pipe_err(&PIPE.replace("seed: 3", "seed: '3'"));
-        assert_eq!((e.line, e.column), (2, 7), "a quoted number is a string: {e}");
+        assert_eq!(
+            (e.line, e.column),
+            (2, 7),
+            "a quoted number is a string: {e}"
+        );
         let e = pipe_err(&PIPE.replace("seed: 3", "seed: 99999999999999999999999"));
         assert!(e.msg.contains("out of range"), "{e}");
         assert_eq!(e.line, 2);
         let e = pipe_err(&PIPE.replace("trajectories: 40", "trajectories: [40]"));
-        assert_eq!((e.line, e.column, e.field.as_str()), (5, 17, "dataset.trajectories"));
+        assert_eq!(
+            (e.line, e.column, e.field.as_str()),
+            (5, 17, "dataset.trajectories")
+        );
     }
 
     #[test]
     fn a_byte_order_mark_is_dropped() {
         let (p, map) = pipe(&format!("\u{feff}{PIPE}")).unwrap();
         assert_eq!(p.name, "p");
-        assert_eq!(map.locate("name"), (1, 7, 6), "columns count from after the mark");
+        assert_eq!(
+            map.locate("name"),
+            (1, 7, 6),
+            "columns count from after the mark"
+        );
     }
 
     #[test]
@@ -351,9 +380,10 @@ mod tests {
         assert_eq!(e.line, 3, "{e}");
         assert!(e.msg.contains("tab"), "{e}");
         let e = pipe_err("name: \"p\nseed: 3\n");
-        assert!(e.line >= 1 && e.msg.contains("quoted scalar"), "{e}");
+        assert_eq!((e.line, e.column), (1, 7), "at the opening quote: {e}");
+        assert!(e.msg.contains("closing quote missing"), "{e}");
         let e = pipe_err("name: 'p\n");
-        assert!(e.msg.contains("quoted scalar"), "{e}");
+        assert!(e.msg.contains("closing quote missing"), "{e}");
     }
 
     #[test]
@@ -366,9 +396,13 @@ mod tests {
         let e = pipe_err(&format!("a:\n  b:\n    c: {}", "{x: ".repeat(300)));
         assert!(e.msg.contains("nesting deeper than 64"), "{e}");
         assert_eq!((e.line, e.column), (3, 8 + 4 * (MAX_DEPTH - 3)), "{e}");
-        let block: String = (0..100_000).map(|i| format!("{}- \n", "  ".repeat(i % 1000))).collect();
+        let block: String = (0..100_000)
+            .map(|i| format!("{}- \n", "  ".repeat(i % 1000)))
+            .collect();
         let _ = pipe_err(&block);
-        let nested_maps: String = (0..70).map(|i| format!("{}k{i}:\n", " ".repeat(i))).collect();
+        let nested_maps: String = (0..70)
+            .map(|i| format!("{}k{i}:\n", " ".repeat(i)))
+            .collect();
         let e = pipe_err(&nested_maps);
         assert!(e.msg.contains("nesting deeper than 64"), "{e}");
         assert_eq!(e.line, MAX_DEPTH + 1, "{e}");
@@ -401,7 +435,10 @@ mod tests {
         std::fs::write(&path, &big).unwrap();
         let e = load_yaml::<Pipe>(&path).unwrap_err();
         assert!(e.msg.contains("larger than 16 MiB"), "{e}");
-        assert!(e.to_string().starts_with(&format!("{}: ", path.display())), "{e}");
+        assert!(
+            e.to_string().starts_with(&format!("{}: ", path.display())),
+            "{e}"
+        );
     }
 
     #[test]

@@ -1,6 +1,9 @@
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-use miette::{Diagnostic, LabeledSpan, MietteError, MietteSpanContents, SourceCode, SourceSpan, SpanContents};
+use miette::{
+    Diagnostic, LabeledSpan, MietteError, MietteSpanContents, SourceCode, SourceSpan, SpanContents,
+};
 
 /// A bad pipeline file: where, which field, what is wrong. Displays as
 /// `file:line:column: field: message` (`file: message` when nothing could be read); as a
@@ -22,8 +25,8 @@ pub struct SpecError {
     pub offset: usize,
     /// Byte length of the labelled span (0 for a point), for rendering.
     pub len: usize,
-    /// The file's text, for rendering.
-    pub source_text: String,
+    /// The file's text, for rendering; shared with the [`super::SourceMap`], not copied.
+    pub source_text: Arc<str>,
 }
 
 impl SpecError {
@@ -36,7 +39,7 @@ impl SpecError {
             msg: msg.into(),
             offset: 0,
             len: 0,
-            source_text: String::new(),
+            source_text: Arc::from(""),
         }
     }
 }
@@ -66,10 +69,9 @@ impl Diagnostic for SpecError {
             return None;
         }
         let span = SourceSpan::new(self.offset.into(), self.len);
-        Some(Box::new(std::iter::once(LabeledSpan::new_primary_with_span(
-            Some(self.msg.clone()),
-            span,
-        ))))
+        Some(Box::new(std::iter::once(
+            LabeledSpan::new_primary_with_span(Some(self.msg.clone()), span),
+        )))
     }
 }
 
@@ -81,9 +83,8 @@ impl SourceCode for SpecError {
         context_lines_before: usize,
         context_lines_after: usize,
     ) -> Result<Box<dyn SpanContents<'a> + 'a>, MietteError> {
-        let inner = self
-            .source_text
-            .read_span(span, context_lines_before, context_lines_after)?;
+        let text: &str = &self.source_text;
+        let inner = text.read_span(span, context_lines_before, context_lines_after)?;
         Ok(Box::new(MietteSpanContents::new_named(
             self.file.display().to_string(),
             inner.data(),

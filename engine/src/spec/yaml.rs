@@ -103,7 +103,10 @@ impl Offsets<'_> {
             return char_index.min(self.text.len());
         }
         while self.chars < char_index && self.bytes < self.text.len() {
-            let c = self.text[self.bytes..].chars().next().map_or(1, char::len_utf8);
+            let c = self.text[self.bytes..]
+                .chars()
+                .next()
+                .map_or(1, char::len_utf8);
             self.bytes += c;
             self.chars += 1;
         }
@@ -440,9 +443,18 @@ fn scan_error(offsets: &mut Offsets<'_>, e: &ScanError, block: usize) -> YamlErr
                 column: 1 + before[line_start..].chars().count(),
             };
         }
-        return err(span, format!("nesting deeper than {MAX_DEPTH} levels is not allowed"));
+        return err(
+            span,
+            format!("nesting deeper than {MAX_DEPTH} levels is not allowed"),
+        );
     }
-    err(span, e.info().to_string())
+    let mut msg = e.info().to_string();
+    if msg.contains("quoted scalar") {
+        // An unclosed quote runs into the next lines, where saphyr reports "invalid
+        // indentation" or "end of stream": say what the likely mistake is.
+        msg.push_str(" (is a closing quote missing?)");
+    }
+    err(span, msg)
 }
 
 /// Walking back from the flow opener at `offset` (at flow level `level`), the byte offset
