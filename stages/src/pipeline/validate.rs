@@ -284,9 +284,12 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                     crate::Error::Param { field, msg } if field != &entry.algo => {
                         (field.clone(), msg.clone())
                     }
-                    crate::Error::Param { msg, .. } => {
-                        (unknown_field(msg).unwrap_or_default(), msg.clone())
-                    }
+                    crate::Error::Param { msg, .. } => (
+                        unknown_field(msg)
+                            .or_else(|| wrongly_typed(&entry.algo, &params, msg))
+                            .unwrap_or_default(),
+                        msg.clone(),
+                    ),
                     other => (String::new(), other.to_string()),
                 };
                 let where_ = if field.is_empty() {
@@ -421,6 +424,20 @@ fn parse_domain(s: &str) -> Option<DomainKind> {
 fn unknown_field(msg: &str) -> Option<String> {
     let rest = msg.strip_prefix("unknown field `")?;
     Some(rest[..rest.find('`')?].to_string())
+}
+
+/// The parameter a type error is about (`beta: [[0, 0.1]]`): serde_json does not name it
+/// inside the tagged enum, so the first one whose removal changes the error.
+fn wrongly_typed(
+    algo: &str,
+    params: &serde_json::Map<String, serde_json::Value>,
+    msg: &str,
+) -> Option<String> {
+    params.keys().find(|k| {
+        let mut rest = params.clone();
+        rest.remove(*k);
+        !matches!(AlgoConfig::from_params(algo, &rest), Err(crate::Error::Param { msg: m, .. }) if m == msg)
+    }).cloned()
 }
 
 /// The cross product of a grid, in a fixed order (keys sorted, values in file order).
