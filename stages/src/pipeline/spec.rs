@@ -208,11 +208,11 @@ mod tests {
             ("none", Truth::None),
             ("{rollouts: 7}", Truth::Rollouts(7)),
         ] {
-            let v: Truth = flow_engine::spec::from_str(yaml).unwrap();
+            let v: Truth = serde_norway::from_str(yaml).unwrap();
             assert_eq!(v, t);
             let j = serde_json::to_string(&t).unwrap();
             assert_eq!(serde_json::from_str::<Truth>(&j).unwrap(), t);
         }
-        assert!(flow_engine::spec::from_str::<Truth>("{rollouts: 0}").is_err());
+        assert!(serde_norway::from_str::<Truth>("{rollouts: 0}").is_err());
     }
 }
