@@ -2,6 +2,9 @@
 
 use std::path::PathBuf;
 
+use flow_stages::data::DomainKind;
+use flow_stages::sim::NamedPolicy;
+
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 /// Declarative, content-hashed, caching workflows for offline-RL model selection.
@@ -161,39 +164,16 @@ pub struct WorkerArgs {
     pub cache: CacheArgs,
 }
 
-/// Simulator environments users name on the command line.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum EnvName {
-    /// Sepsis, 144 observations.
-    SepsisPomdp,
-    /// Sepsis, 1440 full states.
-    SepsisMdp,
-    /// TutorBot.
-    Tutorbot,
-    /// Theorem 1's chain.
-    Chain,
-}
-
-/// Named policies of a simulator.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum NamedPolicyArg {
-    /// The optimal policy (policy iteration on the full MDP).
-    Optimal,
-    /// The behaviour policy of the paper's data.
-    Behavior,
-    /// Uniform random.
-    Uniform,
-}
-
 /// An environment and one of its named policies.
 #[derive(Debug, Args)]
 pub struct EnvPolicy {
     /// Environment.
-    #[arg(value_enum)]
-    pub env: EnvName,
-    /// Policy.
-    #[arg(long, value_enum, default_value = "behavior")]
-    pub policy: NamedPolicyArg,
+    #[arg(value_parser = NamedParser::<DomainKind>::new())]
+    pub env: DomainKind,
+    /// Policy (`optimal`: the optimal policy; `behavior`: the one that logged the paper's
+    /// data, as in a pipeline's `behavior: {policy: behavior}`).
+    #[arg(long, value_parser = NamedParser::<NamedPolicy>::new(), default_value = "behavior")]
+    pub policy: NamedPolicy,
     /// Noise of the behaviour policy.
     #[arg(long, default_value_t = 0.05)]
     pub epsilon: f64,
@@ -232,8 +212,8 @@ pub enum EnvCommand {
         /// The CSV file.
         file: PathBuf,
         /// Its format (default: guessed from the header).
-        #[arg(long)]
-        format: Option<String>,
+        #[arg(long, value_parser = NamedParser::<flow_stages::data::csv::Format>::new())]
+        format: Option<flow_stages::data::csv::Format>,
     },
 }
 
@@ -256,4 +236,51 @@ fn jobs(s: &str) -> Result<usize, String> {
 
 fn trajectories(s: &str) -> Result<usize, String> {
     bounded(s, 1, flow_stages::pipeline::limits::MAX_TRAJECTORIES)
+}
+
+/// A clap parser for a [`flow_stages::Named`] enum: the names, their help listing and the
+/// error all come from the enum's one definition.
+#[derive(Clone)]
+pub struct NamedParser<T>(std::marker::PhantomData<T>);
+
+impl<T> NamedParser<T> {
+    /// The parser.
+    pub fn new() -> Self {
+        NamedParser(std::marker::PhantomData)
+    }
+}
+
+impl<T: flow_stages::Named + Clone + Send + Sync + 'static> clap::builder::TypedValueParser
+    for NamedParser<T>
+{
+    type Value = T;
+
+    fn parse_ref(
+        &self,
+        cmd: &clap::Command,
+        _arg: Option<&clap::Arg>,
+        value: &std::ffi::OsStr,
+    ) -> Result<T, clap::Error> {
+        let s = value.to_string_lossy();
+        T::from_name(&s).ok_or_else(|| {
+            clap::Error::raw(
+                clap::error::ErrorKind::InvalidValue,
+                format!(
+                    "`{s}` is not a valid value, expected one of {}\n",
+                    T::NAMES.join(", ")
+                ),
+            )
+            .with_cmd(cmd)
+        })
+    }
+
+    fn possible_values(
+        &self,
+    ) -> Option<Box<dyn Iterator<Item = clap::builder::PossibleValue> + '_>> {
+        Some(Box::new(
+            T::NAMES
+                .iter()
+                .map(|n| clap::builder::PossibleValue::new(*n)),
+        ))
+    }
 }

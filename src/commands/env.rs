@@ -1,26 +1,8 @@
 use flow_stages::data::csv::Format;
 use flow_stages::data::{DatasetStats, DomainKind};
-use flow_stages::sim::NamedPolicy;
 
 use super::{Failure, Outcome, emit, errln};
-use crate::cli::{EnvCommand, EnvName, EnvPolicy, NamedPolicyArg};
-
-fn domain(e: EnvName) -> DomainKind {
-    match e {
-        EnvName::SepsisPomdp => DomainKind::SepsisPomdp,
-        EnvName::SepsisMdp => DomainKind::SepsisMdp,
-        EnvName::Tutorbot => DomainKind::Tutorbot,
-        EnvName::Chain => DomainKind::Chain,
-    }
-}
-
-fn policy(p: NamedPolicyArg) -> NamedPolicy {
-    match p {
-        NamedPolicyArg::Optimal => NamedPolicy::Optimal,
-        NamedPolicyArg::Behavior => NamedPolicy::Behavior,
-        NamedPolicyArg::Uniform => NamedPolicy::Uniform,
-    }
-}
+use crate::cli::{EnvCommand, EnvPolicy};
 
 fn bad(e: flow_stages::Error) -> Failure {
     Failure::BadInput(format!("error: {e}"))
@@ -39,10 +21,10 @@ pub fn env(cmd: EnvCommand) -> Outcome {
             rollouts,
             seed,
         } => {
-            let d = domain(env);
+            let d = env;
             let v = match rollouts {
                 Some(n) => {
-                    let pol = flow_stages::sim::named_policy(d, policy(p), epsilon).map_err(bad)?;
+                    let pol = flow_stages::sim::named_policy(d, p, epsilon).map_err(bad)?;
                     flow_stages::sim::rollout_value(d, &pol, n, seed).map_err(bad)?
                 }
                 None if d == DomainKind::Tutorbot => {
@@ -50,7 +32,7 @@ pub fn env(cmd: EnvCommand) -> Outcome {
                         "error: TutorBot has no exact model: pass --rollouts N".into(),
                     ));
                 }
-                None => flow_stages::sim::exact_value(d, policy(p), epsilon).map_err(bad)?,
+                None => flow_stages::sim::exact_value(d, p, epsilon).map_err(bad)?,
             };
             emit(&format!("{v}\n"));
         }
@@ -65,7 +47,7 @@ pub fn env(cmd: EnvCommand) -> Outcome {
             seed,
             out,
         } => {
-            let d = domain(env);
+            let d = env;
             if trajectories == 0 {
                 return Err(Failure::BadInput(
                     "error: --trajectories must be at least 1".into(),
@@ -74,8 +56,7 @@ pub fn env(cmd: EnvCommand) -> Outcome {
             let format = Format::for_domain(d).ok_or_else(|| {
                 Failure::BadInput(format!("error: {} has no CSV format", d.name()))
             })?;
-            let data =
-                flow_stages::sim::sample(d, policy(p), epsilon, trajectories, seed).map_err(bad)?;
+            let data = flow_stages::sim::sample(d, p, epsilon, trajectories, seed).map_err(bad)?;
             flow_stages::data::csv::write(&out, &data, format).map_err(bad)?;
             errln!(
                 "wrote {} trajectories to {} ({})",
@@ -86,9 +67,7 @@ pub fn env(cmd: EnvCommand) -> Outcome {
         }
         EnvCommand::Stats { file, format } => {
             let format = match format {
-                Some(f) => Format::from_name(&f).ok_or_else(|| {
-                    Failure::BadInput(format!("error: unknown format `{f}`, expected ssr-sepsis, ssr-sepsis-full or ssr-tutorbot"))
-                })?,
+                Some(f) => f,
                 None => guess_format(&file)?,
             };
             let data = flow_stages::data::csv::read(&file, format).map_err(bad)?;

@@ -23,4 +23,4 @@ pub mod stage;
 pub(crate) mod testutil;
 
 pub use error::{Error, Result};
-pub use names::UnknownName;
+pub use names::{Named, UnknownName};

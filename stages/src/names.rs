@@ -14,6 +14,14 @@ pub struct UnknownName {
     pub expected: &'static [&'static str],
 }
 
+/// What every [`named!`] enum offers, for code generic over them (the CLI's parsers).
+pub trait Named: Sized + Copy + 'static {
+    /// Every name, in declaration order.
+    const NAMES: &'static [&'static str];
+    /// The value of a name, if it is one.
+    fn from_name(s: &str) -> Option<Self>;
+}
+
 /// Declares a named enum. See the module doc.
 macro_rules! named {
     (
@@ -42,6 +50,13 @@ macro_rules! named {
             /// The value of a name, if it is one.
             pub fn from_name(s: &str) -> Option<$ty> {
                 match s { $($name => Some($ty::$variant),)* _ => None }
+            }
+        }
+
+        impl $crate::names::Named for $ty {
+            const NAMES: &'static [&'static str] = $ty::NAMES;
+            fn from_name(s: &str) -> Option<$ty> {
+                $ty::from_name(s)
             }
         }
 

@@ -35,6 +35,25 @@ fn csv_rows(text: &str) -> Vec<Vec<String>> {
         .collect()
 }
 
+/// Each algorithm's true value averaged over three datasets (root seeds 5, 6, 7): `yaml`
+/// holds `SEED` where the seed goes and names its results `NAME-SEED`. One draw of data and
+/// training seeds decides too much for a sanity check (a change of keys alone, which
+/// re-seeds every training, moved single values by several hundredths).
+fn mean_true_values(sb: &Sandbox, yaml: &str, name: &str) -> BTreeMap<String, f64> {
+    let seeds = [5, 6, 7];
+    let mut sum: BTreeMap<String, f64> = BTreeMap::new();
+    for seed in seeds {
+        let file = format!("p{seed}.yaml");
+        sb.write(&file, &yaml.replace("SEED", &seed.to_string()));
+        let out = sb.run(&["run", &file, "-j", "2"]);
+        assert_eq!(out.status.code(), Some(0), "{}", text(&out).1);
+        for (ah, v) in true_values(sb, &format!("{name}-{seed}")) {
+            *sum.entry(ah).or_default() += v / seeds.len() as f64;
+        }
+    }
+    sum
+}
+
 fn value(sb: &Sandbox, args: &[&str]) -> f64 {
     let out = sb.run(args);
     assert_eq!(out.status.code(), Some(0), "{}", text(&out).1);
@@ -58,17 +77,12 @@ fn every_sepsis_algorithm_passes_its_sanity_check() {
         println!("python3 absent: the command algorithm is not exercised here");
         String::new()
     };
-    sb.write(
-        "p.yaml",
-        &format!(
-            "name: every\nseed: 5\ndataset: {{env: sepsis-pomdp, trajectories: 1000}}\nsplits: {{}}\nalgorithms:\n\
-             \x20 - algo: bc\n    params: {{safety: 0}}\n  - algo: bcq\n  - algo: mbsqi\n  - algo: pois\n\
-             \x20 - algo: bc_pois\n  - algo: bc_mini_pois\n  - algo: mopo\n{command}selectors: [oracle]\n"
-        ),
+    let yaml = format!(
+        "name: every-SEED\nseed: SEED\ndataset: {{env: sepsis-pomdp, trajectories: 1000}}\nsplits: {{}}\nalgorithms:\n\
+         \x20 - algo: bc\n    params: {{safety: 0}}\n  - algo: bcq\n  - algo: mbsqi\n  - algo: pois\n\
+         \x20 - algo: bc_pois\n  - algo: bc_mini_pois\n  - algo: mopo\n{command}selectors: [oracle]\n"
     );
-    let out = sb.run(&["run", "p.yaml", "-j", "2"]);
-    assert_eq!(out.status.code(), Some(0), "{}", text(&out).1);
-    let v = true_values(&sb, "every");
+    let v = mean_true_values(&sb, &yaml, "every");
     let behaviour = value(
         &sb,
         &["env", "value", "sepsis-pomdp", "--policy", "behavior"],
@@ -108,15 +122,10 @@ fn every_sepsis_algorithm_passes_its_sanity_check() {
 #[test]
 fn every_tutorbot_algorithm_passes_its_sanity_check() {
     let sb = Sandbox::new();
-    sb.write(
-        "p.yaml",
-        "name: tutor\nseed: 5\ndataset: {env: tutorbot, trajectories: 200}\nsplits: {}\nalgorithms:\n\
+    let yaml = "name: tutor-SEED\nseed: SEED\ndataset: {env: tutorbot, trajectories: 200}\nsplits: {}\nalgorithms:\n\
          \x20 - algo: bc\n    params: {safety: 0}\n  - algo: bcq\n  - algo: mbsqi\n  - algo: pois\n  - algo: bc_pois\n\
-         \x20 - algo: bc_mini_pois\nselectors: [oracle]\ntruth: {rollouts: 4000}\n",
-    );
-    let out = sb.run(&["run", "p.yaml", "-j", "2"]);
-    assert_eq!(out.status.code(), Some(0), "{}", text(&out).1);
-    let v = true_values(&sb, "tutor");
+         \x20 - algo: bc_mini_pois\nselectors: [oracle]\ntruth: {rollouts: 4000}\n";
+    let v = mean_true_values(&sb, yaml, "tutor");
     let behaviour = value(
         &sb,
         &[

@@ -32,14 +32,14 @@ fn s(x: &str) -> String {
 }
 
 fn cases() -> Vec<Case> {
-    let ten = |f: &dyn Fn(usize) -> String| (1..=10).map(f).collect::<Vec<_>>().join(", ");
+    // 11^4 = 14,641 points: over the limit, refused before any point is built.
+    let eleven = |f: &dyn Fn(usize) -> String| (1..=11).map(f).collect::<Vec<_>>().join(", ");
     let huge_grid = format!(
-        "grid: {{epochs: [{}], batch: [{}], lr: [{}], safety: [{}], hidden: [{}]}}",
-        ten(&|i| i.to_string()),
-        ten(&|i| i.to_string()),
-        ten(&|i| format!("0.00{i}")),
-        ten(&|i| format!("0.0{}", i - 1)),
-        ten(&|i| format!("[{i}]")),
+        "grid: {{epochs: [{}], batch: [{}], lr: [{}], safety: [{}]}}",
+        eleven(&|i| i.to_string()),
+        eleven(&|i| i.to_string()),
+        eleven(&|i| format!("0.00{i}")),
+        eleven(&|i| format!("0.0{}", i - 1)),
     );
     vec![
         // Sizes.

@@ -340,17 +340,17 @@ fn project(sb: &Sandbox) -> std::path::PathBuf {
     std::fs::copy(&policy, dir.join("lib/table.json")).unwrap();
     std::fs::write(
         dir.join("p.yaml"),
-        pipeline("      command: sh {script} {policy}\n      script: bin/train.sh\n      deps: [lib]"),
+        pipeline(
+            "      command: sh {script} {policy}\n      script: bin/train.sh\n      deps: [lib]",
+        ),
     )
     .unwrap();
     dir
 }
 
 fn executed_trains(sb: &Sandbox, dir: &Path) -> u64 {
-    let j: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(dir.join("results/cmd/run.json")).unwrap(),
-    )
-    .unwrap();
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("results/cmd/run.json")).unwrap()).unwrap();
     let _ = sb;
     j["executed"]["train"].as_u64().unwrap_or(0)
 }
@@ -363,7 +363,14 @@ fn script_and_deps_resolve_against_the_pipeline_folder_and_their_content_is_in_t
     let cache = sb.path().join(".flow");
     let run = |cwd: &Path| {
         let o = sb
-            .cmd(&["run", "p.yaml", "--cache", cache.to_str().unwrap(), "-j", "1"])
+            .cmd(&[
+                "run",
+                "p.yaml",
+                "--cache",
+                cache.to_str().unwrap(),
+                "-j",
+                "1",
+            ])
             .current_dir(cwd)
             .output()
             .unwrap();
@@ -386,7 +393,13 @@ fn script_and_deps_resolve_against_the_pipeline_folder_and_their_content_is_in_t
     )
     .unwrap();
     let o = sb
-        .cmd(&["plan", "p.yaml", "--why", "--cache", cache.to_str().unwrap()])
+        .cmd(&[
+            "plan",
+            "p.yaml",
+            "--why",
+            "--cache",
+            cache.to_str().unwrap(),
+        ])
         .current_dir(&dir)
         .output()
         .unwrap();

@@ -15,7 +15,7 @@ seed: 3
 dataset:
   env: sepsis-pomdp
   trajectories: 40
-  behavior: {policy: optimal, epsilon: 0.05}
+  behavior: {policy: behavior, epsilon: 0.05}
 splits:
   rrs: {repeats: 2, valid_fraction: 0.5}
 algorithms:
@@ -32,7 +32,7 @@ seed: 1
 dataset:
   env: sepsis-pomdp
   trajectories: 20
-  behavior: {policy: optimal, epsilon: 0.05}
+  behavior: {policy: behavior, epsilon: 0.05}
 splits:
   rrs: {repeats: 1, valid_fraction: 0.5}
 algorithms:

@@ -202,7 +202,10 @@ fn gc_in_a_loop_beside_a_running_pipeline_changes_neither_its_results_nor_its_ex
             .unwrap()
             > 0
     );
-    assert_eq!(plan_json(&sb, "grown.yaml")["counts"]["pending"], 0);
+    // No check that grown.yaml is still fully cached here: the last gc of other.yaml may
+    // have started after the run ended and released its hold, and then it rightly drops
+    // grown's results. What a live run holds is checked above: identical results, no
+    // extra execution.
 }
 
 /// Seed B of [`SMALL`] with one algorithm whose training always fails.

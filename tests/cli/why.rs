@@ -81,13 +81,13 @@ fn an_edited_ah_names_its_parameter_and_a_new_seed_names_the_seed() {
     let plan = ok(&sb, &["plan", "p3.yaml", "--why"]);
     let data = reason(&plan, "simulate sepsis-pomdp x120 (behavior, epsilon 0.05)");
     assert!(
-        data.iter().any(|l| l.trim() == "seed: 11 -> 12"),
+        data.iter().any(|l| l.trim() == "simulate.seed: 11 -> 12"),
         "{data:?}"
     );
     // A training deep in the graph names the first cause, through its inputs.
     let train = reason(&plan, "train pmdp{beta=0.5} on rrs-2/train");
     assert!(
-        train.iter().any(|l| l.trim() == "seed: 11 -> 12"),
+        train.iter().any(|l| l.trim() == "simulate.seed: 11 -> 12"),
         "{train:?}"
     );
 }

@@ -514,11 +514,7 @@ impl Hyperparams for HorizonParams {
 impl Hyperparams for CommandParams {
     const TABULAR_ONLY: bool = true;
     fn check(&self) -> Result<()> {
-        pos(
-            "command",
-            !self.command.trim().is_empty(),
-            "must not be empty",
-        )
+        super::command::check(self)
     }
 }
 
