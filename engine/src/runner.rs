@@ -61,6 +61,7 @@ impl Runner {
         registry: Arc<StageRegistry>,
         reporter: Arc<dyn Reporter>,
     ) -> Runner {
+        crate::stage::sweep_dead_scratch(cache.root());
         Runner {
             cache,
             registry,

@@ -233,10 +233,13 @@ impl TaskContext<'_> {
         if let Some(p) = self.scratch.get() {
             return Ok(p.clone());
         }
+        let me = self.runner.owner();
         let p = self.runner.cache().root().join("work").join(format!(
-            "{}-{}",
+            "{}-{}-{}@{}",
             self.key().short(),
-            std::process::id()
+            me.pid,
+            me.start,
+            me.host
         ));
         std::fs::create_dir_all(&p)
             .map_err(|e| StageError::wrap(format!("creating {}", p.display()), e))?;
@@ -246,5 +249,59 @@ impl TaskContext<'_> {
     /// Whether the run is being interrupted; long stages may check it and stop early.
     pub fn cancelled(&self) -> bool {
         self.runner.cancelled()
+    }
+}
+
+/// Removes the scratch folders (`work/<key>-<pid>-<start>@<host>`) of processes of this host
+/// that are gone, e.g. killed with `kill -9` mid-task. Folders of other hosts (a shared
+/// cluster cache) and of live processes are left alone.
+pub(crate) fn sweep_dead_scratch(cache_root: &std::path::Path) {
+    let Ok(entries) = std::fs::read_dir(cache_root.join("work")) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some((rest, host)) = name.rsplit_once('@') else {
+            continue;
+        };
+        let mut parts = rest.rsplitn(3, '-');
+        let (Some(start), Some(pid)) = (parts.next(), parts.next()) else {
+            continue;
+        };
+        let (Ok(start), Ok(pid)) = (start.parse::<u64>(), pid.parse::<u32>()) else {
+            continue;
+        };
+        let owner = flow_cache::Owner {
+            host: host.to_string(),
+            pid,
+            start,
+        };
+        if owner.is_dead_locally() {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn dead_scratch_folders_of_this_host_are_swept_and_others_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let work = dir.path().join("work");
+        let me = flow_cache::Owner::current();
+        let live = format!("aaaa-{}-{}@{}", me.pid, me.start, me.host);
+        let dead = format!("bbbb-{}-1@{}", u32::MAX - 1, me.host);
+        let remote = format!("cccc-{}-1@some-other-host", u32::MAX - 1);
+        for n in [&live, &dead, &remote, &"not-ours".to_string()] {
+            std::fs::create_dir_all(work.join(n)).unwrap();
+        }
+        super::sweep_dead_scratch(dir.path());
+        let left: std::collections::BTreeSet<String> = std::fs::read_dir(&work)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(left.contains(&live) && left.contains(&remote) && left.contains("not-ours"));
+        assert!(!left.contains(&dead), "{left:?}");
     }
 }

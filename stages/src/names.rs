@@ -14,6 +14,39 @@ pub struct UnknownName {
     pub expected: &'static [&'static str],
 }
 
+/// Deserialises a value from its name through `FromStr`, inside the deserializer's own
+/// call, so a YAML loader that locates errors by node places an unknown name at its value.
+pub struct ParseVisitor<T>(std::marker::PhantomData<T>);
+
+impl<T> ParseVisitor<T> {
+    /// The visitor.
+    pub fn new() -> Self {
+        ParseVisitor(std::marker::PhantomData)
+    }
+}
+
+impl<T> Default for ParseVisitor<T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<T> serde::de::Visitor<'_> for ParseVisitor<T>
+where
+    T: std::str::FromStr,
+    T::Err: std::fmt::Display,
+{
+    type Value = T;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("a name")
+    }
+
+    fn visit_str<E: serde::de::Error>(self, s: &str) -> Result<T, E> {
+        s.parse().map_err(E::custom)
+    }
+}
+
 /// What every [`named!`] enum offers, for code generic over them (the CLI's parsers).
 pub trait Named: Sized + Copy + 'static {
     /// Every name, in declaration order.
@@ -85,8 +118,7 @@ macro_rules! named {
 
         impl<'de> serde::Deserialize<'de> for $ty {
             fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<$ty, D::Error> {
-                let s = <std::borrow::Cow<'de, str>>::deserialize(d)?;
-                s.parse().map_err(serde::de::Error::custom)
+                d.deserialize_str($crate::names::ParseVisitor::<$ty>::new())
             }
         }
     };

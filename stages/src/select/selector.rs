@@ -102,7 +102,18 @@ impl FromStr for Selector {
                 } else if let Some(k) = s.strip_prefix("rrs-") {
                     Ok(Selector::Rrs(count(k, 1)?))
                 } else {
-                    Err(bad(s, "unknown selector"))
+                    Err(Error::Name(crate::names::UnknownName {
+                        what: "selector",
+                        got: s.to_string(),
+                        expected: &[
+                            "one-split",
+                            "bca",
+                            "cv-M (M >= 2)",
+                            "nested-cv-K (K >= 1)",
+                            "rrs-K (K >= 1)",
+                            "oracle",
+                        ],
+                    }))
                 }
             }
         }
@@ -117,8 +128,7 @@ impl Serialize for Selector {
 
 impl<'de> Deserialize<'de> for Selector {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        let s = String::deserialize(d)?;
-        s.parse().map_err(serde::de::Error::custom)
+        d.deserialize_str(crate::names::ParseVisitor::<Selector>::new())
     }
 }
 
