@@ -9,13 +9,22 @@
 //! - `alpha1 = Phi(z0 + (z0 + z_alpha) / (1 - a (z0 + z_alpha)))`, `z_alpha = Phi^-1(alpha)`;
 //! - the bound is the `alpha1` quantile of the bootstrap estimates.
 //!
-//! The authors' BCa code is not public. The formulas above are exactly those of the
-//! `scikits.bootstrap` package (the common Python BCa code of HCOPE-style work), whose
-//! quantile is the sorted bootstrap value at index `round((B - 1) alpha1)` with NumPy's
-//! round-half-to-even, a NaN `alpha1` (constant jackknife, `z0 = ±inf`) mapping to index 0.
-//! That is [`Quantile::Nearest`], the default. [`Quantile::Linear`] is NumPy's default
-//! percentile interpolation, which SciPy's `scipy.stats.bootstrap(method='BCa')` uses
-//! (SciPy's `z0` counts ties with `theta` as one half; without ties the two agree).
+//! These are the formulas of the authors' `bca_bootstrap` (StanfordAI4HI/Split-select-retrain,
+//! `pois/sepsis_offline_pg.py`): `z0` from the fraction strictly below the estimate, `a`
+//! from the leave-one-out estimates, and the bound `np.quantile(sorted_boot, alpha1)`,
+//! NumPy's default linear interpolation between the sorted values around
+//! `(B - 1) alpha1`. That is [`Quantile::Linear`], the default. SciPy's
+//! `scipy.stats.bootstrap(method='BCa')` interpolates the same way (its `z0` counts ties
+//! with `theta` as one half; without ties the two agree).
+//!
+//! Differences from the authors' code:
+//! - a NaN `alpha1` (a constant jackknife, or every bootstrap value on one side of the
+//!   estimate) makes `np.quantile` raise; here it reads the smallest bootstrap value, the
+//!   most cautious bound, as `scikits.bootstrap` does;
+//! - the resamples come from the task's ChaCha stream, not NumPy's global generator.
+//!
+//! [`Quantile::Nearest`], the sorted value at index `round_half_even((B - 1) alpha1)`
+//! (`scikits.bootstrap`), is kept for comparison; it was this module's default before.
 
 use rand::Rng;
 use rand_chacha::ChaCha20Rng;
@@ -30,10 +39,10 @@ use crate::{Error, Result};
 #[serde(rename_all = "kebab-case")]
 pub enum Quantile {
     /// Sorted value at index `round_half_even((B - 1) alpha1)` (`scikits.bootstrap`).
-    #[default]
     Nearest,
     /// Linear interpolation between the sorted values around `(B - 1) alpha1` (NumPy's
-    /// default `percentile`, SciPy's BCa).
+    /// default `quantile`, as the authors' `bca_bootstrap` and SciPy's BCa read it).
+    #[default]
     Linear,
 }
 
@@ -54,7 +63,7 @@ impl Default for BcaConfig {
         BcaConfig {
             resamples: 100,
             alpha: 0.05,
-            quantile: Quantile::Nearest,
+            quantile: Quantile::Linear,
         }
     }
 }
@@ -94,10 +103,10 @@ pub fn bca_parts(theta_hat: f64, boot: &[f64], jackknife: &[f64], alpha: f64) ->
     (z0, a, alpha1)
 }
 
-/// The BCa lower bound with the authors' quantile ([`Quantile::Nearest`]). A pure function
+/// The BCa lower bound with the authors' quantile ([`Quantile::Linear`]). A pure function
 /// of its inputs. Shapes: `boot` has `B >= 1` values (NaN for an empty `boot`).
 pub fn bca_lower_bound(theta_hat: f64, boot: &[f64], jackknife: &[f64], alpha: f64) -> f64 {
-    bca_lower_bound_with(theta_hat, boot, jackknife, alpha, Quantile::Nearest)
+    bca_lower_bound_with(theta_hat, boot, jackknife, alpha, Quantile::Linear)
 }
 
 /// [`bca_lower_bound`] with a chosen quantile convention.
@@ -243,15 +252,15 @@ mod tests {
         assert!((a - 0.03158847292054548).abs() < 1e-14, "{a}");
         assert!((alpha1 - 0.007180692529557238).abs() < 1e-13, "{alpha1}");
         assert_eq!(
-            bca_lower_bound(theta, &boot, &jack, 0.05),
+            bca_lower_bound_with(theta, &boot, &jack, 0.05, Quantile::Nearest),
             -0.13749999999999996
         );
-        let lin = bca_lower_bound_with(theta, &boot, &jack, 0.05, Quantile::Linear);
+        let lin = bca_lower_bound(theta, &boot, &jack, 0.05);
         assert!((lin - -0.11595792241132824).abs() < 1e-12, "{lin}");
         let (_, _, alpha1) = bca_parts(theta, &boot, &jack, 0.25);
         assert!((alpha1 - 0.05819449623231388).abs() < 1e-13, "{alpha1}");
         assert_eq!(
-            bca_lower_bound(theta, &boot, &jack, 0.25),
+            bca_lower_bound_with(theta, &boot, &jack, 0.25, Quantile::Nearest),
             -0.012499999999999983
         );
     }
@@ -275,11 +284,12 @@ mod tests {
         assert!((z0 - -0.12566134685507402).abs() < 1e-13);
         assert!((a - -0.1169899836435544).abs() < 1e-14);
         assert!((alpha1 - 0.009169187114366404).abs() < 1e-13);
-        assert!((bca_lower_bound(5.0, &boot, &jack, 0.05) - 0.49000000000000005).abs() < 1e-15);
-        let lin = bca_lower_bound_with(5.0, &boot, &jack, 0.05, Quantile::Linear);
+        let near = |a| bca_lower_bound_with(5.0, &boot, &jack, a, Quantile::Nearest);
+        assert!((near(0.05) - 0.49000000000000005).abs() < 1e-15);
+        let lin = bca_lower_bound(5.0, &boot, &jack, 0.05);
         assert!((lin - 0.44479726691791427).abs() < 1e-12);
-        assert!((bca_lower_bound(5.0, &boot, &jack, 0.1) - 0.81).abs() < 1e-15);
-        let lin = bca_lower_bound_with(5.0, &boot, &jack, 0.1, Quantile::Linear);
+        assert!((near(0.1) - 0.81).abs() < 1e-15);
+        let lin = bca_lower_bound(5.0, &boot, &jack, 0.1);
         assert!((lin - 0.819562213052399).abs() < 1e-12);
     }
 

@@ -37,7 +37,9 @@ impl Default for BcaParams {
 
 impl TaskKind for BcaStage {
     const NAME: &'static str = "bca";
-    const VERSION: &'static str = "1";
+    /// 2: the bound reads the bootstrap quantile by linear interpolation, as the
+    /// authors' `np.quantile` does (was the nearest rank).
+    const VERSION: &'static str = "2";
     type Params = BcaParams;
 
     fn run(&self, p: BcaParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
