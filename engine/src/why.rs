@@ -22,6 +22,8 @@ use crate::fingerprint::TaskSpec;
 
 /// At most this many parameter differences are listed per task.
 const MAX_PARAM_CHANGES: usize = 8;
+/// At most this many changed inputs are listed per task (a score table reads hundreds).
+const MAX_INPUT_CHANGES: usize = 4;
 /// Input chains are followed at most this deep.
 const MAX_DEPTH: usize = 16;
 
@@ -60,6 +62,8 @@ pub enum Change {
         /// Inputs planned.
         new: usize,
     },
+    /// More inputs changed than are listed.
+    MoreInputs(usize),
     /// Input `index` has another key; `reason` says why.
     Input {
         /// Position of the input.
@@ -121,6 +125,9 @@ impl Reason {
                 }
                 Change::InputCount { old, new } => {
                     let _ = writeln!(s, "{pad}  inputs: {old} -> {new}");
+                }
+                Change::MoreInputs(n) => {
+                    let _ = writeln!(s, "{pad}  ... and {n} more inputs changed");
                 }
                 Change::Input {
                     index,
@@ -272,10 +279,20 @@ fn diff_at(
         });
         return out;
     }
-    for (i, (ka, kb)) in a.inputs.iter().zip(&b.inputs).enumerate() {
-        if ka == kb {
-            continue;
-        }
+    let changed = a
+        .inputs
+        .iter()
+        .zip(&b.inputs)
+        .filter(|(x, y)| x != y)
+        .count();
+    for (i, (ka, kb)) in a
+        .inputs
+        .iter()
+        .zip(&b.inputs)
+        .enumerate()
+        .filter(|(_, (x, y))| x != y)
+        .take(MAX_INPUT_CHANGES)
+    {
         let planned = new_input(kb);
         let label = planned
             .as_ref()
@@ -293,6 +310,9 @@ fn diff_at(
             label,
             reason,
         });
+    }
+    if changed > MAX_INPUT_CHANGES {
+        out.push(Change::MoreInputs(changed - MAX_INPUT_CHANGES));
     }
     out
 }
@@ -542,6 +562,26 @@ mod tests {
             vec!["seed".to_string(), "seed".to_string()]
         );
         assert!(r.render(0).contains("seed: 7 -> 8"), "{}", r.render(0));
+    }
+
+    #[test]
+    fn many_changed_inputs_are_cut_after_a_few() {
+        let root = |i: u64| spec("data", "1", json!({"i": i}), vec![], "d");
+        let olds: Vec<TaskSpec> = (0..10).map(root).collect();
+        let news: Vec<TaskSpec> = (10..20).map(root).collect();
+        let table = |xs: &[TaskSpec]| {
+            spec(
+                "scores",
+                "1",
+                json!({}),
+                xs.iter().map(|t| t.key()).collect(),
+                "scores",
+            )
+        };
+        let none = |_: &TaskKey| None;
+        let d = diff(&table(&news), &table(&olds), &none, &none);
+        assert_eq!(d.len(), MAX_INPUT_CHANGES + 1);
+        assert_eq!(d.last(), Some(&Change::MoreInputs(10 - MAX_INPUT_CHANGES)));
     }
 
     #[test]
