@@ -284,7 +284,9 @@ impl Runner {
 
     fn compute(&self, spec: &TaskSpec) -> Result<Arc<Vec<u8>>> {
         let key = spec.key();
-        self.registry.check(spec)?;
+        if !self.registry.contains(spec.stage()) {
+            return Err(Error::UnknownStage(spec.stage().to_string()));
+        }
         let inputs = spec
             .fingerprint
             .inputs

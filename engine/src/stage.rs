@@ -77,6 +77,14 @@ impl<K: TaskKind> ErasedKind for Erased<K> {
     }
     fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let params = decode::<K>(&ctx.spec.fingerprint.params).map_err(StageError::msg)?;
+        let have = K::version(&params);
+        if have != ctx.spec.fingerprint.version {
+            return Err(StageError::msg(format!(
+                "planned with {} version {}, this binary has {have}",
+                K::NAME,
+                ctx.spec.fingerprint.version
+            )));
+        }
         self.0.run(params, ctx)
     }
 }
@@ -148,6 +156,7 @@ impl StageRegistry {
         dag.tasks().try_for_each(|t| self.check(t))
     }
 
+    /// Decodes the task's parameters once, checks its version and runs it.
     pub(crate) fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         match self.get(ctx.spec.stage()) {
             Ok(s) => s.run(ctx),
@@ -174,11 +183,6 @@ impl TaskContext<'_> {
     /// The task's label.
     pub fn label(&self) -> &str {
         &self.spec.label
-    }
-
-    /// The version string in the task's fingerprint.
-    pub fn version(&self) -> &str {
-        &self.spec.fingerprint.version
     }
 
     /// Number of inputs.

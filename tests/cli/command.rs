@@ -348,10 +348,9 @@ fn project(sb: &Sandbox) -> std::path::PathBuf {
     dir
 }
 
-fn executed_trains(sb: &Sandbox, dir: &Path) -> u64 {
+fn executed_trains(dir: &Path) -> u64 {
     let j: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("results/cmd/run.json")).unwrap()).unwrap();
-    let _ = sb;
     j["executed"]["train"].as_u64().unwrap_or(0)
 }
 
@@ -378,14 +377,14 @@ fn script_and_deps_resolve_against_the_pipeline_folder_and_their_content_is_in_t
         assert!(o.status.success(), "{out}\n{err}");
     };
     run(&dir);
-    assert_eq!(executed_trains(&sb, &dir), 2, "train half and all data");
+    assert_eq!(executed_trains(&dir), 2, "train half and all data");
     run(&dir);
-    assert_eq!(executed_trains(&sb, &dir), 0, "unchanged files: cached");
+    assert_eq!(executed_trains(&dir), 0, "unchanged files: cached");
 
     // Editing a file inside the deps folder reruns the pair's trainings.
     std::fs::write(dir.join("lib/more/note.txt"), "changed\n").unwrap();
     run(&dir);
-    assert_eq!(executed_trains(&sb, &dir), 2);
+    assert_eq!(executed_trains(&dir), 2);
     // So does editing the script; --why names the file's hash.
     std::fs::write(
         dir.join("bin/train.sh"),
@@ -407,5 +406,5 @@ fn script_and_deps_resolve_against_the_pipeline_folder_and_their_content_is_in_t
     assert!(o.status.success(), "{err}");
     assert!(plan.contains("files[0].file.blake3"), "{plan}");
     run(&dir);
-    assert_eq!(executed_trains(&sb, &dir), 2);
+    assert_eq!(executed_trains(&dir), 2);
 }

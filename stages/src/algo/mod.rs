@@ -76,6 +76,35 @@ macro_rules! algorithms {
                 match self { $(AlgoConfig::$variant(_) => <$params as Hyperparams>::TABULAR_ONLY,)* }
             }
 
+            /// Decodes the complete parameter object of the algorithm named `name`. A wrong
+            /// type names the parameter at fault (its first path segment), decoding the
+            /// algorithm's own struct rather than the tagged enum, which forgets the path.
+            fn decode(
+                name: &str,
+                params: serde_json::Value,
+            ) -> std::result::Result<AlgoConfig, crate::Error> {
+                fn at<T: serde::de::DeserializeOwned>(
+                    name: &str,
+                    params: serde_json::Value,
+                ) -> std::result::Result<T, crate::Error> {
+                    serde_path_to_error::deserialize(params).map_err(|e| {
+                        let path = e.path().to_string();
+                        let first = path.split(['.', '[']).next().unwrap_or_default();
+                        crate::Error::Param {
+                            field: if first.is_empty() { name.to_string() } else { first.to_string() },
+                            msg: e.into_inner().to_string(),
+                        }
+                    })
+                }
+                match name {
+                    $($name => at(name, params).map(AlgoConfig::$variant),)*
+                    other => Err(crate::Error::Param {
+                        field: other.to_string(),
+                        msg: format!("unknown algorithm `{other}`, expected one of {}", ALGORITHMS.join(", ")),
+                    }),
+                }
+            }
+
             /// Range checks of the hyperparameters.
             pub fn check(&self) -> Result<()> {
                 match self { $(AlgoConfig::$variant(p) => Hyperparams::check(p),)* }

@@ -196,7 +196,7 @@ fn q_values(
             let mut s = data_obs(&trans, rng, n_actions);
             for _ in 0..ROLLOUT_LEN {
                 policy_row(&q[s * n_actions..(s + 1) * n_actions], &mut pi);
-                let a = sample(&pi, rng);
+                let a = crate::data::categorical::draw(&pi, rng);
                 let pair = s * n_actions + a;
                 if pooled[pair].is_empty() {
                     break;
@@ -332,19 +332,6 @@ fn policy_row(q: &[f64], out: &mut [f64]) {
     for o in out.iter_mut() {
         *o /= sum;
     }
-}
-
-/// Draws an index from the distribution `p` (sums to 1).
-fn sample(p: &[f64], rng: &mut ChaCha20Rng) -> usize {
-    let u: f64 = rng.random();
-    let mut acc = 0.0;
-    for (i, x) in p.iter().enumerate() {
-        acc += x;
-        if u < acc {
-            return i;
-        }
-    }
-    p.len() - 1
 }
 
 #[cfg(test)]

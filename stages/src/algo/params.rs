@@ -292,14 +292,7 @@ impl AlgoConfig {
         if algo == "bc_mini_pois" && !params.contains_key("batch") {
             params.insert("batch".into(), serde_json::json!(4));
         }
-        let mut obj = serde_json::Map::new();
-        obj.insert("algo".into(), serde_json::Value::String(algo.into()));
-        obj.extend(params);
-        let cfg: AlgoConfig =
-            serde_json::from_value(serde_json::Value::Object(obj)).map_err(|e| Error::Param {
-                field: algo.to_string(),
-                msg: e.to_string(),
-            })?;
+        let cfg = AlgoConfig::decode(algo, serde_json::Value::Object(params))?;
         cfg.check()?;
         Ok(cfg)
     }

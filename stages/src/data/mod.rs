@@ -3,6 +3,7 @@
 //! A [`Dataset`] is a list of [`Trajectory`]s of [`Step`]s; a [`Policy`] gives action
 //! probabilities for any observation. Both serialise to JSON artifacts.
 
+pub mod categorical;
 pub mod csv;
 mod dataset;
 mod policy;

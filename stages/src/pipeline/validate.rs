@@ -317,6 +317,14 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                 ),
             ));
         }
+        // Where a parameter of this entry is written: its grid list or its params.
+        let param_at = |field: &str| {
+            if entry.grid.contains_key(field) {
+                format!("{at}.grid.{field}")
+            } else {
+                format!("{at}.params.{field}")
+            }
+        };
         for point in grid_points(&entry.grid) {
             let mut params: serde_json::Map<String, serde_json::Value> = entry
                 .params
@@ -329,20 +337,15 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                     crate::Error::Param { field, msg } if field != &entry.algo => {
                         (field.clone(), msg.clone())
                     }
-                    crate::Error::Param { msg, .. } => (
-                        unknown_field(msg)
-                            .or_else(|| wrongly_typed(&entry.algo, &params, msg))
-                            .unwrap_or_default(),
-                        msg.clone(),
-                    ),
+                    crate::Error::Param { msg, .. } => {
+                        (unknown_field(msg).unwrap_or_default(), msg.clone())
+                    }
                     other => (String::new(), other.to_string()),
                 };
                 let where_ = if field.is_empty() {
                     at.clone()
-                } else if entry.grid.contains_key(&field) {
-                    format!("{at}.grid.{field}")
                 } else {
-                    format!("{at}.params.{field}")
+                    param_at(&field)
                 };
                 if msg.starts_with("unknown field") {
                     map.key_error(&where_, format!("{}: {msg}", entry.algo))
@@ -366,17 +369,9 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
             let mut files = Vec::new();
             if let AlgoConfig::Command(c) = &config {
                 let dir = path.parent().unwrap_or(Path::new("."));
-                let located = |e: crate::Error| {
-                    let (field, msg) = match &e {
-                        crate::Error::Param { field, msg } => (field.clone(), msg.clone()),
-                        other => (String::new(), other.to_string()),
-                    };
-                    let where_ = if entry.grid.contains_key(&field) {
-                        format!("{at}.grid.{field}")
-                    } else {
-                        format!("{at}.params.{field}")
-                    };
-                    err(&where_, msg)
+                let located = |e: crate::Error| match e {
+                    crate::Error::Param { field, msg } => err(&param_at(&field), msg),
+                    other => err(&format!("{at}.params"), other.to_string()),
                 };
                 for dep in crate::algo::dependency_files(dir, c).map_err(located)? {
                     let bytes = std::fs::read(&dep.abs).map_err(|e| {
@@ -515,20 +510,6 @@ fn check_name(name: &str) -> Result<(), String> {
 fn unknown_field(msg: &str) -> Option<String> {
     let rest = msg.strip_prefix("unknown field `")?;
     Some(rest[..rest.find('`')?].to_string())
-}
-
-/// The parameter a type error is about (`beta: [[0, 0.1]]`): serde_json does not name it
-/// inside the tagged enum, so the first one whose removal changes the error.
-fn wrongly_typed(
-    algo: &str,
-    params: &serde_json::Map<String, serde_json::Value>,
-    msg: &str,
-) -> Option<String> {
-    params.keys().find(|k| {
-        let mut rest = params.clone();
-        rest.remove(*k);
-        !matches!(AlgoConfig::from_params(algo, &rest), Err(crate::Error::Param { msg: m, .. }) if m == msg)
-    }).cloned()
 }
 
 /// The cross product of a grid, in a fixed order (keys sorted, values in file order).

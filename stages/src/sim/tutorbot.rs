@@ -10,6 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha20Rng;
 use rayon::prelude::*;
 
+use crate::data::categorical::draw;
 use crate::data::{
     Activation, Dataset, DenseLayer, DomainKind, NetworkPolicy, Policy, Step, Trajectory,
 };
@@ -62,18 +63,6 @@ pub struct Student {
     past: VecDeque<f64>,
 }
 
-fn categorical<R: Rng>(probs: &[f64], rng: &mut R) -> usize {
-    let u = rng.random::<f64>();
-    let mut acc = 0.0;
-    for (i, p) in probs.iter().enumerate() {
-        acc += p;
-        if u < acc {
-            return i;
-        }
-    }
-    probs.len() - 1
-}
-
 /// A standard normal draw (Box-Muller, two uniforms).
 fn normal<R: Rng>(rng: &mut R) -> f64 {
     let u1 = 1.0 - rng.random::<f64>(); // in (0, 1]
@@ -86,9 +75,9 @@ impl Student {
     pub fn sample<R: Rng>(rng: &mut R) -> Student {
         let high = rng.random::<f64>() < P_HIGH;
         let pre = if high {
-            5 + categorical(&PRE_HIGH, rng) as u8
+            5 + draw(&PRE_HIGH, rng) as u8
         } else {
-            categorical(&PRE_LOW, rng) as u8
+            draw(&PRE_LOW, rng) as u8
         };
         let k = rng.random_range(-1i32..=1);
         // 7 - 0.46 pre never ends in .5, so rounding ties do not arise.
@@ -214,7 +203,7 @@ fn episode<R: Rng>(
     while !st.done() {
         let f = st.features();
         policy.probs_into(0, &f, &mut probs)?;
-        let a = categorical(&probs, rng);
+        let a = draw(&probs, rng);
         let r = st.act(a, rng);
         ret += r;
         visit(f, &probs, a, r);

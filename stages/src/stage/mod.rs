@@ -27,7 +27,8 @@ pub use bca::BcaParams;
 pub use bridge::read_csv_bytes;
 pub use dataset::{BehaviorPolicy, DatasetParams};
 pub use file::FileParams;
-pub use train::{FileRef, TrainParams, file_task, train_task, truth_task};
+pub use train::{FileRef, TrainParams, file_task, train_task};
+pub use truth::truth_task;
 
 /// Every task kind this crate provides.
 pub fn registry() -> flow_engine::StageRegistry {

@@ -2,7 +2,8 @@ use flow_engine::{StageError, TaskContext, TaskKind};
 use serde::{Deserialize, Serialize};
 
 use super::artifact::{RetrainResult, SelectArtifact};
-use super::train::{TrainParams, train_task, truth_task};
+use super::train::{TrainParams, train_task};
+use super::truth::truth_task;
 use crate::algo::AlgoConfig;
 use crate::data::DomainKind;
 use crate::select::Selector;
@@ -41,13 +42,12 @@ impl TaskKind for RetrainStage {
             algo: cfg,
             files: choice.files.clone(),
         };
-        let train = train_task(&p_train, all, "all").map_err(|e| StageError::msg(e.to_string()))?;
+        let train = train_task(&p_train, all, "all")?;
         ctx.require(train.clone())?;
         let true_value = match p.truth {
             Truth::None => None,
             t => {
-                let task =
-                    truth_task(t, p.domain, &train).map_err(|e| StageError::msg(e.to_string()))?;
+                let task = truth_task(t, p.domain, &train)?;
                 serde_json::from_slice::<Option<f64>>(&ctx.require(task)?)
                     .map_err(|e| StageError::wrap("decoding true value", e))?
             }

@@ -107,5 +107,3 @@ pub fn train_task(
 pub fn file_task(f: &FileRef) -> flow_engine::Result<TaskSpec> {
     FileStage::task(&f.file, vec![], format!("file {}", f.path))
 }
-
-pub use super::truth::truth_task;

@@ -131,18 +131,6 @@ pub fn exact_value(policy: &Policy) -> Result<f64> {
     ))
 }
 
-/// Draws an index from `probs` with one uniform (the last index absorbs rounding).
-pub(crate) fn sample_index(probs: &[f64], u: f64) -> usize {
-    let mut acc = 0.0;
-    for (i, p) in probs.iter().enumerate() {
-        acc += p;
-        if u < acc {
-            return i;
-        }
-    }
-    probs.len() - 1
-}
-
 /// Mean return of `n` simulated patients under `policy` (rule simulator, horizon 20), one
 /// ChaCha stream per patient (`seed`, stream = patient index), so the result does not
 /// depend on the thread count.
