@@ -8,7 +8,7 @@
 //! ```
 //!
 //! Data: the authors' `marginalized_sepsis_1000_w_noise_05.csv` when it is readable
-//! (`--csv`, else `$SSR_DATA/...`, else `/work/shared/reference/ssr-data/...`); when it is
+//! (`--csv`, else `$SSR_DATA/...`, else `../shared/reference/ssr-data/...` beside the repository); when it is
 //! absent the bench says "skipped csv" and simulates 1000 trajectories of the same
 //! behaviour policy instead, so it always runs. The train half is a seeded 50/50 split.
 //!
@@ -196,7 +196,14 @@ fn load_data(args: &Args) -> Res<(Dataset, String)> {
             if let Ok(dir) = std::env::var("SSR_DATA") {
                 v.push(PathBuf::from(dir).join(CSV_NAME));
             }
-            v.push(PathBuf::from("/work/shared/reference/ssr-data").join(CSV_NAME));
+            // The workplace's shared folder beside the repository root.
+            v.push(
+                PathBuf::from(concat!(
+                    env!("CARGO_MANIFEST_DIR"),
+                    "/../../shared/reference/ssr-data"
+                ))
+                .join(CSV_NAME),
+            );
             v
         }
     };

@@ -16,7 +16,7 @@ dataset:
   trajectories: 200
   behavior: {policy: behavior, epsilon: 0.05}
   # The authors' file instead (same policy, their draw), with the same truth:
-  #   csv: /work/shared/reference/ssr-data/marginalized_sepsis_200_w_noise_05.csv
+  #   csv: ../../../shared/reference/ssr-data/marginalized_sepsis_200_w_noise_05.csv
   #   format: ssr-sepsis
 
 truth: exact

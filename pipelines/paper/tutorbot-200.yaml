@@ -17,7 +17,7 @@ dataset:
   trajectories: 200
   behavior: {policy: uniform}
   # The authors' file instead (then `truth` must stay {rollouts: N}):
-  #   csv: /work/shared/reference/ssr-data/student_200_rand.csv
+  #   csv: ../../../shared/reference/ssr-data/student_200_rand.csv
   #   format: ssr-tutorbot
 
 truth: {rollouts: 1000}
