@@ -1,8 +1,17 @@
-# Theorem 1's chain MDP: 6 states, start in s1, 6 decisions, R(s1) = 1/6, R(s6) = 201.
-# A_h plans h steps ahead on the MLE model of the training data; only h = 6 finds the
-# always-up policy, and only if the training half holds an all-up trajectory. With 200
-# uniform-behaviour episodes (about 3 all-up ones), a single 50/50 split misses them
-# with noticeable probability; averaging over 5 RRS splits does not.
+# Theorem 1's chain MDP (paper appendix, proof of Theorem 1): 6 states, start in s1, 6
+# decisions, R(s1) = 1/6, R(s6) = 201. A_h plans h steps ahead on the MLE model of its
+# training data; only h = 6 finds the always-up policy, and only if its training half holds
+# an all-up episode (tau_h); its value is only seen if the validation half holds one too.
+#
+# The theorem's dataset: 200 uniform-behaviour episodes of which exactly 3 are tau_h. A
+# 50/50 split then leaves all 3 on one side with probability 2 * (100/200)(99/199)(98/198)
+# = 0.246: the failure rate of one split. `methods.csv` reports it per method
+# (`split_failure`: no drawn split holds tau_h on both sides) beside `p_best` (the fraction
+# of draws deploying a pair as good as the oracle's), with ties between the horizons that
+# learned the same policy drawn at random. Averaging over K splits lowers both.
+#
+# The failure rate of one split is estimated from the splits built: 2 datasets x 1000
+# splits give a standard error of about 0.01.
 name: chain
 seed: 0
 
@@ -10,6 +19,9 @@ dataset:
   env: chain
   trajectories: 200
   behavior: {policy: uniform}
+  optimal_episodes: 3
+
+replicates: 2
 
 truth: exact
 
@@ -19,9 +31,10 @@ algorithms:
       h: [1, 2, 3, 4, 5, 6]
 
 splits:
-  rrs: {repeats: 5, valid_fraction: 0.5}
-  cv: [2, 5]
+  rrs: {repeats: 1000, valid_fraction: 0.5}
+
+figure: {draws: 5000}
 
 ope: wis
 
-selectors: [one-split, bca, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
+selectors: [one-split, cv-2, rrs-2, rrs-5, oracle]

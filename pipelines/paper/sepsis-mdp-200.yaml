@@ -7,7 +7,7 @@
 # so the paper's 383 is most likely 378 + 5 P-MDP runs, which the paper does not
 # identify). Planning on 1440 states is cheap here, so the full P-MDP grid is kept;
 # delete that entry for the paper's 378-pair set of the other algorithms.
-# Train tasks: 459 x (2 x 10 + 5 + 1) = 11934.
+# Train tasks: 459 x (2 x 10 + 5 + 3) = 12852 (20 halves, 5 folds, 3 all-data seeds).
 name: paper-sepsis-mdp-200
 seed: 0
 
@@ -69,3 +69,6 @@ splits:
 ope: wis
 
 selectors: [one-split, bca, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
+
+# Each AH pair is trained 3 times on all data; the deployed value is the mean (issue 10).
+retrain: {seeds: 3}

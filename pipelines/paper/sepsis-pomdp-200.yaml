@@ -7,7 +7,7 @@
 # dimension does not change the trained policy's distribution (81 pairs, 27 distinct
 # settings); P-MDP's value iteration stops at convergence, usually well before the
 # grid's 1000 sweeps, so `iterations` rarely matters. Both are kept to match the count.
-# Train tasks: 540 x (2 x 10 + 5 + 1) = 14040.
+# Train tasks: 540 x (2 x 10 + 5 + 3) = 15120 (20 halves, 5 folds, 3 all-data seeds).
 name: paper-sepsis-pomdp-200
 seed: 0
 
@@ -76,3 +76,6 @@ splits:
 ope: wis
 
 selectors: [one-split, bca, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
+
+# Each AH pair is trained 3 times on all data; the deployed value is the mean (issue 10).
+retrain: {seeds: 3}

@@ -9,7 +9,7 @@
 #   N=5000" (and the count of 148 has no room for it).
 # - "VAE Latent Dim 512" of the BCQ and MBS-QI N=5000 tables: our BCQ/MBS-QI have no
 #   separate latent-width parameter (the imitation network uses `hidden`), so it is not set.
-# Train tasks: 148 x (2 x 10 + 5 + 1) = 3848.
+# Train tasks: 148 x (2 x 10 + 5 + 3) = 4144 (20 halves, 5 folds, 3 all-data seeds).
 name: paper-sepsis-pomdp-5000
 seed: 0
 
@@ -64,3 +64,6 @@ splits:
 ope: wis
 
 selectors: [one-split, bca, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
+
+# Each AH pair is trained 3 times on all data; the deployed value is the mean (issue 10).
+retrain: {seeds: 3}

@@ -8,7 +8,7 @@
 # says "We trained BC+POIS, POIS, and BC+mini-POIS"). All four listed grids are kept;
 # keep only one POIS-family entry for an 81-pair run.
 # Truth: mean return of 1000 simulated students per policy, as the authors did.
-# Train tasks: 270 x (2 x 10 + 5 + 1) = 7020.
+# Train tasks: 270 x (2 x 10 + 5 + 3) = 7560 (20 halves, 5 folds, 3 all-data seeds).
 name: paper-tutorbot-200
 seed: 0
 
@@ -50,3 +50,6 @@ splits:
 ope: wis
 
 selectors: [one-split, bca, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
+
+# Each AH pair is trained 3 times on all data; the deployed value is the mean (issue 10).
+retrain: {seeds: 3}

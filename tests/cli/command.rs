@@ -377,14 +377,15 @@ fn script_and_deps_resolve_against_the_pipeline_folder_and_their_content_is_in_t
         assert!(o.status.success(), "{out}\n{err}");
     };
     run(&dir);
-    assert_eq!(executed_trains(&dir), 2, "train half and all data");
+    // The split's two halves (the figure pool holds its swap) and all data.
+    assert_eq!(executed_trains(&dir), 3, "both halves and all data");
     run(&dir);
     assert_eq!(executed_trains(&dir), 0, "unchanged files: cached");
 
     // Editing a file inside the deps folder reruns the pair's trainings.
     std::fs::write(dir.join("lib/more/note.txt"), "changed\n").unwrap();
     run(&dir);
-    assert_eq!(executed_trains(&dir), 2);
+    assert_eq!(executed_trains(&dir), 3);
     // So does editing the script; --why names the file's hash.
     std::fs::write(
         dir.join("bin/train.sh"),
@@ -406,5 +407,5 @@ fn script_and_deps_resolve_against_the_pipeline_folder_and_their_content_is_in_t
     assert!(o.status.success(), "{err}");
     assert!(plan.contains("files[0].file.blake3"), "{plan}");
     run(&dir);
-    assert_eq!(executed_trains(&dir), 2);
+    assert_eq!(executed_trains(&dir), 3);
 }

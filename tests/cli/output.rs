@@ -308,7 +308,9 @@ fn done_of(line: &str) -> (usize, usize) {
 #[test]
 fn piped_progress_is_a_line_per_stage_with_a_fixed_total() {
     let sb = Sandbox::new();
-    sb.write("p.yaml", TINY);
+    // Without true values the all-data trainings are found at run time (with them, every
+    // AH's all-data training is planned, for the oracle): the line must count them apart.
+    sb.write("p.yaml", &TINY.replace("truth: exact", "truth: none"));
     let p = plan(&sb, "p.yaml");
     let total = p["counts"]["total"].as_u64().unwrap() as usize;
     let stages: HashSet<&str> = p["tasks"]

@@ -24,17 +24,19 @@ fn counts(plan: &Value) -> (usize, usize) {
 
 #[test]
 fn shipped_pipelines_hold_the_papers_grids() {
-    // (file, AH pairs, RRS repeats K, extra CV folds M): train tasks = H x (2K + M + 1).
-    for (file, h, k, m) in [
-        ("pipelines/paper/sepsis-pomdp-1000.yaml", 540, 10, 5),
-        ("pipelines/paper/sepsis-pomdp-200.yaml", 540, 10, 5),
-        ("pipelines/paper/sepsis-pomdp-5000.yaml", 148, 10, 5),
-        ("pipelines/paper/sepsis-mdp-200.yaml", 459, 10, 5),
-        ("pipelines/paper/tutorbot-200.yaml", 270, 10, 5),
-        ("pipelines/chain.yaml", 6, 5, 5),
-        ("pipelines/sepsis.yaml", 36, 5, 5),
+    // (file, AH pairs, RRS repeats K, extra CV folds M, retrain seeds R, replicates N):
+    // train tasks = N x H x (2K + M + R), the halves of every split (the figure pool holds
+    // their swaps), the CV folds and R all-data trainings of every AH (for the oracle).
+    for (file, h, k, m, r, n) in [
+        ("pipelines/paper/sepsis-pomdp-1000.yaml", 540, 10, 5, 3, 1),
+        ("pipelines/paper/sepsis-pomdp-200.yaml", 540, 10, 5, 3, 1),
+        ("pipelines/paper/sepsis-pomdp-5000.yaml", 148, 10, 5, 3, 1),
+        ("pipelines/paper/sepsis-mdp-200.yaml", 459, 10, 5, 3, 1),
+        ("pipelines/paper/tutorbot-200.yaml", 270, 10, 5, 3, 1),
+        ("pipelines/chain.yaml", 6, 1000, 0, 1, 2),
+        ("pipelines/sepsis.yaml", 36, 5, 5, 1, 1),
     ] {
         let p = plan(file);
-        assert_eq!(counts(&p), (h, h * (2 * k + m + 1)), "{file}");
+        assert_eq!(counts(&p), (h, n * h * (2 * k + m + r)), "{file}");
     }
 }

@@ -61,4 +61,4 @@ pub use bca::{
 pub use contributions::{Contributions, Terms};
 pub use estimator::{Estimator, OpeConfig, contributions, estimate};
 pub use normal::{norm_cdf, norm_ppf};
-pub use weights::{Clip, DEFAULT_CLIP};
+pub use weights::{Clip, DEFAULT_CLIP, effective_sample_size};

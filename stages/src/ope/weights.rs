@@ -39,6 +39,18 @@ pub(crate) struct PolicyPass {
     pub n_actions: usize,
 }
 
+/// Kish's effective sample size of the final importance weights of `policy` on `data`,
+/// `(sum_i w_{i,T})^2 / sum_i w_{i,T}^2`, with the authors' clipped weights: how many
+/// trajectories an importance-sampling estimate effectively rests on (1 when one
+/// trajectory carries all the weight; `n` for the behaviour policy itself).
+pub fn effective_sample_size(data: &Dataset, policy: &Policy) -> Result<f64> {
+    let pass = policy_pass(data, policy, DEFAULT_CLIP)?;
+    let last = |w: &Vec<f64>| w.last().copied().unwrap_or(0.0);
+    let sum: f64 = pass.weights.iter().map(last).sum();
+    let sq: f64 = pass.weights.iter().map(|w| last(w).powi(2)).sum();
+    Ok(if sq > 0.0 { sum * sum / sq } else { 0.0 })
+}
+
 /// Runs the policy once over every step of `data` and forms the clipped cumulative weights.
 /// Errors on an invalid policy (wrong action count, rows not distributions), an empty
 /// dataset, an empty trajectory, behaviour probabilities of the wrong length, a non-finite
@@ -192,6 +204,26 @@ pub(crate) mod tests {
             crate::data::csv::read(&path, crate::data::csv::Format::SsrSepsis)
                 .expect("shipped file imports"),
         )
+    }
+
+    #[test]
+    fn effective_sample_size_counts_the_trajectories_the_weights_rest_on() {
+        // The behaviour policy weighs both trajectories 1: ESS = n.
+        let ess = |pi: &Policy| effective_sample_size(&tiny(), pi).unwrap();
+        assert!((ess(&Policy::uniform_table(6, 2)) - 2.0).abs() < 1e-12);
+        // pi_08: final weights 0.64 and 0.4: (1.04)^2 / (0.64^2 + 0.4^2).
+        let want = 1.04f64.powi(2) / (0.64f64.powi(2) + 0.4f64.powi(2));
+        assert!((ess(&pi_08()) - want).abs() < 1e-12);
+        // A deterministic policy that only traj 0 follows: everything on one trajectory.
+        let mut probs = [0.0, 1.0].repeat(6);
+        probs[0] = 1.0;
+        probs[1] = 0.0;
+        let det = Policy::Table {
+            n_obs: 6,
+            n_actions: 2,
+            probs,
+        };
+        assert!((ess(&det) - 1.0).abs() < 1e-12);
     }
 
     #[test]

@@ -6,6 +6,7 @@ use super::validate::{Pipeline, Source};
 use crate::select::Selector;
 use crate::sim::Truth;
 use crate::stage::bca::BcaStage;
+use crate::stage::coverage::{CoverageParams, CoverageStage};
 use crate::stage::dataset::{DatasetParams, DatasetStage};
 use crate::stage::evaluate::{EvaluateParams, EvaluateStage};
 use crate::stage::file::{FileParams, FileStage};
@@ -47,28 +48,19 @@ struct Subset {
 
 impl Pipeline {
     /// Expands the checked pipeline into its task graph. Pure: reads nothing, runs nothing.
+    ///
+    /// Per replicate: the dataset (replicate `r` of a simulator, or the one imported file),
+    /// its RRS splits (each with its swap when the figure pool holds halves) and M-fold
+    /// partitions, every AH pair trained on every subset with its evaluation, BCa bound
+    /// and true value, `retrain.seeds` all-data trainings of every pair when true values
+    /// exist, one score table, and a choice and retraining per selector. One report reads
+    /// every replicate. Replicate 0's keys are those of a pipeline without replicates.
     pub fn expand(&self) -> flow_engine::Result<Expanded> {
         let mut dag = Dag::new();
         let mut external = Vec::new();
 
-        let dataset = match &self.source {
-            Source::Simulated {
-                domain,
-                trajectories,
-                policy,
-                epsilon,
-            } => {
-                let p = DatasetParams::Simulate {
-                    env: *domain,
-                    trajectories: *trajectories,
-                    policy: *policy,
-                    epsilon: *epsilon,
-                    seed: self.seed,
-                };
-                let label =
-                    format!("simulate {domain} x{trajectories} ({policy}, epsilon {epsilon})");
-                dag.add(DatasetStage::task(&p, vec![], label)?)?
-            }
+        // A CSV enters once; every replicate imports the same bytes.
+        let csv_file = match &self.source {
             Source::Csv {
                 path,
                 format,
@@ -84,13 +76,9 @@ impl Pipeline {
                     spec: file,
                     bytes: bytes.clone(),
                 });
-                let p = DatasetParams::Import { format: *format };
-                dag.add(DatasetStage::task(
-                    &p,
-                    vec![file_key],
-                    format!("import {name} ({format})"),
-                )?)?
+                Some((file_key, name, *format))
             }
+            Source::Simulated { .. } => None,
         };
 
         // User files (a command pair's script and deps), ingested like a CSV.
@@ -103,6 +91,83 @@ impl Pipeline {
             });
         }
 
+        let mut report_inputs = Vec::new();
+        for r in 0..self.replicates {
+            let rep = self.expand_replicate(&mut dag, r, csv_file.as_ref())?;
+            report_inputs.extend(rep);
+        }
+        let p = ReportParams {
+            selectors: self.selectors.clone(),
+            truth: self.truth,
+            estimator: self.ope,
+            replicates: self.replicates,
+            pool: self.pool,
+            draws: self.draws,
+        };
+        let report = dag.add(ReportStage::task(&p, report_inputs, "report")?)?;
+        // The planner and the stages share their parameter types; this catches any task
+        // built another way before it can reach the cache.
+        crate::stage::registry().check_dag(&dag)?;
+        Ok(Expanded {
+            dag,
+            external,
+            report,
+        })
+    }
+
+    /// One replicate's tasks; returns its report inputs: the score table, then one
+    /// retraining per selector.
+    fn expand_replicate(
+        &self,
+        dag: &mut Dag,
+        r: u32,
+        csv_file: Option<&(TaskKey, String, crate::data::csv::Format)>,
+    ) -> flow_engine::Result<Vec<TaskKey>> {
+        // Labels only; never part of a key.
+        let prefix = if r == 0 {
+            String::new()
+        } else {
+            format!("rep-{}/", r + 1)
+        };
+        let dataset = match (&self.source, csv_file) {
+            (
+                Source::Simulated {
+                    domain,
+                    trajectories,
+                    policy,
+                    epsilon,
+                    optimal_episodes,
+                },
+                _,
+            ) => {
+                let p = DatasetParams::Simulate {
+                    env: *domain,
+                    trajectories: *trajectories,
+                    policy: *policy,
+                    epsilon: *epsilon,
+                    seed: self.seed,
+                    optimal_episodes: *optimal_episodes,
+                    replicate: r,
+                };
+                let opt = optimal_episodes
+                    .map(|k| format!(", {k} optimal"))
+                    .unwrap_or_default();
+                let label = format!(
+                    "{prefix}simulate {domain} x{trajectories} ({policy}, epsilon {epsilon}{opt})"
+                );
+                dag.add(DatasetStage::task(&p, vec![], label)?)?
+            }
+            (Source::Csv { .. }, Some((file_key, name, format))) => {
+                let p = DatasetParams::Import { format: *format };
+                dag.add(DatasetStage::task(
+                    &p,
+                    vec![*file_key],
+                    format!("import {name} ({format})"),
+                )?)?
+            }
+            (Source::Csv { .. }, None) => unreachable!("a CSV source is ingested first"),
+        };
+
         let subset = |dag: &mut Dag,
                       side: SubsetParams,
                       inputs: Vec<TaskKey>,
@@ -111,33 +176,45 @@ impl Pipeline {
             let key = dag.add(SubsetStage::task(&side, inputs, format!("subset {label}"))?)?;
             Ok(Subset { key, label })
         };
-        let all = subset(&mut dag, SubsetParams::All, vec![dataset], "all".into())?;
+        let all = subset(
+            dag,
+            SubsetParams::All,
+            vec![dataset],
+            format!("{prefix}all"),
+        )?;
 
         // Partitions.
         let mut rrs: Vec<(Subset, Subset)> = Vec::new();
+        let mut coverage = Vec::new();
         if let Some((repeats, valid_fraction)) = self.rrs {
             for k in 0..repeats {
                 let p = SplitParams::Rrs {
                     index: k,
                     valid_fraction,
                     seed: self.seed,
+                    replicate: r,
                 };
                 let split = dag.add(SplitStage::task(
                     &p,
                     vec![dataset],
-                    format!("split rrs-{}", k + 1),
+                    format!("{prefix}split rrs-{}", k + 1),
                 )?)?;
+                coverage.push(dag.add(CoverageStage::task(
+                    &CoverageParams {},
+                    vec![dataset, split],
+                    format!("{prefix}coverage of rrs-{}", k + 1),
+                )?)?);
                 let tr = subset(
-                    &mut dag,
+                    dag,
                     SubsetParams::Train,
                     vec![dataset, split],
-                    format!("rrs-{}/train", k + 1),
+                    format!("{prefix}rrs-{}/train", k + 1),
                 )?;
                 let va = subset(
-                    &mut dag,
+                    dag,
                     SubsetParams::Valid,
                     vec![dataset, split],
-                    format!("rrs-{}/valid", k + 1),
+                    format!("{prefix}rrs-{}/valid", k + 1),
                 )?;
                 rrs.push((tr, va));
             }
@@ -147,25 +224,26 @@ impl Pipeline {
             let p = SplitParams::Cv {
                 folds: m,
                 seed: self.seed,
+                replicate: r,
             };
             let split = dag.add(SplitStage::task(
                 &p,
                 vec![dataset],
-                format!("split cv-{m}"),
+                format!("{prefix}split cv-{m}"),
             )?)?;
             let mut v = Vec::new();
             for j in 0..m {
                 let tr = subset(
-                    &mut dag,
+                    dag,
                     SubsetParams::Complement { fold: j },
                     vec![dataset, split],
-                    format!("cv{m}-{}/train", j + 1),
+                    format!("{prefix}cv{m}-{}/train", j + 1),
                 )?;
                 let va = subset(
-                    &mut dag,
+                    dag,
                     SubsetParams::Fold { fold: j },
                     vec![dataset, split],
-                    format!("cv{m}-{}/valid", j + 1),
+                    format!("{prefix}cv{m}-{}/valid", j + 1),
                 )?;
                 v.push((tr, va));
             }
@@ -199,9 +277,13 @@ impl Pipeline {
                 jobs.push((tr, Some(va), Role::Cv { folds: *m, fold: j }));
             }
         }
-        if self.selectors.contains(&Selector::Oracle) {
-            jobs.push((&all, None, Role::All));
+        // The figure procedure needs every pair's value on all data, listed oracle or not.
+        if self.truth != Truth::None {
+            for seed in 0..self.retrain_seeds as usize {
+                jobs.push((&all, None, Role::All { seed }));
+            }
         }
+        // BCa bounds on every RRS score, so `bca` is drawn from the same pool.
         let bca = self.selectors.contains(&Selector::Bca);
 
         let mut layout = Vec::new();
@@ -210,14 +292,22 @@ impl Pipeline {
             estimator: self.ope,
         };
         for ah in &self.ahs {
-            let train_params = ah.train_params();
+            let base = ah.train_params();
             for &(tr, va, role) in &jobs {
+                let train_params = match role {
+                    Role::All { seed } => base.with_seed(seed as u32),
+                    _ => base.clone(),
+                };
                 let train = train_task(&train_params, tr.key, &tr.label)?;
                 let train_key = dag.add(train.clone())?;
+                let train_label = match role {
+                    Role::All { seed } if seed > 0 => format!("{} (seed {seed})", tr.label),
+                    _ => tr.label.clone(),
+                };
                 let mut entry = Entry {
                     ah: ah.id.clone(),
                     algo: ah.config.name().to_string(),
-                    train: tr.label.clone(),
+                    train: train_label,
                     role,
                     eval: None,
                     score_input: None,
@@ -232,13 +322,7 @@ impl Pipeline {
                     entry.eval = Some(va.label.clone());
                     entry.score_input = Some(score_inputs.len());
                     score_inputs.push(ev_key);
-                    if bca
-                        && role
-                            == (Role::Rrs {
-                                split: 0,
-                                swap: false,
-                            })
-                    {
+                    if bca && matches!(role, Role::Rrs { .. }) {
                         let label = format!("bca {} on {}", ah.id, va.label);
                         let b = BcaStage::task(&self.bca, vec![ev_key], label)?.with_ah(&ah.id);
                         entry.bca_input = Some(score_inputs.len());
@@ -253,6 +337,13 @@ impl Pipeline {
                 layout.push(entry);
             }
         }
+        let coverage_inputs = coverage
+            .iter()
+            .map(|&c| {
+                score_inputs.push(c);
+                score_inputs.len() - 1
+            })
+            .collect();
         let configs = self
             .ahs
             .iter()
@@ -262,40 +353,29 @@ impl Pipeline {
             layout,
             estimator: self.ope,
             configs,
+            coverage: coverage_inputs,
         };
-        let label = format!("scores ({} AH pairs)", self.ahs.len());
+        let label = format!("{prefix}scores ({} AH pairs)", self.ahs.len());
         let scores = dag.add(ScoresStage::task(&scores_params, score_inputs, label)?)?;
 
-        let mut report_inputs = vec![scores];
+        let mut out = vec![scores];
         for &selector in &self.selectors {
             let s = SelectStage::task(
                 &SelectParams { selector },
                 vec![scores],
-                format!("select {selector}"),
+                format!("{prefix}select {selector}"),
             )?;
             let s = dag.add(s)?;
             let p = RetrainParams {
                 selector,
                 truth: self.truth,
                 domain: self.domain,
+                seeds: self.retrain_seeds,
             };
-            let label = format!("retrain {selector} choice on all");
-            report_inputs.push(dag.add(RetrainStage::task(&p, vec![s, all.key], label)?)?);
+            let label = format!("{prefix}retrain {selector} choice on all");
+            out.push(dag.add(RetrainStage::task(&p, vec![s, all.key], label)?)?);
         }
-        let p = ReportParams {
-            selectors: self.selectors.clone(),
-            truth: self.truth,
-            estimator: self.ope,
-        };
-        let report = dag.add(ReportStage::task(&p, report_inputs, "report")?)?;
-        // The planner and the stages share their parameter types; this catches any task
-        // built another way before it can reach the cache.
-        crate::stage::registry().check_dag(&dag)?;
-        Ok(Expanded {
-            dag,
-            external,
-            report,
-        })
+        Ok(out)
     }
 }
 
@@ -305,13 +385,18 @@ mod tests {
     use crate::algo::AlgoConfig;
 
     fn pipeline(selectors: &str, extra_ah: &str) -> Pipeline {
+        pipeline_with(selectors, extra_ah, "")
+    }
+
+    /// `extra` is appended to the file (top-level keys).
+    fn pipeline_with(selectors: &str, extra_ah: &str, extra: &str) -> Pipeline {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("p.yaml");
         std::fs::write(
             &p,
             format!(
                 "name: t\nseed: 1\ndataset: {{env: sepsis-pomdp, trajectories: 50}}\nsplits:\n  rrs: {{repeats: 3}}\n  cv: [5]\n\
-                 algorithms:\n  - algo: bc\n    grid: {{epochs: [1, 2]}}\n  - algo: pmdp\n{extra_ah}ope: wis\nselectors: [{selectors}]\n"
+                 algorithms:\n  - algo: bc\n    grid: {{epochs: [1, 2]}}\n  - algo: pmdp\n{extra_ah}ope: wis\nselectors: [{selectors}]\n{extra}"
             ),
         )
         .unwrap();
@@ -333,8 +418,84 @@ mod tests {
         let h = 3;
         let k = 3;
         assert_eq!(count(&e, "train"), h * (2 * k + 5 + 1));
-        assert_eq!(count(&e, "bca"), h);
+        // BCa on every half of the figure pool, so `bca` is drawn like `one-split`.
+        assert_eq!(count(&e, "bca"), h * 2 * k);
         assert_eq!(count(&e, "select"), 8);
+        assert_eq!(count(&e, "coverage"), k);
+    }
+
+    fn keys(e: &Expanded, stage: &str) -> std::collections::BTreeSet<TaskKey> {
+        e.dag
+            .tasks()
+            .filter(|t| t.stage() == stage)
+            .map(|t| t.key())
+            .collect()
+    }
+
+    #[test]
+    fn the_figure_pool_does_not_depend_on_the_selectors() {
+        // Swaps and all-data trainings exist whether or not cv-2/nested-cv/oracle are listed.
+        let few = pipeline("one-split, rrs-2", "").expand().unwrap();
+        let many = pipeline("one-split, cv-2, nested-cv-3, rrs-2, oracle", "")
+            .expand()
+            .unwrap();
+        assert_eq!(keys(&few, "train"), keys(&many, "train"));
+        assert_eq!(keys(&few, "evaluate"), keys(&many, "evaluate"));
+        assert_eq!(keys(&few, "scores"), keys(&many, "scores"));
+        // The pool of splits only: no swaps unless a selector reads them.
+        assert_eq!(count(&few, "train"), 3 * (2 * 3 + 5 + 1));
+        let mut p = pipeline("one-split, rrs-2", "");
+        p.pool = crate::select::SplitPool::Splits;
+        let only = p.expand().unwrap();
+        assert_eq!(count(&only, "train"), 3 * (3 + 5 + 1));
+    }
+
+    #[test]
+    fn retrain_seeds_add_all_data_trainings_shared_with_the_oracle() {
+        let one = pipeline("rrs-3, oracle", "").expand().unwrap();
+        let three = pipeline_with("rrs-3, oracle", "", "retrain: {seeds: 3}")
+            .expand()
+            .unwrap();
+        let (a, b) = (keys(&one, "train"), keys(&three, "train"));
+        assert!(a.is_subset(&b), "seed 0 keeps its keys");
+        assert_eq!(
+            b.len() - a.len(),
+            3 * 2,
+            "two more all-data trainings per pair"
+        );
+        let extra: Vec<_> = three
+            .dag
+            .tasks()
+            .filter(|t| t.stage() == "train" && !a.contains(&t.key()))
+            .collect();
+        assert!(
+            extra.iter().all(|t| t.label.ends_with(" on all")),
+            "{:?}",
+            extra[0].label
+        );
+        let seeds: std::collections::BTreeSet<u64> = extra
+            .iter()
+            .map(|t| t.fingerprint.params["seed"].as_u64().unwrap())
+            .collect();
+        assert_eq!(seeds.into_iter().collect::<Vec<_>>(), [1, 2]);
+        let r = three.dag.tasks().find(|t| t.stage() == "retrain").unwrap();
+        assert_eq!(r.fingerprint.params["seeds"], 3);
+    }
+
+    #[test]
+    fn replicates_resimulate_and_share_equal_keys() {
+        let one = pipeline("rrs-3, oracle", "").expand().unwrap();
+        let three = pipeline_with("rrs-3, oracle", "", "replicates: 3")
+            .expand()
+            .unwrap();
+        assert_eq!(count(&three, "dataset"), 3);
+        assert_eq!(count(&three, "scores"), 3);
+        assert_eq!(count(&three, "train"), 3 * count(&one, "train"));
+        // Replicate 0 is the pipeline without replicates.
+        assert!(keys(&one, "train").is_subset(&keys(&three, "train")));
+        assert_eq!(count(&three, "report"), 1);
+        let report = three.dag.get(&three.report).unwrap();
+        assert_eq!(report.fingerprint.inputs.len(), 3 * (1 + 2));
     }
 
     #[test]
@@ -356,7 +517,11 @@ mod tests {
             .map(|t| t.key())
             .collect();
         assert!(old.is_subset(&new));
-        assert_eq!(new.len() - old.len(), 3 + 5 + 1, "3 rrs + 5 folds + all");
+        assert_eq!(
+            new.len() - old.len(),
+            2 * 3 + 5 + 1,
+            "3 rrs splits and swaps + 5 folds + all"
+        );
     }
 
     /// The graph an older binary planned: `edit` applied to every fingerprint, keys
@@ -392,7 +557,7 @@ mod tests {
             .collect();
         assert_eq!(
             pending_trains.len(),
-            2 * (3 + 5 + 1),
+            2 * (2 * 3 + 5 + 1),
             "the two bc pairs, every subset"
         );
         assert!(
@@ -428,6 +593,7 @@ mod tests {
             let p = crate::stage::TrainParams {
                 algo: cfg.clone(),
                 files: Vec::new(),
+                seed: 0,
             };
             let v = <crate::stage::train::TrainStage as TaskKind>::version(&p);
             assert_eq!(v, format!("1+{name}.{}", cfg.version()));

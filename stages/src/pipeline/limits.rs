@@ -15,6 +15,12 @@ pub const MAX_AH_PAIRS: usize = 10_000;
 pub const MAX_RESAMPLES: usize = 100_000;
 /// Rollouts of a rollout true value.
 pub const MAX_ROLLOUTS: usize = 10_000_000;
+/// Dataset replicates (`replicates`).
+pub const MAX_REPLICATES: usize = 100;
+/// All-data retrainings per AH pair (`retrain.seeds`).
+pub const MAX_RETRAIN_SEEDS: usize = 100;
+/// Draws of the figure procedure per method (`figure.draws`).
+pub const MAX_DRAWS: usize = 100_000;
 /// Length of a pipeline name (a folder name under `results/`).
 pub const MAX_NAME_LEN: usize = 100;
 

@@ -36,6 +36,57 @@ pub struct PipelineFile {
     /// BCa bootstrap settings.
     #[serde(default)]
     pub bca: BcaParams,
+    /// All-data retrainings of every AH pair.
+    #[serde(default)]
+    pub retrain: RetrainSpec,
+    /// Independent repetitions of the whole experiment: newly simulated datasets, or
+    /// reseeded splittings of a CSV dataset.
+    #[serde(default = "one")]
+    pub replicates: usize,
+    /// The figure procedure.
+    #[serde(default)]
+    pub figure: FigureSpec,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// `retrain: {seeds: 3}`: each AH pair is trained this many times on all data (seed =
+/// retrain index in the key); the deployed value is their mean.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RetrainSpec {
+    /// Number of all-data trainings per AH pair.
+    #[serde(default = "one")]
+    pub seeds: usize,
+}
+
+impl Default for RetrainSpec {
+    fn default() -> Self {
+        RetrainSpec { seeds: 1 }
+    }
+}
+
+/// `figure: {draws: 500}`: draws of each method's splits in the figure procedure.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FigureSpec {
+    /// Draws per method and replicate (the paper's heat maps use 500).
+    #[serde(default = "default_draws")]
+    pub draws: usize,
+}
+
+fn default_draws() -> usize {
+    500
+}
+
+impl Default for FigureSpec {
+    fn default() -> Self {
+        FigureSpec {
+            draws: default_draws(),
+        }
+    }
 }
 
 fn default_ope() -> Estimator {
@@ -52,6 +103,8 @@ pub struct DatasetSpec {
     pub trajectories: Option<usize>,
     /// Behaviour policy of the simulated data.
     pub behavior: Option<BehaviorSpec>,
+    /// Chain only: exactly this many optimal episodes (Theorem 1's dataset).
+    pub optimal_episodes: Option<usize>,
     /// A logged-data file, relative to the pipeline file.
     pub csv: Option<PathBuf>,
     /// The file's format.
@@ -108,6 +161,11 @@ pub struct RrsSpec {
     /// Fraction of trajectories in each validation half.
     #[serde(default = "default_valid_fraction")]
     pub valid_fraction: f64,
+    /// What the figure procedure draws `one-split`, `bca` and `rrs-K` from: `halves`
+    /// (every split and its swap, the paper's procedure; swaps are then always built) or
+    /// `splits`.
+    #[serde(default)]
+    pub pool: crate::select::SplitPool,
 }
 
 fn default_valid_fraction() -> f64 {

@@ -26,6 +26,8 @@ pub enum Source {
         policy: BehaviorPolicy,
         /// Noise of the optimal behaviour policy.
         epsilon: f64,
+        /// Chain only: exactly this many optimal episodes.
+        optimal_episodes: Option<usize>,
     },
     /// A logged-data file.
     Csv {
@@ -55,6 +57,7 @@ impl Ah {
         TrainParams {
             algo: self.config.clone(),
             files: self.files.clone(),
+            seed: 0,
         }
     }
 }
@@ -86,15 +89,25 @@ pub struct Pipeline {
     pub truth: Truth,
     /// BCa settings.
     pub bca: BcaParams,
+    /// All-data retrainings per AH pair.
+    pub retrain_seeds: u32,
+    /// Dataset replicates.
+    pub replicates: u32,
+    /// What the figure procedure draws from.
+    pub pool: crate::select::SplitPool,
+    /// Draws per method and replicate in the figure procedure.
+    pub draws: usize,
     /// The bytes of every user file an AH pair reads, read at load time; `flow run`
     /// records them in the cache before anything runs.
     pub user_files: Vec<(FileRef, Vec<u8>)>,
 }
 
 impl Pipeline {
-    /// Whether any selector reads swap evaluations.
+    /// Whether swaps are built: for the figure pool of halves, whatever the selectors, or
+    /// for a selector that reads them.
     pub fn needs_swaps(&self) -> bool {
-        self.selectors.iter().any(|s| s.needs_swaps())
+        (self.rrs.is_some() && self.pool == crate::select::SplitPool::Halves)
+            || self.selectors.iter().any(|s| s.needs_swaps())
     }
 }
 
@@ -161,6 +174,26 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
             if !(0.0..=1.0).contains(&b.epsilon) {
                 return Err(err("dataset.behavior.epsilon", "must be in [0, 1]".into()));
             }
+            if let Some(k) = d.optimal_episodes {
+                if domain != DomainKind::Chain {
+                    return Err(err(
+                        "dataset.optimal_episodes",
+                        format!("only the chain has optimal episodes to count, not {domain}"),
+                    ));
+                }
+                if policy != BehaviorPolicy::Uniform {
+                    return Err(err(
+                        "dataset.optimal_episodes",
+                        "Theorem 1's dataset is logged by the uniform policy: set `behavior: {policy: uniform}`".into(),
+                    ));
+                }
+                if k > n {
+                    return Err(err(
+                        "dataset.optimal_episodes",
+                        format!("{k} optimal episodes do not fit in {n} trajectories"),
+                    ));
+                }
+            }
             (
                 domain,
                 Source::Simulated {
@@ -168,6 +201,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                     trajectories: n,
                     policy,
                     epsilon: b.epsilon,
+                    optimal_episodes: d.optimal_episodes,
                 },
             )
         }
@@ -175,6 +209,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
             for (field, set) in [
                 ("trajectories", d.trajectories.is_some()),
                 ("behavior", d.behavior.is_some()),
+                ("optimal_episodes", d.optimal_episodes.is_some()),
             ] {
                 if set {
                     return Err(err(
@@ -462,6 +497,28 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         return Err(err("bca.alpha", "must be in (0, 0.5)".into()));
     }
 
+    let count = |field: &str, n: usize, max: usize, what: &str| -> Result<u32, SpecError> {
+        if n == 0 {
+            return Err(err(field, "must be at least 1".into()));
+        }
+        limits::at_most(what, n, max).map_err(|m| err(field, m))?;
+        Ok(n as u32)
+    };
+    let retrain_seeds = count(
+        "retrain.seeds",
+        f.retrain.seeds,
+        limits::MAX_RETRAIN_SEEDS,
+        "retrain seeds",
+    )?;
+    let replicates = count(
+        "replicates",
+        f.replicates,
+        limits::MAX_REPLICATES,
+        "replicates",
+    )?;
+    count("figure.draws", f.figure.draws, limits::MAX_DRAWS, "draws")?;
+    let pool = f.splits.rrs.as_ref().map(|r| r.pool).unwrap_or_default();
+
     Ok(Pipeline {
         name: f.name,
         file: path.to_path_buf(),
@@ -475,6 +532,10 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         selectors,
         truth,
         bca: f.bca,
+        retrain_seeds,
+        replicates,
+        pool,
+        draws: f.figure.draws,
         user_files,
     })
 }

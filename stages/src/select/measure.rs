@@ -176,6 +176,10 @@ mod tests {
     use super::*;
     use crate::select::selector::tests::table;
 
+    fn rng() -> rand_chacha::ChaCha20Rng {
+        rand::SeedableRng::seed_from_u64(0)
+    }
+
     #[test]
     fn correlations_by_hand() {
         // One swapped pair of 4: 5 concordant, 1 discordant -> 4/6; sum d^2 = 2 -> 0.8.
@@ -207,7 +211,7 @@ mod tests {
         assert!((c.kendall_tau_b - 1.0 / 3.0).abs() < 1e-12);
         assert!((c.spearman_rho - 0.5).abs() < 1e-12);
         // Ranking c, b, a, d: top-1 true 2, top-2 3, top-4 4; oracle 4.
-        let choice = Selector::Rrs(3).select(&t).unwrap();
+        let choice = Selector::Rrs(3).select(&t, &mut rng()).unwrap();
         assert_eq!(regret(&t, &choice).unwrap(), 2.0);
         assert_eq!(top_k_regret(&t, Selector::Rrs(3), 1).unwrap(), 2.0);
         assert_eq!(top_k_regret(&t, Selector::Rrs(3), 2).unwrap(), 1.0);
@@ -215,7 +219,7 @@ mod tests {
         assert_eq!(top_k_regret(&t, Selector::Rrs(3), 9).unwrap(), 0.0);
         assert!(top_k_regret(&t, Selector::Rrs(3), 0).is_err());
         assert_eq!(
-            regret(&t, &Selector::Oracle.select(&t).unwrap()).unwrap(),
+            regret(&t, &Selector::Oracle.select(&t, &mut rng()).unwrap()).unwrap(),
             0.0
         );
     }

@@ -1,13 +1,19 @@
 //! The selection procedures, by the names users type, and the choice they make.
 //!
 //! Every selector turns a row of the [`ScoreTable`] into one number and picks the AH pair
-//! with the highest. Ties go to the lexicographically smallest [`AhId`]; a NaN number
-//! (missing or failed evaluation, or a mean containing one) never wins.
+//! with the highest. A NaN number (missing or failed evaluation, or a mean containing one)
+//! never wins. Ties are broken by a uniform draw from the caller's random stream (the
+//! select task's own stream, seeded by its key, or the figure procedure's stream) over the
+//! tied pairs in id order, so a tie never favours an id for its spelling: in the chain of
+//! Theorem 1 every horizon that learned the same policy ties, and the bare default
+//! `horizon` (h = 6) would otherwise win every such tie. The draw is consumed only when
+//! there is a tie, and row order does not matter.
 
 use std::cmp::Ordering;
 use std::fmt;
 use std::str::FromStr;
 
+use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::{AhId, AhScores, Evaluation, ScoreTable};
@@ -18,7 +24,8 @@ use crate::{Error, Result};
 pub enum Selector {
     /// `one-split`: the score of RRS split 0.
     OneSplit,
-    /// `bca`: the BCa lower bound of the score on split 0.
+    /// `bca`: the BCa lower bound of the score on split 0 (in the figure procedure, on
+    /// one drawn half).
     Bca,
     /// `cv-2`: mean of split 0 and its swap.
     Cv2,
@@ -154,16 +161,18 @@ pub struct Choice {
     pub score: f64,
     /// Its true value, when the table has one.
     pub true_value: Option<f64>,
+    /// How many pairs shared the best score (1: no tie; the choice was drawn among them).
+    pub tied: usize,
 }
 
 impl Selector {
     /// How many RRS splits the selector averages over (`None`: it uses no choice among
-    /// splits, e.g. `cv-5`, `bca`, `oracle`). `one-split` and `cv-2` use one.
+    /// splits: `cv-M`, `oracle`). `one-split`, `bca` and `cv-2` use one.
     pub fn rrs_splits_used(self) -> Option<usize> {
         match self {
-            Selector::OneSplit | Selector::Cv2 => Some(1),
+            Selector::OneSplit | Selector::Bca | Selector::Cv2 => Some(1),
             Selector::NestedCv(k) | Selector::Rrs(k) => Some(k),
-            Selector::Bca | Selector::CvFold(_) | Selector::Oracle => None,
+            Selector::CvFold(_) | Selector::Oracle => None,
         }
     }
 
@@ -177,7 +186,7 @@ impl Selector {
     /// bootstrap of split 0 (its policy is trained on `train_0`).
     pub fn required(self) -> Vec<Evaluation> {
         match self {
-            Selector::Bca => vec![Evaluation::Bca],
+            Selector::Bca => vec![Evaluation::BcaSplit(0)],
             Selector::CvFold(m) => (0..m).map(|j| Evaluation::Fold { m, j }).collect(),
             Selector::Oracle => vec![Evaluation::TrueValue],
             _ => {
@@ -218,7 +227,14 @@ impl Selector {
         };
         let pair = |k| (get(Evaluation::Split(k)) + get(Evaluation::Swap(k))) / 2.0;
         match (self, set) {
-            (Selector::Bca, _) => get(Evaluation::Bca),
+            (Selector::Bca, SplitSet::Splits(ks)) => {
+                mean(&mut ks.iter().map(|&k| get(Evaluation::BcaSplit(k))))
+            }
+            (Selector::Bca, SplitSet::Halves(es)) => mean(&mut es.iter().map(|e| match e {
+                Evaluation::Split(k) => get(Evaluation::BcaSplit(*k)),
+                Evaluation::Swap(k) => get(Evaluation::BcaSwap(*k)),
+                _ => f64::NAN,
+            })),
             (Selector::Oracle, _) => get(Evaluation::TrueValue),
             (Selector::CvFold(m), _) => mean(&mut (0..m).map(|j| get(Evaluation::Fold { m, j }))),
             (Selector::OneSplit | Selector::Rrs(_), SplitSet::Splits(ks)) => {
@@ -244,37 +260,50 @@ impl Selector {
         SplitSet::Splits((0..self.rrs_splits_used().unwrap_or(0)).collect())
     }
 
-    /// Picks the pair with the highest score on the default splits. Shapes: any number of
-    /// rows; errors if the table lacks an evaluation the selector needs or no row scores
-    /// a number.
-    pub fn select(self, table: &ScoreTable) -> Result<Choice> {
+    /// Picks the pair with the highest score on the default splits, ties drawn from `rng`.
+    /// Shapes: any number of rows; errors if the table lacks an evaluation the selector
+    /// needs or no row scores a number.
+    pub fn select<R: Rng + ?Sized>(self, table: &ScoreTable, rng: &mut R) -> Result<Choice> {
         self.check(table)?;
-        self.select_with(table, &self.default_splits())
+        self.select_with(table, &self.default_splits(), rng)
     }
 
     /// Picks the pair with the highest score on the given RRS evaluations (the figure
-    /// procedure's drawn splits). Does not check the table; missing scores are NaN.
-    pub fn select_with(self, table: &ScoreTable, set: &SplitSet) -> Result<Choice> {
-        let mut best: Option<(&AhScores, f64)> = None;
-        for row in &table.rows {
-            let s = self.score_with(row, set);
-            if s.is_nan() {
-                continue;
-            }
-            let better = match best {
-                None => true,
-                Some((b, bs)) => beats(s, &row.id, bs, &b.id),
-            };
-            if better {
-                best = Some((row, s));
-            }
-        }
-        let (row, score) =
-            best.ok_or_else(|| Error::Data(format!("selector `{self}`: no AH pair has a score")))?;
+    /// procedure's drawn splits), ties drawn from `rng`. Does not check the table; missing
+    /// scores are NaN.
+    pub fn select_with<R: Rng + ?Sized>(
+        self,
+        table: &ScoreTable,
+        set: &SplitSet,
+        rng: &mut R,
+    ) -> Result<Choice> {
+        let scored: Vec<(&AhScores, f64)> = table
+            .rows
+            .iter()
+            .map(|r| (r, self.score_with(r, set)))
+            .filter(|(_, s)| !s.is_nan())
+            .collect();
+        let best = scored
+            .iter()
+            .map(|(_, s)| *s)
+            .reduce(f64::max)
+            .ok_or_else(|| Error::Data(format!("selector `{self}`: no AH pair has a score")))?;
+        let mut tied: Vec<&AhScores> = scored
+            .iter()
+            .filter(|(_, s)| *s == best)
+            .map(|(r, _)| *r)
+            .collect();
+        tied.sort_by(|a, b| a.id.cmp(&b.id));
+        let row = if tied.len() == 1 {
+            tied[0]
+        } else {
+            tied[rng.random_range(0..tied.len())]
+        };
         Ok(Choice {
             ah: row.id.clone(),
-            score,
+            score: best,
             true_value: row.true_value,
+            tied: tied.len(),
         })
     }
 
@@ -289,7 +318,8 @@ impl Selector {
     }
 }
 
-/// The ranking order: higher score first, then smaller id. Scores are not NaN.
+/// The ranking order of the top-k measure: higher score first, then smaller id. Scores
+/// are not NaN. (Selection itself draws among ties; a ranking needs a total order.)
 pub(crate) fn beats(s: f64, id: &AhId, other: f64, other_id: &AhId) -> bool {
     match s.partial_cmp(&other) {
         Some(Ordering::Greater) => true,
@@ -316,7 +346,7 @@ pub(crate) mod tests {
             r.splits = splits.to_vec();
             r.swaps = swaps.to_vec();
             r.folds.insert(5, vec![cv; 5]);
-            r.bca = Some(bca);
+            r.bca_splits = vec![bca, 0.0, 0.0];
             r.true_value = Some(t);
             r
         };
@@ -330,8 +360,16 @@ pub(crate) mod tests {
         }
     }
 
+    fn rng() -> rand_chacha::ChaCha20Rng {
+        rand::SeedableRng::seed_from_u64(0)
+    }
+
     fn pick(s: &str) -> (String, f64) {
-        let c = s.parse::<Selector>().unwrap().select(&table()).unwrap();
+        let c = s
+            .parse::<Selector>()
+            .unwrap()
+            .select(&table(), &mut rng())
+            .unwrap();
         (c.ah.0, c.score)
     }
 
@@ -378,14 +416,16 @@ pub(crate) mod tests {
     fn each_selector_on_the_table() {
         // one-split: split 0 = a 5, b 1, c 0, d 1 -> a.
         assert_eq!(pick("one-split"), ("a".into(), 5.0));
-        // bca: a 0.5 and d 0.5 tie, c NaN never wins -> a (smaller id).
-        assert_eq!(pick("bca"), ("a".into(), 0.5));
+        // bca: a 0.5 and d 0.5 tie, c NaN never wins -> a or d, drawn.
+        let (id, score) = pick("bca");
+        assert!(score == 0.5 && (id == "a" || id == "d"), "{id}");
         // cv-2: (split0 + swap0)/2 = a 2.5, b 2, c 0, d 1 -> a.
         assert_eq!(pick("cv-2"), ("a".into(), 2.5));
         // cv-5: a 1, b 2, c 3, d NaN -> c.
         assert_eq!(pick("cv-5"), ("c".into(), 3.0));
-        // nested-cv-2: s_0, s_1 = a 2.5, 0; b 2, 2; c 0, 4; d 1, 1 -> b and c tie at 2 -> b.
-        assert_eq!(pick("nested-cv-2"), ("b".into(), 2.0));
+        // nested-cv-2: s_0, s_1 = a 2.5, 0; b 2, 2; c 0, 4; d 1, 1 -> b and c tie at 2.
+        let (id, score) = pick("nested-cv-2");
+        assert!(score == 2.0 && (id == "b" || id == "c"), "{id}");
         // nested-cv-3: a 5/6, b 2, c 8/3, d 1 -> c.
         assert_eq!(pick("nested-cv-3").0, "c");
         // rrs-2: a 2.5, b 1.5, c 2, d 1 -> a.  rrs-3: a 5/3, b 2, c 8/3, d 1 -> c.
@@ -395,16 +435,43 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn ties_are_drawn_from_the_stream_and_ignore_row_order() {
+        let t = table();
+        let mut seen = std::collections::BTreeSet::new();
+        for seed in 0..40 {
+            let mut r: rand_chacha::ChaCha20Rng = rand::SeedableRng::seed_from_u64(seed);
+            let c = Selector::Bca.select(&t, &mut r).unwrap();
+            assert_eq!(c.tied, 2);
+            // The same stream picks the same pair whatever the row order.
+            let mut rev = t.clone();
+            rev.rows.reverse();
+            let mut r2: rand_chacha::ChaCha20Rng = rand::SeedableRng::seed_from_u64(seed);
+            assert_eq!(Selector::Bca.select(&rev, &mut r2).unwrap(), c);
+            seen.insert(c.ah.0);
+        }
+        assert_eq!(seen.into_iter().collect::<Vec<_>>(), ["a", "d"]);
+        // No tie: no draw is consumed.
+        let mut r: rand_chacha::ChaCha20Rng = rand::SeedableRng::seed_from_u64(1);
+        let c = Selector::Rrs(3).select(&t, &mut r).unwrap();
+        assert_eq!((c.ah.0.as_str(), c.tied), ("c", 1));
+        let mut fresh: rand_chacha::ChaCha20Rng = rand::SeedableRng::seed_from_u64(1);
+        assert_eq!(
+            rand::Rng::random::<u64>(&mut r),
+            rand::Rng::random::<u64>(&mut fresh)
+        );
+    }
+
+    #[test]
     fn missing_evaluations_are_rejected() {
         let t = table();
         let err = Selector::Rrs(5).check(&t).unwrap_err().to_string();
         assert!(err.contains("rrs split 3"), "{err}");
-        assert!(Selector::CvFold(3).select(&t).is_err());
-        assert!(Selector::NestedCv(4).select(&t).is_err());
+        assert!(Selector::CvFold(3).select(&t, &mut rng()).is_err());
+        assert!(Selector::NestedCv(4).select(&t, &mut rng()).is_err());
         let mut t = t;
         t.rows[0].swaps.clear();
-        assert!(Selector::Cv2.select(&t).is_err());
-        assert!(Selector::Rrs(3).select(&t).is_ok());
+        assert!(Selector::Cv2.select(&t, &mut rng()).is_err());
+        assert!(Selector::Rrs(3).select(&t, &mut rng()).is_ok());
         assert_eq!(
             Selector::NestedCv(2).required(),
             vec![
@@ -422,15 +489,18 @@ pub(crate) mod tests {
         for r in &mut t.rows {
             r.splits[0] = f64::NAN;
         }
-        assert!(Selector::OneSplit.select(&t).is_err());
+        assert!(Selector::OneSplit.select(&t, &mut rng()).is_err());
         t.rows[2].splits[0] = -100.0; // b
-        assert_eq!(Selector::OneSplit.select(&t).unwrap().ah.0, "b");
+        assert_eq!(Selector::OneSplit.select(&t, &mut rng()).unwrap().ah.0, "b");
         // Row order does not matter.
         let mut r = table();
         r.rows.reverse();
         for s in ["one-split", "bca", "cv-2", "cv-5", "nested-cv-2", "rrs-3"] {
             let s: Selector = s.parse().unwrap();
-            assert_eq!(s.select(&r).unwrap(), s.select(&table()).unwrap());
+            assert_eq!(
+                s.select(&r, &mut rng()).unwrap(),
+                s.select(&table(), &mut rng()).unwrap()
+            );
         }
     }
 }

@@ -37,9 +37,11 @@ pub enum Evaluation {
         /// Held-out fold.
         j: usize,
     },
-    /// BCa lower bound of the score on split 0 (policy trained on `train_0`).
-    Bca,
-    /// True value of the policy retrained on all data.
+    /// BCa lower bound of the score of split `k` (policy trained on `train_k`).
+    BcaSplit(usize),
+    /// BCa lower bound of the score of the swap of split `k` (trained on `valid_k`).
+    BcaSwap(usize),
+    /// True value of the policy retrained on all data (mean over the retrain seeds).
     TrueValue,
 }
 
@@ -49,7 +51,8 @@ impl fmt::Display for Evaluation {
             Evaluation::Split(k) => write!(f, "rrs split {k}"),
             Evaluation::Swap(k) => write!(f, "swap of rrs split {k}"),
             Evaluation::Fold { m, j } => write!(f, "fold {j} of the {m}-fold partition"),
-            Evaluation::Bca => f.write_str("bca lower bound on split 0"),
+            Evaluation::BcaSplit(k) => write!(f, "bca lower bound on rrs split {k}"),
+            Evaluation::BcaSwap(k) => write!(f, "bca lower bound on the swap of rrs split {k}"),
             Evaluation::TrueValue => f.write_str("true value of the retrained policy"),
         }
     }
@@ -72,12 +75,18 @@ pub struct AhScores {
     /// `folds[m][j]`: score of fold `j` of the `m`-fold partition.
     #[serde(default, with = "nan_null::map")]
     pub folds: BTreeMap<usize, Vec<f64>>,
-    /// BCa lower bound on split 0.
-    #[serde(default)]
-    pub bca: Option<f64>,
-    /// True value of the policy retrained on all data.
+    /// `bca_splits[k]`: BCa lower bound of the score of split `k`.
+    #[serde(default, with = "nan_null::vec")]
+    pub bca_splits: Vec<f64>,
+    /// `bca_swaps[k]`: BCa lower bound of the score of the swap of split `k`.
+    #[serde(default, with = "nan_null::vec")]
+    pub bca_swaps: Vec<f64>,
+    /// True value of the policy retrained on all data: the mean over `true_values`.
     #[serde(default)]
     pub true_value: Option<f64>,
+    /// `true_values[r]`: true value of the all-data training with retrain seed `r`.
+    #[serde(default, with = "nan_null::vec")]
+    pub true_values: Vec<f64>,
 }
 
 impl AhScores {
@@ -88,8 +97,10 @@ impl AhScores {
             splits: Vec::new(),
             swaps: Vec::new(),
             folds: BTreeMap::new(),
-            bca: None,
+            bca_splits: Vec::new(),
+            bca_swaps: Vec::new(),
             true_value: None,
+            true_values: Vec::new(),
         }
     }
 
@@ -99,9 +110,21 @@ impl AhScores {
             Evaluation::Split(k) => self.splits.get(k).copied(),
             Evaluation::Swap(k) => self.swaps.get(k).copied(),
             Evaluation::Fold { m, j } => self.folds.get(&m).and_then(|f| f.get(j)).copied(),
-            Evaluation::Bca => self.bca,
+            Evaluation::BcaSplit(k) => self.bca_splits.get(k).copied(),
+            Evaluation::BcaSwap(k) => self.bca_swaps.get(k).copied(),
             Evaluation::TrueValue => self.true_value,
         }
+    }
+
+    /// Sets the true values of the all-data trainings, one per retrain seed, and their
+    /// mean (NaN when any is NaN, so a failed retraining never looks best).
+    pub fn set_true_values(&mut self, values: Vec<f64>) {
+        self.true_value = if values.is_empty() {
+            None
+        } else {
+            Some(values.iter().sum::<f64>() / values.len() as f64)
+        };
+        self.true_values = values;
     }
 }
 

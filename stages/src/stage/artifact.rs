@@ -37,7 +37,9 @@ pub struct ScoreRow {
     pub eval: Option<String>,
     /// OPE estimate.
     pub estimate: Option<f64>,
-    /// BCa lower bound, on the first RRS split.
+    /// Effective sample size of the importance weights on the evaluation subset.
+    pub ess: Option<f64>,
+    /// BCa lower bound of the estimate.
     pub bca: Option<f64>,
     /// True value of the policy trained on `train`.
     pub true_value: Option<f64>,
@@ -54,6 +56,14 @@ pub struct ScoresArtifact {
     pub rows: Vec<ScoreRow>,
     /// AH id -> `{algo, params}` (complete configuration).
     pub configs: BTreeMap<String, serde_json::Value>,
+    /// `coverage[k]`: whether RRS split `k` is successful in the sense of Theorem 1 (both
+    /// halves hold a best-return trajectory).
+    pub coverage: Vec<bool>,
+    /// blake3 of the RRS splits' keys (hex; empty without RRS): what seeds the figure
+    /// procedure's draws, so they depend on the pool and never on which selectors (and so
+    /// which extra evaluations) the pipeline lists.
+    #[serde(default)]
+    pub pool_seed: String,
 }
 
 /// One selector's choice.
@@ -72,6 +82,8 @@ pub struct SelectArtifact {
     pub files: Vec<super::train::FileRef>,
     /// Its selection score.
     pub score: f64,
+    /// How many pairs tied for it (the choice was drawn among them).
+    pub tied: usize,
 }
 
 /// A selector's choice retrained on all data.
@@ -87,9 +99,14 @@ pub struct RetrainResult {
     pub params: serde_json::Value,
     /// Selection score.
     pub score: f64,
-    /// True value of the retrained policy (`None` without truth).
+    /// How many pairs tied for the choice.
+    pub tied: usize,
+    /// True value of the retrained policy: the mean over retrain seeds (`None` without
+    /// truth).
     pub true_value: Option<f64>,
-    /// Key of the train task on all data.
+    /// True value of each retraining, by retrain seed.
+    pub true_values: Vec<Option<f64>>,
+    /// Key of the train task on all data with retrain seed 0: the deployed policy.
     pub policy_task: String,
 }
 

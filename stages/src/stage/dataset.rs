@@ -46,12 +46,39 @@ pub enum DatasetParams {
         epsilon: f64,
         /// Root seed of the pipeline.
         seed: u64,
+        /// Chain only: exactly this many optimal (always-up) episodes, the rest drawn
+        /// uniformly among the others (Theorem 1's dataset).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        optimal_episodes: Option<usize>,
+        /// Dataset replicate `r` of `replicates: N`; 0 is the pipeline's own dataset and is
+        /// left out of the key.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        replicate: u32,
     },
     /// Parsed from the input file's bytes.
     Import {
         /// The file's layout.
         format: Format,
     },
+}
+
+fn is_zero(x: &u32) -> bool {
+    *x == 0
+}
+
+/// The simulator seed of replicate `r`: the root seed itself for `r = 0`, else the first
+/// 8 bytes of `blake3("flow dataset replicate", seed, r)`, so replicates are independent
+/// draws and no replicate equals another seed's replicate 0.
+pub(crate) fn replicate_seed(seed: u64, r: u32) -> u64 {
+    if r == 0 {
+        return seed;
+    }
+    let mut h = blake3::Hasher::new();
+    h.update(b"flow dataset replicate");
+    h.update(&seed.to_le_bytes());
+    h.update(&r.to_le_bytes());
+    let b = h.finalize();
+    u64::from_le_bytes(b.as_bytes()[..8].try_into().expect("8 bytes"))
 }
 
 impl TaskKind for DatasetStage {
@@ -70,7 +97,15 @@ impl TaskKind for DatasetStage {
                 policy,
                 epsilon,
                 seed,
-            } => crate::sim::sample(env, policy.named(), epsilon, trajectories, seed),
+                optimal_episodes,
+                replicate,
+            } => {
+                let seed = replicate_seed(seed, replicate);
+                match optimal_episodes {
+                    Some(k) => crate::sim::chain::generate_with_optimal(trajectories, k, seed),
+                    None => crate::sim::sample(env, policy.named(), epsilon, trajectories, seed),
+                }
+            }
         }
         .map_err(super::fail)?;
         super::to_json(&data)

@@ -26,11 +26,13 @@ pub(crate) struct EvalArtifact {
     pub estimate: f64,
     /// Per-trajectory terms.
     pub contributions: Contributions,
+    /// Effective sample size of the final importance weights on the subset.
+    pub ess: f64,
 }
 
 impl TaskKind for EvaluateStage {
     const NAME: &'static str = "evaluate";
-    const VERSION: &'static str = "1";
+    const VERSION: &'static str = "2";
     type Params = EvaluateParams;
 
     fn version(p: &EvaluateParams) -> Cow<'static, str> {
@@ -47,9 +49,11 @@ impl TaskKind for EvaluateStage {
         let data: Dataset = ctx.input_json(1)?;
         let contributions = ope::contributions(p.estimator, &data, &policy, &OpeConfig::default())
             .map_err(super::fail)?;
+        let ess = ope::effective_sample_size(&data, &policy).map_err(super::fail)?;
         super::to_json(&EvalArtifact {
             estimate: contributions.estimate(),
             contributions,
+            ess,
         })
     }
 }

@@ -8,6 +8,7 @@
 mod artifact;
 pub(crate) mod bca;
 pub(crate) mod bridge;
+pub(crate) mod coverage;
 pub(crate) mod dataset;
 pub(crate) mod evaluate;
 pub(crate) mod file;
@@ -41,6 +42,7 @@ pub fn registry() -> flow_engine::StageRegistry {
         .register(evaluate::EvaluateStage)
         .register(bca::BcaStage)
         .register(truth::TruthStage)
+        .register(coverage::CoverageStage)
         .register(scores::ScoresStage)
         .register(select::SelectStage)
         .register(retrain::RetrainStage)
@@ -74,6 +76,7 @@ mod tests {
             super::evaluate::EvaluateStage::NAME,
             super::bca::BcaStage::NAME,
             super::truth::TruthStage::NAME,
+            super::coverage::CoverageStage::NAME,
             super::scores::ScoresStage::NAME,
             super::select::SelectStage::NAME,
             super::retrain::RetrainStage::NAME,
@@ -81,6 +84,6 @@ mod tests {
         ] {
             assert!(r.contains(name), "{name}");
         }
-        assert_eq!(r.names().count(), 12);
+        assert_eq!(r.names().count(), 13);
     }
 }

@@ -4,6 +4,7 @@ use flow_engine::{StageError, TaskContext, TaskKind};
 use serde::{Deserialize, Serialize};
 
 use super::artifact::{ScoreRow, ScoresArtifact};
+use super::coverage::Coverage;
 use super::evaluate::EvalArtifact;
 use super::train::TrainParams;
 use crate::ope::Estimator;
@@ -31,8 +32,11 @@ pub(crate) enum Role {
         /// 0-based fold.
         fold: usize,
     },
-    /// Trained on all data (the oracle's training).
-    All,
+    /// Trained on all data (the oracle's training), retrain seed `seed`.
+    All {
+        /// 0-based retrain seed.
+        seed: usize,
+    },
 }
 
 /// One training of one AH pair and the inputs that hold its numbers.
@@ -67,6 +71,9 @@ pub(crate) struct ScoresParams {
     pub estimator: Estimator,
     /// AH id -> complete configuration and user files.
     pub configs: BTreeMap<String, TrainParams>,
+    /// `coverage[k]`: the input holding RRS split `k`'s coverage (Theorem 1's success).
+    #[serde(default)]
+    pub coverage: Vec<usize>,
 }
 
 fn set(v: &mut Vec<f64>, i: usize, x: f64) {
@@ -78,17 +85,21 @@ fn set(v: &mut Vec<f64>, i: usize, x: f64) {
 
 impl TaskKind for ScoresStage {
     const NAME: &'static str = "scores";
-    const VERSION: &'static str = "1";
+    const VERSION: &'static str = "2";
     type Params = ScoresParams;
 
     fn run(&self, p: ScoresParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let mut by_ah: BTreeMap<String, AhScores> = BTreeMap::new();
         let mut order: Vec<String> = Vec::new();
         let mut rows = Vec::with_capacity(p.layout.len());
+        let mut retrained: BTreeMap<String, Vec<f64>> = BTreeMap::new();
         for e in &p.layout {
-            let estimate = match e.score_input {
-                Some(i) => Some(ctx.input_json::<EvalArtifact>(i)?.estimate),
-                None => None,
+            let (estimate, ess) = match e.score_input {
+                Some(i) => {
+                    let a = ctx.input_json::<EvalArtifact>(i)?;
+                    (Some(a.estimate), Some(a.ess))
+                }
+                None => (None, None),
             };
             let bca = match e.bca_input {
                 Some(i) => Some(ctx.input_json::<f64>(i)?),
@@ -108,11 +119,17 @@ impl TaskKind for ScoresStage {
                 (Role::Cv { folds, fold }, Some(x)) => {
                     set(row.folds.entry(folds).or_default(), fold, x)
                 }
-                (Role::All, _) => row.true_value = true_value,
+                (Role::All { seed }, _) => set(
+                    retrained.entry(e.ah.clone()).or_default(),
+                    seed,
+                    true_value.unwrap_or(f64::NAN),
+                ),
                 _ => {}
             }
-            if bca.is_some() {
-                row.bca = bca;
+            match (e.role, bca) {
+                (Role::Rrs { split, swap: false }, Some(b)) => set(&mut row.bca_splits, split, b),
+                (Role::Rrs { split, swap: true }, Some(b)) => set(&mut row.bca_swaps, split, b),
+                _ => {}
             }
             rows.push(ScoreRow {
                 ah: e.ah.clone(),
@@ -120,17 +137,43 @@ impl TaskKind for ScoresStage {
                 train: e.train.clone(),
                 eval: e.eval.clone(),
                 estimate,
+                ess,
                 bca,
                 true_value,
             });
         }
+        for (ah, values) in retrained {
+            if let Some(row) = by_ah.get_mut(&ah) {
+                row.set_true_values(values);
+            }
+        }
         let table = ScoreTable {
             rows: order.iter().filter_map(|id| by_ah.remove(id)).collect(),
+        };
+        let coverage = p
+            .coverage
+            .iter()
+            .map(|&i| Ok(ctx.input_json::<Coverage>(i)?.successful()))
+            .collect::<Result<Vec<bool>, StageError>>()?;
+        // The coverage tasks are keyed by dataset and split alone: their keys name the pool.
+        let pool_seed = if p.coverage.is_empty() {
+            String::new()
+        } else {
+            let mut h = blake3::Hasher::new();
+            for &i in &p.coverage {
+                let k = ctx
+                    .input_key(i)
+                    .ok_or_else(|| StageError::msg(format!("scores: no input {i}")))?;
+                h.update(&k.0);
+            }
+            h.finalize().to_hex().to_string()
         };
         super::to_json(&ScoresArtifact {
             estimator: p.estimator.to_string(),
             table,
             rows,
+            coverage,
+            pool_seed,
             configs: p
                 .configs
                 .iter()

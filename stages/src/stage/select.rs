@@ -4,7 +4,8 @@ use serde::{Deserialize, Serialize};
 use super::artifact::{ScoresArtifact, SelectArtifact};
 use crate::select::Selector;
 
-/// One selector's choice from the score table.
+/// One selector's choice from the score table. Ties are drawn from the task's own stream
+/// (seeded by its key), never settled by the spelling of the ids.
 pub(crate) struct SelectStage;
 
 /// Which selector. Input: the score table.
@@ -17,12 +18,15 @@ pub(crate) struct SelectParams {
 
 impl TaskKind for SelectStage {
     const NAME: &'static str = "select";
-    const VERSION: &'static str = "1";
+    const VERSION: &'static str = "2";
     type Params = SelectParams;
 
     fn run(&self, p: SelectParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let scores: ScoresArtifact = ctx.input_json(0)?;
-        let choice = p.selector.select(&scores.table).map_err(super::fail)?;
+        let choice = p
+            .selector
+            .select(&scores.table, &mut ctx.rng())
+            .map_err(super::fail)?;
         let config = scores
             .configs
             .get(&choice.ah.0)
@@ -35,6 +39,7 @@ impl TaskKind for SelectStage {
             files: serde_json::from_value(config["files"].clone())
                 .map_err(|e| StageError::wrap("the chosen pair's files", e))?,
             score: choice.score,
+            tied: choice.tied,
         })
     }
 }

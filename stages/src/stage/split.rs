@@ -22,6 +22,10 @@ pub(crate) enum SplitParams {
         valid_fraction: f64,
         /// Root seed.
         seed: u64,
+        /// Replicate (0 is left out of the key): with a CSV dataset, replicates are
+        /// reseeded splittings of the same data.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        replicate: u32,
     },
     /// An M-fold partition.
     Cv {
@@ -29,7 +33,14 @@ pub(crate) enum SplitParams {
         folds: usize,
         /// Root seed.
         seed: u64,
+        /// Replicate, as for RRS.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        replicate: u32,
     },
+}
+
+fn is_zero(x: &u32) -> bool {
+    *x == 0
 }
 
 impl TaskKind for SplitStage {

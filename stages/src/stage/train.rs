@@ -29,6 +29,25 @@ pub struct TrainParams {
     /// Files the training reads, by content.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub files: Vec<FileRef>,
+    /// Which of the `retrain.seeds` all-data trainings this is. It only enters the key,
+    /// hence the random stream; 0 (the first, and every split training) is left out of the
+    /// key, so a pipeline without retrain seeds keys its trainings as before.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub seed: u32,
+}
+
+fn is_zero(x: &u32) -> bool {
+    *x == 0
+}
+
+impl TrainParams {
+    /// The same pair, for retrain seed `seed`.
+    pub fn with_seed(&self, seed: u32) -> TrainParams {
+        TrainParams {
+            seed,
+            ..self.clone()
+        }
+    }
 }
 
 /// Trains one AH pair on one subset. The output is a [`Policy`] (a full table for tabular
