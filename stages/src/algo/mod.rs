@@ -136,7 +136,7 @@ algorithms! {
     BcMiniPois(PoisParams) = "bc_mini_pois", version "1",
         train |p, d, r| pois::train(p, pois::Init::Bc, d, r);
     /// Pessimistic ensemble MDP.
-    Pmdp(PmdpParams) = "pmdp", version "1", train pmdp::train;
+    Pmdp(PmdpParams) = "pmdp", version "2", train pmdp::train;
     /// Model-based offline policy optimisation.
     Mopo(MopoParams) = "mopo", version "1", train mopo::train;
     /// Chain MDP horizon planner.

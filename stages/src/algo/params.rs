@@ -139,14 +139,14 @@ impl PoisParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PmdpParams {
-    /// Cap on value-iteration backups. Planning stops at the longest logged episode (20 for
-    /// Sepsis) first, so the paper's grid values 1000/5000/10000 give the same policy.
+    /// Training iterations of the ensemble: each draws 64 logged transitions per model,
+    /// with replacement, into that model's counts (the authors' `trainDynamics`).
     #[serde(default = "PmdpParams::iterations_default")]
     pub iterations: usize,
-    /// Hoeffding penalty coefficient.
+    /// Hoeffding penalty coefficient `beta` of `beta sqrt(2 ln(1/delta) / N(s,a))`.
     #[serde(default = "PmdpParams::beta_default")]
     pub beta: f64,
-    /// Number of MDP models.
+    /// Number of MDP models; value iteration draws one of them per sweep.
     #[serde(default = "PmdpParams::ensembles_default")]
     pub ensembles: usize,
     /// Softmax temperature of the final policy.

@@ -1,79 +1,94 @@
-//! `pmdp`: the pessimistic ensemble of tabular maximum-likelihood MDPs (paper appendix,
-//! "P-MDP").
+//! `pmdp`: the pessimistic ensemble of tabular MDPs (paper appendix, "P-MDP"), following
+//! the paper's text and, where the text is silent, the authors' `pmdp/Tabular.py`
+//! (StanfordAI4HI/Split-select-retrain: `trainDynamics`, `get_MLE_model`, `get_policy`).
 //!
-//! 1. **Ensemble.** The trajectories are shuffled with the rng and dealt round-robin to
-//!    `ensembles` models, so each model is the MLE (counts) of its own disjoint 1/N share.
-//!    (The paper says each model "updates on 1/N portion of the data" per epoch; one fixed
-//!    split is the deterministic reading of that, and it keeps the members distinct.)
-//!    Model `i` estimates `P_i(s'|s,a)` over the observations plus one absorbing terminal
-//!    state (the last step of a trajectory leads there) and `r_i(s,a)`, the mean logged
-//!    reward of `(s,a)`. A trajectory cut off by the horizon (Sepsis: 20 steps, reward 0)
-//!    also ends there, as in the authors' code; modelling such a step as censored
-//!    instead (reward kept, successor drawn like the pair's logged moves) moved exact
-//!    Sepsis-POMDP values by under 0.1 and for the worse at N=1000, so it is not done.
-//! 2. **Pessimism.** With `n_i(s,a)` the count of `(s,a)` in model `i`'s share, its reward
-//!    is `clip(r_i - beta * sqrt(2 ln(1/delta) / n_i), -1, 1)`, `delta = 0.05`; the clip
-//!    range is Sepsis's reward range, as in the paper. A model that never saw `(s,a)`
-//!    treats it as unknown, MoREL-style: reward -1 (the worst reward) and the episode
-//!    halts. So an action seen in only some shares is penalised more as `ensembles` grows.
-//! 3. **Planning.** The paper samples one of the N models at every timestep for the next
-//!    state and reward. A uniform, independent draw per step makes the expected return
-//!    exactly the return in the *mixture* model `(1/N) sum_i (P_i, r~_i)`, so we plan in
-//!    that mixture instead of averaging sampled rollouts (same values, no Monte-Carlo
-//!    noise). The episodes the policy is judged on last at most `H` steps, `H` the
-//!    longest logged trajectory (Sepsis: its 20-step horizon), so we run `H` backups of
-//!    value iteration with the paper's gamma 0.99 from `V = 0` and take the policy from
-//!    `Q_H`, the values with a whole episode to go. The authors' code ran value iteration
-//!    until it converged (at most 600 sweeps) instead, which plans for outcomes beyond step 20 that
-//!    the episode never reaches. On Sepsis-POMDP behaviour data (exact values, data seeds
-//!    1, 2, 3, 5; `planner_report`) the `H`-step planner is better on every seed: the
-//!    best of the paper's 27 cells rose from 0.044-0.085 to 0.075-0.097, the cell beta
-//!    0.1, 5 models, temperature 0.05 from 0.019-0.069 to 0.060-0.097, the mean greedy
-//!    policy from -0.02-0.12 to 0.04-0.14. (Undiscounted `H` steps are in between; gamma
-//!    0.95 would be better still, but that is tuning on the true value.) `iterations`
-//!    caps the backups (the grid's 1000-10000 never binds); we stop earlier once no
-//!    value moves by more than 1e-12.
-//! 4. **Policy.** `softmax(Q(s,.) / temperature)` for every observation. Actions never
-//!    logged at `s` have `Q = -1`; an observation never logged gets the uniform row.
+//! 1. **Ensemble.** The paper: "We instantiate N tabular MDP models. For each epoch,
+//!    each MDP model only updates on 1/N portion of the data." As in the authors'
+//!    `trainDynamics`, each of the `iterations` training iterations draws `ensembles x 64`
+//!    transitions uniformly with replacement from the training set, and the `i`-th block
+//!    of 64 updates model `i`'s counts. Model `i` is the maximum-likelihood MDP of its
+//!    `64 x iterations` draws: `P_i(s'|s,a)` over the observations plus one absorbing
+//!    terminal state, and `r_i(s,a)`, the mean reward of its draws of `(s,a)`. The last
+//!    step of a trajectory leads to the terminal, a trajectory cut off by the horizon
+//!    (Sepsis: 20 steps, reward 0) included, as in the authors' code. So `iterations` sets
+//!    how much each bootstrap model sees: few iterations give noisy models that disagree,
+//!    many give models close to the full-data MLE and to each other.
+//! 2. **Pessimism.** The paper's Hoeffding term, `eps(s,a) = beta sqrt(2 ln(1/delta) /
+//!    N(s,a))` with `N(s,a)` "the number of times (s, a) is observed in the dataset": the
+//!    count in the whole training set, not in a model's draws (the authors' `n_sa`).
+//!    `delta = 0.01` (the authors'; the text gives no value). The reward a model plans
+//!    with is `clip(r_i(s,a) - eps(s,a), lo, hi)`: `[-1, 1]` on Sepsis as in the paper
+//!    ("it can be changed to apply to any kind of reward range"); on another domain its
+//!    reward range (chain: `[0, 201]`), widened to cover every logged reward.
+//! 3. **Unseen pairs** (the text is silent; the authors' code): a pair a model never drew
+//!    has no successor, so the episode halts there, and reward 0 before the penalty, i.e.
+//!    value `clip(-eps, lo, hi)`. A pair never logged has `N = 0`: with `beta > 0` its
+//!    penalty is infinite and its value `lo` (-1 on Sepsis), MoREL's halting penalty;
+//!    with `beta = 0` its value is 0, which on Sepsis beats every negative value, so at
+//!    `beta = 0` never-logged actions attract the softmax where every logged one looks
+//!    bad. That is what the authors' code does, and it is kept.
+//! 4. **Planning.** The paper: "During policy learning time, for each timestep, we
+//!    randomly sample 1 of the N MDP for the next state and reward." As in the authors'
+//!    `get_policy`: value iteration from `V = 0` with gamma 0.99, where every sweep (one
+//!    step of the backward recursion) draws one model uniformly with the rng and backs up
+//!    every pair in that model. It stops once no value moves by more than 1e-6 between two
+//!    sweeps or after 600 sweeps, and the policy is taken from the last sweep's `Q`. When
+//!    the models differ the sweeps rarely meet the tolerance, so `Q` is the 600th backup
+//!    and leans on the last models drawn.
+//! 5. **Policy.** `softmax(Q(s,.) / temperature)` for every observation (the paper's
+//!    temperature alpha); an observation never logged has equal `Q` for every action and
+//!    gets the uniform row.
 //!
-//! What limits it on Sepsis-POMDP (behaviour data seed 5, exact values; behaviour
-//! -0.082): on-policy the single unpenalised model is right (it predicts -0.097 for the
-//! behaviour policy), but with one model and beta 0 nothing keeps the plan near the data,
-//! and its greedy policy exploits rarely logged actions that happened to end well
-//! (model 0.60, truth -0.48 at N=5000; on the fully observed Sepsis-MDP too: 0.70 and
-//! -0.42; `model_report`).
-//! Splitting into 1/N shares is itself pessimism: an action must appear in every share
-//! to escape the halting penalty, so 5 models with beta 0 are greedy-good (0.18-0.21).
-//! And the softmax is costly: Sepsis punishes randomised treatment (the behaviour
-//! policy's own most likely action scores 0.117, its 5% noise costs 0.2), and the model
-//! agrees (beta 0, 5 models: 0.29 greedy, 0.05 at temperature 0.05, -0.13 at 0.1).
+//! Remaining differences from the authors' code:
+//! - Their end state is an ordinary state whose 8 pairs get a pseudo-count of 1e8 and a
+//!   self-loop in the pool, so each sweep subtracts a penalty of `beta x 3.0e-4` there and
+//!   after 600 sweeps ending an episode costs about `0.03 beta`. Our terminal is worth
+//!   exactly 0. Its self-loops (one per action) stay in the pool we draw from, so the
+//!   draws of logged transitions have the authors' distribution.
+//! - They add 1e-8 to every count, which makes a never-logged pair's penalty finite
+//!   (`beta x 30349`): for `0 < beta < 3.3e-5` their value of such a pair is above `lo`.
+//!   For logged pairs the difference is below 1e-8 relative.
+//! - Their reward model is a distribution over {-1, 0, 1} (other values would be
+//!   mis-indexed); we keep the mean drawn reward, which is the same for Sepsis and right
+//!   for any reward. They clip to [-1, 1] on every domain; they ran only Sepsis-POMDP.
+//! - Their softmax is float32 (torch); ours is f64.
+//! - Their randomness is numpy's global generator; ours is the task's ChaCha stream, in
+//!   the same order (per iteration the draws of model 0, then 1, ...; then per sweep one
+//!   model), so the distributions match but the numbers do not.
+//! - They enumerate the 144 Sepsis-POMDP observations; we use the domain's observation
+//!   index, so Sepsis-MDP (1440, which the paper found too slow) and chain work too.
 //!
-//! Tabular domains only: TutorBot is an error. Costs O(H x distinct logged
-//! `(s, a, s')`).
+//! Remaining differences from the paper's text, where we read it as the authors coded it:
+//! - "For each epoch ... 1/N portion of the data": an epoch is one training iteration of
+//!   the grid, and the portion is 1/N of that iteration's `N x 64` draws with
+//!   replacement, not a deal of the data into N disjoint shares.
+//! - "for each timestep": one model per value-iteration sweep, shared by every pair,
+//!   not one per state-action pair or per simulated step of a rollout.
+//! - gamma, the stopping rule, delta, the batch of 64 and unseen pairs are not in the
+//!   text; all are the authors'.
+//!
+//! Tabular domains only: TutorBot is an error. Costs `iterations x ensembles x 64` draws
+//! plus at most 600 sweeps over the distinct logged `(s, a, s')`.
 
 use rand::Rng;
 use rand_chacha::ChaCha20Rng;
 
 use super::params::PmdpParams;
-use crate::data::{Dataset, Policy};
+use crate::data::{Dataset, DomainKind, Policy};
 use crate::error::{Error, Result};
 
-/// Confidence level of the Hoeffding penalty.
-const DELTA: f64 = 0.05;
-/// Reward (and value) of an `(s,a)` a model has never seen: the episode halts there.
-const UNKNOWN_REWARD: f64 = -1.0;
-/// Discount of the planner (the paper's).
+/// Confidence level of the Hoeffding penalty (the authors' `delta`).
+const DELTA: f64 = 0.01;
+/// Draws per model and training iteration (the authors' 64).
+const DRAWS: usize = 64;
+/// Discount of the planner (the authors').
 const GAMMA: f64 = 0.99;
-/// Sweeps stop once the largest change of any value is at most this.
-const TOLERANCE: f64 = 1e-12;
-
-/// One `(s,a)` of the mixture model: mean pessimistic reward and sparse successor
-/// probabilities, the terminal state written as `n_obs`.
-#[derive(Debug, Clone, Default)]
-struct Pair {
-    reward: f64,
-    next: Vec<(u32, f64)>,
-}
+/// Most value-iteration sweeps (the authors' 600).
+const MAX_SWEEPS: usize = 600;
+/// Sweeps stop once the largest change of any value is at most this (the authors' 1e-6).
+const TOLERANCE: f64 = 1e-6;
+/// Pool entry of an absorbing self-loop: drawn like a transition, adds nothing.
+const SELF_LOOP: u32 = u32::MAX;
 
 /// Trains `pmdp` on `data`: a [`Policy::Table`] of `(n_obs, n_actions)`.
 pub(crate) fn train(p: &PmdpParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
@@ -86,18 +101,26 @@ pub(crate) fn train(p: &PmdpParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Re
             ),
         });
     };
-    if p.ensembles == 0 || p.temperature <= 0.0 {
+    if p.ensembles == 0 || p.iterations == 0 || p.temperature <= 0.0 {
         return Err(Error::Param {
             field: "pmdp".into(),
-            msg: "ensembles and temperature must be positive".into(),
+            msg: "iterations, ensembles and temperature must be positive".into(),
         });
     }
     let n_actions = data.n_actions();
     check_indices(data, n_obs, n_actions)?;
-    let model = mixture(p, data, n_obs, n_actions, rng);
-    let horizon = data.trajectories.iter().map(|t| t.steps.len()).max();
-    let sweeps = horizon.unwrap_or(1).min(p.iterations);
-    let q = value_iteration(&model, n_obs, n_actions, sweeps, GAMMA);
+    let pool = Pool::new(data, n_obs, n_actions);
+    let counts = draw_counts(&pool, p.ensembles, p.iterations, rng);
+    let models: Vec<Model> = counts.iter().map(|c| Model::new(&pool, c)).collect();
+    let penalty = penalties(&pool.visits, p.beta);
+    let q = plan(
+        &models,
+        &penalty,
+        reward_bounds(data),
+        n_obs,
+        n_actions,
+        rng,
+    );
     Ok(softmax_table(&q, n_obs, n_actions, p.temperature))
 }
 
@@ -119,124 +142,194 @@ pub(super) fn check_indices(data: &Dataset, n_obs: usize, n_actions: usize) -> R
     Ok(())
 }
 
-/// Shuffles `0..n` with the rng (Fisher-Yates).
-pub(super) fn shuffled(n: usize, rng: &mut ChaCha20Rng) -> Vec<usize> {
-    let mut order: Vec<usize> = (0..n).collect();
-    for i in (1..n).rev() {
-        let j = rng.random_range(0..=i);
-        order.swap(i, j);
+/// The clip range of planned rewards: Sepsis's `[-1, 1]` (the paper's), chain's reward
+/// range, widened to cover every logged reward (a file's rewards are the data).
+fn reward_bounds(data: &Dataset) -> (f64, f64) {
+    let (mut lo, mut hi) = match data.domain {
+        DomainKind::SepsisPomdp | DomainKind::SepsisMdp => (-1.0, 1.0),
+        DomainKind::Chain => crate::sim::chain::REWARD
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &r| {
+                (l.min(r), h.max(r))
+            }),
+        DomainKind::Tutorbot => (0.0, f64::INFINITY),
+    };
+    for s in data.trajectories.iter().flat_map(|t| &t.steps) {
+        lo = lo.min(s.reward);
+        hi = hi.max(s.reward);
     }
-    order
+    (lo, hi)
 }
 
-/// Counts of one model: per `(s,a)` (row-major `s * n_actions + a`) the visits, the
-/// reward sum and the successor counts (terminal = `n_obs`), successors kept sorted.
-struct Counts {
+/// The training transitions the ensemble draws from, and the counts `N(s,a)`.
+struct Pool {
+    /// Distinct logged `(pair, next, reward)`, sorted; pairs are row-major
+    /// `s * n_actions + a`, the terminal is `n_obs`.
+    groups: Vec<(u32, u32, f64)>,
+    /// The entries drawn from: per logged transition (data order) its group, then one
+    /// [`SELF_LOOP`] per action for the terminal's self-loops of the authors' pool.
+    entries: Vec<u32>,
+    /// `N(s,a)`: logged visits of every pair, `n_obs * n_actions`.
     visits: Vec<u32>,
-    reward_sum: Vec<f64>,
-    next: Vec<Vec<(u32, u32)>>,
+    /// Index of the terminal state.
+    terminal: u32,
 }
 
-impl Counts {
-    fn new(pairs: usize) -> Counts {
-        Counts {
-            visits: vec![0; pairs],
-            reward_sum: vec![0.0; pairs],
-            next: vec![Vec::new(); pairs],
+impl Pool {
+    fn new(data: &Dataset, n_obs: usize, n_actions: usize) -> Pool {
+        let terminal = n_obs as u32;
+        let mut visits = vec![0u32; n_obs * n_actions];
+        let mut logged: Vec<(u32, u32, f64)> = Vec::with_capacity(data.transitions());
+        for t in &data.trajectories {
+            for (k, s) in t.steps.iter().enumerate() {
+                let pair = s.obs * n_actions as u32 + s.action;
+                visits[pair as usize] += 1;
+                let next = t.steps.get(k + 1).map_or(terminal, |n| n.obs);
+                logged.push((pair, next, s.reward));
+            }
         }
-    }
-
-    fn add(&mut self, pair: usize, reward: f64, next: u32) {
-        self.visits[pair] += 1;
-        self.reward_sum[pair] += reward;
-        let list = &mut self.next[pair];
-        match list.binary_search_by_key(&next, |e| e.0) {
-            Ok(k) => list[k].1 += 1,
-            Err(k) => list.insert(k, (next, 1)),
+        let key = |e: &(u32, u32, f64)| (e.0, e.1, e.2.to_bits());
+        let mut order: Vec<usize> = (0..logged.len()).collect();
+        order.sort_by(|&i, &j| {
+            let (a, b) = (logged[i], logged[j]);
+            (a.0, a.1)
+                .cmp(&(b.0, b.1))
+                .then(a.2.total_cmp(&b.2))
+                .then(i.cmp(&j))
+        });
+        let mut groups: Vec<(u32, u32, f64)> = Vec::new();
+        let mut entries = vec![0u32; logged.len()];
+        for &i in &order {
+            if groups.last().map(key) != Some(key(&logged[i])) {
+                groups.push(logged[i]);
+            }
+            entries[i] = (groups.len() - 1) as u32;
+        }
+        entries.extend(std::iter::repeat_n(SELF_LOOP, n_actions));
+        Pool {
+            groups,
+            entries,
+            visits,
+            terminal,
         }
     }
 }
 
-/// Builds the per-share MLE models and averages their pessimistic versions into one
-/// mixture model, `n_obs * n_actions` pairs.
-fn mixture(
-    p: &PmdpParams,
-    data: &Dataset,
+/// The ensemble's draws: `iterations` times, `ensembles x DRAWS` entries of the pool
+/// uniformly with replacement, block `i` to model `i`. Returns per model the number of
+/// draws of each group.
+fn draw_counts(
+    pool: &Pool,
+    ensembles: usize,
+    iterations: usize,
+    rng: &mut ChaCha20Rng,
+) -> Vec<Vec<u64>> {
+    let mut counts = vec![vec![0u64; pool.groups.len()]; ensembles];
+    let n = pool.entries.len();
+    for _ in 0..iterations {
+        for c in counts.iter_mut() {
+            for _ in 0..DRAWS {
+                let g = pool.entries[rng.random_range(0..n)];
+                if g != SELF_LOOP {
+                    c[g as usize] += 1;
+                }
+            }
+        }
+    }
+    counts
+}
+
+/// One ensemble model, the MLE of its draws. Per pair: its mean drawn reward (0 if never
+/// drawn) and its successor probabilities over non-terminal observations,
+/// `next[start[pair]..start[pair + 1]]` (none if never drawn: the episode halts).
+struct Model {
+    reward: Vec<f64>,
+    start: Vec<usize>,
+    next: Vec<(u32, f64)>,
+}
+
+impl Model {
+    /// The model of the draw counts `counts` (one per group of `pool`).
+    fn new(pool: &Pool, counts: &[u64]) -> Model {
+        let pairs = pool.visits.len();
+        let mut drawn = vec![0u64; pairs];
+        let mut reward = vec![0.0; pairs];
+        for (&(pair, _, r), &c) in pool.groups.iter().zip(counts) {
+            drawn[pair as usize] += c;
+            reward[pair as usize] += c as f64 * r;
+        }
+        for (r, &d) in reward.iter_mut().zip(&drawn) {
+            if d > 0 {
+                *r /= d as f64;
+            }
+        }
+        let mut start = vec![0usize; pairs + 1];
+        let mut next: Vec<(u32, f64)> = Vec::new();
+        // Groups are sorted by (pair, next): sum the counts of each run of equal keys.
+        let mut k = 0;
+        for pair in 0..pairs {
+            while k < pool.groups.len() && pool.groups[k].0 as usize == pair {
+                let s2 = pool.groups[k].1;
+                let mut c = 0;
+                while k < pool.groups.len()
+                    && pool.groups[k].0 as usize == pair
+                    && pool.groups[k].1 == s2
+                {
+                    c += counts[k];
+                    k += 1;
+                }
+                if c > 0 && s2 != pool.terminal {
+                    next.push((s2, c as f64 / drawn[pair] as f64));
+                }
+            }
+            start[pair + 1] = next.len();
+        }
+        Model {
+            reward,
+            start,
+            next,
+        }
+    }
+}
+
+/// The Hoeffding penalty of every pair, `beta sqrt(2 ln(1/delta) / N(s,a))`; a pair
+/// never logged gets an infinite penalty when `beta > 0` and none when `beta = 0`.
+fn penalties(visits: &[u32], beta: f64) -> Vec<f64> {
+    let c = (2.0 * (1.0 / DELTA).ln()).sqrt();
+    visits
+        .iter()
+        .map(|&n| match (n, beta > 0.0) {
+            (_, false) => 0.0,
+            (0, true) => f64::INFINITY,
+            (n, true) => beta * c / f64::from(n).sqrt(),
+        })
+        .collect()
+}
+
+/// Value iteration from `V = 0`, each sweep in one model drawn uniformly with `rng`,
+/// until no value moves by more than [`TOLERANCE`] or [`MAX_SWEEPS`] sweeps; returns the
+/// last sweep's `Q`, row-major `(n_obs, n_actions)`. A pair the drawn model never saw
+/// halts with reward 0, penalised and clipped like any other.
+fn plan(
+    models: &[Model],
+    penalty: &[f64],
+    (lo, hi): (f64, f64),
     n_obs: usize,
     n_actions: usize,
     rng: &mut ChaCha20Rng,
-) -> Vec<Pair> {
-    let pairs = n_obs * n_actions;
-    let terminal = n_obs as u32;
-    let mut models: Vec<Counts> = (0..p.ensembles).map(|_| Counts::new(pairs)).collect();
-    for (pos, &ti) in shuffled(data.trajectories.len(), rng).iter().enumerate() {
-        let m = &mut models[pos % p.ensembles];
-        let steps = &data.trajectories[ti].steps;
-        for (k, s) in steps.iter().enumerate() {
-            let next = steps.get(k + 1).map_or(terminal, |n| n.obs);
-            m.add(
-                s.obs as usize * n_actions + s.action as usize,
-                s.reward,
-                next,
-            );
-        }
-    }
-
-    let w = 1.0 / p.ensembles as f64;
-    let bonus = p.beta * (2.0 * (1.0 / DELTA).ln()).sqrt();
-    let mut out = vec![Pair::default(); pairs];
-    let mut dense = vec![0.0; n_obs + 1];
-    let mut touched: Vec<u32> = Vec::new();
-    for (pair, o) in out.iter_mut().enumerate() {
-        if models.iter().all(|m| m.visits[pair] == 0) {
-            // Unknown everywhere: fixed at the halting value, no successors.
-            o.reward = UNKNOWN_REWARD;
-            continue;
-        }
-        for m in &models {
-            let n = m.visits[pair];
-            if n == 0 {
-                o.reward += w * UNKNOWN_REWARD;
-                continue;
-            }
-            let nf = f64::from(n);
-            let r = m.reward_sum[pair] / nf - bonus / nf.sqrt();
-            o.reward += w * r.clamp(-1.0, 1.0);
-            for &(s2, c) in &m.next[pair] {
-                if dense[s2 as usize] == 0.0 {
-                    touched.push(s2);
-                }
-                dense[s2 as usize] += w * f64::from(c) / nf;
-            }
-        }
-        touched.sort_unstable();
-        for &s2 in &touched {
-            if s2 != terminal {
-                o.next.push((s2, dense[s2 as usize]));
-            }
-            dense[s2 as usize] = 0.0;
-        }
-        touched.clear();
-    }
-    out
-}
-
-/// `max_sweeps` Bellman optimality backups with discount `gamma` on the mixture, from
-/// `V = 0` (so `Q_k` has `k` steps to go); returns `Q`, row-major `(n_obs, n_actions)`.
-fn value_iteration(
-    model: &[Pair],
-    n_obs: usize,
-    n_actions: usize,
-    max_sweeps: usize,
-    gamma: f64,
 ) -> Vec<f64> {
     let mut q = vec![0.0; n_obs * n_actions];
     let mut v = vec![0.0; n_obs];
     let mut v_new = vec![0.0; n_obs];
-    for _ in 0..max_sweeps {
-        for (pair, m) in model.iter().enumerate() {
-            let future: f64 = m.next.iter().map(|&(s2, pr)| pr * v[s2 as usize]).sum();
-            q[pair] = m.reward + gamma * future;
+    for _ in 0..MAX_SWEEPS {
+        let m = &models[rng.random_range(0..models.len())];
+        for (pair, qp) in q.iter_mut().enumerate() {
+            let r = (m.reward[pair] - penalty[pair]).clamp(lo, hi);
+            let future: f64 = m.next[m.start[pair]..m.start[pair + 1]]
+                .iter()
+                .map(|&(s2, pr)| pr * v[s2 as usize])
+                .sum();
+            *qp = r + GAMMA * future;
         }
         let mut change: f64 = 0.0;
         for (s, vn) in v_new.iter_mut().enumerate() {
@@ -487,7 +580,7 @@ pub(crate) mod tests {
             let pr = policy.probs(s, &[], 2).unwrap();
             assert!(pr[1] > 0.6, "state {s}: {pr:?}");
         }
-        // Behaviour 0.18, optimal 1.00; temperature 0.1 keeps the policy soft (0.86).
+        // Behaviour 0.18, optimal 1.00; temperature 0.1 keeps the policy soft.
         assert!(
             learned > behaviour + 0.5,
             "learned {learned}, behaviour {behaviour}, optimal {optimal}"
@@ -521,41 +614,218 @@ pub(crate) mod tests {
         }
     }
 
+    /// A Sepsis-POMDP step with a uniform behaviour row (P-MDP reads no features).
+    fn sepsis_step(obs: u32, action: u32, reward: f64) -> Step {
+        Step {
+            obs,
+            features: Vec::new(),
+            action,
+            reward,
+            behavior: vec![0.125; 8],
+            full_state: None,
+        }
+    }
+
+    fn sepsis_dataset(trajectories: Vec<Vec<Step>>) -> Dataset {
+        Dataset {
+            domain: DomainKind::SepsisPomdp,
+            trajectories: trajectories
+                .into_iter()
+                .enumerate()
+                .map(|(id, steps)| Trajectory {
+                    id: id as u32,
+                    steps,
+                })
+                .collect(),
+        }
+    }
+
+    /// `sqrt(2 ln(1 / delta))` at the authors' delta 0.01.
+    fn hoeffding() -> f64 {
+        (2.0 * 100.0f64.ln()).sqrt()
+    }
+
     #[test]
-    fn large_beta_prefers_well_covered_actions() {
+    fn the_hoeffding_penalty_counts_the_whole_training_set() {
+        // N(0,0) = 50, N(0,1) = 2 in the data, whatever each of the 5 models drew; the
+        // rewards are deterministic, so every model has r = 0.5 and 1.0 exactly and
+        // Q = r - beta sqrt(2 ln 100 / N). (Per-model counts or delta 0.05 differ.)
         let data = coverage_data();
-        let mut rng = ChaCha20Rng::seed_from_u64(0);
-        let greedy = train(&params(0.0, 1), &data, &mut rng).unwrap();
-        let careful = train(&params(0.5, 1), &data, &mut rng).unwrap();
+        let p = PmdpParams {
+            beta: 0.3,
+            ..params(0.3, 5)
+        };
+        let pol = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(4)).unwrap();
+        let (q0, q1) = (
+            0.5 - 0.3 * hoeffding() / 50f64.sqrt(),
+            1.0 - 0.3 * hoeffding() / 2f64.sqrt(),
+        );
+        let k = pol.probs(0, &[], 2).unwrap();
+        let want = 1.0 / (1.0 + ((q1 - q0) / 0.1).exp());
+        assert!((k[0] - want).abs() < 1e-12, "{k:?} vs {want}");
+        assert!(k[0] > 0.5, "the well-covered action wins: {k:?}");
         // beta 0: Q = [0.5, 1.0] -> softmax over 0.1 gives 1 / (1 + e^-5) to action 1.
-        let g = greedy.probs(0, &[], 2).unwrap();
+        let g = train(&params(0.0, 5), &data, &mut ChaCha20Rng::seed_from_u64(4)).unwrap();
+        let g = g.probs(0, &[], 2).unwrap();
         assert!(
             (g[1] - 1.0 / (1.0 + (-5.0f64).exp())).abs() < 1e-12,
             "{g:?}"
         );
-        // beta 0.5: Q = [0.5 - 0.5 c / sqrt(50), 1.0 - 0.5 c / sqrt(2)], c = sqrt(2 ln 20).
-        let c = (2.0 * 20.0f64.ln()).sqrt();
-        let (q0, q1) = (0.5 - 0.5 * c / 50f64.sqrt(), 1.0 - 0.5 * c / 2f64.sqrt());
-        let k = careful.probs(0, &[], 2).unwrap();
-        assert!(
-            (k[0] - 1.0 / (1.0 + ((q1 - q0) / 0.1).exp())).abs() < 1e-12,
-            "{k:?}"
+        assert_eq!(penalties(&[0, 4], 0.0), vec![0.0, 0.0]);
+        assert_eq!(
+            penalties(&[0, 4], 0.5),
+            vec![f64::INFINITY, 0.5 * hoeffding() / 2.0]
         );
-        assert!(k[0] > 0.8, "{k:?}");
     }
 
     #[test]
-    fn actions_missing_from_a_share_count_as_halting() {
-        // Action 1 appears in one trajectory, so exactly one of two models has it:
-        // Q(0,1) = (1.0 + -1) / 2 = 0, while Q(0,0) = 0.5 in both.
-        let mut data = coverage_data();
-        data.trajectories.truncate(51);
-        let policy = train(&params(0.0, 2), &data, &mut ChaCha20Rng::seed_from_u64(5)).unwrap();
-        let pr = policy.probs(0, &[], 2).unwrap();
-        assert!(
-            (pr[0] - 1.0 / (1.0 + (-5.0f64).exp())).abs() < 1e-12,
-            "{pr:?}"
+    fn never_logged_actions_halt_at_the_reward_floor_or_at_zero_without_penalty() {
+        // Sepsis-POMDP, observation 0: only action 2 is logged (10 times, -0.5, then the
+        // end). The other 7 actions halt: at beta > 0 with the floor -1, at beta 0 with
+        // reward 0 (the authors' code), which beats the logged -0.5.
+        let data = sepsis_dataset(vec![vec![sepsis_step(0, 2, -0.5)]; 10]);
+        let pen = train(&params(0.1, 3), &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
+        let q2 = -0.5 - 0.1 * hoeffding() / 10f64.sqrt();
+        let row = pen.probs(0, &[], 8).unwrap();
+        let want = 1.0 / (1.0 + 7.0 * ((-1.0 - q2) / 0.1).exp());
+        assert!((row[2] - want).abs() < 1e-12, "{row:?} vs {want}");
+        let free = train(&params(0.0, 3), &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
+        let row = free.probs(0, &[], 8).unwrap();
+        let want = (-5.0f64).exp() / ((-5.0f64).exp() + 7.0);
+        assert!((row[2] - want).abs() < 1e-12, "{row:?} vs {want}");
+        // An observation never logged is uniform.
+        assert_eq!(pen.probs(1, &[], 8).unwrap(), vec![0.125; 8]);
+    }
+
+    #[test]
+    fn a_model_backs_up_its_own_successors_and_halts_where_it_drew_nothing() {
+        // 0 -(a0)-> 1 -(a0)-> end paying +1 (20 times); 0 -(a0)-> 2 -(a0)-> end paying -1
+        // (10 times). One model holding exactly the logged counts is the MLE:
+        // P(1 | 0, 0) = 2/3. With beta 0.1 and N from the data:
+        // V(1) = 1 - e(20), V(2) = -1 (its logged action and the unseen ones agree),
+        // Q(0,0) = -e(30) + gamma (2/3 V(1) + 1/3 V(2)), e(n) = 0.1 sqrt(2 ln 100 / n).
+        let mut trajs = vec![vec![sepsis_step(0, 0, 0.0), sepsis_step(1, 0, 1.0)]; 20];
+        trajs.extend(vec![
+            vec![sepsis_step(0, 0, 0.0), sepsis_step(2, 0, -1.0)];
+            10
+        ]);
+        let data = sepsis_dataset(trajs);
+        let pool = Pool::new(&data, 144, 8);
+        assert_eq!(pool.entries.len(), data.transitions() + 8);
+        assert_eq!(pool.groups.len(), 4);
+        let mut logged = vec![0u64; pool.groups.len()];
+        for &g in pool.entries.iter().filter(|&&g| g != SELF_LOOP) {
+            logged[g as usize] += 1;
+        }
+        let e = |n: f64| 0.1 * hoeffding() / n.sqrt();
+        let penalty = penalties(&pool.visits, 0.1);
+        let q_of = |counts: &[u64]| {
+            let model = Model::new(&pool, counts);
+            plan(
+                &[model],
+                &penalty,
+                (-1.0, 1.0),
+                144,
+                8,
+                &mut ChaCha20Rng::seed_from_u64(0),
+            )
+        };
+        let q = q_of(&logged);
+        let v1 = 1.0 - e(20.0);
+        let want = -e(30.0) + GAMMA * (2.0 / 3.0 * v1 - 1.0 / 3.0);
+        assert!((q[0] - want).abs() < 1e-12, "Q(0,0) = {} vs {want}", q[0]);
+        assert!((q[8] - v1).abs() < 1e-12 && q[9] == -1.0, "{:?}", &q[8..16]);
+        // A model that never drew (1, a0): it halts there with reward 0 - e(20).
+        let mut missing = logged.clone();
+        let g1 = pool.groups.iter().position(|g| g.0 == 8).unwrap();
+        missing[g1] = 0;
+        let q = q_of(&missing);
+        assert!((q[8] + e(20.0)).abs() < 1e-12, "{}", q[8]);
+        let want = -e(30.0) + GAMMA * (2.0 / 3.0 * -e(20.0) - 1.0 / 3.0);
+        assert!((q[0] - want).abs() < 1e-12, "Q(0,0) = {} vs {want}", q[0]);
+    }
+
+    #[test]
+    fn every_sweep_plans_in_one_drawn_model_not_in_their_mixture() {
+        // (0, a0) paid 1 once and 0 once. Model A drew only the first, model B only the
+        // second: each sweep's Q(0,0) is 1 or 0, never the mixture's 0.5, and which one
+        // the policy ends with depends on the rng.
+        let data = Dataset {
+            domain: DomainKind::Chain,
+            trajectories: vec![
+                Trajectory {
+                    id: 0,
+                    steps: vec![step(0, 0, 1.0)],
+                },
+                Trajectory {
+                    id: 1,
+                    steps: vec![step(0, 0, 0.0)],
+                },
+            ],
+        };
+        let pool = Pool::new(&data, 6, 2);
+        let one = |g: usize| {
+            let mut c = vec![0u64; pool.groups.len()];
+            c[g] = 1;
+            Model::new(&pool, &c)
+        };
+        let (a, b) = (
+            pool.groups.iter().position(|g| g.2 == 1.0).unwrap(),
+            pool.groups.iter().position(|g| g.2 == 0.0).unwrap(),
         );
+        let models = [one(a), one(b)];
+        let penalty = penalties(&pool.visits, 0.0);
+        let mut seen = Vec::new();
+        for seed in 0..16 {
+            let q = plan(
+                &models,
+                &penalty,
+                (0.0, 201.0),
+                6,
+                2,
+                &mut ChaCha20Rng::seed_from_u64(seed),
+            );
+            assert!(q[0] == 0.0 || q[0] == 1.0, "Q(0,0) = {}", q[0]);
+            seen.push(q[0]);
+        }
+        assert!(seen.contains(&0.0) && seen.contains(&1.0), "{seen:?}");
+    }
+
+    #[test]
+    fn iterations_sets_how_many_transitions_each_model_draws() {
+        // 52 logged transitions and 2 self-loops: each model draws 64 per iteration,
+        // so 64 x iterations in all, with replacement; the 2 action-1 steps make 2/54
+        // of the draws.
+        let data = coverage_data();
+        let pool = Pool::new(&data, 6, 2);
+        assert_eq!(pool.entries.len(), 54);
+        let counts = draw_counts(&pool, 3, 2000, &mut ChaCha20Rng::seed_from_u64(1));
+        let g1 = pool.groups.iter().position(|g| g.0 == 1).unwrap();
+        for c in &counts {
+            let total: u64 = c.iter().sum();
+            assert!(total <= 128_000, "{total}");
+            let expect = 128_000.0 * 52.0 / 54.0;
+            assert!((total as f64 - expect).abs() < 400.0, "{total} vs {expect}");
+            let expect = 128_000.0 * 2.0 / 54.0;
+            assert!(
+                (c[g1] as f64 - expect).abs() < 300.0,
+                "{} vs {expect}",
+                c[g1]
+            );
+        }
+        assert_ne!(counts[0], counts[1], "the models are separate bootstraps");
+        let few = draw_counts(&pool, 3, 1, &mut ChaCha20Rng::seed_from_u64(1));
+        assert!(few.iter().all(|c| c.iter().sum::<u64>() <= 64));
+        // And it changes the policy: 1 iteration gives noisier models than 100.
+        let data = small_mdp_data(300, 3);
+        let at = |iterations| {
+            let p = PmdpParams {
+                iterations,
+                ..params(0.1, 3)
+            };
+            train(&p, &data, &mut ChaCha20Rng::seed_from_u64(7)).unwrap()
+        };
+        assert_ne!(at(1), at(100));
     }
 
     #[test]
@@ -572,26 +842,29 @@ pub(crate) mod tests {
         let c = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(10)).unwrap();
         a.validate(8).unwrap();
         assert_eq!(a, b);
-        assert_ne!(a, c, "a different split should change some row");
+        assert_ne!(a, c, "other draws should change some row");
         let mut t = data.clone();
         t.domain = DomainKind::Tutorbot;
         let e = train(&p, &t, &mut ChaCha20Rng::seed_from_u64(9)).unwrap_err();
         assert!(matches!(e, Error::Algo { algo: "pmdp", .. }), "{e}");
     }
 
-    /// Value of `policy` in the `mixture` model: `h` undiscounted steps from the first
-    /// observations of `data`'s trajectories.
-    fn model_value(model: &[Pair], policy: &Policy, data: &Dataset, h: usize) -> f64 {
-        let (n_obs, n_actions) = (model.len() / 8, 8);
+    /// Value of `policy` in `model` without penalty: `h` undiscounted steps from the
+    /// first observations of `data`'s trajectories (Sepsis-POMDP, 8 actions).
+    fn model_value(model: &Model, policy: &Policy, data: &Dataset, h: usize) -> f64 {
+        let (n_obs, n_actions) = (144, 8);
         let mut v = vec![0.0; n_obs];
         for _ in 0..h {
             let mut nv = vec![0.0; n_obs];
             for (s, out) in nv.iter_mut().enumerate() {
                 let pr = policy.probs(s as u32, &[], n_actions).unwrap();
                 for (a, pa) in pr.iter().enumerate() {
-                    let m = &model[s * n_actions + a];
-                    let f: f64 = m.next.iter().map(|&(j, p)| p * v[j as usize]).sum();
-                    *out += pa * (m.reward + f);
+                    let pair = s * n_actions + a;
+                    let f: f64 = model.next[model.start[pair]..model.start[pair + 1]]
+                        .iter()
+                        .map(|&(j, p)| p * v[j as usize])
+                        .sum();
+                    *out += pa * (model.reward[pair] + f);
                 }
             }
             v = nv;
@@ -621,19 +894,16 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn the_mle_model_reproduces_the_behaviour_value_on_sepsis_pomdp() {
-        // The single unpenalised model is the observation-level MLE; on-policy it must
-        // predict the behaviour policy's exact value (-0.082), which checks episode ends
-        // (the last step goes to the absorbing end, time-outs included) and the
-        // observation indexing against the real simulator. Measured: -0.097.
+    fn a_bootstrap_model_reproduces_the_behaviour_value_on_sepsis_pomdp() {
+        // One model of 5000 x 64 draws is close to the observation-level MLE; on-policy it
+        // must predict the behaviour policy's exact value (-0.082), which checks episode
+        // ends (the last step goes to the absorbing end, time-outs included) and the
+        // observation indexing against the real simulator.
         let data = sepsis_data(5000);
-        let model = mixture(
-            &params(0.0, 1),
-            &data,
-            144,
-            8,
-            &mut ChaCha20Rng::seed_from_u64(1),
-        );
+        let pool = Pool::new(&data, 144, 8);
+        let counts = draw_counts(&pool, 1, 5000, &mut ChaCha20Rng::seed_from_u64(1));
+        let model = Model::new(&pool, &counts[0]);
+        assert!(counts[0].iter().sum::<u64>() <= 320_000);
         let behaviour = crate::sim::named_policy(
             DomainKind::SepsisPomdp,
             crate::sim::NamedPolicy::Behavior,
@@ -652,148 +922,40 @@ pub(crate) mod tests {
         );
     }
 
-    #[test]
-    fn beats_the_behaviour_policy_on_sepsis_pomdp() {
-        // Behaviour -0.082 (its most likely action alone: 0.117); measured values below.
-        let data = sepsis_data(1000);
-        let value = |beta, ensembles, temperature| {
-            let p = PmdpParams {
-                iterations: 1000,
-                beta,
-                ensembles,
-                temperature,
-            };
-            exact(&train(&p, &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap())
-        };
-        // The paper's grid cell: 0.090 (discounted to convergence, as before: 0.040).
-        let cell = value(0.1, 5, 0.05);
-        assert!(cell > 0.06, "beta 0.1, 5 models, temperature 0.05: {cell}");
-        // Near-greedy: 0.205 (before: 0.108); beta 0: 0.210 (before: 0.130).
-        let cold = value(0.1, 5, 1e-6);
-        assert!(cold > 0.18, "beta 0.1, 5 models, greedy: {cold}");
-        let cold0 = value(0.0, 5, 1e-6);
-        assert!(cold0 > 0.18, "beta 0, 5 models, greedy: {cold0}");
-    }
-
-    /// The planners compared on Sepsis-POMDP behaviour data: the paper's 27 cells
-    /// (iterations aside), exact values. A report, not a check; run with
-    /// `cargo test -p flow-stages --lib pmdp::tests::planner_report -- --ignored --nocapture`.
+    /// Exact values of P-MDP policies on Sepsis-POMDP behaviour data (N = 1000 and 5000,
+    /// data seed 5) over the paper's 81 cells: a report of what the implementation gives,
+    /// not a check, and not used to choose it. Run with `cargo test -p flow-stages --lib
+    /// pmdp::tests::sepsis_report -- --ignored --nocapture`.
     #[test]
     #[ignore = "report"]
-    fn planner_report() {
-        let planners: [(&str, usize, f64); 4] = [
-            ("discounted 0.99", 5000, 0.99),
-            ("20 steps, 0.99", 20, 0.99),
-            ("20 steps, 0.95", 20, 0.95),
-            ("20 steps, undiscounted", 20, 1.0),
-        ];
+    fn sepsis_report() {
+        let behaviour = crate::sim::named_policy(
+            DomainKind::SepsisPomdp,
+            crate::sim::NamedPolicy::Behavior,
+            0.05,
+        )
+        .unwrap();
+        println!("behaviour {:.3}", exact(&behaviour));
         for n in [1000usize, 5000] {
             let data = sepsis_data(n);
-            for (beta, ensembles, temperature) in [
-                (0.0, 1, 0.05),
-                (0.0, 5, 0.05),
-                (0.0, 5, 0.1),
-                (0.1, 5, 0.05),
-                (0.1, 1, 0.05),
-            ] {
-                let p = PmdpParams {
-                    iterations: 5000,
-                    beta,
-                    ensembles,
-                    temperature,
-                };
-                let model = mixture(&p, &data, 144, 8, &mut ChaCha20Rng::seed_from_u64(1));
-                let old = value_iteration(&model, 144, 8, 5000, GAMMA);
-                let new = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
-                let greedy = PmdpParams {
-                    temperature: 1e-9,
-                    ..p
-                };
-                let new_greedy = train(&greedy, &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
-                println!(
-                    "N={n} seed 5 beta {beta} models {ensembles} T {temperature}: discounted {:.3} \
-                     (greedy {:.3}) -> {H}-step {:.3} (greedy {:.3})",
-                    exact(&softmax_table(&old, 144, 8, temperature)),
-                    exact(&softmax_table(&old, 144, 8, 1e-9)),
-                    exact(&new),
-                    exact(&new_greedy),
-                    H = 20
-                );
-            }
-        }
-        for n in [1000usize, 5000] {
-            for seed in [1u64, 2, 3, 5] {
-                let data = crate::sim::sample(
-                    DomainKind::SepsisPomdp,
-                    crate::sim::NamedPolicy::Behavior,
-                    0.05,
-                    n,
-                    seed,
-                )
-                .unwrap();
-                for (name, sweeps, gamma) in planners {
-                    let (mut soft, mut greedy) = (Vec::new(), Vec::new());
-                    for beta in [0.0, 0.1, 0.5] {
-                        for ens in [3, 5, 7] {
-                            let model = mixture(
-                                &params(beta, ens),
-                                &data,
-                                144,
-                                8,
-                                &mut ChaCha20Rng::seed_from_u64(seed),
-                            );
-                            let q = value_iteration(&model, 144, 8, sweeps, gamma);
-                            for t in [0.05, 0.1, 0.2] {
-                                soft.push(exact(&softmax_table(&q, 144, 8, t)));
-                            }
-                            greedy.push(exact(&softmax_table(&q, 144, 8, 1e-9)));
+            for iterations in [1000, 5000, 10000] {
+                for beta in [0.0, 0.1, 0.5] {
+                    let mut line = format!("N={n} iterations {iterations} beta {beta}:");
+                    for ensembles in [3, 5, 7] {
+                        for temperature in [0.05, 0.1, 0.2] {
+                            let p = PmdpParams {
+                                iterations,
+                                beta,
+                                ensembles,
+                                temperature,
+                            };
+                            let pol = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(1));
+                            line += &format!(" {:.3}", exact(&pol.unwrap()));
                         }
+                        line += " |";
                     }
-                    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-                    let max = |v: &[f64]| v.iter().copied().fold(f64::MIN, f64::max);
-                    println!(
-                        "N={n} seed {seed} {name:>24}: soft mean {:.3} max {:.3} (beta 0.1, 5 models, T 0.05: {:.3}); greedy mean {:.3} max {:.3}",
-                        mean(&soft),
-                        max(&soft),
-                        soft[12],
-                        mean(&greedy),
-                        max(&greedy)
-                    );
+                    println!("{line}");
                 }
-            }
-        }
-    }
-
-    /// Model-predicted against exact values of P-MDP policies, N=5000, data seed 5: a
-    /// report, not a check (`cargo test -p flow-stages --lib pmdp::tests::model_report
-    /// -- --ignored --nocapture`).
-    #[test]
-    #[ignore = "report"]
-    fn model_report() {
-        for (domain, n_obs) in [
-            (DomainKind::SepsisPomdp, 144),
-            (DomainKind::SepsisMdp, 1440),
-        ] {
-            let data = crate::sim::sample(domain, crate::sim::NamedPolicy::Behavior, 0.05, 5000, 5)
-                .unwrap();
-            for (beta, ensembles) in [(0.0, 1), (0.0, 5), (0.1, 5)] {
-                let mut line = format!("{} beta {beta} models {ensembles}:", domain.name());
-                for temperature in [1e-9, 0.05, 0.1] {
-                    let p = PmdpParams {
-                        iterations: 1000,
-                        beta,
-                        ensembles,
-                        temperature,
-                    };
-                    let model = mixture(&p, &data, n_obs, 8, &mut ChaCha20Rng::seed_from_u64(1));
-                    let policy = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
-                    line += &format!(
-                        " T {temperature}: model {:.3} exact {:.3};",
-                        model_value(&model, &policy, &data, 20),
-                        exact(&policy)
-                    );
-                }
-                println!("{line}");
             }
         }
     }
