@@ -74,16 +74,38 @@ pub(crate) fn allowed_actions(probs: &Array2<f64>, threshold: f64) -> Array2<boo
     out
 }
 
-/// `max_a allowed[a] ? clip[a] * q[a]` with `clip = 1` when absent; 0 if nothing is allowed.
-fn bootstrap(q: ArrayView1<f64>, allowed: ArrayView1<bool>, clip: Option<ArrayView1<f64>>) -> f64 {
+/// MBS-QI's state clipping of the bootstrap value (`fit_q`): which actions are familiar
+/// at each row's state, and what an unfamiliar one is worth instead of its Q.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Clip<'a> {
+    /// `(n, n_actions)`: `zeta = 1(mu_hat(s, a) >= beta)` at row `i`'s state.
+    pub familiar: &'a Array2<bool>,
+    /// The value of an unfamiliar action: the lowest return (see `mbsqi`).
+    pub floor: f64,
+}
+
+/// `max_{a allowed}` of `q[a]`, or with `clip = (familiar, floor)` of `q[a]` where
+/// `familiar[a]` and `floor` elsewhere. Nothing allowed: 0, or `floor` with a clip.
+fn bootstrap(
+    q: ArrayView1<f64>,
+    allowed: ArrayView1<bool>,
+    clip: Option<(ArrayView1<bool>, f64)>,
+) -> f64 {
     let mut best = f64::NEG_INFINITY;
     for a in 0..q.len() {
         if allowed[a] {
-            let v = clip.as_ref().map_or(q[a], |c| c[a] * q[a]);
+            let v = match clip {
+                Some((familiar, floor)) if !familiar[a] => floor,
+                _ => q[a],
+            };
             best = best.max(v);
         }
     }
-    if best.is_finite() { best } else { 0.0 }
+    if best.is_finite() {
+        best
+    } else {
+        clip.map_or(0.0, |c| c.1)
+    }
 }
 
 /// Greedy action per row over the actions with `mask` true (ties: lowest index); rows with
@@ -103,13 +125,13 @@ pub(crate) fn greedy_table(q: &Array2<f64>, mask: &Array2<bool>) -> Array2<f64> 
     out
 }
 
-/// Trains G and Q on `tr`. `clip (n, n_actions)`, when given, multiplies the bootstrap
-/// value at each row's state: the target of a row whose next row is `j` uses
-/// `max_{a' allowed} clip[j, a'] * Q'(s_j, a')` (MBS-QI's zeta).
+/// Trains G and Q on `tr`. With a `clip` (MBS-QI), the target of a row whose next row is
+/// `j` uses `max_{a' allowed}` of `Q'(s_j, a')` where `a'` is familiar at row `j` and
+/// `clip.floor` where it is not.
 pub(crate) fn fit_q(
     p: &QParams,
     tr: &Transitions,
-    clip: Option<&Array2<f64>>,
+    clip: Option<Clip<'_>>,
     rng: &mut ChaCha20Rng,
 ) -> Result<QNets> {
     let n = tr.len();
@@ -139,7 +161,12 @@ pub(crate) fn fit_q(
         for (i, yi) in y.iter_mut().enumerate() {
             *yi = tr.rewards[i]
                 + tr.next[i].map_or(0.0, |j| {
-                    GAMMA * bootstrap(qa.row(j), allowed.row(j), clip.map(|c| c.row(j)))
+                    GAMMA
+                        * bootstrap(
+                            qa.row(j),
+                            allowed.row(j),
+                            clip.map(|c| (c.familiar.row(j), c.floor)),
+                        )
                 });
         }
         shuffle(&mut idx, rng);
@@ -297,6 +324,27 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn clipped_actions_are_worth_the_floor_not_zero() {
+        // Allowed: actions 0 and 1; familiar: 0 and 2. Q(0) = -0.5 is the only familiar
+        // allowed value: it beats the floor -1. (Worth 0, the unfamiliar action 1 would
+        // win with 0 > -0.5.)
+        let q = array![-0.5, 1.0, 0.3];
+        let allowed = array![true, true, false];
+        let familiar = array![true, false, true];
+        let clip = Some((familiar.view(), -1.0));
+        assert_eq!(bootstrap(q.view(), allowed.view(), clip), -0.5);
+        assert_eq!(bootstrap(q.view(), allowed.view(), None), 1.0);
+        let none = array![false, false, true];
+        assert_eq!(
+            bootstrap(q.view(), allowed.view(), Some((none.view(), -1.0))),
+            -1.0
+        );
+        let nothing = array![false, false, false];
+        assert_eq!(bootstrap(q.view(), nothing.view(), None), 0.0);
+        assert_eq!(bootstrap(q.view(), nothing.view(), clip), -1.0);
     }
 
     #[test]

@@ -1,8 +1,23 @@
 //! `mbsqi`: MBS-QI (Liu et al. 2020) as the paper ran it, BCQ plus state clipping.
 //!
-//! The bootstrap value at a next state is `max_{a' allowed} zeta(s', a') Q'(s', a')` with
+//! The bootstrap value at a next state is `max_{a' allowed} (zeta o Q')(s', a')` with
 //! `zeta(s, a) = 1(mu_hat(s, a) >= beta)` (paper appendix, MBS-QI), where the BCQ
 //! constraint (`threshold`) decides the allowed actions as in `bcq`.
+//!
+//! **Clipped actions.** Liu et al. write `zeta o f = zeta f`: an unfamiliar action is worth
+//! 0, which is the lowest value there is because they assume rewards in `[0, R_max]`.
+//! Sepsis returns lie in `[-1, 1]`, where 0 beats every negative Q and the clip would make
+//! unfamiliar actions attractive. So an unfamiliar action is worth the lowest return
+//! instead, `V_min` ([`return_floor`]): it is never preferred to a familiar one, which is
+//! the clip's point. `V_min` is the domain's known minimum (Sepsis -1: the only non-zero
+//! reward is the last, -1 or +1, and the `ssr-sepsis` reader refuses others; TutorBot and
+//! chain 0: non-negative rewards), lowered to the lowest discounted return-to-go logged in
+//! the training set if that is lower (a TutorBot file's rewards are not range-checked).
+//! The domain's bound rather than the data's minimum alone, because Liu et al.'s 0 is
+//! the a-priori bottom of the value range, not an estimate, and because a data minimum
+//! would move with each split (a training half without a death would clip at 0 again).
+//! Either way the training stays a function of the data and the rng. Where no allowed
+//! action is left, the bootstrap is `V_min` too (BCQ's is 0).
 //!
 //! Density `mu_hat`, in units of logged visits so one `beta` scale serves every domain:
 //! - tabular domains: the number of logged transitions with observation `s` and action
@@ -17,15 +32,16 @@
 //!   in visit units.)
 //!
 //! The final tabular policy is greedy over the actions that are allowed and familiar
-//! (`mu_hat >= beta`) at each observation, or over the allowed ones where none is
-//! familiar. TutorBot exports the Q network as `bcq` does.
+//! (`mu_hat >= beta`) at each observation, the argmax of `zeta o Q` with clipped actions
+//! at `V_min`, or over the allowed ones where none is familiar (there every action is
+//! worth `V_min` and Q breaks the tie). TutorBot exports the Q network as `bcq` does.
 
 use ndarray::Array2;
 use rand_chacha::ChaCha20Rng;
 
-use super::bcq::{QParams, fit_q, q_policy};
+use super::bcq::{Clip, GAMMA, QParams, fit_q, q_policy};
 use super::params::MbsqiParams;
-use crate::data::{Dataset, Policy};
+use crate::data::{Dataset, DomainKind, Policy};
 use crate::error::Result;
 use crate::nn::Transitions;
 
@@ -69,6 +85,22 @@ pub(crate) fn kernel_counts(tr: &Transitions) -> Array2<f64> {
     mu
 }
 
+/// The value of a clipped action, `V_min`: the lowest return `domain` allows (Sepsis -1,
+/// TutorBot and chain 0), or the lowest discounted return-to-go (gamma [`GAMMA`]) of a
+/// row of `tr` if that is lower.
+pub(crate) fn return_floor(domain: DomainKind, tr: &Transitions) -> f64 {
+    let known = match domain {
+        DomainKind::SepsisPomdp | DomainKind::SepsisMdp => -1.0,
+        DomainKind::Tutorbot | DomainKind::Chain => 0.0,
+    };
+    let mut to_go = vec![0.0; tr.len()];
+    for i in (0..tr.len()).rev() {
+        // Rows are in trajectory order: the next row comes later and is already done.
+        to_go[i] = tr.rewards[i] + tr.next[i].map_or(0.0, |j| GAMMA * to_go[j]);
+    }
+    to_go.into_iter().fold(known, f64::min)
+}
+
 /// Trains `mbsqi` on `data`.
 pub(crate) fn train(p: &MbsqiParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
     let tr = Transitions::from_dataset(data, "mbsqi")?;
@@ -90,8 +122,12 @@ pub(crate) fn train(p: &MbsqiParams, data: &Dataset, rng: &mut ChaCha20Rng) -> R
         }
         None => (kernel_counts(&tr), None),
     };
-    let zeta = row_mu.mapv(|m| if m >= p.beta { 1.0 } else { 0.0 });
-    let nets = fit_q(&qp, &tr, Some(&zeta), rng)?;
+    let familiar = row_mu.mapv(|m| m >= p.beta);
+    let clip = Clip {
+        familiar: &familiar,
+        floor: return_floor(data.domain, &tr),
+    };
+    let nets = fit_q(&qp, &tr, Some(clip), rng)?;
     let policy = q_policy(&nets, data, p.threshold, obs_familiar.as_ref())?;
     super::bc::checked(policy, data, "mbsqi")
 }
@@ -152,6 +188,87 @@ mod tests {
         )
         .unwrap();
         assert_eq!(row1(&high), vec![0.0, 1.0]);
+    }
+
+    /// A Sepsis-POMDP step at `obs` with behaviour `b` on actions 0 and 1.
+    fn sepsis_step(obs: u32, action: u32, reward: f64, b: [f64; 2]) -> Step {
+        let mut behavior = vec![0.0; 8];
+        behavior[..2].copy_from_slice(&b);
+        Step {
+            obs,
+            features: Vec::new(),
+            action,
+            reward,
+            behavior,
+            full_state: None,
+        }
+    }
+
+    #[test]
+    fn a_clipped_action_does_not_make_a_bad_next_state_look_good() {
+        // Sepsis-POMDP. At observation 0, action 1 ends with -0.3 and action 0 leads to
+        // observation 1, where the only familiar action (0, logged 300 times) ends with
+        // -0.6; action 1 there was logged once (+1), the rest never. With beta 2 every
+        // action but 0 is clipped at observation 1, so Q(0, 0) = gamma x -0.6 < -0.3 and
+        // the policy ends at once. Valuing clipped actions at 0 made Q(0, 0) = 0 and sent
+        // it to observation 1 instead.
+        let (a, b) = ([0.5, 0.5], [0.99, 0.01]);
+        let mut trajectories = Vec::new();
+        for _ in 0..300 {
+            trajectories.push(vec![sepsis_step(0, 1, -0.3, a)]);
+            trajectories.push(vec![sepsis_step(0, 0, 0.0, a), sepsis_step(1, 0, -0.6, b)]);
+        }
+        trajectories.push(vec![sepsis_step(0, 0, 0.0, a), sepsis_step(1, 1, 1.0, b)]);
+        let data = Dataset {
+            domain: DomainKind::SepsisPomdp,
+            trajectories: trajectories
+                .into_iter()
+                .enumerate()
+                .map(|(id, steps)| Trajectory {
+                    id: id as u32,
+                    steps,
+                })
+                .collect(),
+        };
+        let tr = Transitions::from_dataset(&data, "mbsqi").unwrap();
+        assert_eq!(return_floor(data.domain, &tr), -1.0);
+        let p = MbsqiParams {
+            epochs: 40,
+            ..params(2.0)
+        };
+        let pol = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(3)).unwrap();
+        let row = |o| pol.probs(o, &[], 8).unwrap();
+        assert_eq!(row(0)[1], 1.0, "{:?}", row(0));
+        assert_eq!(row(1)[0], 1.0, "{:?}", row(1));
+    }
+
+    #[test]
+    fn the_floor_is_the_domains_lowest_return_or_the_datas() {
+        // Chain rewards are non-negative: 0. Logged returns below it lower it: -0.5 on a
+        // last step, or -0.5 on the last two steps (-0.5 - 0.5 gamma from the first).
+        let pos = synthetic(20, 3, |_| vec![0.5, 0.5], reward, 1);
+        let tr = Transitions::from_dataset(&pos, "mbsqi").unwrap();
+        assert_eq!(return_floor(DomainKind::Chain, &tr), 0.0);
+        assert_eq!(return_floor(DomainKind::SepsisPomdp, &tr), -1.0);
+        let neg = synthetic(
+            20,
+            3,
+            |_| vec![0.5, 0.5],
+            |last, _, _| if last { -0.5 } else { 0.1 },
+            1,
+        );
+        let tr = Transitions::from_dataset(&neg, "mbsqi").unwrap();
+        assert_eq!(return_floor(DomainKind::Chain, &tr), -0.5);
+        let early = synthetic(
+            20,
+            3,
+            |_| vec![0.5, 0.5],
+            |last, _, _| if last { 0.0 } else { -0.5 },
+            1,
+        );
+        let tr = Transitions::from_dataset(&early, "mbsqi").unwrap();
+        let want = -0.5 - GAMMA * 0.5;
+        assert!((return_floor(DomainKind::Chain, &tr) - want).abs() < 1e-12);
     }
 
     #[test]

@@ -125,7 +125,7 @@ algorithms! {
     /// Discrete batch-constrained Q-learning.
     Bcq(BcqParams) = "bcq", version "1", train bcq::train;
     /// BCQ with state clipping.
-    Mbsqi(MbsqiParams) = "mbsqi", version "1", train mbsqi::train;
+    Mbsqi(MbsqiParams) = "mbsqi", version "2", train mbsqi::train;
     /// Policy optimisation through importance sampling.
     Pois(PoisParams) = "pois", version "1",
         train |p, d, r| pois::train(p, pois::Init::Random, d, r);
