@@ -17,7 +17,9 @@
 //! the a-priori bottom of the value range, not an estimate, and because a data minimum
 //! would move with each split (a training half without a death would clip at 0 again).
 //! Either way the training stays a function of the data and the rng. Where no allowed
-//! action is left, the bootstrap is `V_min` too (BCQ's is 0).
+//! action is left, the bootstrap is `V_min` too (BCQ's is 0). On TutorBot and chain data
+//! with non-negative rewards `V_min` is 0, so only Sepsis (and files with negative
+//! rewards) train differently from MBS-QI version 1.
 //!
 //! Density `mu_hat`, in units of logged visits so one `beta` scale serves every domain:
 //! - tabular domains: the number of logged transitions with observation `s` and action

@@ -42,8 +42,8 @@
 //! Measured on Sepsis-POMDP behaviour data (`sepsis_report`, exact values; behaviour
 //! -0.082): this MOPO is weak, -0.38 to -0.60 at N=1000 and 5000 for lambda 0-1. With
 //! lambda 0 it is the plain observation-level MLE planner (its greedy policy, -0.417 at
-//! N=1000, is exactly that of P-MDP with one model and beta 0 planned to the discounted
-//! fixed point), which chases rarely logged actions that happened to end well: deaths
+//! N=1000, was exactly that of P-MDP version 1 with one model and beta 0 planned to the
+//! discounted fixed point; P-MDP's models are now bootstrap draws), which chases rarely logged actions that happened to end well: deaths
 //! rise from 0.33 to about 0.6. The penalty
 //! does not single those out: `max_i ||Sigma_i||` is mostly the aleatoric spread of the
 //! next observation, done flag and reward: a once-logged pair costs at most

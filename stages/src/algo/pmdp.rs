@@ -42,8 +42,9 @@
 //! Remaining differences from the authors' code:
 //! - Their end state is an ordinary state whose 8 pairs get a pseudo-count of 1e8 and a
 //!   self-loop in the pool, so each sweep subtracts a penalty of `beta x 3.0e-4` there and
-//!   after 600 sweeps ending an episode costs about `0.03 beta`. Our terminal is worth
-//!   exactly 0. Its self-loops (one per action) stay in the pool we draw from, so the
+//!   after 600 sweeps ending an episode costs about `0.03 beta` (and, with `beta > 0`,
+//!   that state's own drift keeps their sweeps from meeting the tolerance for about 340
+//!   sweeps at `beta = 0.1`). Our terminal is worth exactly 0. Its self-loops (one per action) stay in the pool we draw from, so the
 //!   draws of logged transitions have the authors' distribution.
 //! - They add 1e-8 to every count, which makes a never-logged pair's penalty finite
 //!   (`beta x 30349`): for `0 < beta < 3.3e-5` their value of such a pair is above `lo`.
@@ -66,6 +67,16 @@
 //!   not one per state-action pair or per simulated step of a rollout.
 //! - gamma, the stopping rule, delta, the batch of 64 and unseen pairs are not in the
 //!   text; all are the authors'.
+//!
+//! Measured on Sepsis-POMDP behaviour data (data seed 5, exact values, behaviour -0.082;
+//! `sepsis_report`; a report of what this implementation gives, not used to choose it):
+//! at `beta = 0` every cell of the paper's grid scores -0.51 to -0.63 at N = 1000 and
+//! 5000, and the near-greedy plan (temperature 0.01, N = 5000, data seeds 1, 2, 5) -0.48
+//! to -0.65, consistent with never-logged actions being worth 0 there (item 3). At `beta = 0.1`
+//! the near-greedy plan scores 0.12 to 0.22 on those seeds, and the grid's cells 0.06 down
+//! to -0.49, falling with the temperature (0.05 best, 0.2 worst): Sepsis punishes
+//! randomised treatment. Between 1000 and 10000 `iterations` most cells move by under
+//! 0.03, some by up to 0.1 (N = 5000, temperature 0.05).
 //!
 //! Tabular domains only: TutorBot is an error. Costs `iterations x ensembles x 64` draws
 //! plus at most 600 sweeps over the distinct logged `(s, a, s')`.
