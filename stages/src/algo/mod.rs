@@ -125,7 +125,7 @@ algorithms! {
     /// Discrete batch-constrained Q-learning.
     Bcq(BcqParams) = "bcq", version "1", train bcq::train;
     /// BCQ with state clipping.
-    Mbsqi(MbsqiParams) = "mbsqi", version "1", train mbsqi::train;
+    Mbsqi(MbsqiParams) = "mbsqi", version "2", train mbsqi::train;
     /// Policy optimisation through importance sampling.
     Pois(PoisParams) = "pois", version "1",
         train |p, d, r| pois::train(p, pois::Init::Random, d, r);
@@ -136,7 +136,7 @@ algorithms! {
     BcMiniPois(PoisParams) = "bc_mini_pois", version "1",
         train |p, d, r| pois::train(p, pois::Init::Bc, d, r);
     /// Pessimistic ensemble MDP.
-    Pmdp(PmdpParams) = "pmdp", version "1", train pmdp::train;
+    Pmdp(PmdpParams) = "pmdp", version "2", train pmdp::train;
     /// Model-based offline policy optimisation.
     Mopo(MopoParams) = "mopo", version "1", train mopo::train;
     /// Chain MDP horizon planner.
