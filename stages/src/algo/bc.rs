@@ -10,15 +10,15 @@
 //! behaviour probabilities logged at that observation (unseen observations keep the
 //! unmasked network output). TutorBot gets the unmasked network.
 
-use ndarray::{Array2, ArrayView1, ArrayViewMut1};
+use ndarray::{Array2, ArrayView1, ArrayViewMut1, Axis, Slice};
 use rand_chacha::ChaCha20Rng;
 
 use super::params::BcParams;
 use crate::data::{Activation, Dataset, Policy};
 use crate::error::{Error, Result};
 use crate::nn::{
-    Adam, Mlp, Scratch, Transitions, cross_entropy, gather_rows, obs_feature_matrix, shuffle,
-    table_policy, tabulate_probs,
+    Adam, DistinctBatch, InputIds, Mlp, Scratch, Transitions, cross_entropy, gather_rows,
+    obs_feature_matrix, shuffle, table_policy, tabulate_probs,
 };
 
 /// Activation of every network this crate trains (the paper's PyTorch MLPs use ReLU).
@@ -87,8 +87,56 @@ pub(crate) fn fit_softmax(
     net
 }
 
-/// Trains a BC network on `tr`: [`fit_softmax`] towards the safety-masked behaviour
-/// distribution of every row.
+/// [`fit_softmax`] with each minibatch's forward and backward pass run once per distinct
+/// network input ([`DistinctBatch`]): the same shuffles, minibatches, loss and Adam steps,
+/// and the same gradients up to floating-point summation order.
+pub(crate) fn fit_softmax_distinct(
+    targets: &Array2<f64>,
+    hidden: &[usize],
+    epochs: usize,
+    lr: f64,
+    batch: usize,
+    tr: &Transitions,
+    rng: &mut ChaCha20Rng,
+) -> Mlp {
+    let n = tr.len();
+    let na = tr.n_actions;
+    debug_assert_eq!(targets.dim(), (n, na));
+    let mut net = Mlp::new(tr.dim(), hidden, na, ACTIVATION, rng);
+    let bs = batch.clamp(1, n);
+    let ids = InputIds::new(tr.x.view());
+    let mut db = DistinctBatch::new(&ids);
+    let mut sc = Scratch::new(&net, bs.min(ids.n_distinct()));
+    let mut tb = Array2::zeros((bs, na));
+    let mut logits = Array2::zeros((bs, na));
+    let mut grad = Array2::zeros((bs, na));
+    let mut adam = Adam::new(&net, lr);
+    let mut idx: Vec<usize> = (0..n).collect();
+    let head = |m: usize| Slice::from(..m);
+    for _ in 0..epochs {
+        shuffle(&mut idx, rng);
+        for chunk in idx.chunks(bs) {
+            let m = chunk.len();
+            let u = db.group(&ids, chunk.iter().copied());
+            db.gather_inputs(tr.x.view(), sc.input_mut(u));
+            gather_rows(targets.view(), chunk, tb.view_mut());
+            net.forward(&mut sc, u);
+            db.expand(sc.output(u), logits.view_mut());
+            cross_entropy(
+                logits.slice_axis(Axis(0), head(m)),
+                tb.slice_axis(Axis(0), head(m)),
+                grad.slice_axis_mut(Axis(0), head(m)),
+            );
+            db.reduce(grad.view(), sc.output_grad_mut(u));
+            net.backward(&mut sc, u);
+            adam.step(&mut net, &sc.grads);
+        }
+    }
+    net
+}
+
+/// Trains a BC network on `tr`: [`fit_softmax_distinct`] towards the safety-masked
+/// behaviour distribution of every row.
 pub(crate) fn fit(
     hidden: &[usize],
     epochs: usize,
@@ -102,7 +150,7 @@ pub(crate) fn fit(
     for (b, t) in tr.behavior.rows().into_iter().zip(targets.rows_mut()) {
         safe_behavior(b, safety, t);
     }
-    fit_softmax(&targets, hidden, epochs, lr, batch, tr, rng)
+    fit_softmax_distinct(&targets, hidden, epochs, lr, batch, tr, rng)
 }
 
 /// Mean logged behaviour row per tabular observation, `(n_obs, n_actions)`, and whether
@@ -269,6 +317,44 @@ pub(crate) mod tests {
         // Unseen observations are rows of the unmasked network.
         let unseen = row(&safe, 4);
         assert!(unseen.iter().all(|&q| q > 0.0), "{unseen:?}");
+    }
+
+    #[test]
+    fn distinct_training_follows_the_per_row_training() {
+        // Same shuffles and steps; only the summation order of each gradient differs, so
+        // after 2 epochs (about 400 Adam steps) the networks agree far below any tolerance
+        // a policy is compared at.
+        let data = sepsis_like(200, 13, 4);
+        let tr = Transitions::from_dataset(&data, "bc").unwrap();
+        let mut targets = Array2::zeros((tr.len(), tr.n_actions));
+        for (b, t) in tr.behavior.rows().into_iter().zip(targets.rows_mut()) {
+            safe_behavior(b, 0.01, t);
+        }
+        let rows = fit_softmax(
+            &targets,
+            &[32, 32],
+            2,
+            1e-3,
+            16,
+            &tr,
+            &mut ChaCha20Rng::seed_from_u64(3),
+        );
+        let distinct = fit_softmax_distinct(
+            &targets,
+            &[32, 32],
+            2,
+            1e-3,
+            16,
+            &tr,
+            &mut ChaCha20Rng::seed_from_u64(3),
+        );
+        let mut worst: f64 = 0.0;
+        for (a, b) in rows.layers.iter().zip(&distinct.layers) {
+            for (p, q) in a.w.iter().zip(&b.w).chain(a.b.iter().zip(&b.b)) {
+                worst = worst.max((p - q).abs());
+            }
+        }
+        assert!(worst < 1e-9, "{worst:e}");
     }
 
     #[test]

@@ -121,19 +121,19 @@ macro_rules! algorithms {
 
 algorithms! {
     /// Behaviour cloning.
-    Bc(BcParams) = "bc", version "1", train bc::train;
+    Bc(BcParams) = "bc", version "2", train bc::train;
     /// Discrete batch-constrained Q-learning.
     Bcq(BcqParams) = "bcq", version "1", train bcq::train;
     /// BCQ with state clipping.
     Mbsqi(MbsqiParams) = "mbsqi", version "1", train mbsqi::train;
     /// Policy optimisation through importance sampling.
-    Pois(PoisParams) = "pois", version "1",
+    Pois(PoisParams) = "pois", version "2",
         train |p, d, r| pois::train(p, pois::Init::Random, d, r);
     /// BC initialisation, then POIS.
-    BcPois(PoisParams) = "bc_pois", version "1",
+    BcPois(PoisParams) = "bc_pois", version "2",
         train |p, d, r| pois::train(p, pois::Init::Bc, d, r);
     /// BC initialisation, then POIS on minibatches of trajectories.
-    BcMiniPois(PoisParams) = "bc_mini_pois", version "1",
+    BcMiniPois(PoisParams) = "bc_mini_pois", version "2",
         train |p, d, r| pois::train(p, pois::Init::Bc, d, r);
     /// Pessimistic ensemble MDP.
     Pmdp(PmdpParams) = "pmdp", version "1", train pmdp::train;

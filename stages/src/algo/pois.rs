@@ -19,6 +19,9 @@
 //! `S1 = sum w`, `S2 = sum w^2`, and `dw_i/dz_t = w_i (onehot(a_t) - pi_t)` through the
 //! log-probabilities of step `t`'s logits `z_t`.
 //!
+//! Each step runs the network once per distinct observation of its trajectories
+//! ([`crate::nn::DistinctBatch`]) and sums the rows' logit gradients onto it.
+//!
 //! One epoch is one pass over the trajectories in steps of `batch` trajectories in an
 //! order shuffled by the rng (`batch = 0`: all of them, one step per epoch, as in the
 //! full-data objective of POIS and POPCORN). `Init::Bc` first runs `bc` with the same
@@ -27,14 +30,16 @@
 
 use std::ops::Range;
 
-use ndarray::{Array2, ArrayView2, ArrayViewMut2};
+use ndarray::{Array2, ArrayView2, ArrayViewMut2, Axis, Slice};
 use rand_chacha::ChaCha20Rng;
 
 use super::bc::{ACTIVATION, allowed, fit, masked_policy, safe_behavior};
 use super::params::PoisParams;
 use crate::data::{Dataset, Policy};
 use crate::error::Result;
-use crate::nn::{Adam, Mlp, Scratch, Transitions, gather_rows, masked_log_softmax_row, shuffle};
+use crate::nn::{
+    Adam, DistinctBatch, InputIds, Mlp, Scratch, Transitions, masked_log_softmax_row, shuffle,
+};
 
 /// How the policy network starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -241,26 +246,38 @@ pub(crate) fn fit_pois(p: &PoisParams, init: Init, tr: &Transitions, rng: &mut C
     let mut lens: Vec<usize> = pd.trajs.iter().map(|r| r.len()).collect();
     lens.sort_unstable_by(|a, b| b.cmp(a));
     let max_rows: usize = lens[..bs].iter().sum();
-    let mut sc = Scratch::new(&net, max_rows);
+    let ids = InputIds::new(tr.x.view());
+    let mut db = DistinctBatch::new(&ids);
+    let mut sc = Scratch::new(&net, max_rows.min(ids.n_distinct()));
+    let mut logits = Array2::zeros((max_rows, tr.n_actions));
+    let mut grad = Array2::zeros((max_rows, tr.n_actions));
     let mut work = Work::new(max_rows, tr.n_actions, bs);
     let mut adam = Adam::new(&net, p.lr);
     let mut order: Vec<usize> = (0..nt).collect();
-    let mut rows: Vec<usize> = Vec::with_capacity(max_rows);
+    let head = |m: usize| Slice::from(..m);
     for _ in 0..p.epochs {
         if bs < nt {
             shuffle(&mut order, rng);
         }
         for chunk in order.chunks(bs) {
-            rows.clear();
-            for &ti in chunk {
-                rows.extend(pd.trajs[ti].clone());
-            }
-            let m = rows.len();
-            gather_rows(tr.x.view(), &rows, sc.input_mut(m));
-            net.forward(&mut sc, m);
-            let (out, grad) = sc.output_and_grad(m);
-            if objective(out, chunk, &pd, p.ess_penalty, grad, &mut work).is_some() {
-                net.backward(&mut sc, m);
+            // One forward and backward pass per distinct observation of the chunk; the
+            // objective reads every row's logits and its gradient is summed per input.
+            let u = db.group(&ids, chunk.iter().flat_map(|&ti| pd.trajs[ti].clone()));
+            let m = db.rows();
+            db.gather_inputs(tr.x.view(), sc.input_mut(u));
+            net.forward(&mut sc, u);
+            db.expand(sc.output(u), logits.view_mut());
+            let live = objective(
+                logits.slice_axis(Axis(0), head(m)),
+                chunk,
+                &pd,
+                p.ess_penalty,
+                grad.slice_axis_mut(Axis(0), head(m)),
+                &mut work,
+            );
+            if live.is_some() {
+                db.reduce(grad.view(), sc.output_grad_mut(u));
+                net.backward(&mut sc, u);
                 adam.step(&mut net, &sc.grads);
             }
         }
@@ -346,6 +363,70 @@ mod tests {
         let j = objective(zb.view(), &batch, &pd, 0.3, grad.view_mut(), &mut work).unwrap();
         let mean = (1.0 - 1.0 + 0.7) / 3.0;
         assert!((j - (mean - 0.3 / 3.0)).abs() < 1e-12, "{j}");
+    }
+
+    /// The parameter gradient of one POIS step on trajectories `chunk`, row by row (the
+    /// pre-distinct code path) and over distinct observations.
+    fn step_gradients(net: &Mlp, tr: &Transitions, pd: &PoisData, chunk: &[usize]) -> (Mlp, Mlp) {
+        let rows: Vec<usize> = chunk.iter().flat_map(|&ti| pd.trajs[ti].clone()).collect();
+        let m = rows.len();
+        let na = tr.n_actions;
+        let mut work = Work::new(m, na, chunk.len());
+        let mut sc = Scratch::new(net, m);
+        crate::nn::gather_rows(tr.x.view(), &rows, sc.input_mut(m));
+        net.forward(&mut sc, m);
+        let (out, grad) = sc.output_and_grad(m);
+        let j_rows = objective(out, chunk, pd, 0.3, grad, &mut work).unwrap();
+        net.backward(&mut sc, m);
+        let per_row = sc.grads.clone();
+
+        let ids = InputIds::new(tr.x.view());
+        let mut db = DistinctBatch::new(&ids);
+        let u = db.group(&ids, rows.iter().copied());
+        assert!(u < m, "{u} distinct inputs in {m} rows");
+        let mut sc = Scratch::new(net, u);
+        db.gather_inputs(tr.x.view(), sc.input_mut(u));
+        net.forward(&mut sc, u);
+        let mut logits = Array2::zeros((m, na));
+        let mut g = Array2::zeros((m, na));
+        db.expand(sc.output(u), logits.view_mut());
+        let j_distinct = objective(logits.view(), chunk, pd, 0.3, g.view_mut(), &mut work);
+        assert_eq!(Some(j_rows), j_distinct);
+        db.reduce(g.view(), sc.output_grad_mut(u));
+        net.backward(&mut sc, u);
+        (per_row, sc.grads.clone())
+    }
+
+    #[test]
+    fn distinct_observation_gradient_equals_the_per_transition_gradient() {
+        let data = sepsis_like(300, 13, 5);
+        let tr = Transitions::from_dataset(&data, "pois").unwrap();
+        let pd = PoisData::new(&tr, 0.01);
+        let mut rng = ChaCha20Rng::seed_from_u64(8);
+        let mut net = Mlp::new(tr.dim(), &[64, 64], tr.n_actions, ACTIVATION, &mut rng);
+        for w in net.layers[2].w.iter_mut() {
+            *w *= 20.0;
+        }
+        let all: Vec<usize> = (0..pd.trajs.len()).collect();
+        let mut order = all.clone();
+        shuffle(&mut order, &mut rng);
+        for chunk in [&all[..], &order[..40], &order[40..44]] {
+            let (a, b) = step_gradients(&net, &tr, &pd, chunk);
+            let mut worst: f64 = 0.0;
+            let mut scale: f64 = 0.0;
+            for (la, lb) in a.layers.iter().zip(&b.layers) {
+                for (p, q) in la.w.iter().zip(&lb.w).chain(la.b.iter().zip(&lb.b)) {
+                    worst = worst.max((p - q).abs());
+                    scale = scale.max(p.abs());
+                }
+            }
+            assert!(scale > 1e-6, "trivial gradient");
+            assert!(
+                worst < 1e-12,
+                "{} trajectories: {worst:e} (scale {scale:e})",
+                chunk.len()
+            );
+        }
     }
 
     fn params(batch: usize, epochs: usize, ess_penalty: f64) -> PoisParams {

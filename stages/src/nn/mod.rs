@@ -7,10 +7,13 @@
 //!   allocate it once per training run, then [`Mlp::forward`] / [`Mlp::backward`] and
 //!   [`Adam::step`] run without allocating.
 //! - [`Transitions`] flattens a dataset; [`shuffle`] gives seeded minibatch orders.
+//! - [`InputIds`] and [`DistinctBatch`] run a batch's forward and backward pass once per
+//!   distinct input (observation) and sum the per-row loss gradients onto it.
 //! - [`obs_features`] encodes tabular observations; [`tabulate`] turns a network into a
 //!   [`crate::data::Policy::Table`], [`Mlp::to_network_policy`] into plain data.
 
 mod adam;
+mod distinct;
 mod export;
 mod features;
 mod loss;
@@ -18,6 +21,7 @@ mod mlp;
 mod transitions;
 
 pub use adam::Adam;
+pub use distinct::{DistinctBatch, InputIds};
 pub use export::{obs_feature_matrix, table_policy, tabulate, tabulate_probs};
 pub use features::{feature_dim, obs_features};
 pub use loss::{

@@ -380,7 +380,7 @@ mod tests {
         let now = pipeline("rrs-3, oracle", "").expand().unwrap();
         let before = as_planned_by(&now.dag, |f| {
             if f.stage == "train" && f.version.contains("+bc.") {
-                f.version = f.version.replace("+bc.1", "+bc.0");
+                f.version = f.version.replace("+bc.2", "+bc.1");
             }
         });
         let done: std::collections::HashSet<TaskKey> = before.tasks().map(|t| t.key()).collect();
@@ -413,7 +413,7 @@ mod tests {
             let r = history.explain(now.dag.get(&t.key).unwrap(), &now.dag);
             assert_eq!(
                 r.versions(),
-                vec![("1+bc.0".to_string(), "1+bc.1".to_string())],
+                vec![("1+bc.1".to_string(), "1+bc.2".to_string())],
                 "{}",
                 t.label
             );
