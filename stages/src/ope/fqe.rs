@@ -85,25 +85,60 @@ pub(crate) fn fit(
 
 fn fit_table(data: &Dataset, pass: &PolicyPass, n_obs: usize, cfg: &OpeConfig) -> QModel {
     let na = pass.n_actions;
+    // The transitions flattened once: (s, a) cell, reward and next observation. A table
+    // policy's row at a step depends on the observation only, so `V(s') = sum_a' pi(a'|s')
+    // Q(s', a')` is computed once per distinct next observation and sweep, with the very
+    // same products and sums as per transition: the sweeps are bit-identical to the
+    // per-transition form.
+    const DONE: u32 = u32::MAX;
+    let n: usize = data.trajectories.iter().map(|t| t.steps.len()).sum();
+    let mut cell = Vec::with_capacity(n);
+    let mut reward = Vec::with_capacity(n);
+    let mut next_obs = Vec::with_capacity(n);
     let mut count = vec![0usize; n_obs * na];
-    for t in &data.trajectories {
-        for s in &t.steps {
-            count[s.obs as usize * na + s.action as usize] += 1;
+    // Each next observation's policy row (the first logged one) and the observations to
+    // evaluate each sweep.
+    let mut pi_row: Vec<Option<&[f64]>> = vec![None; n_obs];
+    let mut targets = Vec::new();
+    for (traj, pi) in data.trajectories.iter().zip(&pass.pi) {
+        for (t, s) in traj.steps.iter().enumerate() {
+            let c = s.obs as usize * na + s.action as usize;
+            count[c] += 1;
+            cell.push(c);
+            reward.push(s.reward);
+            match traj.steps.get(t + 1) {
+                Some(s2) => {
+                    let o2 = s2.obs as usize;
+                    let row = &pi[(t + 1) * na..(t + 2) * na];
+                    match pi_row[o2] {
+                        None => {
+                            pi_row[o2] = Some(row);
+                            targets.push(o2);
+                        }
+                        Some(r) => debug_assert_eq!(r, row, "a table policy's row per observation"),
+                    }
+                    next_obs.push(s2.obs);
+                }
+                None => next_obs.push(DONE),
+            }
         }
     }
+    let mut v = vec![0.0; n_obs];
     let mut q = vec![0.0; n_obs * na];
     let mut next = vec![0.0; n_obs * na];
     for _ in 0..cfg.fqe_iterations {
-        next.iter_mut().for_each(|x| *x = 0.0);
-        for (traj, pi) in data.trajectories.iter().zip(&pass.pi) {
-            for (t, s) in traj.steps.iter().enumerate() {
-                let mut y = s.reward;
-                if let Some(s2) = traj.steps.get(t + 1) {
-                    let o2 = s2.obs as usize * na;
-                    y += cfg.gamma * dot(&pi[(t + 1) * na..(t + 2) * na], &q[o2..o2 + na]);
-                }
-                next[s.obs as usize * na + s.action as usize] += y;
+        for &o in &targets {
+            if let Some(row) = pi_row[o] {
+                v[o] = dot(row, &q[o * na..(o + 1) * na]);
             }
+        }
+        next.iter_mut().for_each(|x| *x = 0.0);
+        for ((&c, &r), &o2) in cell.iter().zip(&reward).zip(&next_obs) {
+            let mut y = r;
+            if o2 != DONE {
+                y += cfg.gamma * v[o2 as usize];
+            }
+            next[c] += y;
         }
         let mut delta = 0.0f64;
         for ((n, c), old) in next.iter_mut().zip(&count).zip(&q) {
@@ -305,6 +340,109 @@ pub(crate) mod tests {
             steps: vec![step(0, 0, 0.0, [0.8, 0.2]), step(2, 1, 3.0, [0.5, 0.5])],
         });
         d
+    }
+
+    /// The tabular sweeps as they were before `V(s')` was shared per observation.
+    fn fit_table_per_transition(
+        data: &Dataset,
+        pass: &PolicyPass,
+        n_obs: usize,
+        cfg: &OpeConfig,
+    ) -> Vec<f64> {
+        let na = pass.n_actions;
+        let mut count = vec![0usize; n_obs * na];
+        for t in &data.trajectories {
+            for s in &t.steps {
+                count[s.obs as usize * na + s.action as usize] += 1;
+            }
+        }
+        let mut q = vec![0.0; n_obs * na];
+        let mut next = vec![0.0; n_obs * na];
+        for _ in 0..cfg.fqe_iterations {
+            next.iter_mut().for_each(|x| *x = 0.0);
+            for (traj, pi) in data.trajectories.iter().zip(&pass.pi) {
+                for (t, s) in traj.steps.iter().enumerate() {
+                    let mut y = s.reward;
+                    if let Some(s2) = traj.steps.get(t + 1) {
+                        let o2 = s2.obs as usize * na;
+                        y += cfg.gamma * dot(&pi[(t + 1) * na..(t + 2) * na], &q[o2..o2 + na]);
+                    }
+                    next[s.obs as usize * na + s.action as usize] += y;
+                }
+            }
+            let mut delta = 0.0f64;
+            for ((n, c), old) in next.iter_mut().zip(&count).zip(&q) {
+                if *c > 0 {
+                    *n /= *c as f64;
+                }
+                delta = delta.max((*n - old).abs());
+            }
+            std::mem::swap(&mut q, &mut next);
+            if delta <= cfg.fqe_tolerance {
+                break;
+            }
+        }
+        q
+    }
+
+    #[test]
+    fn shared_next_values_are_bit_identical_to_per_transition_sweeps() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha20Rng::seed_from_u64(1);
+        // 300 trajectories of up to 13 steps over 40 of the 144 observations.
+        let trajectories = (0..300u32)
+            .map(|id| Trajectory {
+                id,
+                steps: (0..rng.random_range(1..14usize))
+                    .map(|_| Step {
+                        obs: rng.random_range(0..40u32) * 3,
+                        features: vec![],
+                        action: rng.random_range(0..8u32),
+                        reward: if rng.random::<f64>() < 0.2 {
+                            rng.random::<f64>() * 2.0 - 1.0
+                        } else {
+                            0.0
+                        },
+                        behavior: vec![0.125; 8],
+                        full_state: None,
+                    })
+                    .collect(),
+            })
+            .collect();
+        let data = Dataset {
+            domain: DomainKind::SepsisPomdp,
+            trajectories,
+        };
+        let mut probs: Vec<f64> = (0..144 * 8).map(|_| rng.random::<f64>()).collect();
+        for row in probs.chunks_mut(8) {
+            let s: f64 = row.iter().sum();
+            row.iter_mut().for_each(|p| *p /= s);
+        }
+        let pi = Policy::Table {
+            n_obs: 144,
+            n_actions: 8,
+            probs,
+        };
+        let pass = crate::ope::weights::policy_pass(&data, &pi, (1e-16, 1e3)).unwrap();
+        for gamma in [1.0, 0.9] {
+            for iterations in [1, 7, 200] {
+                let cfg = OpeConfig {
+                    gamma,
+                    fqe_iterations: iterations,
+                    ..OpeConfig::default()
+                };
+                let QModel::Table { q, .. } = fit_table(&data, &pass, 144, &cfg) else {
+                    panic!("table model expected");
+                };
+                let reference = fit_table_per_transition(&data, &pass, 144, &cfg);
+                assert!(q.iter().any(|v| *v != 0.0));
+                assert_eq!(
+                    q.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    reference.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    "gamma {gamma}, {iterations} sweeps"
+                );
+            }
+        }
     }
 
     #[test]
