@@ -2,7 +2,7 @@ use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use rusqlite::{Connection, OpenFlags, OptionalExtension, TransactionBehavior, params};
 
@@ -78,7 +78,12 @@ pub struct Index {
     announced: Mutex<HashSet<(String, String, u32)>>,
     /// Whether a read-only index already said that it repairs nothing.
     said_read_only: AtomicBool,
+    /// When the WAL was last made durable, and whether commits happened since.
+    synced: Mutex<(Instant, bool)>,
 }
+
+/// Longest time a recorded result may stay in the WAL without an fsync.
+pub const SYNC_EVERY: Duration = Duration::from_secs(1);
 
 /// A `flow run` in progress, registered in the index so that `flow gc` spares every
 /// result it holds. Dropping it (at the end of the run) releases the root set; a run that
@@ -206,14 +211,45 @@ impl Index {
             live: Mutex::new(Vec::new()),
             announced: Mutex::new(HashSet::new()),
             said_read_only: AtomicBool::new(false),
+            synced: Mutex::new((Instant::now(), false)),
         }
+    }
+
+    /// Makes every commit so far durable: a passive checkpoint, which fsyncs the WAL
+    /// (and the database after copying what no reader still needs). Results recorded
+    /// before a `sync` survive power loss.
+    pub fn sync(&self) -> Result<()> {
+        if self.read_only {
+            return Ok(());
+        }
+        let mut synced = self.synced.lock().unwrap_or_else(|p| p.into_inner());
+        self.with(|c| c.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(())))?;
+        *synced = (Instant::now(), false);
+        Ok(())
+    }
+
+    /// Notes a commit; syncs if the oldest unsynced commit is [`SYNC_EVERY`] old.
+    fn committed(&self) -> Result<()> {
+        let due = {
+            let mut synced = self.synced.lock().unwrap_or_else(|p| p.into_inner());
+            if !synced.1 {
+                *synced = (Instant::now(), true);
+            }
+            synced.0.elapsed() >= SYNC_EVERY
+        };
+        if due { self.sync() } else { Ok(()) }
     }
 
     fn try_open(path: &Path) -> rusqlite::Result<Connection> {
         let conn = Connection::open(path)?;
         conn.busy_timeout(Duration::from_secs(60))?;
         conn.pragma_update(None, "journal_mode", "WAL")?;
-        conn.pragma_update(None, "synchronous", "FULL")?;
+        // Group commit: a commit reaches the WAL file (and the OS) at once, so a killed
+        // process loses nothing, but the WAL is fsynced only by `Index::sync` (at most
+        // [`SYNC_EVERY`] after a record, and at the end of a run) and by checkpoints.
+        // Power loss can thus drop the last second's result rows, never corrupt the
+        // database, and a row that survives always names an artifact synced before it.
+        conn.pragma_update(None, "synchronous", "NORMAL")?;
         conn.execute_batch(SCHEMA)?;
         // Caches made before results had a record time gain the column (NULL: long ago).
         let has_recorded: bool = conn.query_row(
@@ -521,7 +557,7 @@ impl Index {
 
     fn results_where(&self, clause: &str, args: &[&dyn rusqlite::ToSql]) -> Result<Vec<ResultRow>> {
         let raw: Vec<RawResult> = self.with(|c| {
-            let mut st = c.prepare(&format!(
+            let mut st = c.prepare_cached(&format!(
                 "SELECT key, stage, label, artifact, size, started, finished, host, pid FROM results {clause}"
             ))?;
             st.query_map(args, |r| {
@@ -641,7 +677,9 @@ impl Index {
     }
 
     /// Records a finished task and drops its claim, in one transaction. Call only after the
-    /// artifact is durably in the store.
+    /// artifact is durably in the store. The row is visible to every process at once and
+    /// survives a killed process; it survives power loss after the next [`Index::sync`],
+    /// which runs here when the oldest unsynced record is [`SYNC_EVERY`] old.
     pub fn record(&self, row: &ResultRow) -> Result<()> {
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
@@ -671,7 +709,8 @@ impl Index {
                 params![row.key.to_hex(), row.host, row.pid],
             )?;
             tx.commit()
-        })
+        })?;
+        self.committed()
     }
 
     /// Forgets a result (its artifact was found corrupt or missing), so it is recomputed.

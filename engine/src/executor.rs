@@ -221,6 +221,8 @@ impl Executor for LocalExecutor {
             done.store(true, Ordering::SeqCst);
         });
 
+        // Group commit: the run's last results become durable before it reports.
+        index.sync()?;
         let state = state.into_inner().unwrap_or_else(|p| p.into_inner());
         let stages = runner.counts();
         let touched: usize = stages
