@@ -56,6 +56,21 @@ impl Cache {
         })
     }
 
+    /// The store at `root` with an index of its own at `index`, never the shared
+    /// `root/index.sqlite`. A cluster worker uses it: the store sits on a filesystem the
+    /// nodes share, which does not give SQLite's WAL the shared memory it needs, so a
+    /// worker keeps a node-local scratch index and the coordinator records the results.
+    pub fn open_with_index(root: &Path, index: &Path) -> Result<Cache> {
+        not_a_file(root)?;
+        let store = Store::open(root)?;
+        let index = Index::open(index)?;
+        Ok(Cache {
+            root: root.to_path_buf(),
+            store,
+            index,
+        })
+    }
+
     /// Opens the cache at `root` if it exists (`None` if it does not, so reading never
     /// creates one). A cache this process cannot write, or any cache while
     /// [`READ_ONLY_ENV`] is set, is opened read-only: nothing is created in it, and

@@ -10,6 +10,9 @@ use crate::error::{Error, Result, sql};
 use crate::owner::now;
 use crate::{ContentHash, Owner, TaskKey};
 
+mod jobs;
+pub use jobs::JobRow;
+
 /// Seconds without a heartbeat after which a claim held on another host is taken over.
 /// Claims on this host are judged by whether their process still runs.
 pub const STALE_AFTER_SECS: f64 = 120.0;
@@ -133,6 +136,8 @@ CREATE TABLE IF NOT EXISTS runs (
     started REAL NOT NULL, heartbeat REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS run_roots (
     run INTEGER NOT NULL, key TEXT NOT NULL, PRIMARY KEY (run, key)) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS jobs (
+    key TEXT PRIMARY KEY, job TEXT NOT NULL, attempt INTEGER NOT NULL, submitted REAL NOT NULL);
 ";
 
 /// Whether the holder of a claim or a run is alive: on this host the process table is the

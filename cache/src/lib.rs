@@ -31,6 +31,6 @@ mod store;
 pub use cache::{Cache, READ_ONLY_ENV};
 pub use error::{Error, Result};
 pub use hash::{ContentHash, TaskKey};
-pub use index::{Claim, Forgotten, Index, LiveRun, ResultRow, STALE_AFTER_SECS, TaskRow};
+pub use index::{Claim, Forgotten, Index, JobRow, LiveRun, ResultRow, STALE_AFTER_SECS, TaskRow};
 pub use owner::{Owner, now};
 pub use store::Store;
