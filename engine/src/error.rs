@@ -52,6 +52,12 @@ pub enum Error {
     /// The run was interrupted before this task could run.
     #[error("interrupted")]
     Interrupted,
+    /// A task asked for at run time was left to the coordinator (a cluster worker).
+    #[error("`{0}` is not computed yet: deferred to the coordinator")]
+    Deferred(String),
+    /// The Slurm executor or a worker's files.
+    #[error("slurm: {0}")]
+    Slurm(String),
     /// A stored fingerprint could not be decoded.
     #[error("fingerprint of {key}: {msg}")]
     Fingerprint {

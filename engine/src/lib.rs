@@ -32,6 +32,7 @@ mod executor;
 mod fingerprint;
 mod plan;
 mod runner;
+pub mod slurm;
 pub mod spec;
 mod stage;
 pub mod why;

@@ -34,6 +34,10 @@ pub struct Runner {
     /// apart, this tells threads apart (two retrains may ask for one training at once).
     in_flight: Mutex<HashSet<TaskKey>>,
     in_flight_done: Condvar,
+    /// When set, tasks asked for at run time that are not cached are not computed here but
+    /// collected, and the asking task fails with [`Error::Deferred`]: a cluster worker
+    /// hands them back to its coordinator, which runs them and then the task again.
+    deferred: Option<Mutex<Vec<TaskSpec>>>,
 }
 
 #[derive(Default)]
@@ -71,7 +75,22 @@ impl Runner {
             counts: Mutex::new(Counts::default()),
             in_flight: Mutex::new(HashSet::new()),
             in_flight_done: Condvar::new(),
+            deferred: None,
         }
+    }
+
+    /// Defers tasks asked for at run time that are not cached instead of computing them
+    /// (see [`Runner::deferred`]).
+    pub fn deferring_dynamic(mut self) -> Runner {
+        self.deferred = Some(Mutex::new(Vec::new()));
+        self
+    }
+
+    /// The tasks deferred so far, in the order they were asked for.
+    pub fn deferred(&self) -> Vec<TaskSpec> {
+        self.deferred.as_ref().map_or_else(Vec::new, |d| {
+            d.lock().unwrap_or_else(|p| p.into_inner()).clone()
+        })
     }
 
     /// Uses an external cancellation flag (set by a Ctrl-C handler).
@@ -178,6 +197,15 @@ impl Runner {
     /// A task a stage asked for at run time: registered, reported, then ensured.
     pub(crate) fn ensure_dynamic(&self, spec: &TaskSpec) -> Result<(Arc<Vec<u8>>, Outcome)> {
         self.cache.index().register(&[spec.to_row()])?;
+        if let Some(deferred) = &self.deferred
+            && self.cached_artifact(&spec.key(), &spec.label)?.is_none()
+        {
+            deferred
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push(spec.clone());
+            return Err(Error::Deferred(spec.label.clone()));
+        }
         self.reporter.event(&Event::Discovered { key: spec.key() });
         self.ensure(spec)
     }

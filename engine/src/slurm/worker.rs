@@ -1,0 +1,113 @@
+//! `flow worker KEY`: one task on a cluster node, from its description alone.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use flow_cache::{Cache, ResultRow, TaskKey};
+
+use super::files::{Marker, NeededTask, Outcome, SlurmDir};
+use crate::error::{Error, Result};
+use crate::events::NullReporter;
+use crate::runner::Runner;
+use crate::stage::StageRegistry;
+
+/// Computes the task described in `<cache>/slurm/tasks/<key>.json` and writes its
+/// completion marker, which it returns. The shared index is never opened: the task runs
+/// through the engine's [`Runner`] (so the artifact takes the store's write path) over a
+/// scratch index in the node's temporary folder that knows only the described inputs.
+/// A task the stage asks for at run time that is not among them is handed back in the
+/// marker ([`Outcome::Needs`]) for the coordinator to schedule.
+///
+/// An `Err` means no marker could be written (no description, an unwritable cache).
+pub fn run_worker(
+    cache_root: &Path,
+    key: &TaskKey,
+    registry: Arc<StageRegistry>,
+    cancel: Arc<AtomicBool>,
+) -> Result<Marker> {
+    let dir = SlurmDir::new(cache_root);
+    let desc = dir.read_description(key)?;
+    let spec = desc.spec()?;
+    let scratch = tempfile::Builder::new()
+        .prefix(&format!("flow-worker-{}-", key.short()))
+        .tempdir()
+        .map_err(|e| Error::Slurm(format!("creating a scratch index: {e}")))?;
+    let cache = Arc::new(Cache::open_with_index(
+        cache_root,
+        &scratch.path().join("index.sqlite"),
+    )?);
+    let me = flow_cache::Owner::current();
+    cache.index().register(&[spec.to_row()])?;
+    for (k, artifact) in &desc.artifacts {
+        cache.index().record(&ResultRow {
+            key: *k,
+            stage: "input".into(),
+            label: k.short(),
+            artifact: *artifact,
+            size: 0,
+            started: 0.0,
+            finished: 0.0,
+            host: me.host.clone(),
+            pid: me.pid,
+        })?;
+    }
+    let runner = Runner::new(cache.clone(), registry, Arc::new(NullReporter))
+        .with_cancel(cancel)
+        .deferring_dynamic();
+    let outcome = match runner.ensure(&spec) {
+        Ok(_) => {
+            let row = cache
+                .index()
+                .result(key)?
+                .ok_or_else(|| Error::Slurm("the computed result was not recorded".into()))?;
+            Outcome::Done {
+                artifact: row.artifact,
+                size: row.size,
+                started: row.started,
+                finished: row.finished,
+            }
+        }
+        Err(e) => {
+            let needs = runner.deferred();
+            if needs.is_empty() {
+                Outcome::Failed {
+                    error: match &e {
+                        Error::Stage { source, .. } => source.chain(),
+                        Error::Interrupted => "interrupted (the job was cancelled)".into(),
+                        other => other.to_string(),
+                    },
+                }
+            } else {
+                Outcome::Needs {
+                    tasks: needs
+                        .into_iter()
+                        .map(|s| NeededTask {
+                            label: s.label.clone(),
+                            ah: s.ah.clone(),
+                            fingerprint: s.fingerprint,
+                        })
+                        .collect(),
+                }
+            }
+        }
+    };
+    let marker = Marker {
+        key: *key,
+        job: slurm_job_id(),
+        host: me.host,
+        pid: me.pid,
+        outcome,
+    };
+    dir.write_marker(&marker)?;
+    Ok(marker)
+}
+
+/// `1234_5` for an array element, `1234` for a plain job, from Slurm's environment.
+fn slurm_job_id() -> Option<String> {
+    let var = |n| std::env::var(n).ok().filter(|v: &String| !v.is_empty());
+    match (var("SLURM_ARRAY_JOB_ID"), var("SLURM_ARRAY_TASK_ID")) {
+        (Some(j), Some(i)) => Some(format!("{j}_{i}")),
+        _ => var("SLURM_JOB_ID"),
+    }
+}
