@@ -2,11 +2,13 @@
 //! engine's task graph ([`expand`]). The pipeline builds tasks through the task kinds of
 //! [`crate::stage`]; the stages never import the pipeline.
 
+mod executor;
 mod expand;
 pub mod limits;
 mod spec;
 mod validate;
 
+pub use executor::{ExecutorKind, ExecutorSpec, MAX_ARRAY_SIZE, MAX_JOBS, MAX_RETRIES};
 pub use expand::{Expanded, ExternalInput};
 pub use spec::{AlgoEntry, BehaviorSpec, DatasetSpec, PipelineFile, RrsSpec, SplitsSpec};
 pub use validate::{Ah, Pipeline, Source, load};

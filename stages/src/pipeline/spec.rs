@@ -10,6 +10,8 @@ use crate::select::Selector;
 use crate::sim::Truth;
 use crate::stage::BcaParams;
 
+use super::executor::ExecutorSpec;
+
 /// A pipeline file as written. Checked by [`super::load`]; see the README for the schema.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -36,6 +38,9 @@ pub struct PipelineFile {
     /// BCa bootstrap settings.
     #[serde(default)]
     pub bca: BcaParams,
+    /// Where the tasks run; never part of a key.
+    #[serde(default)]
+    pub executor: ExecutorSpec,
 }
 
 fn default_ope() -> Estimator {

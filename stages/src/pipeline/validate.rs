@@ -89,6 +89,8 @@ pub struct Pipeline {
     /// The bytes of every user file an AH pair reads, read at load time; `flow run`
     /// records them in the cache before anything runs.
     pub user_files: Vec<(FileRef, Vec<u8>)>,
+    /// Where `flow run` computes the tasks.
+    pub executor: super::executor::ExecutorSpec,
 }
 
 impl Pipeline {
@@ -461,6 +463,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
     if !(f.bca.alpha > 0.0 && f.bca.alpha < 0.5) {
         return Err(err("bca.alpha", "must be in (0, 0.5)".into()));
     }
+    super::executor::check(&f.executor, map)?;
 
     Ok(Pipeline {
         name: f.name,
@@ -476,6 +479,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         truth,
         bca: f.bca,
         user_files,
+        executor: f.executor,
     })
 }
 
