@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use flow_stages::data::DomainKind;
+use flow_stages::pipeline::ExecutorKind;
 use flow_stages::sim::NamedPolicy;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -67,7 +68,8 @@ pub enum Command {
     Verify(CacheOnly),
     /// Drop cached results and artifacts that none of the given pipelines reach.
     Gc(GcArgs),
-    /// Run one task given only its key and the cache directory (used by cluster executors).
+    /// Run one task from the description the Slurm coordinator wrote beside the cache's
+    /// objects (what a cluster job runs; it never opens the index).
     Worker(WorkerArgs),
     /// Simulators: exact values, samples, dataset statistics.
     #[command(subcommand)]
@@ -90,6 +92,36 @@ pub struct RunArgs {
     /// Keep running independent tasks after a failure.
     #[arg(long)]
     pub keep_going: bool,
+    #[command(flatten)]
+    pub executor: ExecutorArgs,
+}
+
+/// Where `flow run` computes the tasks; each flag overrides the pipeline's `executor:`.
+#[derive(Debug, Clone, Args)]
+#[command(next_help_heading = "Executor")]
+pub struct ExecutorArgs {
+    /// `local` (threads of this process) or `slurm` (sbatch job arrays on a cluster that
+    /// shares the cache directory). Default: the pipeline's `executor.kind`, else local.
+    #[arg(long, value_parser = NamedParser::<ExecutorKind>::new())]
+    pub executor: Option<ExecutorKind>,
+    /// Slurm partition.
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// Slurm account.
+    #[arg(long)]
+    pub account: Option<String>,
+    /// Most tasks queued or running at once (default 100).
+    #[arg(long, value_parser = max_jobs)]
+    pub max_jobs: Option<usize>,
+    /// Most tasks per job array (default 100).
+    #[arg(long, value_parser = array_size)]
+    pub array_size: Option<usize>,
+    /// How often a failed job is submitted again before its task fails (default 1).
+    #[arg(long, value_parser = retries)]
+    pub retries: Option<u32>,
+    /// A further `sbatch` argument, verbatim (repeatable): `--sbatch-arg=--qos=low`.
+    #[arg(long = "sbatch-arg", value_name = "ARG", allow_hyphen_values = true)]
+    pub sbatch_args: Vec<String>,
 }
 
 /// `flow plan`.
@@ -158,7 +190,7 @@ pub struct GcArgs {
 /// `flow worker`.
 #[derive(Debug, Args)]
 pub struct WorkerArgs {
-    /// The task key.
+    /// The task key: its description is `<cache>/slurm/tasks/<key>.json`.
     pub key: String,
     #[command(flatten)]
     pub cache: CacheArgs,
@@ -232,6 +264,18 @@ fn bounded(s: &str, min: usize, max: usize) -> Result<usize, String> {
 
 fn jobs(s: &str) -> Result<usize, String> {
     bounded(s, 1, MAX_JOBS)
+}
+
+fn max_jobs(s: &str) -> Result<usize, String> {
+    bounded(s, 1, flow_stages::pipeline::MAX_JOBS)
+}
+
+fn array_size(s: &str) -> Result<usize, String> {
+    bounded(s, 1, flow_stages::pipeline::MAX_ARRAY_SIZE)
+}
+
+fn retries(s: &str) -> Result<u32, String> {
+    bounded(s, 0, flow_stages::pipeline::MAX_RETRIES as usize).map(|n| n as u32)
 }
 
 fn trajectories(s: &str) -> Result<usize, String> {

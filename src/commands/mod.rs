@@ -2,6 +2,7 @@
 
 mod dag;
 mod env;
+mod executor;
 mod gc;
 mod plan;
 mod run;

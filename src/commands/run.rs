@@ -4,7 +4,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
-use flow_engine::{Cache, Executor, LocalExecutor, RunSummary, Runner};
+use flow_engine::{Cache, RunSummary, Runner};
 use flow_stages::stage::ReportFiles;
 
 use super::{Failure, Outcome, load_pipeline, outln};
@@ -30,7 +30,9 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     let out_dir = a.out.join(&pipeline.name);
     let results = ResultsDir::prepare(&out_dir, &expanded.report)?;
     let cancel = Arc::new(AtomicBool::new(false));
-    install_ctrlc(cancel.clone());
+    let slurm = a.executor.executor.or(pipeline.executor.kind)
+        == Some(flow_stages::pipeline::ExecutorKind::Slurm);
+    install_ctrlc(cancel.clone(), slurm);
     let progress = Arc::new(Progress::new(quiet, color, &expanded.dag, a.jobs));
     let registry = Arc::new(flow_stages::stage::registry());
     let runner = Runner::new(cache.clone(), registry, progress.clone()).with_cancel(cancel.clone());
@@ -39,14 +41,8 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
             .ingest(&ext.spec, &ext.bytes)
             .context("ingesting the data file")?;
     }
-    let mut builder = LocalExecutor::builder().keep_going(a.keep_going);
-    if let Some(j) = a.jobs {
-        builder = builder.jobs(j);
-    }
-    if std::env::var_os("FLOW_REVERSE_READY").is_some() {
-        builder = builder.reverse_ready(true); // determinism tests: start ready tasks in reverse
-    }
-    let summary = match builder.build().execute(&expanded.dag, &runner) {
+    let executor = super::executor::executor(&a, &pipeline)?;
+    let summary = match executor.execute(&expanded.dag, &runner) {
         Ok(s) => s,
         Err(e) => {
             let e = anyhow::Error::from(e);
@@ -281,12 +277,21 @@ impl ResultsDir {
 
 /// First Ctrl-C: stop starting tasks, let running ones finish and record. Second: leave now
 /// (what is recorded stays valid; running tasks are lost, as with `kill -9`).
-fn install_ctrlc(cancel: Arc<AtomicBool>) {
+/// Under Slurm the first Ctrl-C cancels this run's jobs (`scancel`) instead.
+fn install_ctrlc(cancel: Arc<AtomicBool>, slurm: bool) {
     let _ = ctrlc::set_handler(move || {
         if cancel.swap(true, Ordering::SeqCst) {
             flow_stages::algo::kill_running_commands();
             std::process::exit(exit_code::INTERRUPTED);
         }
-        eprintln!("\ninterrupting: waiting for running tasks to finish (Ctrl-C again to stop now)");
+        if slurm {
+            eprintln!(
+                "\ninterrupting: cancelling this run's Slurm jobs (Ctrl-C again to leave them running)"
+            );
+        } else {
+            eprintln!(
+                "\ninterrupting: waiting for running tasks to finish (Ctrl-C again to stop now)"
+            );
+        }
     });
 }

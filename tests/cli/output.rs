@@ -122,7 +122,6 @@ fn every_command_survives_a_closed_pipe() {
         &["status"],
         &["verify"],
         &["run", "p.yaml"],
-        &["worker", &train],
         &["env", "value", "sepsis-pomdp"],
         &["env", "stats", "d.csv"],
         &["--help"],

@@ -374,7 +374,7 @@ fn show_status_verify_gc_dag_and_worker() {
     let (mm, _) = ok_run(&sb, &["dag", "p.yaml", "--format", "mermaid"]);
     assert!(mm.starts_with("flowchart") && mm.contains("-->"));
 
-    // A worker recomputes a task from its key alone, bit-identically.
+    // A corrupt artifact is recomputed bit-identically.
     let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
     let k: flow_cache::TaskKey = key.parse().unwrap();
     let before = cache.index().result(&k).unwrap().unwrap().artifact;
@@ -387,13 +387,19 @@ fn show_status_verify_gc_dag_and_worker() {
         "verify reports the corrupt artifact"
     );
     assert!(text(&out).0.contains("1 corrupt"));
-    let (w, _) = ok_run(&sb, &["worker", &key]);
-    assert!(w.starts_with("executed"), "{w}");
+    // A worker runs only what a Slurm coordinator described (tests/cli/slurm.rs); it
+    // never reads the index.
+    let out = sb.run(&["worker", &key]);
+    assert_eq!(out.status.code(), Some(2), "{:?}", text(&out));
+    assert!(
+        text(&out).1.contains("no task description"),
+        "{:?}",
+        text(&out)
+    );
+    ok_run(&sb, &["run", "p.yaml"]);
     let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
     assert_eq!(cache.index().result(&k).unwrap().unwrap().artifact, before);
     drop(cache);
-    let (w, _) = ok_run(&sb, &["worker", &key]);
-    assert!(w.starts_with("cached"), "{w}");
 
     // gc with a smaller pipeline drops what only the bigger one reached.
     let smaller = SMALL.replace(
