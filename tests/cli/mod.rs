@@ -10,5 +10,6 @@ mod pipelines;
 mod run;
 mod safety;
 mod shipped;
+mod slurm;
 mod util;
 mod why;
