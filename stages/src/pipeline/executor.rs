@@ -97,3 +97,80 @@ pub(crate) fn check(e: &ExecutorSpec, map: &SourceMap) -> Result<(), SpecError> 
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    const BASE: &str = "name: t
+dataset: {env: sepsis-pomdp, trajectories: 20}
+splits: {rrs: {repeats: 1}}
+algorithms:
+  - algo: pmdp
+selectors: [one-split]
+";
+
+    fn load(executor: &str) -> Result<super::ExecutorSpec, flow_engine::spec::SpecError> {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("p.yaml");
+        std::fs::write(&p, format!("{BASE}executor:\n{executor}")).unwrap();
+        crate::pipeline::load(&p).map(|pl| pl.executor)
+    }
+
+    #[test]
+    fn the_section_loads_and_never_changes_a_key() {
+        let e = load(
+            "  kind: slurm\n  partition: short\n  array_size: 50\n  sbatch_args: [--qos=low]\n  resources:\n    default: {cpus: 1}\n    train: {memory: 4G, time: '2:00:00'}\n",
+        )
+        .unwrap();
+        assert_eq!(e.kind, Some(super::ExecutorKind::Slurm));
+        assert_eq!(e.array_size, Some(50));
+        assert_eq!(e.resources["train"].memory.as_deref(), Some("4G"));
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.yaml"), dir.path().join("b.yaml"));
+        std::fs::write(&a, BASE).unwrap();
+        std::fs::write(&b, format!("{BASE}executor: {{kind: slurm, retries: 3}}\n")).unwrap();
+        let keys = |p: &std::path::Path| {
+            let x = crate::pipeline::load(p).unwrap().expand().unwrap();
+            x.dag.tasks().map(|t| t.key()).collect::<Vec<_>>()
+        };
+        assert_eq!(keys(&a), keys(&b));
+    }
+
+    #[test]
+    fn mistakes_are_located() {
+        let cases = [
+            (
+                "  kind: pbs\n",
+                8,
+                "unknown executor `pbs`, expected one of local, slurm",
+            ),
+            (
+                "  array_size: 0\n",
+                8,
+                "`executor.array_size`: 0 is outside 1..=10000",
+            ),
+            ("  retries: 11\n", 8, "11 is above 10"),
+            ("  partition: 'a b'\n", 8, "not a Slurm partition name"),
+            (
+                "  resources:\n    trian: {cpus: 1}\n",
+                9,
+                "unknown stage `trian`",
+            ),
+            (
+                "  resources:\n    train: {memory: 4GB}\n",
+                9,
+                "`executor.resources.train.memory`",
+            ),
+            (
+                "  resources:\n    train: {time: 1h}\n",
+                9,
+                "not a Slurm time limit",
+            ),
+            ("  resources:\n    train: {gpus: 1}\n", 9, "gpus"),
+        ];
+        for (text, line, needle) in cases {
+            let e = load(text).unwrap_err();
+            assert_eq!(e.line, line, "{text}: {e}");
+            assert!(e.to_string().contains(needle), "{text}: {e}");
+        }
+    }
+}
