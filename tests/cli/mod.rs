@@ -11,5 +11,6 @@ mod pipelines;
 mod run;
 mod safety;
 mod shipped;
+mod slurm;
 mod util;
 mod why;

@@ -10,6 +10,8 @@ use crate::select::Selector;
 use crate::sim::Truth;
 use crate::stage::BcaParams;
 
+use super::executor::ExecutorSpec;
+
 /// A pipeline file as written. Checked by [`super::load`]; see the README for the schema.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -46,6 +48,9 @@ pub struct PipelineFile {
     /// The figure procedure.
     #[serde(default)]
     pub figure: FigureSpec,
+    /// Where the tasks run; never part of a key.
+    #[serde(default)]
+    pub executor: ExecutorSpec,
 }
 
 fn one() -> usize {
