@@ -1,0 +1,162 @@
+//! The report of hand-written result files of exactly the columns `flow run` writes
+//! (`tests/fixtures/<name>/`). Set `FLOW_REPORT_OUT=DIR` to keep the files for a look.
+#![allow(clippy::unwrap_used)]
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use flow_report::{PipelineInput, Report, combined_report, pipeline_report};
+
+fn fixture(dir: &str, name: &str, domain: &str, n: usize) -> PipelineInput {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(dir);
+    let mut files = BTreeMap::new();
+    for e in std::fs::read_dir(root).unwrap() {
+        let e = e.unwrap();
+        files.insert(
+            e.file_name().to_string_lossy().into_owned(),
+            std::fs::read_to_string(e.path()).unwrap(),
+        );
+    }
+    PipelineInput {
+        name: name.to_string(),
+        domain: domain.to_string(),
+        trajectories: Some(n),
+        files,
+    }
+}
+
+fn small() -> PipelineInput {
+    fixture("small", "small", "sepsis-pomdp", 120)
+}
+
+fn chain() -> PipelineInput {
+    fixture("chain", "chain", "chain", 200)
+}
+
+fn keep(r: &Report, sub: &str) {
+    if let Some(dir) = std::env::var_os("FLOW_REPORT_OUT") {
+        let d = Path::new(&dir).join(sub);
+        std::fs::create_dir_all(&d).unwrap();
+        for (n, b) in &r.files {
+            std::fs::write(d.join(n), b).unwrap();
+        }
+    }
+}
+
+fn text(r: &Report, name: &str) -> String {
+    String::from_utf8(
+        r.files
+            .get(name)
+            .unwrap_or_else(|| panic!("no {name}: {:?}", r.files.keys()))
+            .clone(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn one_pipeline_gives_every_figure_with_its_csv() {
+    let r = pipeline_report(&small()).unwrap();
+    keep(&r, "small/report");
+    for stem in ["selection", "retrain", "heatmap", "variation"] {
+        for ext in ["png", "svg", "csv"] {
+            assert!(
+                r.files.contains_key(&format!("{stem}.{ext}")),
+                "{stem}.{ext}: {:?}",
+                r.files.keys()
+            );
+        }
+        assert!(r.files[&format!("{stem}.png")].starts_with(b"\x89PNG"));
+    }
+    for f in [
+        "alldomains.md",
+        "alldomains.csv",
+        "alldomains.tex",
+        "index.html",
+        "paired.csv",
+    ] {
+        assert!(r.files.contains_key(f), "{f}");
+    }
+    assert!(
+        !r.files.contains_key("theorem1.png"),
+        "no split failures, no Theorem 1"
+    );
+}
+
+#[test]
+fn the_chain_gives_theorem_one() {
+    let r = pipeline_report(&chain()).unwrap();
+    keep(&r, "chain/report");
+    let csv = text(&r, "theorem1.csv");
+    assert_eq!(
+        csv.lines().collect::<Vec<_>>()[..3],
+        [
+            "selector,k,split_failure,one_minus_p_best,p_best_se,theorem_one_split",
+            "one-split,1,0.25,0.675,0.07405656621799313,0.246",
+            "rrs-2,2,0.08,0.5,0.07905694150420949,0.246",
+        ]
+    );
+    assert!(r.files.contains_key("theorem1.png") && !r.files.contains_key("paired.csv"));
+}
+
+#[test]
+fn the_same_files_give_the_same_bytes() {
+    assert_eq!(
+        pipeline_report(&small()).unwrap(),
+        pipeline_report(&small()).unwrap()
+    );
+}
+
+#[test]
+fn alldomains_has_the_papers_columns_and_marks_the_best() {
+    let r = pipeline_report(&small()).unwrap();
+    let md = text(&r, "alldomains.md");
+    let head = md.lines().find(|l| l.starts_with("| pipeline")).unwrap();
+    assert_eq!(
+        head,
+        "| pipeline | N | one-split | bca | cv-2 | cv-5 | nested-cv | rrs-2 | rrs-5 | oracle | rrs-3 |"
+    );
+    assert!(md.contains("**"), "{md}");
+    let tex = text(&r, "alldomains.tex");
+    assert!(
+        tex.contains("\\toprule") && tex.contains("\\mathbf{"),
+        "{tex}"
+    );
+    let csv = text(&r, "alldomains.csv");
+    assert!(
+        csv.lines()
+            .any(|l| l.starts_with("small,sepsis-pomdp,120,nested-cv,nested-cv-3,")),
+        "{csv}"
+    );
+    assert!(
+        csv.lines()
+            .any(|l| l.starts_with("small,sepsis-pomdp,120,oracle,oracle,")
+                && l.contains(",deployed,")),
+        "{csv}"
+    );
+}
+
+#[test]
+fn several_pipelines_give_one_table() {
+    let mut big = small();
+    big.name = "small-240".to_string();
+    big.trajectories = Some(240);
+    let r = combined_report(&[small(), big, chain()], &[]).unwrap();
+    keep(&r, "combined");
+    let md = text(&r, "alldomains.md");
+    assert!(
+        md.contains("| small | 120 |") && md.contains("| chain | 200 |"),
+        "{md}"
+    );
+    let size = text(&r, "dataset_size_sepsis-pomdp.csv");
+    assert!(
+        size.lines()
+            .any(|l| l.starts_with("sepsis-pomdp,small-240,240,rrs-3,")),
+        "{size}"
+    );
+    assert!(
+        !r.files.contains_key("dataset_size_chain.png"),
+        "one N only"
+    );
+}
