@@ -55,6 +55,9 @@ pub struct CacheArgs {
 pub enum Command {
     /// Run a pipeline: plan its tasks, compute what is not cached, write results/<name>/.
     Run(RunArgs),
+    /// Draw the paper's figures and tables of pipelines already run: results/<name>/report/
+    /// (PNG, SVG, CSV, Markdown, LaTeX, index.html), and results/combined/ for several.
+    Report(ReportArgs),
     /// Show every task of a pipeline and whether it is cached, without running anything.
     Plan(PlanArgs),
     /// Print a pipeline's task graph.
@@ -90,6 +93,19 @@ pub struct RunArgs {
     /// Keep running independent tasks after a failure.
     #[arg(long)]
     pub keep_going: bool,
+}
+
+/// `flow report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The pipeline files (each must have been run on this cache).
+    #[arg(required = true)]
+    pub pipelines: Vec<PathBuf>,
+    #[command(flatten)]
+    pub cache: CacheArgs,
+    /// Reports go to DIR/<name>/report/ (and DIR/combined/ for several pipelines).
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
 }
 
 /// `flow plan`.

@@ -112,15 +112,15 @@ pub(crate) struct Tables {
 }
 
 impl Tables {
-    /// Parses the files. `scores.csv` and `methods.csv` are required; the rest may be absent
-    /// (no `paired.csv` with one replicate), and their figures are then left out.
+    /// Parses the files. `scores.csv` is required; the rest may be absent (no `paired.csv`
+    /// with one replicate), and the figures drawn from them are then left out.
     pub(crate) fn read(p: &PipelineInput) -> Result<Tables, Error> {
         Ok(Tables {
             name: p.name.clone(),
             domain: p.domain.clone(),
             trajectories: p.trajectories,
             scores: rows(p, "scores.csv", true)?,
-            methods: rows(p, "methods.csv", true)?,
+            methods: rows(p, "methods.csv", false)?,
             draws: rows(p, "draws.csv", false)?,
             heatmap: rows(p, "heatmap.csv", false)?,
             paired: rows(p, "paired.csv", false)?,
@@ -130,6 +130,15 @@ impl Tables {
     /// The selectors in pipeline order (the order of `methods.csv`).
     pub(crate) fn selectors(&self) -> Vec<&str> {
         self.methods.iter().map(|m| m.selector.as_str()).collect()
+    }
+
+    /// The algorithms of `scores.csv`, sorted: an algorithm's index is its colour in every
+    /// figure.
+    pub(crate) fn algos(&self) -> Vec<String> {
+        let mut a: Vec<String> = self.scores.iter().map(|r| r.algo.clone()).collect();
+        a.sort();
+        a.dedup();
+        a
     }
 
     /// `methods.csv`'s row of a selector.

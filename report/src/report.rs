@@ -39,8 +39,11 @@ impl Report {
 
 /// The sections of one pipeline's report, in page order.
 fn sections(t: &Tables) -> Result<Vec<Section>, Error> {
-    let mut out = vec![figure::alldomains::section(&[t])];
-    out.extend(figure::methods::sections(t));
+    let mut out = Vec::new();
+    if !t.methods.is_empty() {
+        out.push(figure::alldomains::section(&[t]));
+        out.extend(figure::methods::sections(t));
+    }
     out.extend(figure::selection::section(t)?);
     out.extend(figure::retrain::section(t)?);
     out.extend(figure::heatmap::section(t)?);
@@ -72,8 +75,11 @@ pub fn pipeline_report(p: &PipelineInput) -> Result<Report, Error> {
 /// (href, label) pairs to each pipeline's own page.
 pub fn combined_report(ps: &[PipelineInput], links: &[(String, String)]) -> Result<Report, Error> {
     let tables = ps.iter().map(Tables::read).collect::<Result<Vec<_>, _>>()?;
-    let refs: Vec<&Tables> = tables.iter().collect();
-    let mut sections = vec![figure::alldomains::section(&refs)];
+    let refs: Vec<&Tables> = tables.iter().filter(|t| !t.methods.is_empty()).collect();
+    let mut sections = Vec::new();
+    if !refs.is_empty() {
+        sections.push(figure::alldomains::section(&refs));
+    }
     sections.extend(figure::size::sections(&refs)?);
     let names: Vec<&str> = ps.iter().map(|p| p.name.as_str()).collect();
     Ok(Report::from_sections(

@@ -4,6 +4,7 @@ mod dag;
 mod env;
 mod gc;
 mod plan;
+mod report;
 mod run;
 mod show;
 mod status;
@@ -151,6 +152,7 @@ pub fn main() -> i32 {
     crate::reporter::init_tracing(cli.verbose, cli.quiet, color);
     let result = match cli.command {
         Command::Run(a) => run::run(a, cli.quiet, color),
+        Command::Report(a) => report::report(a),
         Command::Plan(a) => plan::plan(a),
         Command::Dag(a) => dag::dag(a),
         Command::Show(a) => show::show(a),

@@ -65,9 +65,14 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     }
     let complete = summary.failures.is_empty() && !summary.interrupted && summary.not_run == 0;
     if complete {
-        let files = match report_files(&cache, &expanded.report)
+        let files = match super::report::report_files(&cache, &expanded.report)
+            .and_then(|files| files.context("report missing"))
             .and_then(|files| results.write_files(&files).map(|()| files))
-        {
+            .and_then(|files| {
+                // The figures, in results/<name>/report/, before run.json says complete.
+                let input = super::report::input(&pipeline, files.clone());
+                super::report::write_pipeline_report(&a.out, &input).map(|_| files)
+            }) {
             Ok(files) => files,
             Err(e) => {
                 let _ = results.write_run_json(&summary, Status::Failed, Some(&format!("{e:#}")));
@@ -79,6 +84,10 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
             outln!("{md}");
         }
         outln!("results in {}", out_dir.display());
+        outln!(
+            "report in {}",
+            out_dir.join("report").join("index.html").display()
+        );
     } else {
         let status = if summary.interrupted {
             Status::Interrupted
@@ -128,20 +137,6 @@ pub(super) fn cache_failure(dir: &Path, e: flow_cache::Error) -> Failure {
             anyhow::Error::from(e).context(format!("opening cache {}", dir.display())),
         ),
     }
-}
-
-/// The report's files, read back from the cache.
-fn report_files(cache: &Cache, report: &flow_engine::TaskKey) -> anyhow::Result<ReportFiles> {
-    let row = cache
-        .index()
-        .result(report)
-        .map_err(anyhow::Error::from)?
-        .context("report missing")?;
-    let bytes = cache
-        .store()
-        .get(&row.artifact)
-        .map_err(anyhow::Error::from)?;
-    serde_json::from_slice(&bytes).context("decoding the report")
 }
 
 /// What `run.json` says of the run.

@@ -7,6 +7,7 @@ mod command;
 mod env;
 mod output;
 mod pipelines;
+mod report;
 mod run;
 mod safety;
 mod shipped;

@@ -16,12 +16,13 @@ pub(super) fn results(dir: &Path, name: &str) -> BTreeMap<String, Vec<u8>> {
     results_in(&dir.join("results").join(name))
 }
 
-/// Every file of a results directory except `run.json`, by name.
+/// Every file of a results directory except `run.json`, by name (the `report/` folder is
+/// compared by `report.rs`).
 fn results_in(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     let mut out = BTreeMap::new();
     for e in std::fs::read_dir(dir).unwrap().flatten() {
         let n = e.file_name().to_string_lossy().to_string();
-        if n != "run.json" {
+        if n != "run.json" && e.path().is_file() {
             out.insert(n, std::fs::read(e.path()).unwrap());
         }
     }

@@ -98,7 +98,7 @@ pub(crate) fn section(t: &Tables) -> Result<Option<Section>, Error> {
             e.1.extend(r.true_value);
         }
     }
-    let mut algos: Vec<String> = Vec::new();
+    let algos = t.algos();
     let mut points = Vec::new();
     let mut rows = Vec::new();
     for ah in &order {
@@ -111,10 +111,7 @@ pub(crate) fn section(t: &Tables) -> Result<Option<Section>, Error> {
             Some(se) => (s.mean - 1.96 * se, s.mean + 1.96 * se),
             None => (s.mean, s.mean),
         };
-        let ai = algos.iter().position(|a| a == algo).unwrap_or_else(|| {
-            algos.push(algo.to_string());
-            algos.len() - 1
-        });
+        let ai = algos.iter().position(|a| a == algo).unwrap_or_default();
         rows.push(vec![
             ah.clone(),
             algo.to_string(),

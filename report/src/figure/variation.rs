@@ -127,14 +127,11 @@ pub(crate) fn section(t: &Tables) -> Result<Option<Section>, Error> {
         return Ok(None);
     }
     list.sort_by(|a, b| a.4.total_cmp(&b.4).then(a.0.cmp(b.0)));
-    let mut algos: Vec<String> = Vec::new();
+    let algos = t.algos();
     let mut ahs = Vec::new();
     let mut rows = Vec::new();
     for (rank, (ah, algo, e, v, all)) in list.iter().enumerate() {
-        let ai = algos.iter().position(|a| a == algo).unwrap_or_else(|| {
-            algos.push(algo.to_string());
-            algos.len() - 1
-        });
+        let ai = algos.iter().position(|a| a == algo).unwrap_or_default();
         ahs.push((ai, *e, *v));
         for (measure, s) in [("estimate", e), ("true_value", v)] {
             rows.push(vec![

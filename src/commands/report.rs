@@ -1,0 +1,138 @@
+//! `flow report`: the paper's figures and tables of pipelines already run, drawn by
+//! `flow-report` from each pipeline's cached report artifact into `results/<name>/report/`
+//! (and `results/combined/` for several pipelines). `flow run` ends with the same.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use flow_engine::Cache;
+use flow_stages::pipeline::{Pipeline, Source};
+use flow_stages::stage::ReportFiles;
+
+use super::{Failure, Outcome, load_pipeline, open_existing_cache, outln};
+use crate::cli::ReportArgs;
+use crate::exit_code;
+
+/// The folder of the combined report of several pipelines, beside theirs.
+pub const COMBINED: &str = "combined";
+
+/// `flow report PIPELINE...`.
+pub fn report(a: ReportArgs) -> Outcome {
+    let pipelines = a
+        .pipelines
+        .iter()
+        .map(|p| load_pipeline(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    let Some(cache) = open_existing_cache(&a.cache.cache)? else {
+        return Err(Failure::BadInput(format!(
+            "error: no cache at {}: run `flow run` on the pipeline first",
+            a.cache.cache.display()
+        )));
+    };
+    let mut inputs = Vec::new();
+    for p in &pipelines {
+        let expanded = p.expand().map_err(|e| Failure::Other(e.into()))?;
+        let Some(files) = report_files(&cache, &expanded.report)? else {
+            return Err(Failure::BadInput(format!(
+                "error: {}: pipeline `{}` has no results in {}: run `flow run {}` first",
+                p.file.display(),
+                p.name,
+                a.cache.cache.display(),
+                p.file.display()
+            )));
+        };
+        inputs.push(input(p, files));
+    }
+    for i in &inputs {
+        let dir = write_pipeline_report(&a.out, i)?;
+        outln!("report in {}", dir.join("index.html").display());
+    }
+    if inputs.len() > 1 {
+        let links: Vec<(String, String)> = inputs
+            .iter()
+            .map(|i| (format!("../{}/report/index.html", i.name), i.name.clone()))
+            .collect();
+        let report =
+            flow_report::combined_report(&inputs, &links).context("drawing the combined report")?;
+        let dir = a.out.join(COMBINED);
+        write_dir(&dir, &report)?;
+        outln!("combined report in {}", dir.join("index.html").display());
+    }
+    Ok(exit_code::OK)
+}
+
+/// What `flow-report` reads of a pipeline: its name and dataset, and its report's files.
+pub fn input(p: &Pipeline, files: ReportFiles) -> flow_report::PipelineInput {
+    let trajectories = match &p.source {
+        Source::Simulated { trajectories, .. } => Some(*trajectories),
+        Source::Csv { .. } => None,
+    };
+    flow_report::PipelineInput {
+        name: p.name.clone(),
+        domain: match &p.source {
+            Source::Simulated { .. } => p.domain.to_string(),
+            Source::Csv { .. } => format!("{} (csv)", p.domain),
+        },
+        trajectories,
+        files: files.files,
+    }
+}
+
+/// Draws one pipeline's report into `out/<name>/report/`; returns that folder.
+pub fn write_pipeline_report(
+    out: &Path,
+    input: &flow_report::PipelineInput,
+) -> anyhow::Result<PathBuf> {
+    let report = flow_report::pipeline_report(input)
+        .with_context(|| format!("drawing the report of `{}`", input.name))?;
+    let dir = out.join(&input.name).join("report");
+    write_dir(&dir, &report)?;
+    Ok(dir)
+}
+
+/// Writes a report's files to a fresh hidden folder beside `dir`, syncs them, then puts it
+/// in place of `dir`: a reader sees the old report or the whole new one, and no file of an
+/// older report is left beside the new ones.
+fn write_dir(dir: &Path, report: &flow_report::Report) -> anyhow::Result<()> {
+    use std::io::Write;
+    let parent = dir.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    let base = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = parent.join(format!(".{base}.tmp-{}", std::process::id()));
+    let old = parent.join(format!(".{base}.old-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    for (name, bytes) in &report.files {
+        let path = tmp.join(name);
+        std::fs::File::create(&path)
+            .and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if dir.exists() {
+        std::fs::rename(dir, &old).with_context(|| format!("moving {} aside", dir.display()))?;
+    }
+    std::fs::rename(&tmp, dir).with_context(|| format!("writing {}", dir.display()))?;
+    let _ = std::fs::remove_dir_all(&old);
+    let _ = std::fs::File::open(parent).and_then(|d| d.sync_all());
+    Ok(())
+}
+
+/// The report task's files, read back from the cache; `None` when it was never computed.
+pub fn report_files(
+    cache: &Cache,
+    report: &flow_engine::TaskKey,
+) -> anyhow::Result<Option<ReportFiles>> {
+    let Some(row) = cache.index().result(report).map_err(anyhow::Error::from)? else {
+        return Ok(None);
+    };
+    let bytes = cache
+        .store()
+        .get(&row.artifact)
+        .map_err(anyhow::Error::from)?;
+    serde_json::from_slice(&bytes)
+        .context("decoding the report")
+        .map(Some)
+}
