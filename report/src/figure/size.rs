@@ -43,43 +43,47 @@ impl Chart for Size {
                 [v - 1.96 * se.unwrap_or(0.0), v + 1.96 * se.unwrap_or(0.0)]
             })
         }));
-        let nmin = self.ns.iter().copied().min().unwrap_or(1) as f64;
-        let nmax = self.ns.iter().copied().max().unwrap_or(10) as f64;
         let yr = padded(lo, hi);
         let yfmt = plot::ticks(&yr);
-        let ns = &self.ns;
-        let xfmt = |x: &f64| {
-            if ns.iter().any(|&n| ((n as f64) - x).abs() < 0.5) {
-                format!("{}", x.round())
-            } else {
-                String::new()
-            }
-        };
+        let names: Vec<String> = self.ns.iter().map(|n| format!("N = {n}")).collect();
+        let xfmt = |x: &f64| plot::category(&names, *x);
+        let k = self.ns.len();
         let mut c = ChartBuilder::on(&area)
             .caption(&self.title, text(plot::TITLE))
             .margin(20)
             .x_label_area_size(50)
             .y_label_area_size(80)
-            .build_cartesian_2d((nmin / 1.3..nmax * 1.3).log_scale(), yr)?;
+            .build_cartesian_2d(-0.5..(k as f64 - 0.5), yr)?;
         c.configure_mesh()
+            .disable_x_mesh()
+            .x_labels(k + 1)
             .x_label_formatter(&xfmt)
             .y_label_formatter(&yfmt)
-            .x_desc("number of trajectories N (log scale)")
+            .x_desc("number of trajectories N (evenly spaced)")
             .y_desc("true value of the deployed policy")
             .label_style(text(plot::TICK))
             .axis_desc_style(text(plot::LABEL))
             .draw()?;
+        let ns = &self.ns;
+        let at = |n: f64| ns.iter().position(|&m| m as f64 == n).unwrap_or_default() as f64;
         for (i, l) in self.lines.iter().enumerate() {
             let col = plot::colour(i);
             // Methods at one N are spread a little sideways so their bars do not overlap.
-            let shift = 1.0 + 0.012 * (i as f64 - self.lines.len() as f64 / 2.0);
-            let pts: Vec<(f64, f64)> = l.points.iter().map(|&(n, v, _)| (n * shift, v)).collect();
+            let shift = 0.025 * (i as f64 - (self.lines.len() as f64 - 1.0) / 2.0);
+            let pts: Vec<(f64, f64)> = l
+                .points
+                .iter()
+                .map(|&(n, v, _)| (at(n) + shift, v))
+                .collect();
             c.draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))?;
             c.draw_series(pts.iter().map(|&p| Circle::new(p, 5, col.filled())))?;
             for &(n, v, se) in &l.points {
                 if let Some(se) = se {
                     c.draw_series([PathElement::new(
-                        [(n * shift, v - 1.96 * se), (n * shift, v + 1.96 * se)],
+                        [
+                            (at(n) + shift, v - 1.96 * se),
+                            (at(n) + shift, v + 1.96 * se),
+                        ],
                         col.stroke_width(1),
                     )])?;
                 }
