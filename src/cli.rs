@@ -56,6 +56,9 @@ pub struct CacheArgs {
 pub enum Command {
     /// Run a pipeline: plan its tasks, compute what is not cached, write results/<name>/.
     Run(RunArgs),
+    /// Draw the paper's figures and tables of pipelines already run: results/<name>/report/
+    /// (PNG, SVG, CSV, Markdown, LaTeX, index.html), and results/combined/ for several.
+    Report(ReportArgs),
     /// Show every task of a pipeline and whether it is cached, without running anything.
     Plan(PlanArgs),
     /// Print a pipeline's task graph.
@@ -122,6 +125,19 @@ pub struct ExecutorArgs {
     /// A further `sbatch` argument, verbatim (repeatable): `--sbatch-arg=--qos=low`.
     #[arg(long = "sbatch-arg", value_name = "ARG", allow_hyphen_values = true)]
     pub sbatch_args: Vec<String>,
+}
+
+/// `flow report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The pipeline files (each must have been run on this cache).
+    #[arg(required = true)]
+    pub pipelines: Vec<PathBuf>,
+    #[command(flatten)]
+    pub cache: CacheArgs,
+    /// Reports go to DIR/<name>/report/ (and DIR/combined/ for several pipelines).
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
 }
 
 /// `flow plan`.

@@ -5,6 +5,7 @@ mod env;
 mod executor;
 mod gc;
 mod plan;
+mod report;
 mod run;
 mod show;
 mod status;
@@ -152,6 +153,7 @@ pub fn main() -> i32 {
     crate::reporter::init_tracing(cli.verbose, cli.quiet, color);
     let result = match cli.command {
         Command::Run(a) => run::run(a, cli.quiet, color),
+        Command::Report(a) => report::report(a),
         Command::Plan(a) => plan::plan(a),
         Command::Dag(a) => dag::dag(a),
         Command::Show(a) => show::show(a),

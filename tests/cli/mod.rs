@@ -8,6 +8,7 @@ mod env;
 mod figure;
 mod output;
 mod pipelines;
+mod report;
 mod run;
 mod safety;
 mod shipped;
