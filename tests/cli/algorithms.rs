@@ -127,7 +127,7 @@ fn every_tutorbot_algorithm_passes_its_sanity_check() {
     let sb = Sandbox::new();
     let yaml = "name: tutor-SEED\nseed: SEED\ndataset: {env: tutorbot, trajectories: 200}\nsplits: {}\nalgorithms:\n\
          \x20 - algo: bc\n    params: {safety: 0}\n  - algo: bcq\n  - algo: mbsqi\n  - algo: pois\n  - algo: bc_pois\n\
-         \x20 - algo: bc_mini_pois\nselectors: [oracle]\ntruth: {rollouts: 4000}\n";
+         \x20 - algo: bc_mini_pois\nselectors: [oracle]\ntruth: {rollouts: 20000}\n";
     let v = mean_true_values(&sb, yaml, "tutor");
     let behaviour = value(
         &sb,
@@ -144,8 +144,10 @@ fn every_tutorbot_algorithm_passes_its_sanity_check() {
         ],
     );
     println!("behaviour {behaviour:.4}, trained: {v:?}");
-    // 4000 rollouts of returns with sd < 1: standard error < 0.016; 4 SE of the difference.
-    let tol = 4.0 * (1.0f64 / 4000.0 + 1.0 / 20000.0).sqrt();
+    // 20000 rollouts of returns with sd < 1 on each side: standard error < 0.0071; 4 SE of
+    // the difference. (With 4000 rollouts for the trained policies, 0.069, bc_pois's margin
+    // of 0.065 over three datasets after its version 2 was within the measurement noise.)
+    let tol = 4.0 * (1.0f64 / 20000.0 + 1.0 / 20000.0).sqrt();
     assert!(
         (v["bc"] - behaviour).abs() < tol,
         "bc {} vs behaviour {behaviour}",
