@@ -682,7 +682,7 @@ fn summary_md(
     }
     let _ = writeln!(
         md,
-        "\nChosen AH and true value: the method's pick on its default splits, retrained on all data (mean ± sd over {} retrain seed(s)). Resampled: mean true value of the pick over {} draws of the splits the method sees from one pool of {} (± its standard error), with the 5-95% range of the draws; p_best: the fraction of draws picking a pair with the best true value; split failure: the fraction of draws where no drawn split holds a best-return trajectory on both sides (Theorem 1). `methods.csv` has the same per method.",
+        "\nChosen AH and true value: the method's pick on its default splits, retrained on all data (mean ± sd over {} retrain seed(s)). Resampled: mean true value of the pick over {} draws of the splits the method sees from one pool of {} (± its standard error), with the 5-95% range of the draws; p_best: the fraction of draws picking a pair with the best true value; split failure: the fraction of draws where no drawn split holds a best-return trajectory on both sides (Theorem 1; blank when only one trajectory has the best return). `methods.csv` has the same per method.",
         first
             .retrains
             .first()

@@ -76,6 +76,17 @@ pub(crate) struct ScoresParams {
     pub coverage: Vec<usize>,
 }
 
+/// Theorem 1's success of each RRS split, or nothing when the dataset holds a single
+/// best-return trajectory: then no split can hold one on both sides and the failure rate
+/// says nothing (TutorBot's returns are rarely tied).
+fn split_success(counts: &[Coverage]) -> Vec<bool> {
+    if counts.iter().all(|c| c.train_best + c.valid_best >= 2) {
+        counts.iter().map(|c| c.successful()).collect()
+    } else {
+        Vec::new()
+    }
+}
+
 fn set(v: &mut Vec<f64>, i: usize, x: f64) {
     if v.len() <= i {
         v.resize(i + 1, f64::NAN);
@@ -85,7 +96,7 @@ fn set(v: &mut Vec<f64>, i: usize, x: f64) {
 
 impl TaskKind for ScoresStage {
     const NAME: &'static str = "scores";
-    const VERSION: &'static str = "2";
+    const VERSION: &'static str = "3";
     type Params = ScoresParams;
 
     fn run(&self, p: ScoresParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
@@ -150,11 +161,12 @@ impl TaskKind for ScoresStage {
         let table = ScoreTable {
             rows: order.iter().filter_map(|id| by_ah.remove(id)).collect(),
         };
-        let coverage = p
+        let counts = p
             .coverage
             .iter()
-            .map(|&i| Ok(ctx.input_json::<Coverage>(i)?.successful()))
-            .collect::<Result<Vec<bool>, StageError>>()?;
+            .map(|&i| ctx.input_json::<Coverage>(i))
+            .collect::<Result<Vec<Coverage>, StageError>>()?;
+        let coverage = split_success(&counts);
         // The coverage tasks are keyed by dataset and split alone: their keys name the pool.
         let pool_seed = if p.coverage.is_empty() {
             String::new()
@@ -184,5 +196,29 @@ impl TaskKind for ScoresStage {
                 })
                 .collect(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn c(train_best: usize, valid_best: usize) -> Coverage {
+        Coverage {
+            train_best,
+            valid_best,
+        }
+    }
+
+    #[test]
+    fn split_success_is_theorem_1s_and_absent_for_a_single_best_trajectory() {
+        // Three tau_h: all on one side fails, split between the sides succeeds.
+        assert_eq!(
+            split_success(&[c(3, 0), c(2, 1), c(0, 3)]),
+            [false, true, false]
+        );
+        // One best-return trajectory: every split would fail, so nothing is reported.
+        assert!(split_success(&[c(1, 0), c(0, 1)]).is_empty());
+        assert!(split_success(&[]).is_empty());
     }
 }
