@@ -10,7 +10,9 @@ evaluated by WIS on the matching halves, scored, selected by `rrs-S` and retrain
 1 retrain (plus its training on all data) and 1 report, 2HS + 3S + 6 tasks. That is the
 shape of `../shared/bench/snakemake/sm/Snakefile` (1 dataset, S splits, H x S train,
 H x S evaluate, H aggregate, select, retrain: 2HS + H + S + 3 tasks); flow scores all
-pairs in one task where the Snakefile has one aggregate per pair.
+pairs in one task where the Snakefile has one aggregate per pair. `pool: splits` keeps the
+figure procedure to the S splits as built, so flow does not also train the swapped halves
+(the default pool, which the Snakefile has no counterpart of).
 
 `--truth` adds exact truth per training (a cheap tabular DP). The beta values are
 0.000, 0.001, ..., so the file for round(1.1 H) pairs holds the H pairs of the file for H
@@ -33,7 +35,7 @@ dataset:
   trajectories: 20
   behavior: {{policy: uniform}}
 splits:
-  rrs: {{repeats: {a.S}, valid_fraction: 0.5}}
+  rrs: {{repeats: {a.S}, valid_fraction: 0.5, pool: splits}}
 algorithms:
   - algo: pmdp
     grid: {{beta: [{betas}]}}
