@@ -160,3 +160,33 @@ fn several_pipelines_give_one_table() {
         "one N only"
     );
 }
+
+#[test]
+fn a_method_with_one_draw_is_marked_as_not_resampled() {
+    let mut p = small();
+    // As `flow run` writes it: cv-5's folds are fixed, so it has one draw.
+    let methods = p.files["methods.csv"]
+        .lines()
+        .map(|l| {
+            if l.starts_with("cv-5,") {
+                let mut f: Vec<&str> = l.split(',').collect();
+                f[3] = "1";
+                f.join(",")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    p.files.insert("methods.csv".into(), methods + "\n");
+    let md = text(&pipeline_report(&p).unwrap(), "alldomains.md");
+    let row: Vec<&str> = md
+        .lines()
+        .find(|l| l.starts_with("| small"))
+        .unwrap()
+        .split(" | ")
+        .collect();
+    // pipeline, N, one-split, bca, cv-2, cv-5: only cv-5 carries the mark.
+    assert!(row[5].ends_with('†'), "{row:?}");
+    assert!(!row[2].contains('†'), "{row:?}");
+}

@@ -74,11 +74,13 @@ struct Value {
 }
 
 fn value(m: &MethodRow) -> Option<Value> {
+    // One draw is no resampling: the method's own fixed splits (cv-5, the oracle).
+    let resampled = m.draws.is_none_or(|d| d > 1);
     if let Some(mean) = m.resampled_mean {
         Some(Value {
             mean,
             se: m.resampled_se,
-            source: "resampled",
+            source: if resampled { "resampled" } else { "deployed" },
         })
     } else {
         m.deployed_mean.map(|mean| Value {
@@ -184,8 +186,8 @@ pub(crate) fn section(tables: &[&Tables]) -> Section {
         "# True value of the deployed policy\n\n\
          Mean true value of each method's choice over the figure procedure's draws (and \
          replicates) ± its standard error; the best method other than the oracle in bold. \
-         † no draws: the true value of the policy the method deploys on its default \
-         splits.\n\n{}\n## Deployed on the default splits\n\nMean ± sd over retrain seeds of \
+         † not resampled (the method's splits are fixed, as cv-5's folds and the oracle's \
+         all data): the true value of the policy it deploys on its default splits.\n\n{}\n## Deployed on the default splits\n\nMean ± sd over retrain seeds of \
          the true value of the AH each method picks on its default splits, retrained on all \
          data.\n\n{}",
         md_table(&md_main),
@@ -242,7 +244,7 @@ pub(crate) fn section(tables: &[&Tables]) -> Section {
         caption: format!(
             "The paper's Table <em>alldomains</em>. Each cell: the mean true value of the \
              policy a method deploys over the figure procedure's draws {}, ± its standard \
-             error; † a method without draws (the policy it deploys on its default splits). \
+             error; † not resampled (fixed splits, as cv-5 and the oracle): the policy it deploys on its default splits. \
              The second table: the AH each method picks on its default splits, mean ± sd \
              over retrain seeds.",
             esc("(and replicates)")
