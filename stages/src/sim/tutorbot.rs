@@ -362,4 +362,24 @@ mod tests {
         assert!(v > u + 0.1);
         assert!((v - 1.43).abs() < 0.1, "{v}");
     }
+
+    /// The logged behaviour probabilities and rewards are what the policy and the student
+    /// did: importance sampling of a stochastic policy on uniform-behaviour data recovers
+    /// its rollout value (weights at most 1.5^T, so no clipping and a small variance).
+    #[test]
+    fn importance_sampling_on_behaviour_data_recovers_the_rollout_value() {
+        let pi = Policy::Table {
+            n_obs: 1,
+            n_actions: N_ACTIONS,
+            probs: vec![0.5, 0.25, 0.25],
+        };
+        let data = generate(&uniform_policy(), 20000, 7).unwrap();
+        let cfg = crate::ope::OpeConfig::default();
+        let is = crate::ope::estimate(crate::ope::Estimator::Is, &data, &pi, &cfg).unwrap();
+        let truth = rollout_value(&pi, 20000, 8).unwrap();
+        println!("IS {is:.4}, rollouts {truth:.4}");
+        // Returns have sd below 1 and weights below 17: 4 standard errors of the
+        // difference are well under 0.1.
+        assert!((is - truth).abs() < 0.1, "IS {is} against rollouts {truth}");
+    }
 }
