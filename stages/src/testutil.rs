@@ -13,3 +13,18 @@ pub(crate) fn ssr_data(test: &str) -> Option<PathBuf> {
         None
     }
 }
+
+/// A Sepsis-POMDP dataset of the given steps, trajectory ids 0, 1, ...
+pub(crate) fn sepsis_dataset(trajectories: Vec<Vec<crate::data::Step>>) -> crate::data::Dataset {
+    crate::data::Dataset {
+        domain: crate::data::DomainKind::SepsisPomdp,
+        trajectories: trajectories
+            .into_iter()
+            .enumerate()
+            .map(|(id, steps)| crate::data::Trajectory {
+                id: id as u32,
+                steps,
+            })
+            .collect(),
+    }
+}

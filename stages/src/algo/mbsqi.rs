@@ -221,17 +221,7 @@ mod tests {
             trajectories.push(vec![sepsis_step(0, 0, 0.0, a), sepsis_step(1, 0, -0.6, b)]);
         }
         trajectories.push(vec![sepsis_step(0, 0, 0.0, a), sepsis_step(1, 1, 1.0, b)]);
-        let data = Dataset {
-            domain: DomainKind::SepsisPomdp,
-            trajectories: trajectories
-                .into_iter()
-                .enumerate()
-                .map(|(id, steps)| Trajectory {
-                    id: id as u32,
-                    steps,
-                })
-                .collect(),
-        };
+        let data = crate::testutil::sepsis_dataset(trajectories);
         let tr = Transitions::from_dataset(&data, "mbsqi").unwrap();
         assert_eq!(return_floor(data.domain, &tr), -1.0);
         let p = MbsqiParams {

@@ -637,20 +637,6 @@ pub(crate) mod tests {
         }
     }
 
-    fn sepsis_dataset(trajectories: Vec<Vec<Step>>) -> Dataset {
-        Dataset {
-            domain: DomainKind::SepsisPomdp,
-            trajectories: trajectories
-                .into_iter()
-                .enumerate()
-                .map(|(id, steps)| Trajectory {
-                    id: id as u32,
-                    steps,
-                })
-                .collect(),
-        }
-    }
-
     /// `sqrt(2 ln(1 / delta))` at the authors' delta 0.01.
     fn hoeffding() -> f64 {
         (2.0 * 100.0f64.ln()).sqrt()
@@ -694,7 +680,7 @@ pub(crate) mod tests {
         // Sepsis-POMDP, observation 0: only action 2 is logged (10 times, -0.5, then the
         // end). The other 7 actions halt: at beta > 0 with the floor -1, at beta 0 with
         // reward 0 (the authors' code), which beats the logged -0.5.
-        let data = sepsis_dataset(vec![vec![sepsis_step(0, 2, -0.5)]; 10]);
+        let data = crate::testutil::sepsis_dataset(vec![vec![sepsis_step(0, 2, -0.5)]; 10]);
         let pen = train(&params(0.1, 3), &data, &mut ChaCha20Rng::seed_from_u64(1)).unwrap();
         let q2 = -0.5 - 0.1 * hoeffding() / 10f64.sqrt();
         let row = pen.probs(0, &[], 8).unwrap();
@@ -720,7 +706,7 @@ pub(crate) mod tests {
             vec![sepsis_step(0, 0, 0.0), sepsis_step(2, 0, -1.0)];
             10
         ]);
-        let data = sepsis_dataset(trajs);
+        let data = crate::testutil::sepsis_dataset(trajs);
         let pool = Pool::new(&data, 144, 8);
         assert_eq!(pool.entries.len(), data.transitions() + 8);
         assert_eq!(pool.groups.len(), 4);
