@@ -177,7 +177,8 @@ fn replicates_give_standard_errors_and_paired_intervals() {
     let m = methods(&sb, "reps");
     for sel in ["one-split", "rrs-3", "cv-5"] {
         assert_eq!(m[sel]["replicates"], "3");
-        assert!(f(&m, sel, "resampled_se") >= 0.0);
+        // Three datasets give three different values: a standard error, not a zero.
+        assert!(f(&m, sel, "resampled_se") > 0.0, "{sel}");
         assert!(f(&m, sel, "p_best_se") >= 0.0);
         assert!(f(&m, sel, "regret_se") >= 0.0);
     }
