@@ -48,7 +48,9 @@ pub(crate) fn safe_behavior(b: ArrayView1<f64>, safety: f64, mut out: ArrayViewM
 
 /// Trains a softmax network on `tr` towards soft targets `targets (n, n_actions)`:
 /// `epochs` passes of minibatches of `batch` rows in an order shuffled by `rng`, Adam at
-/// `lr`, mean cross-entropy. Output: logits over actions.
+/// `lr`, mean cross-entropy. Output: logits over actions. The per-row reference that
+/// [`fit_softmax_distinct`] is tested against (BC version 1, BCQ version 1).
+#[cfg(test)]
 pub(crate) fn fit_softmax(
     targets: &Array2<f64>,
     hidden: &[usize],

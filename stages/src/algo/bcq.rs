@@ -19,17 +19,21 @@
 //! is not a softmax network; we export the Q network as a [`Policy::Network`] whose
 //! softmax temperature is [`GREEDY_TEMPERATURE`] (near-greedy over Q, without the BCQ
 //! constraint at deployment).
+//!
+//! Versions: 2 (MBS-QI 3) runs every network pass once per distinct observation
+//! ([`fit_q`]); the maths is version 1's (MBS-QI 2), the summation order of the gradients
+//! is not, so trained networks differ in the last bits.
 
 use ndarray::{Array2, ArrayView1};
 use rand_chacha::ChaCha20Rng;
 
-use super::bc::{ACTIVATION, fit_softmax};
+use super::bc::{ACTIVATION, fit_softmax_distinct};
 use super::params::BcqParams;
 use crate::data::{Dataset, Policy};
 use crate::error::Result;
 use crate::nn::{
-    Adam, Mlp, Scratch, Transitions, gather_rows, obs_feature_matrix, shuffle, softmax_rows,
-    table_policy,
+    Adam, DistinctBatch, InputIds, Mlp, Scratch, Transitions, obs_feature_matrix, shuffle,
+    softmax_rows, table_policy,
 };
 
 /// Discount of the TD targets.
@@ -128,6 +132,13 @@ pub(crate) fn greedy_table(q: &Array2<f64>, mask: &Array2<bool>) -> Array2<f64> 
 /// Trains G and Q on `tr`. With a `clip` (MBS-QI), the target of a row whose next row is
 /// `j` uses `max_{a' allowed}` of `Q'(s_j, a')` where `a'` is familiar at row `j` and
 /// `clip.floor` where it is not.
+///
+/// Every network pass runs once per distinct input ([`crate::nn::DistinctBatch`]): G is
+/// fitted by [`fit_softmax_distinct`], G's probabilities and the target network's values
+/// are computed once per distinct observation of the data, and each Q minibatch's TD
+/// gradient is summed onto its distinct inputs (in batch row order) before one backward
+/// pass. The same shuffles, minibatches, targets and Adam steps as the per-row loop of
+/// version 1, equal up to floating-point summation order.
 pub(crate) fn fit_q(
     p: &QParams,
     tr: &Transitions,
@@ -140,31 +151,41 @@ pub(crate) fn fit_q(
     for (i, &a) in tr.actions.iter().enumerate() {
         onehot[[i, a]] = 1.0;
     }
-    let g = fit_softmax(&onehot, &p.hidden, p.epochs, p.lr, p.batch, tr, rng);
-    let mut gp = Array2::zeros((n, na));
-    softmax_rows(g.predict(tr.x.view())?.view(), gp.view_mut());
+    let g = fit_softmax_distinct(&onehot, &p.hidden, p.epochs, p.lr, p.batch, tr, rng);
+    let ids = InputIds::new(tr.x.view());
+    let nd = ids.n_distinct();
+    let mut all = DistinctBatch::new(&ids);
+    all.group(&ids, 0..n);
+    let mut xd = Array2::zeros((nd, tr.dim()));
+    all.gather_inputs(tr.x.view(), xd.view_mut());
+    let mut gp = Array2::zeros((nd, na));
+    softmax_rows(g.predict(xd.view())?.view(), gp.view_mut());
     let allowed = allowed_actions(&gp, p.threshold);
 
     let mut q = Mlp::new(tr.dim(), &p.hidden, na, ACTIVATION, rng);
     let mut qt = q.clone();
     let bs = p.batch.clamp(1, n);
-    let mut sc = Scratch::new(&q, bs);
-    let mut sc_all = Scratch::new(&q, n);
-    sc_all.input_mut(n).assign(&tr.x);
+    let mut db = DistinctBatch::new(&ids);
+    let mut sc = Scratch::new(&q, bs.min(nd));
+    let mut sc_all = Scratch::new(&q, nd);
+    sc_all.input_mut(nd).assign(&xd);
+    let mut out = Array2::zeros((bs, na));
+    let mut grad = Array2::zeros((bs, na));
     let mut adam = Adam::new(&q, p.lr);
     let mut y = vec![0.0; n];
     let mut idx: Vec<usize> = (0..n).collect();
     for _ in 0..p.epochs {
         qt.assign(&q);
-        qt.forward(&mut sc_all, n);
-        let qa = sc_all.output(n);
+        qt.forward(&mut sc_all, nd);
+        let qa = sc_all.output(nd);
         for (i, yi) in y.iter_mut().enumerate() {
             *yi = tr.rewards[i]
                 + tr.next[i].map_or(0.0, |j| {
+                    let u = ids.id(j);
                     GAMMA
                         * bootstrap(
-                            qa.row(j),
-                            allowed.row(j),
+                            qa.row(u),
+                            allowed.row(u),
                             clip.map(|c| (c.familiar.row(j), c.floor)),
                         )
                 });
@@ -172,15 +193,17 @@ pub(crate) fn fit_q(
         shuffle(&mut idx, rng);
         for chunk in idx.chunks(bs) {
             let m = chunk.len();
-            gather_rows(tr.x.view(), chunk, sc.input_mut(m));
-            q.forward(&mut sc, m);
-            let (out, mut grad) = sc.output_and_grad(m);
+            let u = db.group(&ids, chunk.iter().copied());
+            db.gather_inputs(tr.x.view(), sc.input_mut(u));
+            q.forward(&mut sc, u);
+            db.expand(sc.output(u), out.view_mut());
             grad.fill(0.0);
             for (k, &i) in chunk.iter().enumerate() {
                 let a = tr.actions[i];
                 grad[[k, a]] = (out[[k, a]] - y[i]) / m as f64;
             }
-            q.backward(&mut sc, m);
+            db.reduce(grad.view(), sc.output_grad_mut(u));
+            q.backward(&mut sc, u);
             adam.step(&mut q, &sc.grads);
         }
     }
@@ -289,6 +312,114 @@ mod tests {
         };
         let pol = train(&free, &data, &mut ChaCha20Rng::seed_from_u64(3)).unwrap();
         assert_eq!(greedy(&pol, 1), vec![1.0, 0.0]);
+    }
+
+    /// The per-row loop of BCQ version 1: every network pass over all rows of the batch
+    /// (or of the data). The reference the distinct-input [`fit_q`] is checked against.
+    fn fit_q_per_row(
+        p: &QParams,
+        tr: &Transitions,
+        clip: Option<Clip<'_>>,
+        rng: &mut ChaCha20Rng,
+    ) -> QNets {
+        use crate::nn::gather_rows;
+        let n = tr.len();
+        let na = tr.n_actions;
+        let mut onehot = Array2::zeros((n, na));
+        for (i, &a) in tr.actions.iter().enumerate() {
+            onehot[[i, a]] = 1.0;
+        }
+        let g = crate::algo::bc::fit_softmax(&onehot, &p.hidden, p.epochs, p.lr, p.batch, tr, rng);
+        let mut gp = Array2::zeros((n, na));
+        softmax_rows(g.predict(tr.x.view()).unwrap().view(), gp.view_mut());
+        let allowed = allowed_actions(&gp, p.threshold);
+        let mut q = Mlp::new(tr.dim(), &p.hidden, na, ACTIVATION, rng);
+        let mut qt = q.clone();
+        let bs = p.batch.clamp(1, n);
+        let mut sc = Scratch::new(&q, bs);
+        let mut sc_all = Scratch::new(&q, n);
+        sc_all.input_mut(n).assign(&tr.x);
+        let mut adam = Adam::new(&q, p.lr);
+        let mut y = vec![0.0; n];
+        let mut idx: Vec<usize> = (0..n).collect();
+        for _ in 0..p.epochs {
+            qt.assign(&q);
+            qt.forward(&mut sc_all, n);
+            let qa = sc_all.output(n);
+            for (i, yi) in y.iter_mut().enumerate() {
+                *yi = tr.rewards[i]
+                    + tr.next[i].map_or(0.0, |j| {
+                        GAMMA
+                            * bootstrap(
+                                qa.row(j),
+                                allowed.row(j),
+                                clip.map(|c| (c.familiar.row(j), c.floor)),
+                            )
+                    });
+            }
+            shuffle(&mut idx, rng);
+            for chunk in idx.chunks(bs) {
+                let m = chunk.len();
+                gather_rows(tr.x.view(), chunk, sc.input_mut(m));
+                q.forward(&mut sc, m);
+                let (out, mut grad) = sc.output_and_grad(m);
+                grad.fill(0.0);
+                for (k, &i) in chunk.iter().enumerate() {
+                    let a = tr.actions[i];
+                    grad[[k, a]] = (out[[k, a]] - y[i]) / m as f64;
+                }
+                q.backward(&mut sc, m);
+                adam.step(&mut q, &sc.grads);
+            }
+        }
+        QNets { q, g }
+    }
+
+    fn max_parameter_gap(a: &Mlp, b: &Mlp) -> f64 {
+        let mut worst: f64 = 0.0;
+        for (x, y) in a.layers.iter().zip(&b.layers) {
+            for (p, q) in x.w.iter().zip(&y.w).chain(x.b.iter().zip(&y.b)) {
+                worst = worst.max((p - q).abs());
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn distinct_q_training_follows_the_per_row_training() {
+        // Same shuffles, targets and Adam steps; only the summation order of each gradient
+        // differs. Over 3 epochs (3 target refreshes, about 150 Q steps and as many G
+        // steps) both networks stay far below any tolerance a policy is compared at, with
+        // and without MBS-QI's clip.
+        let data = sepsis_like(200, 13, 4);
+        let tr = Transitions::from_dataset(&data, "bcq").unwrap();
+        let qp = QParams {
+            hidden: vec![32, 32],
+            epochs: 3,
+            threshold: 0.3,
+            lr: 1e-3,
+            batch: 64,
+        };
+        let familiar = Array2::from_shape_fn((tr.len(), tr.n_actions), |(i, a)| (i + a) % 3 != 0);
+        let mut trained = Vec::new();
+        for clip in [
+            None,
+            Some(Clip {
+                familiar: &familiar,
+                floor: -1.0,
+            }),
+        ] {
+            let rows = fit_q_per_row(&qp, &tr, clip, &mut ChaCha20Rng::seed_from_u64(7));
+            let distinct = fit_q(&qp, &tr, clip, &mut ChaCha20Rng::seed_from_u64(7)).unwrap();
+            let (gq, gg) = (
+                max_parameter_gap(&rows.q, &distinct.q),
+                max_parameter_gap(&rows.g, &distinct.g),
+            );
+            assert!(gq < 1e-9 && gg < 1e-9, "Q gap {gq:e}, G gap {gg:e}");
+            trained.push(distinct.q);
+        }
+        // The clip reached the targets (so the clipped path was compared too).
+        assert!(max_parameter_gap(&trained[0], &trained[1]) > 1e-6);
     }
 
     #[test]

@@ -123,9 +123,9 @@ algorithms! {
     /// Behaviour cloning.
     Bc(BcParams) = "bc", version "2", train bc::train;
     /// Discrete batch-constrained Q-learning.
-    Bcq(BcqParams) = "bcq", version "1", train bcq::train;
+    Bcq(BcqParams) = "bcq", version "2", train bcq::train;
     /// BCQ with state clipping.
-    Mbsqi(MbsqiParams) = "mbsqi", version "2", train mbsqi::train;
+    Mbsqi(MbsqiParams) = "mbsqi", version "3", train mbsqi::train;
     /// Policy optimisation through importance sampling.
     Pois(PoisParams) = "pois", version "2",
         train |p, d, r| pois::train(p, pois::Init::Random, d, r);
