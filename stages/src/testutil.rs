@@ -28,3 +28,14 @@ pub(crate) fn sepsis_dataset(trajectories: Vec<Vec<crate::data::Step>>) -> crate
             .collect(),
     }
 }
+
+/// The largest absolute difference between two networks' parameters (same shapes).
+pub(crate) fn max_parameter_gap(a: &crate::nn::Mlp, b: &crate::nn::Mlp) -> f64 {
+    let mut worst: f64 = 0.0;
+    for (x, y) in a.layers.iter().zip(&b.layers) {
+        for (p, q) in x.w.iter().zip(&y.w).chain(x.b.iter().zip(&y.b)) {
+            worst = worst.max((p - q).abs());
+        }
+    }
+    worst
+}

@@ -350,12 +350,7 @@ pub(crate) mod tests {
             &tr,
             &mut ChaCha20Rng::seed_from_u64(3),
         );
-        let mut worst: f64 = 0.0;
-        for (a, b) in rows.layers.iter().zip(&distinct.layers) {
-            for (p, q) in a.w.iter().zip(&b.w).chain(a.b.iter().zip(&b.b)) {
-                worst = worst.max((p - q).abs());
-            }
-        }
+        let worst = crate::testutil::max_parameter_gap(&rows, &distinct);
         assert!(worst < 1e-9, "{worst:e}");
     }
 

@@ -24,7 +24,7 @@
 //! ([`fit_q`]); the maths is version 1's (MBS-QI 2), the summation order of the gradients
 //! is not, so trained networks differ in the last bits.
 
-use ndarray::{Array2, ArrayView1};
+use ndarray::{Array2, ArrayView1, ArrayView2};
 use rand_chacha::ChaCha20Rng;
 
 use super::bc::{ACTIVATION, fit_softmax_distinct};
@@ -129,6 +129,40 @@ pub(crate) fn greedy_table(q: &Array2<f64>, mask: &Array2<bool>) -> Array2<f64> 
     out
 }
 
+/// One-hot rows of the logged actions, `(n, n_actions)`: G's cross-entropy targets.
+fn onehot_actions(tr: &Transitions) -> Array2<f64> {
+    let mut onehot = Array2::zeros((tr.len(), tr.n_actions));
+    for (i, &a) in tr.actions.iter().enumerate() {
+        onehot[[i, a]] = 1.0;
+    }
+    onehot
+}
+
+/// The TD targets `y[i] = r_i + gamma * bootstrap(s_j)` for every row `i` with next row
+/// `j` (just `r_i` at an episode's end). `qa` and `allowed` hold row `at(j)` for row `j`:
+/// one row per distinct observation in [`fit_q`], one per transition in the per-row
+/// reference its test compares with.
+fn td_targets(
+    tr: &Transitions,
+    qa: ArrayView2<f64>,
+    allowed: &Array2<bool>,
+    clip: Option<Clip<'_>>,
+    at: impl Fn(usize) -> usize,
+    y: &mut [f64],
+) {
+    for (i, yi) in y.iter_mut().enumerate() {
+        *yi = tr.rewards[i]
+            + tr.next[i].map_or(0.0, |j| {
+                GAMMA
+                    * bootstrap(
+                        qa.row(at(j)),
+                        allowed.row(at(j)),
+                        clip.map(|c| (c.familiar.row(j), c.floor)),
+                    )
+            });
+    }
+}
+
 /// Trains G and Q on `tr`. With a `clip` (MBS-QI), the target of a row whose next row is
 /// `j` uses `max_{a' allowed}` of `Q'(s_j, a')` where `a'` is familiar at row `j` and
 /// `clip.floor` where it is not.
@@ -147,17 +181,18 @@ pub(crate) fn fit_q(
 ) -> Result<QNets> {
     let n = tr.len();
     let na = tr.n_actions;
-    let mut onehot = Array2::zeros((n, na));
-    for (i, &a) in tr.actions.iter().enumerate() {
-        onehot[[i, a]] = 1.0;
-    }
-    let g = fit_softmax_distinct(&onehot, &p.hidden, p.epochs, p.lr, p.batch, tr, rng);
+    let g = fit_softmax_distinct(
+        &onehot_actions(tr),
+        &p.hidden,
+        p.epochs,
+        p.lr,
+        p.batch,
+        tr,
+        rng,
+    );
     let ids = InputIds::new(tr.x.view());
     let nd = ids.n_distinct();
-    let mut all = DistinctBatch::new(&ids);
-    all.group(&ids, 0..n);
-    let mut xd = Array2::zeros((nd, tr.dim()));
-    all.gather_inputs(tr.x.view(), xd.view_mut());
+    let xd = ids.distinct_rows(tr.x.view());
     let mut gp = Array2::zeros((nd, na));
     softmax_rows(g.predict(xd.view())?.view(), gp.view_mut());
     let allowed = allowed_actions(&gp, p.threshold);
@@ -177,19 +212,7 @@ pub(crate) fn fit_q(
     for _ in 0..p.epochs {
         qt.assign(&q);
         qt.forward(&mut sc_all, nd);
-        let qa = sc_all.output(nd);
-        for (i, yi) in y.iter_mut().enumerate() {
-            *yi = tr.rewards[i]
-                + tr.next[i].map_or(0.0, |j| {
-                    let u = ids.id(j);
-                    GAMMA
-                        * bootstrap(
-                            qa.row(u),
-                            allowed.row(u),
-                            clip.map(|c| (c.familiar.row(j), c.floor)),
-                        )
-                });
-        }
+        td_targets(tr, sc_all.output(nd), &allowed, clip, |j| ids.id(j), &mut y);
         shuffle(&mut idx, rng);
         for chunk in idx.chunks(bs) {
             let m = chunk.len();
@@ -325,11 +348,15 @@ mod tests {
         use crate::nn::gather_rows;
         let n = tr.len();
         let na = tr.n_actions;
-        let mut onehot = Array2::zeros((n, na));
-        for (i, &a) in tr.actions.iter().enumerate() {
-            onehot[[i, a]] = 1.0;
-        }
-        let g = crate::algo::bc::fit_softmax(&onehot, &p.hidden, p.epochs, p.lr, p.batch, tr, rng);
+        let g = crate::algo::bc::fit_softmax(
+            &onehot_actions(tr),
+            &p.hidden,
+            p.epochs,
+            p.lr,
+            p.batch,
+            tr,
+            rng,
+        );
         let mut gp = Array2::zeros((n, na));
         softmax_rows(g.predict(tr.x.view()).unwrap().view(), gp.view_mut());
         let allowed = allowed_actions(&gp, p.threshold);
@@ -345,18 +372,7 @@ mod tests {
         for _ in 0..p.epochs {
             qt.assign(&q);
             qt.forward(&mut sc_all, n);
-            let qa = sc_all.output(n);
-            for (i, yi) in y.iter_mut().enumerate() {
-                *yi = tr.rewards[i]
-                    + tr.next[i].map_or(0.0, |j| {
-                        GAMMA
-                            * bootstrap(
-                                qa.row(j),
-                                allowed.row(j),
-                                clip.map(|c| (c.familiar.row(j), c.floor)),
-                            )
-                    });
-            }
+            td_targets(tr, sc_all.output(n), &allowed, clip, |j| j, &mut y);
             shuffle(&mut idx, rng);
             for chunk in idx.chunks(bs) {
                 let m = chunk.len();
@@ -373,16 +389,6 @@ mod tests {
             }
         }
         QNets { q, g }
-    }
-
-    fn max_parameter_gap(a: &Mlp, b: &Mlp) -> f64 {
-        let mut worst: f64 = 0.0;
-        for (x, y) in a.layers.iter().zip(&b.layers) {
-            for (p, q) in x.w.iter().zip(&y.w).chain(x.b.iter().zip(&y.b)) {
-                worst = worst.max((p - q).abs());
-            }
-        }
-        worst
     }
 
     #[test]
@@ -412,14 +418,14 @@ mod tests {
             let rows = fit_q_per_row(&qp, &tr, clip, &mut ChaCha20Rng::seed_from_u64(7));
             let distinct = fit_q(&qp, &tr, clip, &mut ChaCha20Rng::seed_from_u64(7)).unwrap();
             let (gq, gg) = (
-                max_parameter_gap(&rows.q, &distinct.q),
-                max_parameter_gap(&rows.g, &distinct.g),
+                crate::testutil::max_parameter_gap(&rows.q, &distinct.q),
+                crate::testutil::max_parameter_gap(&rows.g, &distinct.g),
             );
             assert!(gq < 1e-9 && gg < 1e-9, "Q gap {gq:e}, G gap {gg:e}");
             trained.push(distinct.q);
         }
         // The clip reached the targets (so the clipped path was compared too).
-        assert!(max_parameter_gap(&trained[0], &trained[1]) > 1e-6);
+        assert!(crate::testutil::max_parameter_gap(&trained[0], &trained[1]) > 1e-6);
     }
 
     #[test]

@@ -21,7 +21,7 @@
 
 use std::collections::HashMap;
 
-use ndarray::{ArrayView2, ArrayViewMut2};
+use ndarray::{Array2, ArrayView2, ArrayViewMut2, Axis};
 
 /// The distinct rows of an input matrix: each row's id (dense, numbered in order of first
 /// appearance) and the first row holding each id.
@@ -73,6 +73,13 @@ impl InputIds {
     /// Id of row `r`.
     pub fn id(&self, r: usize) -> usize {
         self.id[r] as usize
+    }
+
+    /// The distinct rows of `x (n, d)` (the matrix these ids describe), row `k` holding
+    /// the input of id `k`: `(n_distinct, d)`.
+    pub fn distinct_rows(&self, x: ArrayView2<f64>) -> Array2<f64> {
+        debug_assert_eq!(x.nrows(), self.id.len());
+        x.select(Axis(0), &self.first)
     }
 }
 
@@ -171,6 +178,11 @@ mod tests {
         let x = ndarray::array![[1.0, 0.0], [2.0, 1.0], [1.0, -0.0], [3.0, 3.0], [2.0, 1.0]];
         let ids = InputIds::new(x.view());
         assert_eq!(ids.n_distinct(), 3);
+        // Row k of the distinct rows is the input of id k.
+        assert_eq!(
+            ids.distinct_rows(x.view()),
+            ndarray::array![[1.0, 0.0], [2.0, 1.0], [3.0, 3.0]]
+        );
         assert_eq!(
             (0..5).map(|r| ids.id(r)).collect::<Vec<_>>(),
             [0, 1, 0, 2, 1]
@@ -216,16 +228,6 @@ mod tests {
         (per_row, sc.grads.clone())
     }
 
-    fn max_abs_diff(a: &Mlp, b: &Mlp) -> f64 {
-        let mut worst: f64 = 0.0;
-        for (la, lb) in a.layers.iter().zip(&b.layers) {
-            for (p, q) in la.w.iter().zip(&lb.w).chain(la.b.iter().zip(&lb.b)) {
-                worst = worst.max((p - q).abs());
-            }
-        }
-        worst
-    }
-
     #[test]
     fn distinct_gradient_equals_the_per_row_gradient() {
         let mut rng = ChaCha20Rng::seed_from_u64(11);
@@ -256,7 +258,7 @@ mod tests {
                     .flat_map(|l| l.w.iter().chain(l.b.iter()))
                     .fold(0.0f64, |m, v| m.max(v.abs()));
                 assert!(scale > 1e-3);
-                let diff = max_abs_diff(&a, &b);
+                let diff = crate::testutil::max_parameter_gap(&a, &b);
                 assert!(diff < 1e-12, "{activation:?} trial {trial}: {diff:e}");
             }
         }
