@@ -8,7 +8,7 @@ use rusqlite::{Connection, OpenFlags, OptionalExtension, TransactionBehavior, pa
 
 use crate::error::{Error, Result, sql};
 use crate::owner::now;
-use crate::{ContentHash, Owner, TaskKey};
+use crate::{ContentHash, FileStamp, Owner, TaskKey};
 
 mod jobs;
 pub use jobs::JobRow;
@@ -55,6 +55,15 @@ pub struct ResultRow {
     pub pid: u32,
 }
 
+/// A result's artifact as [`Index::artifacts_of`] finds it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Recorded {
+    /// Hash of the artifact bytes.
+    pub artifact: ContentHash,
+    /// The stamp of its file when it last hashed right, if remembered.
+    pub stamp: Option<FileStamp>,
+}
+
 /// The outcome of trying to claim a task.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Claim {
@@ -76,7 +85,7 @@ pub struct Index {
     read_only: bool,
     /// Runs begun through this index and not yet ended: every task it registers joins
     /// their root sets, so tasks a stage asks for at run time are held like planned ones.
-    live: Mutex<Vec<i64>>,
+    live: Mutex<Vec<LiveRoots>>,
     /// Claims of other hosts this process already said it is waiting for.
     announced: Mutex<HashSet<(String, String, u32)>>,
     /// Whether a read-only index already said that it repairs nothing.
@@ -85,8 +94,19 @@ pub struct Index {
     synced: Mutex<(Instant, bool)>,
 }
 
+/// SQLite's page cache per connection, negative as SQLite wants kibibytes: 64 MiB.
+const PAGE_CACHE_KIB: i64 = -65_536;
+
 /// Longest time a recorded result may stay in the WAL without an fsync.
 pub const SYNC_EVERY: Duration = Duration::from_secs(1);
+
+/// What this process knows of the root set of one of its live runs, so registering a
+/// task it already holds writes nothing.
+#[derive(Debug)]
+struct LiveRoots {
+    id: i64,
+    roots: HashSet<TaskKey>,
+}
 
 /// A `flow run` in progress, registered in the index so that `flow gc` spares every
 /// result it holds. Dropping it (at the end of the run) releases the root set; a run that
@@ -130,7 +150,7 @@ CREATE TABLE IF NOT EXISTS tasks (
 CREATE TABLE IF NOT EXISTS results (
     key TEXT PRIMARY KEY, stage TEXT NOT NULL, label TEXT NOT NULL, artifact TEXT NOT NULL,
     size INTEGER NOT NULL, started REAL NOT NULL, finished REAL NOT NULL, host TEXT NOT NULL, pid INTEGER NOT NULL,
-    recorded REAL);
+    recorded REAL, stamp BLOB);
 CREATE TABLE IF NOT EXISTS claims (
     key TEXT PRIMARY KEY, host TEXT NOT NULL, pid INTEGER NOT NULL, start INTEGER NOT NULL, heartbeat REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS executions (
@@ -138,12 +158,53 @@ CREATE TABLE IF NOT EXISTS executions (
     started REAL NOT NULL, finished REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS runs (
     id INTEGER PRIMARY KEY AUTOINCREMENT, host TEXT NOT NULL, pid INTEGER NOT NULL, start INTEGER NOT NULL,
-    started REAL NOT NULL, heartbeat REAL NOT NULL);
+    started REAL NOT NULL, heartbeat REAL NOT NULL, roots BLOB);
 CREATE TABLE IF NOT EXISTS run_roots (
     run INTEGER NOT NULL, key TEXT NOT NULL, PRIMARY KEY (run, key)) WITHOUT ROWID;
 CREATE TABLE IF NOT EXISTS jobs (
     key TEXT PRIMARY KEY, job TEXT NOT NULL, attempt INTEGER NOT NULL, submitted REAL NOT NULL);
 ";
+
+/// Adds a column (`name TYPE`) to a table of a cache made before it existed.
+fn add_column(conn: &Connection, table: &str, column: &str) -> rusqlite::Result<()> {
+    let name = column.split_whitespace().next().unwrap_or(column);
+    let has: bool = conn.query_row(
+        &format!("SELECT COUNT(*) FROM pragma_table_info('{table}') WHERE name = ?1"),
+        [name],
+        |r| r.get::<_, i64>(0).map(|n| n > 0),
+    )?;
+    if has {
+        return Ok(());
+    }
+    // Another process may add it between the check and here.
+    match conn.execute(&format!("ALTER TABLE {table} ADD COLUMN {column}"), []) {
+        Err(e) if !e.to_string().contains("duplicate column") => Err(e),
+        _ => Ok(()),
+    }
+}
+
+/// A [`FileStamp`] as stored: five little-endian 64-bit words.
+fn stamp_bytes(s: &FileStamp) -> Vec<u8> {
+    [s.dev, s.ino, s.size, s.mtime_ns as u64, s.ctime_ns as u64]
+        .iter()
+        .flat_map(|w| w.to_le_bytes())
+        .collect()
+}
+
+/// The stamp stored as [`stamp_bytes`] wrote it.
+fn stamp_from(b: &[u8]) -> Option<FileStamp> {
+    if b.len() != 40 {
+        return None;
+    }
+    let w = |i: usize| u64::from_le_bytes(b[i * 8..i * 8 + 8].try_into().unwrap_or_default());
+    Some(FileStamp {
+        dev: w(0),
+        ino: w(1),
+        size: w(2),
+        mtime_ns: w(3) as i64,
+        ctime_ns: w(4) as i64,
+    })
+}
 
 /// Whether the holder of a claim or a run is alive: on this host the process table is the
 /// truth (a long task without heartbeats is alive); on other hosts only the heartbeat can
@@ -255,19 +316,17 @@ impl Index {
         // Power loss can thus drop the last second's result rows, never corrupt the
         // database, and a row that survives always names an artifact synced before it.
         conn.pragma_update(None, "synchronous", "NORMAL")?;
+        // A run reads a row per planned task (54,612 for the paper's grid) from an index
+        // of a hundred megabytes or more: with SQLite's default 2 MB page cache, most
+        // reads were system calls for pages read moments before.
+        conn.pragma_update(None, "cache_size", PAGE_CACHE_KIB)?;
         conn.execute_batch(SCHEMA)?;
-        // Caches made before results had a record time gain the column (NULL: long ago).
-        let has_recorded: bool = conn.query_row(
-            "SELECT COUNT(*) FROM pragma_table_info('results') WHERE name = 'recorded'",
-            [],
-            |r| r.get::<_, i64>(0).map(|n| n > 0),
-        )?;
-        if !has_recorded
-            && let Err(e) = conn.execute("ALTER TABLE results ADD COLUMN recorded REAL", [])
-            && !e.to_string().contains("duplicate column")
-        {
-            return Err(e);
-        }
+        // Caches made before results had a record time (NULL: long ago), runs kept their
+        // plan in their row, or results the stamp of their artifact's file gain the
+        // columns.
+        add_column(&conn, "results", "recorded REAL")?;
+        add_column(&conn, "runs", "roots BLOB")?;
+        add_column(&conn, "results", "stamp BLOB")?;
         Ok(conn)
     }
 
@@ -316,21 +375,43 @@ impl Index {
     /// Records task fingerprints (idempotent). While a [`LiveRun`] of this index is in
     /// progress the tasks also join its root set.
     pub fn register(&self, rows: &[TaskRow]) -> Result<()> {
-        let live = self.live.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        let keys: Vec<TaskKey> = rows.iter().map(|r| r.key).collect();
+        self.register_with(&keys, |i| rows[i].clone())
+    }
+
+    /// [`Index::register`] for `keys`, building the row of `keys[i]` with `row(i)` only
+    /// if the index does not hold it yet: a rerun of a large plan finds every task
+    /// registered, and building and inserting 54,612 fingerprints to have them ignored
+    /// was a third of its time.
+    pub fn register_with(&self, keys: &[TaskKey], row: impl Fn(usize) -> TaskRow) -> Result<()> {
+        // A write, even when every task is known: a read-only cache cannot hold a run.
+        if self.read_only {
+            return Err(Error::ReadOnly {
+                path: self.path.clone(),
+            });
+        }
+        let mut live = self.live.lock().unwrap_or_else(|p| p.into_inner());
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             {
+                let mut known = tx.prepare_cached("SELECT 1 FROM tasks WHERE key = ?1")?;
                 let mut st = tx.prepare_cached(
                     "INSERT OR IGNORE INTO tasks (key, stage, label, ah, fingerprint) VALUES (?1, ?2, ?3, ?4, ?5)",
                 )?;
-                for r in rows {
-                    st.execute(params![r.key.to_hex(), r.stage, r.label, r.ah, r.fingerprint])?;
+                for (i, k) in keys.iter().enumerate() {
+                    let hex = k.to_hex();
+                    if !known.exists([&hex])? {
+                        let r = row(i);
+                        st.execute(params![hex, r.stage, r.label, r.ah, r.fingerprint])?;
+                    }
                 }
                 let mut root =
                     tx.prepare_cached("INSERT OR IGNORE INTO run_roots (run, key) VALUES (?1, ?2)")?;
-                for run in &live {
-                    for r in rows {
-                        root.execute(params![run, r.key.to_hex()])?;
+                for run in live.iter_mut() {
+                    for k in keys {
+                        if run.roots.insert(*k) {
+                            root.execute(params![run.id, k.to_hex()])?;
+                        }
                     }
                 }
             }
@@ -340,28 +421,28 @@ impl Index {
 
     /// Registers a run in progress with `keys` (its plan) as its root set, before it reads
     /// anything: from then on `flow gc` forgets none of those results, nor any task this
-    /// index registers until the returned guard is dropped.
+    /// index registers until the returned guard is dropped. The plan is stored as one
+    /// value of concatenated keys in the run's row, not a row per key: a rerun of the
+    /// paper's grid inserted and then deleted 54,612 rows for it.
     pub fn begin_run(&self, owner: &Owner, keys: &[TaskKey]) -> Result<LiveRun<'_>> {
+        let roots: HashSet<TaskKey> = keys.iter().copied().collect();
+        let blob: Vec<u8> = keys.iter().flat_map(|k| k.0).collect();
         let id = self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             sweep_dead_runs(&tx)?;
             let t = now();
             tx.execute(
-                "INSERT INTO runs (host, pid, start, started, heartbeat) VALUES (?1, ?2, ?3, ?4, ?4)",
-                params![owner.host, owner.pid, owner.start as i64, t],
+                "INSERT INTO runs (host, pid, start, started, heartbeat, roots) VALUES (?1, ?2, ?3, ?4, ?4, ?5)",
+                params![owner.host, owner.pid, owner.start as i64, t, blob],
             )?;
             let id = tx.last_insert_rowid();
-            {
-                let mut root =
-                    tx.prepare_cached("INSERT OR IGNORE INTO run_roots (run, key) VALUES (?1, ?2)")?;
-                for k in keys {
-                    root.execute(params![id, k.to_hex()])?;
-                }
-            }
             tx.commit()?;
             Ok(id)
         })?;
-        self.live.lock().unwrap_or_else(|p| p.into_inner()).push(id);
+        self.live
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .push(LiveRoots { id, roots });
         Ok(LiveRun { index: self, id })
     }
 
@@ -369,7 +450,7 @@ impl Index {
         self.live
             .lock()
             .unwrap_or_else(|p| p.into_inner())
-            .retain(|r| *r != id);
+            .retain(|r| r.id != id);
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             tx.execute("DELETE FROM run_roots WHERE run = ?1", [id])?;
@@ -431,6 +512,17 @@ impl Index {
                     .filter_map(|k| k.map(|k| k.parse().ok()).transpose())
                     .collect::<rusqlite::Result<_>>()?
             };
+            {
+                let mut st = tx.prepare("SELECT roots FROM runs WHERE roots IS NOT NULL")?;
+                let blobs = st.query_map([], |r| r.get::<_, Vec<u8>>(0))?;
+                for blob in blobs {
+                    held.extend(blob?.chunks_exact(32).map(|c| {
+                        let mut k = [0u8; 32];
+                        k.copy_from_slice(c);
+                        TaskKey(k)
+                    }));
+                }
+            }
             if !held.is_empty() {
                 loop {
                     let grown: Vec<TaskKey> = inputs
@@ -553,6 +645,68 @@ impl Index {
     pub fn result(&self, key: &TaskKey) -> Result<Option<ResultRow>> {
         let rows = self.results_where("WHERE key = ?1", &[&key.to_hex()])?;
         Ok(rows.into_iter().next())
+    }
+
+    /// The recorded artifact of each of `keys` that has a result, with the stamp its file
+    /// had when it last hashed right, if remembered: what a run's scan of its plan needs,
+    /// in one transaction with one prepared statement.
+    pub fn artifacts_of(&self, keys: &[TaskKey]) -> Result<Vec<Option<Recorded>>> {
+        // Parsed in place from SQLite's buffers: two allocations per key were a third of
+        // the lookup.
+        let raw: Vec<Option<(Option<ContentHash>, Option<FileStamp>)>> = self.with(|c| {
+            let tx = c.transaction()?;
+            let found = {
+                let mut st =
+                    tx.prepare_cached("SELECT artifact, stamp FROM results WHERE key = ?1")?;
+                keys.iter()
+                    .map(|k| {
+                        let hex = blake3::Hash::from_bytes(k.0).to_hex();
+                        st.query_row([hex.as_str()], |r| {
+                            let artifact = r.get_ref(0)?.as_str().ok().and_then(|a| a.parse().ok());
+                            let stamp = r.get_ref(1)?.as_blob_or_null()?.and_then(stamp_from);
+                            Ok((artifact, stamp))
+                        })
+                        .optional()
+                    })
+                    .collect::<rusqlite::Result<Vec<_>>>()?
+            };
+            tx.commit()?;
+            Ok(found)
+        })?;
+        raw.into_iter()
+            .zip(keys)
+            .map(|(row, k)| {
+                let Some((artifact, stamp)) = row else {
+                    return Ok(None);
+                };
+                let artifact = artifact.ok_or_else(|| Error::Metadata {
+                    key: k.to_hex(),
+                    msg: "bad artifact hash".into(),
+                })?;
+                Ok(Some(Recorded { artifact, stamp }))
+            })
+            .collect()
+    }
+
+    /// Remembers that each task's artifact hashed right while its file had this stamp
+    /// (see [`crate::stamp`]), on the task's result if it still names that artifact.
+    /// Nothing is written to a read-only index.
+    pub fn remember_verified(&self, stamps: &[(TaskKey, ContentHash, FileStamp)]) -> Result<()> {
+        if self.read_only || stamps.is_empty() {
+            return Ok(());
+        }
+        self.with(|c| {
+            let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
+            {
+                let mut st = tx.prepare_cached(
+                    "UPDATE results SET stamp = ?3 WHERE key = ?1 AND artifact = ?2",
+                )?;
+                for (k, a, s) in stamps {
+                    st.execute(params![k.to_hex(), a.to_hex(), stamp_bytes(s)])?;
+                }
+            }
+            tx.commit()
+        })
     }
 
     /// Every recorded result.
@@ -1137,6 +1291,41 @@ mod tests {
         writer.record(&row(k2)).unwrap();
         let ro = Index::open_read_only(&path).unwrap();
         assert!(ro.result(&k2).unwrap().is_some());
+    }
+
+    #[test]
+    fn artifacts_of_answers_per_key_in_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let ix = Index::open(&dir.path().join("index.sqlite")).unwrap();
+        let (a, b, c) = (TaskKey::of(b"a"), TaskKey::of(b"b"), TaskKey::of(b"c"));
+        let own = |k: TaskKey| ResultRow {
+            artifact: ContentHash::of(&k.0),
+            ..row(k)
+        };
+        let rec = |k: TaskKey, stamp| Recorded {
+            artifact: own(k).artifact,
+            stamp,
+        };
+        ix.record(&own(a)).unwrap();
+        ix.record(&own(c)).unwrap();
+        let found = ix.artifacts_of(&[c, b, a]).unwrap();
+        assert_eq!(found, vec![Some(rec(c, None)), None, Some(rec(a, None))]);
+        assert!(ix.artifacts_of(&[]).unwrap().is_empty());
+        let stamp = FileStamp {
+            dev: 1,
+            ino: u64::MAX,
+            size: 3,
+            mtime_ns: -4,
+            ctime_ns: 5,
+        };
+        // A stamp for an artifact the result no longer names is not kept.
+        ix.remember_verified(&[(a, own(a).artifact, stamp), (c, own(a).artifact, stamp)])
+            .unwrap();
+        let found = ix.artifacts_of(&[a, c]).unwrap();
+        assert_eq!(found, vec![Some(rec(a, Some(stamp))), Some(rec(c, None))]);
+        // Recording the result again forgets the stamp: the file is another one.
+        ix.record(&own(a)).unwrap();
+        assert_eq!(ix.artifacts_of(&[a]).unwrap(), vec![Some(rec(a, None))]);
     }
 
     #[test]

@@ -5,7 +5,9 @@
 //!   artifact's identity.
 //! - [`Store`] keeps artifacts under `objects/ab/<hash>`; a write goes to `tmp/`, is synced,
 //!   renamed into place and the directory synced, so a crash never leaves a half-written
-//!   object under its final name. Reads rehash and refuse corrupt bytes.
+//!   object under its final name. Reads rehash and refuse corrupt bytes; a run's scan of
+//!   what is cached skips rehashing a file whose [`stamp`] is unchanged since it last
+//!   hashed right.
 //! - [`Index`] is the SQLite database: task fingerprints (so any process can run a task
 //!   given only its key), results (artifact hash, size, timings, host) and claims (which
 //!   live process is computing a task right now), and the root sets of runs in progress,
@@ -26,11 +28,15 @@ mod error;
 mod hash;
 mod index;
 mod owner;
+pub mod stamp;
 mod store;
 
 pub use cache::{Cache, READ_ONLY_ENV};
 pub use error::{Error, Result};
 pub use hash::{ContentHash, TaskKey};
-pub use index::{Claim, Forgotten, Index, JobRow, LiveRun, ResultRow, STALE_AFTER_SECS, TaskRow};
+pub use index::{
+    Claim, Forgotten, Index, JobRow, LiveRun, Recorded, ResultRow, STALE_AFTER_SECS, TaskRow,
+};
 pub use owner::{Owner, now};
-pub use store::Store;
+pub use stamp::FileStamp;
+pub use store::{Checked, Store};

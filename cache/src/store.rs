@@ -4,7 +4,17 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::error::{Error, Result, io};
+use crate::stamp::FileStamp;
 use crate::{ContentHash, Owner};
+
+/// How [`Store::check`] found an object sound.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Checked {
+    /// Its file is as it was when it last hashed right; not read.
+    Unchanged,
+    /// Read and hashed right; the stamp to remember, if the file had settled.
+    Hashed(Option<FileStamp>),
+}
 
 /// Content-addressed artifact files under `<root>/objects/ab/<hash>`.
 ///
@@ -167,6 +177,47 @@ impl Store {
         Ok(bytes)
     }
 
+    /// Checks that an object exists and still hashes to its name, without keeping its
+    /// bytes (`buf` is reused across calls, so a scan allocates once). When `known` is the
+    /// stamp the object had when it last hashed right and the file's stamp still equals
+    /// it, the bytes are not read at all (see [`crate::stamp`]). Returns the stamp worth
+    /// remembering: the file's, if it was hashed and had settled by `now`.
+    pub fn check(
+        &self,
+        hash: &ContentHash,
+        known: Option<&FileStamp>,
+        buf: &mut Vec<u8>,
+        now: std::time::SystemTime,
+    ) -> Result<Checked> {
+        use std::io::Read;
+        let path = self.path_of(hash);
+        let missing = |error: std::io::Error, path: PathBuf| {
+            if error.kind() == std::io::ErrorKind::NotFound {
+                Error::Missing(*hash)
+            } else {
+                Error::Io { path, error }
+            }
+        };
+        if let Some(known) = known {
+            let meta = fs::metadata(&path).map_err(|e| missing(e, path.clone()))?;
+            if FileStamp::of(&meta).as_ref() == Some(known) {
+                return Ok(Checked::Unchanged);
+            }
+        }
+        let mut f = File::open(&path).map_err(|e| missing(e, path.clone()))?;
+        let stamp = f.metadata().ok().as_ref().and_then(FileStamp::of);
+        buf.clear();
+        f.read_to_end(buf).map_err(|e| missing(e, path.clone()))?;
+        let actual = ContentHash::of(buf);
+        if actual != *hash {
+            return Err(Error::Corrupt {
+                expected: *hash,
+                actual,
+            });
+        }
+        Ok(Checked::Hashed(stamp.filter(|s| s.settled(now))))
+    }
+
     /// Deletes an object (a corrupt one, or one no pipeline reaches). Missing is fine. On a
     /// read-only store this does nothing: a read-only cache is reported on, never repaired.
     pub fn remove(&self, hash: &ContentHash) -> Result<()> {
@@ -260,6 +311,44 @@ mod tests {
                 .next()
                 .is_none()
         );
+    }
+
+    #[test]
+    fn check_rehashes_only_a_changed_file_and_remembers_only_a_settled_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = Store::open(dir.path()).unwrap();
+        let h = s.put(b"abcd").unwrap();
+        let mut buf = vec![9; 10];
+        let now = std::time::SystemTime::now();
+        assert_eq!(
+            s.check(&h, None, &mut buf, now).unwrap(),
+            Checked::Hashed(None)
+        );
+        let later = now + crate::stamp::SETTLE + std::time::Duration::from_secs(1);
+        let Checked::Hashed(Some(stamp)) = s.check(&h, None, &mut buf, later).unwrap() else {
+            return; // no stamps on this platform
+        };
+        assert_eq!(
+            s.check(&h, Some(&stamp), &mut buf, later).unwrap(),
+            Checked::Unchanged
+        );
+        // The same size, one byte flipped, written past a tick of the file clock: the
+        // stamp no longer matches, so the bytes are read and found corrupt.
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        fs::write(s.path_of(&h), b"abce").unwrap();
+        assert!(matches!(
+            s.check(&h, Some(&stamp), &mut buf, later),
+            Err(Error::Corrupt { .. })
+        ));
+        s.remove(&h).unwrap();
+        assert!(matches!(
+            s.check(&h, Some(&stamp), &mut buf, later),
+            Err(Error::Missing(_))
+        ));
+        assert!(matches!(
+            s.check(&h, None, &mut buf, later),
+            Err(Error::Missing(_))
+        ));
     }
 
     #[test]

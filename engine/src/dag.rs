@@ -28,20 +28,34 @@ impl Dag {
         if self.by_key.contains_key(&key) {
             return Ok(key);
         }
+        // One edge per distinct input, in input order. The node is new, so no edge to it
+        // exists yet: `add_edge` after a dedup, not `update_edge`, which walks every edge
+        // of the input (a dataset feeds tens of thousands of tasks).
         let mut input_nodes = Vec::with_capacity(task.fingerprint.inputs.len());
+        let mut seen = std::collections::HashSet::with_capacity(task.fingerprint.inputs.len());
         for input in &task.fingerprint.inputs {
             let n = self.by_key.get(input).ok_or_else(|| Error::UnknownInput {
                 task: task.label.clone(),
                 input: input.short(),
             })?;
-            input_nodes.push(*n);
+            if seen.insert(*n) {
+                input_nodes.push(*n);
+            }
         }
         let node = self.graph.add_node(task);
         for n in input_nodes {
-            self.graph.update_edge(n, node, ());
+            self.graph.add_edge(n, node, ());
         }
         self.by_key.insert(key, node);
         Ok(key)
+    }
+
+    /// Registers every task's fingerprint in the index, building the rows of only those
+    /// it does not hold yet.
+    pub fn register(&self, index: &flow_cache::Index) -> flow_cache::Result<()> {
+        let tasks: Vec<&TaskSpec> = self.tasks().collect();
+        let keys: Vec<TaskKey> = tasks.iter().map(|t| t.key()).collect();
+        index.register_with(&keys, |i| tasks[i].to_row())
     }
 
     /// Number of distinct tasks.

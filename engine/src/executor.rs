@@ -1,6 +1,5 @@
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap, HashMap, HashSet};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Condvar, Mutex};
 use std::time::Duration;
 
@@ -10,7 +9,7 @@ use serde::Serialize;
 use crate::dag::Dag;
 use crate::error::{Error, Result};
 use crate::events::Event;
-use crate::runner::Runner;
+use crate::runner::{Runner, Stop};
 
 /// Per-stage task counts of a run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -155,12 +154,13 @@ impl State {
 impl Executor for LocalExecutor {
     fn execute(&self, dag: &Dag, runner: &Runner) -> Result<RunSummary> {
         let index = runner.cache().index();
-        index.register(&dag.tasks().map(|t| t.to_row()).collect::<Vec<_>>())?;
+        dag.register(index)?;
 
         // Cached means recorded *and* the artifact still hashes right.
+        let tasks: Vec<&crate::TaskSpec> = dag.tasks().collect();
         let mut pending: HashSet<TaskKey> = HashSet::new();
-        for t in dag.tasks() {
-            if runner.cached_artifact(&t.key(), &t.label)?.is_some() {
+        for (t, cached) in tasks.iter().zip(runner.cached_among(&tasks, self.jobs)?) {
+            if cached {
                 runner.count(t.key(), t.stage(), |c| c.cached += 1);
             } else {
                 pending.insert(t.key());
@@ -208,17 +208,17 @@ impl Executor for LocalExecutor {
         }
         let state = Mutex::new(state);
         let wake = Condvar::new();
-        let done = AtomicBool::new(false);
+        let claims = Stop::default();
 
         std::thread::scope(|s| {
-            s.spawn(|| runner.keep_claims_fresh(&done));
+            s.spawn(|| runner.keep_claims_fresh(&claims));
             let workers: Vec<_> = (0..self.jobs)
                 .map(|_| s.spawn(|| self.worker(dag, runner, &state, &wake)))
                 .collect();
             for w in workers {
                 let _ = w.join();
             }
-            done.store(true, Ordering::SeqCst);
+            claims.stop();
         });
 
         // Group commit: the run's last results become durable before it reports.

@@ -44,5 +44,5 @@ pub use executor::{Executor, LocalExecutor, LocalExecutorBuilder, RunSummary, St
 pub use fingerprint::{Fingerprint, TaskSpec};
 pub use flow_cache::{Cache, TaskKey};
 pub use plan::{Plan, PlanEntry, TaskStatus};
-pub use runner::{Outcome, Runner};
+pub use runner::{Outcome, Runner, Stop};
 pub use stage::{StageRegistry, TaskContext, TaskKind};

@@ -4,7 +4,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-use flow_cache::{Cache, Claim, Owner, ResultRow, TaskKey};
+use flow_cache::{Cache, Checked, Claim, Owner, ResultRow, TaskKey};
 
 use crate::error::{Error, Result};
 use crate::events::{Event, Reporter};
@@ -57,6 +57,34 @@ impl std::fmt::Debug for Runner {
 
 /// How often a waiting process polls for a task another process is computing.
 const POLL: Duration = Duration::from_millis(100);
+
+/// How often a running process refreshes its claims.
+const HEARTBEAT: Duration = Duration::from_secs(10);
+
+/// Tells a [`Runner::keep_claims_fresh`] loop to end.
+#[derive(Debug, Default)]
+pub struct Stop {
+    stopped: Mutex<bool>,
+    signal: Condvar,
+}
+
+impl Stop {
+    /// Ends the loop now.
+    pub fn stop(&self) {
+        *self.stopped.lock().unwrap_or_else(|p| p.into_inner()) = true;
+        self.signal.notify_all();
+    }
+
+    /// Waits up to `timeout`; whether the loop should end.
+    fn wait(&self, timeout: Duration) -> bool {
+        let stopped = self.stopped.lock().unwrap_or_else(|p| p.into_inner());
+        let (stopped, _) = self
+            .signal
+            .wait_timeout_while(stopped, timeout, |s| !*s)
+            .unwrap_or_else(|p| p.into_inner());
+        *stopped
+    }
+}
 
 impl Runner {
     /// A runner for this process.
@@ -132,7 +160,14 @@ impl Runner {
     pub(crate) fn count(&self, key: TaskKey, stage: &str, f: impl FnOnce(&mut StageCounts)) {
         let mut c = self.counts.lock().unwrap_or_else(|p| p.into_inner());
         if c.seen.insert(key) {
-            f(c.per_stage.entry(stage.to_string()).or_default());
+            // The name is allocated once per stage, not once per task.
+            if !c.per_stage.contains_key(stage) {
+                c.per_stage
+                    .insert(stage.to_string(), StageCounts::default());
+            }
+            if let Some(counts) = c.per_stage.get_mut(stage) {
+                f(counts);
+            }
         }
     }
 
@@ -155,16 +190,13 @@ impl Runner {
         self.ensure(&spec).map(|(_, o)| o)
     }
 
-    /// Refreshes this process's claims every 10 s until `done` is set, so other hosts do
-    /// not take them over. Run it on a thread of its own beside any computation.
-    pub fn keep_claims_fresh(&self, done: &AtomicBool) {
-        let mut ticks = 0u32;
-        while !done.load(Ordering::SeqCst) {
-            std::thread::sleep(POLL);
-            ticks += 1;
-            if ticks.is_multiple_of(100)
-                && let Err(e) = self.cache.index().heartbeat(&self.owner)
-            {
+    /// Refreshes this process's claims every [`HEARTBEAT`] until `stop` is signalled, so
+    /// other hosts do not take them over. Run it on a thread of its own beside any
+    /// computation; it returns as soon as `stop` is signalled, so a run that has
+    /// nothing to compute does not wait out a poll.
+    pub fn keep_claims_fresh(&self, stop: &Stop) {
+        while !stop.wait(HEARTBEAT) {
+            if let Err(e) = self.cache.index().heartbeat(&self.owner) {
                 tracing::warn!("heartbeat: {e}");
             }
         }
@@ -218,17 +250,88 @@ impl Runner {
         };
         match self.cache.store().get(&row.artifact) {
             Ok(bytes) => Ok(Some(bytes)),
-            Err(e @ (flow_cache::Error::Corrupt { .. } | flow_cache::Error::Missing(_))) => {
+            Err(e) => self.discard(key, label, &row.artifact, e).map(|()| None),
+        }
+    }
+
+    /// Which of `tasks` are cached: recorded, with an artifact that still hashes right.
+    /// The same verdict as [`Runner::cached_artifact`] per task, at scale: one index query
+    /// per task in a single transaction, artifacts checked on `jobs` threads, and an
+    /// artifact whose file is unchanged since it last hashed right not read again
+    /// (`flow_cache::stamp`). Corrupt or missing ones are then forgotten in plan order, as
+    /// `cached_artifact` would, so the outcome does not depend on the thread count.
+    pub fn cached_among(&self, tasks: &[&TaskSpec], jobs: usize) -> Result<Vec<bool>> {
+        let keys: Vec<TaskKey> = tasks.iter().map(|t| t.key()).collect();
+        let recorded = self.cache.index().artifacts_of(&keys)?;
+        let now = std::time::SystemTime::now();
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let checks: Vec<Mutex<Option<flow_cache::Result<Checked>>>> =
+            recorded.iter().map(|_| Mutex::new(None)).collect();
+        std::thread::scope(|s| {
+            for _ in 0..jobs.max(1) {
+                s.spawn(|| {
+                    let mut buf = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(row) = recorded.get(i) else {
+                            break;
+                        };
+                        if let Some(r) = row {
+                            let check = self.cache.store().check(
+                                &r.artifact,
+                                r.stamp.as_ref(),
+                                &mut buf,
+                                now,
+                            );
+                            *checks[i].lock().unwrap_or_else(|p| p.into_inner()) = Some(check);
+                        }
+                    }
+                });
+            }
+        });
+        let mut cached = Vec::with_capacity(tasks.len());
+        let mut stamps = Vec::new();
+        for ((task, row), check) in tasks.iter().zip(&recorded).zip(checks) {
+            let check = check.into_inner().unwrap_or_else(|p| p.into_inner());
+            cached.push(match (row, check) {
+                (Some(r), Some(Ok(checked))) => {
+                    if let Checked::Hashed(Some(stamp)) = checked {
+                        stamps.push((task.key(), r.artifact, stamp));
+                    }
+                    true
+                }
+                (Some(r), Some(Err(e))) => {
+                    self.discard(&task.key(), &task.label, &r.artifact, e)?;
+                    false
+                }
+                _ => false,
+            });
+        }
+        self.cache.index().remember_verified(&stamps)?;
+        Ok(cached)
+    }
+
+    /// Forgets a result whose artifact is corrupt or missing, so it is recomputed; any
+    /// other error (the disk failing to read) is passed on.
+    fn discard(
+        &self,
+        key: &TaskKey,
+        label: &str,
+        artifact: &flow_cache::ContentHash,
+        e: flow_cache::Error,
+    ) -> Result<()> {
+        match e {
+            flow_cache::Error::Corrupt { .. } | flow_cache::Error::Missing(_) => {
                 tracing::warn!(task = %key.short(), %label, "{e}; recomputing");
                 self.reporter.event(&Event::Corrupt {
                     key: *key,
                     label: label.to_string(),
                 });
                 self.cache.index().forget(key)?;
-                self.cache.store().remove(&row.artifact)?;
-                Ok(None)
+                self.cache.store().remove(artifact)?;
+                Ok(())
             }
-            Err(e) => Err(e.into()),
+            e => Err(e.into()),
         }
     }
 

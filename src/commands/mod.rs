@@ -179,6 +179,13 @@ pub fn main() -> i32 {
 
 /// Loads and checks a pipeline (its data file included), so bad input is reported before
 /// anything touches the cache.
+/// Ends the life of a plan without freeing it node by node. Only at the end of a
+/// command, right before the process exits and the OS takes the memory back at once:
+/// dropping the 54,612 tasks of the paper's grid took a tenth of a second.
+pub fn leak_at_exit<T>(plan: T) {
+    std::mem::forget(plan);
+}
+
 pub fn load_pipeline(path: &Path) -> Result<flow_stages::pipeline::Pipeline, Failure> {
     Ok(flow_stages::pipeline::load(path)?)
 }

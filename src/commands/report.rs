@@ -78,6 +78,23 @@ pub fn input(p: &Pipeline, files: ReportFiles) -> flow_report::PipelineInput {
     }
 }
 
+/// Whether `dir` holds the report's files, byte for byte, and nothing else.
+fn holds_exactly(dir: &Path, report: &flow_report::Report) -> bool {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return false;
+    };
+    let mut names = 0;
+    for e in entries {
+        let Ok(e) = e else { return false };
+        let name = e.file_name().to_string_lossy().into_owned();
+        match report.files.get(&name) {
+            Some(bytes) if std::fs::read(e.path()).is_ok_and(|b| b == *bytes) => names += 1,
+            _ => return false,
+        }
+    }
+    names == report.files.len()
+}
+
 /// Draws one pipeline's report into `out/<name>/report/`; returns that folder.
 pub fn write_pipeline_report(
     out: &Path,
@@ -95,6 +112,9 @@ pub fn write_pipeline_report(
 /// older report is left beside the new ones.
 fn write_dir(dir: &Path, report: &flow_report::Report) -> anyhow::Result<()> {
     use std::io::Write;
+    if holds_exactly(dir, report) {
+        return Ok(()); // a rerun drew the same report
+    }
     let parent = dir.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
     let base = dir

@@ -15,8 +15,11 @@ use crate::reporter::Progress;
 /// `flow run`: check the pipeline, ingest its data file, run what is not cached, write
 /// `results/<name>/`.
 pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
+    let mut phase = Phases::start();
     let pipeline = load_pipeline(&a.pipeline)?;
+    phase.done("load");
     let expanded = pipeline.expand().map_err(|e| Failure::Other(e.into()))?;
+    phase.done("expand");
 
     // Only now, with every input checked, is the cache touched.
     let cache =
@@ -27,6 +30,7 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
         .index()
         .begin_run(&flow_cache::Owner::current(), &plan_keys)
         .map_err(anyhow::Error::from)?;
+    phase.done("open cache and begin run");
     let out_dir = a.out.join(&pipeline.name);
     let results = ResultsDir::prepare(&out_dir, &expanded.report)?;
     let cancel = Arc::new(AtomicBool::new(false));
@@ -42,6 +46,7 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
             .context("ingesting the data file")?;
     }
     let executor = super::executor::executor(&a, &pipeline)?;
+    phase.done("prepare results and ingest");
     let summary = match executor.execute(&expanded.dag, &runner) {
         Ok(s) => s,
         Err(e) => {
@@ -55,6 +60,7 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
         }
     };
     progress.finish();
+    phase.done("execute");
 
     for (label, error) in &summary.failures {
         eprintln!("error: task `{label}` failed: {error}");
@@ -76,6 +82,7 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
             }
         };
         results.write_run_json(&summary, Status::Complete, None)?;
+        phase.done("write results and report");
         if let Some(md) = files.files.get("summary.md") {
             outln!("{md}");
         }
@@ -92,6 +99,7 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
         };
         results.write_run_json(&summary, status, None)?;
     }
+    super::leak_at_exit(expanded);
     outln!("{}", summary.line());
     if !complete && summary.failures.is_empty() && !summary.interrupted {
         eprintln!(
@@ -258,6 +266,10 @@ impl ResultsDir {
     fn write(&self, name: &str, bytes: &[u8]) -> anyhow::Result<()> {
         use std::io::Write;
         let dest = self.dir.join(name);
+        // A rerun writes the same files: leave them (and spare two syncs each).
+        if std::fs::read(&dest).is_ok_and(|old| old == bytes) {
+            return Ok(());
+        }
         let tmp = self.dir.join(format!(".{name}.tmp-{}", std::process::id()));
         let written = std::fs::File::create(&tmp)
             .and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()))
@@ -289,4 +301,20 @@ fn install_ctrlc(cancel: Arc<AtomicBool>, slurm: bool) {
             );
         }
     });
+}
+
+/// Wall time of each phase of a run, logged at debug level (`-v`): where a no-op rerun
+/// of a large grid spends its second or two.
+struct Phases(std::time::Instant);
+
+impl Phases {
+    fn start() -> Phases {
+        Phases(std::time::Instant::now())
+    }
+
+    fn done(&mut self, what: &str) {
+        let now = std::time::Instant::now();
+        tracing::debug!("{what}: {:.3} s", (now - self.0).as_secs_f64());
+        self.0 = now;
+    }
 }

@@ -247,6 +247,37 @@ fn a_flipped_byte_is_detected_and_recomputed() {
 }
 
 #[test]
+fn a_flipped_byte_in_an_artifact_whose_stamp_is_remembered_is_still_detected() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", SMALL);
+    ok_run(&sb, &["run", "p.yaml"]);
+    let want = results(sb.path(), "small");
+    // Once the files have settled, a rerun hashes them and remembers their stamps; from
+    // then on a run reads only the files whose stamp moved.
+    std::thread::sleep(flow_cache::stamp::SETTLE + Duration::from_millis(300));
+    ok_run(&sb, &["run", "p.yaml"]);
+    let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
+    let rows = cache.index().all_results().unwrap();
+    let row = rows.iter().find(|r| r.stage == "train").unwrap();
+    let recorded = cache.index().artifacts_of(&[row.key]).unwrap();
+    assert!(
+        recorded[0].is_some_and(|r| r.stamp.is_some()) || cfg!(not(unix)),
+        "the rerun remembered the training's stamp: {recorded:?}"
+    );
+    let path = cache.store().path_of(&row.artifact);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x20;
+    std::fs::write(&path, bytes).unwrap();
+    drop(cache);
+    let (_, err) = ok_run(&sb, &["run", "p.yaml", "-v"]);
+    assert!(err.contains("corrupt"), "{err}");
+    let j = run_json(sb.path(), "small");
+    assert_eq!(j["executed"]["train"], 1, "{j}");
+    assert_eq!(results(sb.path(), "small"), want);
+}
+
+#[test]
 fn plan_shares_every_training_and_adding_ahs_runs_only_new_work() {
     let sb = Sandbox::new();
     sb.write("p.yaml", SMALL);

@@ -4,7 +4,6 @@
 //! the queue.
 
 use std::collections::{BTreeMap, HashMap, HashSet};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use flow_cache::{Claim, JobRow, ResultRow, TaskKey};
@@ -56,11 +55,11 @@ impl Executor for SlurmExecutor {
     fn execute(&self, dag: &Dag, runner: &Runner) -> Result<RunSummary> {
         Queue::check_available()?;
         let mut c = Coordinator::new(&self.cfg, dag, runner)?;
-        let done = AtomicBool::new(false);
+        let claims = crate::runner::Stop::default();
         let result = std::thread::scope(|s| {
-            s.spawn(|| runner.keep_claims_fresh(&done));
+            s.spawn(|| runner.keep_claims_fresh(&claims));
             let r = c.run();
-            done.store(true, Ordering::SeqCst);
+            claims.stop();
             r
         });
         if let Err(e) = result {
@@ -115,7 +114,7 @@ struct Coordinator<'a> {
 impl<'a> Coordinator<'a> {
     fn new(cfg: &'a SlurmConfig, dag: &Dag, runner: &'a Runner) -> Result<Coordinator<'a>> {
         let index = runner.cache().index();
-        index.register(&dag.tasks().map(|t| t.to_row()).collect::<Vec<_>>())?;
+        dag.register(index)?;
         let dir = SlurmDir::new(runner.cache().root());
         dir.create()?;
         let mut c = Coordinator {
@@ -147,9 +146,11 @@ impl<'a> Coordinator<'a> {
             batch_seq: 0,
         };
         let mut cached = Vec::new();
-        for t in dag.tasks() {
+        let tasks: Vec<&TaskSpec> = dag.tasks().collect();
+        let verdicts = runner.cached_among(&tasks, scan_threads())?;
+        for (t, is_cached) in tasks.into_iter().zip(verdicts) {
             c.planned.insert(t.key());
-            if runner.cached_artifact(&t.key(), &t.label)?.is_some() {
+            if is_cached {
                 runner.count(t.key(), t.stage(), |n| n.cached += 1);
                 c.done.insert(t.key());
                 cached.push(t);
@@ -869,6 +870,12 @@ fn shell_quote(s: &str) -> String {
     } else {
         format!("'{}'", s.replace('\'', "'\\''"))
     }
+}
+
+/// Threads for the scan of what is cached: the coordinator's own machine checks the
+/// shared store, so as many as it has cores.
+fn scan_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 #[cfg(test)]
