@@ -194,6 +194,21 @@ struct Mean {
     n: usize,
 }
 
+/// Adds one to a stage's count and returns it; allocates the name only the first time (a
+/// rerun of the paper's grid reports 54,612 cached tasks one by one).
+fn bump(counts: &mut BTreeMap<String, usize>, stage: &str) -> usize {
+    match counts.get_mut(stage) {
+        Some(n) => {
+            *n += 1;
+            *n
+        }
+        None => {
+            counts.insert(stage.to_string(), 1);
+            1
+        }
+    }
+}
+
 /// The counts behind the bar and the lines, fed one event at a time. Sets of keys, not
 /// counters, so that an event seen twice for a task (a planned task a stage computed
 /// early, then found cached by the executor) never counts it twice.
@@ -281,10 +296,11 @@ impl Tally {
             }
             Event::Cached { key, .. } => {
                 self.running.remove(key);
-                if self.planned.contains_key(key) && !self.done.contains(key) {
+                if let Some(stage) = self.planned.get(key)
+                    && !self.done.contains(key)
+                {
                     self.cached.insert(*key);
-                    let stage = &self.planned[key];
-                    *self.stage_cached.entry(stage.clone()).or_insert(0) += 1;
+                    bump(&mut self.stage_cached, stage);
                 }
                 self.complete(key)
             }
@@ -321,7 +337,7 @@ impl Tally {
 
     /// Marks a task done; a line when it was the last of a stage kind that had work to do.
     fn complete(&mut self, key: &TaskKey) -> Option<String> {
-        let Some(stage) = self.planned.get(key).cloned() else {
+        let Some(stage) = self.planned.get(key) else {
             if self.extra.contains(key) {
                 self.extra_done.insert(*key);
             }
@@ -330,11 +346,10 @@ impl Tally {
         if !self.done.insert(*key) {
             return None;
         }
-        let n = self.stage_done.entry(stage.clone()).or_insert(0);
-        *n += 1;
-        let total = self.stage_total.get(&stage).copied().unwrap_or(0);
-        let all_cached = self.stage_cached.get(&stage).copied().unwrap_or(0) == total;
-        (*n == total && !all_cached).then(|| format!("flow: {stage} done; {}", self.counts_text()))
+        let n = bump(&mut self.stage_done, stage);
+        let total = self.stage_total.get(stage).copied().unwrap_or(0);
+        let all_cached = self.stage_cached.get(stage).copied().unwrap_or(0) == total;
+        (n == total && !all_cached).then(|| format!("flow: {stage} done; {}", self.counts_text()))
     }
 
     /// A line if none was printed for [`LINE_EVERY`].

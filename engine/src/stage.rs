@@ -6,8 +6,8 @@ use std::sync::Arc;
 use flow_cache::TaskKey;
 use rand::SeedableRng;
 use rand_chacha::ChaCha20Rng;
-use serde::Serialize;
 use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
 
 use crate::dag::Dag;
 use crate::error::{Error, StageError};
@@ -68,7 +68,9 @@ trait ErasedKind: Send + Sync {
 struct Erased<K>(K);
 
 fn decode<K: TaskKind>(params: &serde_json::Value) -> Result<K::Params, String> {
-    serde_json::from_value(params.clone()).map_err(|e| format!("bad `{}` parameters: {e}", K::NAME))
+    // From the borrowed tree: `from_value` would take a deep copy of it first, and the
+    // plan check decodes every task of the grid.
+    K::Params::deserialize(params).map_err(|e| format!("bad `{}` parameters: {e}", K::NAME))
 }
 
 impl<K: TaskKind> ErasedKind for Erased<K> {
@@ -152,8 +154,23 @@ impl StageRegistry {
 
     /// [`StageRegistry::check`] for every task of a graph: run at plan time, so a planner
     /// and a stage that disagree fail before anything runs.
+    /// The tasks are decoded on every core (the paper's grid has 54,612); the error
+    /// reported is that of the earliest planned task that fails, whatever the cores.
     pub fn check_dag(&self, dag: &Dag) -> Result<(), Error> {
-        dag.tasks().try_for_each(|t| self.check(t))
+        let tasks: Vec<&TaskSpec> = dag.tasks().collect();
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let chunk = tasks.len().div_ceil(threads).max(1);
+        std::thread::scope(|s| {
+            let checks: Vec<_> = tasks
+                .chunks(chunk)
+                .map(|c| s.spawn(move || c.iter().try_for_each(|t| self.check(t))))
+                .collect();
+            checks
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+                .collect::<Result<Vec<()>, Error>>()
+                .map(drop)
+        })
     }
 
     /// Decodes the task's parameters once, checks its version and runs it.

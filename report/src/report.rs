@@ -44,11 +44,26 @@ fn sections(t: &Tables) -> Result<Vec<Section>, Error> {
         out.push(figure::alldomains::section(&[t]));
         out.extend(figure::methods::sections(t));
     }
-    out.extend(figure::selection::section(t)?);
-    out.extend(figure::retrain::section(t)?);
-    out.extend(figure::heatmap::section(t)?);
-    out.extend(figure::variation::section(t)?);
-    out.extend(figure::theorem::section(t)?);
+    // Each figure is drawn on a thread of its own: a rerun of a large grid redraws all
+    // of them, and they do not depend on each other. The order of the sections is fixed.
+    type Draw = fn(&Tables) -> Result<Option<Section>, Error>;
+    let draws: [Draw; 5] = [
+        figure::selection::section,
+        figure::retrain::section,
+        figure::heatmap::section,
+        figure::variation::section,
+        figure::theorem::section,
+    ];
+    let drawn: Vec<Result<Option<Section>, Error>> = std::thread::scope(|s| {
+        let handles: Vec<_> = draws.iter().map(|d| s.spawn(move || d(t))).collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+            .collect()
+    });
+    for d in drawn {
+        out.extend(d?);
+    }
     Ok(out)
 }
 

@@ -65,5 +65,6 @@ pub fn plan(a: PlanArgs) -> Outcome {
         ));
         emit(&text);
     }
+    super::leak_at_exit((expanded, plan, history));
     Ok(crate::exit_code::OK)
 }

@@ -16,7 +16,7 @@ use crate::stage::scores::{Entry, Role, ScoresParams, ScoresStage};
 use crate::stage::select::{SelectParams, SelectStage};
 use crate::stage::split::{SplitParams, SplitStage};
 use crate::stage::subset::{SubsetParams, SubsetStage};
-use crate::stage::{train_task, truth_task};
+use crate::stage::{train_task_as, truth_task};
 
 /// Bytes that enter the cache from outside (a CSV file): `flow run` records them as the
 /// artifact of `spec` before executing, so no stage ever reads a path.
@@ -293,13 +293,20 @@ impl Pipeline {
         };
         for ah in &self.ahs {
             let base = ah.train_params();
+            let base_id = base.algo.id();
             for &(tr, va, role) in &jobs {
-                let train_params = match role {
-                    Role::All { seed } => base.with_seed(seed as u32),
-                    _ => base.clone(),
+                // The seed is the training's, not the algorithm's: one id for all.
+                let train = match role {
+                    Role::All { seed } => {
+                        train_task_as(&base.with_seed(seed as u32), &base_id, tr.key, &tr.label)?
+                    }
+                    _ => train_task_as(&base, &base_id, tr.key, &tr.label)?,
                 };
-                let train = train_task(&train_params, tr.key, &tr.label)?;
-                let train_key = dag.add(train.clone())?;
+                let truth = match self.truth {
+                    Truth::None => None,
+                    truth => Some(truth_task(truth, self.domain, &train)?),
+                };
+                let train_key = dag.add(train)?;
                 let train_label = match role {
                     Role::All { seed } if seed > 0 => format!("{} (seed {seed})", tr.label),
                     _ => tr.label.clone(),
@@ -329,8 +336,7 @@ impl Pipeline {
                         score_inputs.push(dag.add(b)?);
                     }
                 }
-                if self.truth != Truth::None {
-                    let t = truth_task(self.truth, self.domain, &train)?;
+                if let Some(t) = truth {
                     entry.truth_input = Some(score_inputs.len());
                     score_inputs.push(dag.add(t)?);
                 }

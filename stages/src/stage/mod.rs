@@ -28,7 +28,7 @@ pub use bca::BcaParams;
 pub use bridge::read_csv_bytes;
 pub use dataset::{BehaviorPolicy, DatasetParams};
 pub use file::FileParams;
-pub use train::{FileRef, TrainParams, file_task, train_task};
+pub use train::{FileRef, TrainParams, file_task, train_task, train_task_as};
 pub use truth::truth_task;
 
 /// Every task kind this crate provides.

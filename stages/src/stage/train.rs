@@ -113,7 +113,19 @@ pub fn train_task(
     subset: TaskKey,
     subset_label: &str,
 ) -> flow_engine::Result<TaskSpec> {
-    let id = p.algo.id();
+    train_task_as(p, &p.algo.id(), subset, subset_label)
+}
+
+/// [`train_task`] given the pair's id, `p.algo.id()`: the planner trains each pair on
+/// every subset, and working the id out of the parameters each time was a tenth of
+/// planning the paper's grid. The id names the task; it is not part of its key.
+pub fn train_task_as(
+    p: &TrainParams,
+    id: &str,
+    subset: TaskKey,
+    subset_label: &str,
+) -> flow_engine::Result<TaskSpec> {
+    debug_assert_eq!(id, p.algo.id());
     let mut inputs = vec![subset];
     for f in &p.files {
         inputs.push(file_task(f)?.key());
