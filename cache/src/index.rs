@@ -320,6 +320,8 @@ impl Index {
         // of a hundred megabytes or more: with SQLite's default 2 MB page cache, most
         // reads were system calls for pages read moments before.
         conn.pragma_update(None, "cache_size", PAGE_CACHE_KIB)?;
+        // Room for every statement a task runs (claim, record, release, lookups, ...).
+        conn.set_prepared_statement_cache_capacity(64);
         conn.execute_batch(SCHEMA)?;
         // Caches made before results had a record time (NULL: long ago), runs kept their
         // plan in their row, or results the stamp of their artifact's file gain the
@@ -764,12 +766,16 @@ impl Index {
         let k = key.to_hex();
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
-            let done: Option<i64> = tx.query_row("SELECT 1 FROM results WHERE key = ?1", [&k], |r| r.get(0)).optional()?;
+            let done: Option<i64> = tx
+                .prepare_cached("SELECT 1 FROM results WHERE key = ?1")?
+                .query_row([&k], |r| r.get(0))
+                .optional()?;
             if done.is_some() {
                 return Ok(Claim::Done);
             }
             let held: Option<(String, i64, i64, f64)> = tx
-                .query_row("SELECT host, pid, start, heartbeat FROM claims WHERE key = ?1", [&k], |r| {
+                .prepare_cached("SELECT host, pid, start, heartbeat FROM claims WHERE key = ?1")?
+                .query_row([&k], |r| {
                     Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?))
                 })
                 .optional()?;
@@ -785,8 +791,10 @@ impl Index {
                     tracing::info!(task = %key.short(), holder = ?holder, "taking over a dead claim");
                 }
             }
-            tx.execute(
+            tx.prepare_cached(
                 "INSERT OR REPLACE INTO claims (key, host, pid, start, heartbeat) VALUES (?1, ?2, ?3, ?4, ?5)",
+            )?
+            .execute(
                 params![k, owner.host, owner.pid, owner.start as i64, now()],
             )?;
             tx.commit()?;
@@ -811,11 +819,9 @@ impl Index {
     /// Gives a claim back without a result (the task failed or the run was interrupted).
     pub fn release(&self, key: &TaskKey, owner: &Owner) -> Result<()> {
         self.with(|c| {
-            c.execute(
-                "DELETE FROM claims WHERE key = ?1 AND host = ?2 AND pid = ?3",
-                params![key.to_hex(), owner.host, owner.pid],
-            )
-            .map(drop)
+            c.prepare_cached("DELETE FROM claims WHERE key = ?1 AND host = ?2 AND pid = ?3")?
+                .execute(params![key.to_hex(), owner.host, owner.pid])
+                .map(drop)
         })
     }
 
@@ -823,28 +829,29 @@ impl Index {
     pub fn heartbeat(&self, owner: &Owner) -> Result<()> {
         self.with(|c| {
             let t = now();
-            c.execute(
-                "UPDATE claims SET heartbeat = ?1 WHERE host = ?2 AND pid = ?3",
-                params![t, owner.host, owner.pid],
-            )?;
-            c.execute(
+            c.prepare_cached("UPDATE claims SET heartbeat = ?1 WHERE host = ?2 AND pid = ?3")?
+                .execute(params![t, owner.host, owner.pid])?;
+            c.prepare_cached(
                 "UPDATE runs SET heartbeat = ?1 WHERE host = ?2 AND pid = ?3 AND start = ?4",
-                params![t, owner.host, owner.pid, owner.start as i64],
-            )
+            )?
+            .execute(params![t, owner.host, owner.pid, owner.start as i64])
             .map(drop)
         })
     }
 
-    /// Records a finished task and drops its claim, in one transaction. Call only after the
+    /// Records a finished task and drops its claim, in one transaction. Its statements are
+    /// prepared once per connection, like every statement run once per task. Call only after the
     /// artifact is durably in the store. The row is visible to every process at once and
     /// survives a killed process; it survives power loss after the next [`Index::sync`],
     /// which runs here when the oldest unsynced record is [`SYNC_EVERY`] old.
     pub fn record(&self, row: &ResultRow) -> Result<()> {
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
-            tx.execute(
+            tx.prepare_cached(
                 "INSERT OR REPLACE INTO results (key, stage, label, artifact, size, started, finished, host, pid, recorded)
                  VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+            )?
+            .execute(
                 params![
                     row.key.to_hex(),
                     row.stage,
@@ -858,13 +865,17 @@ impl Index {
                     now()
                 ],
             )?;
-            tx.execute(
+            tx.prepare_cached(
                 "INSERT INTO executions (key, stage, host, pid, started, finished) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            )?
+            .execute(
                 params![row.key.to_hex(), row.stage, row.host, row.pid, row.started, row.finished],
             )?;
             // Only our own claim: a process that took over a claim it judged stale keeps it.
-            tx.execute(
+            tx.prepare_cached(
                 "DELETE FROM claims WHERE key = ?1 AND host = ?2 AND pid = ?3",
+            )?
+            .execute(
                 params![row.key.to_hex(), row.host, row.pid],
             )?;
             tx.commit()
