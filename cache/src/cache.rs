@@ -1,7 +1,8 @@
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result, io};
-use crate::{Index, Store};
+use crate::index::INLINE_MAX;
+use crate::{Checked, ContentHash, Index, Recorded, ResultRow, Store};
 
 /// Set (to anything but `0`) to open every cache read-only, as if its directory were not
 /// writable. It exists because a process running as root writes through `chmod a-w`.
@@ -14,6 +15,8 @@ pub struct Cache {
     root: PathBuf,
     store: Store,
     index: Index,
+    /// Whether small artifacts go into the index (`false` over a scratch index).
+    inline: bool,
 }
 
 impl Cache {
@@ -53,6 +56,7 @@ impl Cache {
             root: root.to_path_buf(),
             store,
             index,
+            inline: true,
         })
     }
 
@@ -68,6 +72,7 @@ impl Cache {
             root: root.to_path_buf(),
             store,
             index,
+            inline: false,
         })
     }
 
@@ -89,6 +94,7 @@ impl Cache {
             root: root.to_path_buf(),
             store: Store::open_read_only(root),
             index: Index::open_read_only(&index_path)?,
+            inline: false,
         }))
     }
 
@@ -111,6 +117,79 @@ impl Cache {
     pub fn index(&self) -> &Index {
         &self.index
     }
+
+    /// Stores a finished task's artifact and records its result: bytes up to
+    /// [`INLINE_MAX`] in the index, in the same transaction as the row; larger ones in the
+    /// store (written, synced and renamed) before the row. A cache over another index (a
+    /// cluster worker's scratch index) keeps every artifact in the shared store, where the
+    /// coordinator can read it. `row` builds the result from the artifact's hash.
+    pub fn record(
+        &self,
+        bytes: &[u8],
+        row: impl FnOnce(ContentHash) -> ResultRow,
+    ) -> Result<ContentHash> {
+        if self.inline && bytes.len() <= INLINE_MAX {
+            let row = row(ContentHash::of(bytes));
+            self.index.record_inline(&row, bytes)?;
+            Ok(row.artifact)
+        } else {
+            let hash = self.store.put(bytes)?;
+            self.index.record(&row(hash))?;
+            Ok(hash)
+        }
+    }
+
+    /// An artifact's bytes, from the index or the store, checked against their hash.
+    pub fn get(&self, hash: &ContentHash) -> Result<Vec<u8>> {
+        match self.index.blob(hash)? {
+            Some(bytes) => checked(hash, bytes),
+            None => self.store.get(hash),
+        }
+    }
+
+    /// [`Store::check`] for an artifact as the index recorded it; an inline one is read
+    /// from the index and rehashed (it has no file, hence no stamp).
+    pub fn check(
+        &self,
+        recorded: &Recorded,
+        buf: &mut Vec<u8>,
+        now: std::time::SystemTime,
+    ) -> Result<Checked> {
+        if recorded.inline {
+            return match self.index.blob(&recorded.artifact)? {
+                Some(bytes) => checked(&recorded.artifact, bytes).map(|_| Checked::Hashed(None)),
+                None => Err(Error::Missing(recorded.artifact)),
+            };
+        }
+        self.store
+            .check(&recorded.artifact, recorded.stamp.as_ref(), buf, now)
+    }
+
+    /// Deletes an artifact (a corrupt one) wherever it is kept.
+    pub fn remove(&self, hash: &ContentHash) -> Result<()> {
+        self.index.remove_blob(hash)?;
+        self.store.remove(hash)
+    }
+
+    /// Every artifact, in the index and in the store, and its size in bytes.
+    pub fn objects(&self) -> Result<Vec<(ContentHash, u64)>> {
+        let mut all = self.index.blobs()?;
+        all.extend(self.store.list()?);
+        all.sort();
+        Ok(all)
+    }
+}
+
+/// `bytes` if they hash to `hash`.
+fn checked(hash: &ContentHash, bytes: Vec<u8>) -> Result<Vec<u8>> {
+    let actual = ContentHash::of(&bytes);
+    if actual != *hash {
+        return Err(Error::Corrupt {
+            expected: *hash,
+            actual,
+        });
+    }
+    Ok(bytes)
 }
 
 fn not_a_file(root: &Path) -> Result<()> {
@@ -162,6 +241,94 @@ fn writable(dir: &Path) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn row(key: &[u8], artifact: ContentHash, size: usize) -> ResultRow {
+        ResultRow {
+            key: crate::TaskKey::of(key),
+            stage: "s".into(),
+            label: "l".into(),
+            artifact,
+            size: size as u64,
+            started: 1.0,
+            finished: 2.0,
+            host: crate::Owner::current().host,
+            pid: std::process::id(),
+        }
+    }
+
+    #[test]
+    fn small_artifacts_live_in_the_index_large_ones_in_files_and_both_are_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Cache::open(dir.path()).unwrap();
+        let small = vec![7u8; 100];
+        let large = vec![9u8; INLINE_MAX + 1];
+        let hs = cache.record(&small, |h| row(b"small", h, 100)).unwrap();
+        let hl = cache
+            .record(&large, |h| row(b"large", h, large.len()))
+            .unwrap();
+        assert!(!cache.store().contains(&hs) && cache.store().contains(&hl));
+        assert_eq!(cache.get(&hs).unwrap(), small);
+        assert_eq!(cache.get(&hl).unwrap(), large);
+        let found = cache
+            .index()
+            .artifacts_of(&[crate::TaskKey::of(b"small"), crate::TaskKey::of(b"large")])
+            .unwrap();
+        assert_eq!(
+            found.iter().map(|r| r.unwrap().inline).collect::<Vec<_>>(),
+            [true, false]
+        );
+        let objects: Vec<ContentHash> = cache.objects().unwrap().into_iter().map(|o| o.0).collect();
+        assert!(objects.contains(&hs) && objects.contains(&hl) && objects.len() == 2);
+        let (mut buf, now) = (Vec::new(), std::time::SystemTime::now());
+        let small_rec = found[0].unwrap();
+        assert_eq!(
+            cache.check(&small_rec, &mut buf, now).unwrap(),
+            Checked::Hashed(None)
+        );
+
+        // One flipped byte in the index is caught by every reader.
+        cache
+            .index
+            .with(|c| c.execute("UPDATE blobs SET bytes = ?1", [vec![8u8; 100]]))
+            .unwrap();
+        assert!(matches!(cache.get(&hs), Err(Error::Corrupt { .. })));
+        assert!(matches!(
+            cache.check(&small_rec, &mut buf, now),
+            Err(Error::Corrupt { .. })
+        ));
+        cache.remove(&hs).unwrap();
+        assert!(matches!(
+            cache.check(&small_rec, &mut buf, now),
+            Err(Error::Missing(_))
+        ));
+
+        // A cluster worker's cache over a scratch index writes every artifact as a file.
+        let worker =
+            Cache::open_with_index(dir.path(), &dir.path().join("scratch.sqlite")).unwrap();
+        let h = worker.record(b"tiny", |h| row(b"w", h, 4)).unwrap();
+        assert!(worker.store().contains(&h));
+    }
+
+    #[test]
+    fn gc_drops_an_inline_artifact_with_the_last_result_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Cache::open(dir.path()).unwrap();
+        let h = cache.record(b"shared", |h| row(b"a", h, 6)).unwrap();
+        cache.record(b"shared", |h| row(b"b", h, 6)).unwrap();
+        let later = crate::now() + 3600.0;
+        let keep = [crate::TaskKey::of(b"a")].into();
+        cache
+            .index()
+            .forget_unreachable(&keep, &Default::default(), later)
+            .unwrap();
+        assert_eq!(cache.get(&h).unwrap(), b"shared", "still named by `a`");
+        cache
+            .index()
+            .forget_unreachable(&Default::default(), &Default::default(), later)
+            .unwrap();
+        assert!(cache.index().blob(&h).unwrap().is_none());
+        assert!(cache.objects().unwrap().is_empty());
+    }
 
     #[test]
     fn a_file_is_not_a_cache() {

@@ -10,7 +10,9 @@ use crate::error::{Error, Result, sql};
 use crate::owner::now;
 use crate::{ContentHash, FileStamp, Owner, TaskKey};
 
+mod blobs;
 mod jobs;
+pub use blobs::INLINE_MAX;
 pub use jobs::JobRow;
 
 /// Seconds without a heartbeat after which a claim held on another host is taken over.
@@ -62,6 +64,8 @@ pub struct Recorded {
     pub artifact: ContentHash,
     /// The stamp of its file when it last hashed right, if remembered.
     pub stamp: Option<FileStamp>,
+    /// Whether the bytes are in the index (`blobs`), not in a file of the store.
+    pub inline: bool,
 }
 
 /// The outcome of trying to claim a task.
@@ -150,7 +154,8 @@ CREATE TABLE IF NOT EXISTS tasks (
 CREATE TABLE IF NOT EXISTS results (
     key TEXT PRIMARY KEY, stage TEXT NOT NULL, label TEXT NOT NULL, artifact TEXT NOT NULL,
     size INTEGER NOT NULL, started REAL NOT NULL, finished REAL NOT NULL, host TEXT NOT NULL, pid INTEGER NOT NULL,
-    recorded REAL, stamp BLOB);
+    recorded REAL, stamp BLOB, inline INTEGER);
+CREATE TABLE IF NOT EXISTS blobs (hash TEXT PRIMARY KEY, bytes BLOB NOT NULL);
 CREATE TABLE IF NOT EXISTS claims (
     key TEXT PRIMARY KEY, host TEXT NOT NULL, pid INTEGER NOT NULL, start INTEGER NOT NULL, heartbeat REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS executions (
@@ -164,6 +169,41 @@ CREATE TABLE IF NOT EXISTS run_roots (
 CREATE TABLE IF NOT EXISTS jobs (
     key TEXT PRIMARY KEY, job TEXT NOT NULL, attempt INTEGER NOT NULL, submitted REAL NOT NULL);
 ";
+
+/// The result row, its execution log entry and the end of its claim, inside `tx`.
+/// `inline` says the artifact's bytes are in the `blobs` table rather than a file.
+fn insert_result(
+    tx: &rusqlite::Transaction<'_>,
+    row: &ResultRow,
+    inline: bool,
+) -> rusqlite::Result<()> {
+    let key = row.key.to_hex();
+    tx.prepare_cached(
+        "INSERT OR REPLACE INTO results (key, stage, label, artifact, size, started, finished, host, pid, recorded, inline)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)",
+    )?
+    .execute(params![
+        key,
+        row.stage,
+        row.label,
+        row.artifact.to_hex(),
+        row.size as i64,
+        row.started,
+        row.finished,
+        row.host,
+        row.pid,
+        now(),
+        inline.then_some(1i64)
+    ])?;
+    tx.prepare_cached(
+        "INSERT INTO executions (key, stage, host, pid, started, finished) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+    )?
+    .execute(params![key, row.stage, row.host, row.pid, row.started, row.finished])?;
+    // Only our own claim: a process that took over a claim it judged stale keeps it.
+    tx.prepare_cached("DELETE FROM claims WHERE key = ?1 AND host = ?2 AND pid = ?3")?
+        .execute(params![key, row.host, row.pid])?;
+    Ok(())
+}
 
 /// Adds a column (`name TYPE`) to a table of a cache made before it existed.
 fn add_column(conn: &Connection, table: &str, column: &str) -> rusqlite::Result<()> {
@@ -329,6 +369,7 @@ impl Index {
         add_column(&conn, "results", "recorded REAL")?;
         add_column(&conn, "runs", "roots BLOB")?;
         add_column(&conn, "results", "stamp BLOB")?;
+        add_column(&conn, "results", "inline INTEGER")?;
         Ok(conn)
     }
 
@@ -369,7 +410,10 @@ impl Index {
         self.read_only
     }
 
-    fn with<T>(&self, f: impl FnOnce(&mut Connection) -> rusqlite::Result<T>) -> Result<T> {
+    pub(crate) fn with<T>(
+        &self,
+        f: impl FnOnce(&mut Connection) -> rusqlite::Result<T>,
+    ) -> Result<T> {
         let mut conn = self.conn.lock().unwrap_or_else(|p| p.into_inner());
         f(&mut conn).map_err(|e| sql(&self.path, e))
     }
@@ -564,6 +608,12 @@ impl Index {
                     dropped += 1;
                 }
             }
+            // Inline artifacts go with the last result naming them, in the same
+            // transaction: a row and its blob are always committed together.
+            tx.execute(
+                "DELETE FROM blobs WHERE hash NOT IN (SELECT artifact FROM results)",
+                [],
+            )?;
             tx.commit()?;
             Ok(Forgotten {
                 dropped,
@@ -655,18 +705,20 @@ impl Index {
     pub fn artifacts_of(&self, keys: &[TaskKey]) -> Result<Vec<Option<Recorded>>> {
         // Parsed in place from SQLite's buffers: two allocations per key were a third of
         // the lookup.
-        let raw: Vec<Option<(Option<ContentHash>, Option<FileStamp>)>> = self.with(|c| {
+        type Raw = (Option<ContentHash>, Option<FileStamp>, bool);
+        let raw: Vec<Option<Raw>> = self.with(|c| {
             let tx = c.transaction()?;
             let found = {
-                let mut st =
-                    tx.prepare_cached("SELECT artifact, stamp FROM results WHERE key = ?1")?;
+                let mut st = tx
+                    .prepare_cached("SELECT artifact, stamp, inline FROM results WHERE key = ?1")?;
                 keys.iter()
                     .map(|k| {
                         let hex = blake3::Hash::from_bytes(k.0).to_hex();
                         st.query_row([hex.as_str()], |r| {
                             let artifact = r.get_ref(0)?.as_str().ok().and_then(|a| a.parse().ok());
                             let stamp = r.get_ref(1)?.as_blob_or_null()?.and_then(stamp_from);
-                            Ok((artifact, stamp))
+                            let inline = r.get::<_, Option<i64>>(2)?.is_some_and(|i| i != 0);
+                            Ok((artifact, stamp, inline))
                         })
                         .optional()
                     })
@@ -678,14 +730,18 @@ impl Index {
         raw.into_iter()
             .zip(keys)
             .map(|(row, k)| {
-                let Some((artifact, stamp)) = row else {
+                let Some((artifact, stamp, inline)) = row else {
                     return Ok(None);
                 };
                 let artifact = artifact.ok_or_else(|| Error::Metadata {
                     key: k.to_hex(),
                     msg: "bad artifact hash".into(),
                 })?;
-                Ok(Some(Recorded { artifact, stamp }))
+                Ok(Some(Recorded {
+                    artifact,
+                    stamp,
+                    inline,
+                }))
             })
             .collect()
     }
@@ -847,37 +903,7 @@ impl Index {
     pub fn record(&self, row: &ResultRow) -> Result<()> {
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
-            tx.prepare_cached(
-                "INSERT OR REPLACE INTO results (key, stage, label, artifact, size, started, finished, host, pid, recorded)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
-            )?
-            .execute(
-                params![
-                    row.key.to_hex(),
-                    row.stage,
-                    row.label,
-                    row.artifact.to_hex(),
-                    row.size as i64,
-                    row.started,
-                    row.finished,
-                    row.host,
-                    row.pid,
-                    now()
-                ],
-            )?;
-            tx.prepare_cached(
-                "INSERT INTO executions (key, stage, host, pid, started, finished) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
-            )?
-            .execute(
-                params![row.key.to_hex(), row.stage, row.host, row.pid, row.started, row.finished],
-            )?;
-            // Only our own claim: a process that took over a claim it judged stale keeps it.
-            tx.prepare_cached(
-                "DELETE FROM claims WHERE key = ?1 AND host = ?2 AND pid = ?3",
-            )?
-            .execute(
-                params![row.key.to_hex(), row.host, row.pid],
-            )?;
+            insert_result(&tx, row, false)?;
             tx.commit()
         })?;
         self.committed()
@@ -1316,6 +1342,7 @@ mod tests {
         let rec = |k: TaskKey, stamp| Recorded {
             artifact: own(k).artifact,
             stamp,
+            inline: false,
         };
         ix.record(&own(a)).unwrap();
         ix.record(&own(c)).unwrap();

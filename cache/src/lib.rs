@@ -12,7 +12,9 @@
 //!   given only its key), results (artifact hash, size, timings, host) and claims (which
 //!   live process is computing a task right now), and the root sets of runs in progress,
 //!   which `flow gc` never collects.
-//! - [`Cache`] bundles both under one directory.
+//! - [`Cache`] bundles both under one directory. Artifacts up to [`INLINE_MAX`] bytes are
+//!   kept in the index, committed with their result row ([`Cache::record`]); readers go
+//!   through [`Cache::get`], which finds either kind.
 //!
 //! ```
 //! let dir = tempfile::tempdir().unwrap();
@@ -35,7 +37,8 @@ pub use cache::{Cache, READ_ONLY_ENV};
 pub use error::{Error, Result};
 pub use hash::{ContentHash, TaskKey};
 pub use index::{
-    Claim, Forgotten, Index, JobRow, LiveRun, Recorded, ResultRow, STALE_AFTER_SECS, TaskRow,
+    Claim, Forgotten, INLINE_MAX, Index, JobRow, LiveRun, Recorded, ResultRow, STALE_AFTER_SECS,
+    TaskRow,
 };
 pub use owner::{Owner, now};
 pub use stamp::FileStamp;

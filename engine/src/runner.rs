@@ -210,9 +210,8 @@ impl Runner {
         if self.cached_artifact(&spec.key(), &spec.label)?.is_some() {
             return Ok(());
         }
-        let artifact = self.cache.store().put(bytes)?;
         let now = flow_cache::now();
-        self.cache.index().record(&ResultRow {
+        self.cache.record(bytes, |artifact| ResultRow {
             key: spec.key(),
             stage: spec.stage().to_string(),
             label: spec.label.clone(),
@@ -248,7 +247,7 @@ impl Runner {
         let Some(row) = self.cache.index().result(key)? else {
             return Ok(None);
         };
-        match self.cache.store().get(&row.artifact) {
+        match self.cache.get(&row.artifact) {
             Ok(bytes) => Ok(Some(bytes)),
             Err(e) => self.discard(key, label, &row.artifact, e).map(|()| None),
         }
@@ -277,12 +276,7 @@ impl Runner {
                             break;
                         };
                         if let Some(r) = row {
-                            let check = self.cache.store().check(
-                                &r.artifact,
-                                r.stamp.as_ref(),
-                                &mut buf,
-                                now,
-                            );
+                            let check = self.cache.check(r, &mut buf, now);
                             *checks[i].lock().unwrap_or_else(|p| p.into_inner()) = Some(check);
                         }
                     }
@@ -328,7 +322,7 @@ impl Runner {
                     label: label.to_string(),
                 });
                 self.cache.index().forget(key)?;
-                self.cache.store().remove(artifact)?;
+                self.cache.remove(artifact)?;
                 Ok(())
             }
             e => Err(e.into()),
@@ -459,8 +453,7 @@ impl Runner {
             }
         })?;
         let seconds = t0.elapsed().as_secs_f64();
-        let artifact = self.cache.store().put(&bytes)?;
-        self.cache.index().record(&ResultRow {
+        self.cache.record(&bytes, |artifact| ResultRow {
             key,
             stage: spec.stage().to_string(),
             label: spec.label.clone(),

@@ -204,11 +204,23 @@ fn corrupt_artifact_is_detected_and_recomputed() {
     let victim = dag.tasks().nth(7).unwrap().key();
     let hash: flow_engine::TaskKey = victim;
     let row = cache.index().result(&hash).unwrap().unwrap();
-    let path = cache.store().path_of(&row.artifact);
-    let mut bytes = std::fs::read(&path).unwrap();
-    bytes[0] ^= 0x01;
-    std::fs::write(&path, bytes).unwrap();
     drop(cache);
+    // A few bytes: kept in the index, not in a file of the store.
+    let db = rusqlite::Connection::open(dir.path().join("index.sqlite")).unwrap();
+    let mut bytes: Vec<u8> = db
+        .query_row(
+            "SELECT bytes FROM blobs WHERE hash = ?1",
+            [row.artifact.to_hex()],
+            |r| r.get(0),
+        )
+        .unwrap();
+    bytes[0] ^= 0x01;
+    db.execute(
+        "UPDATE blobs SET bytes = ?2 WHERE hash = ?1",
+        rusqlite::params![row.artifact.to_hex(), bytes],
+    )
+    .unwrap();
+    drop(db);
     let s = run(dir.path(), &dag, LocalExecutor::builder().jobs(2).build());
     assert_eq!(s.total().executed, 1, "{s:?}");
     assert_eq!(artifacts(dir.path(), &dag), before);

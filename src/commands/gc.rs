@@ -41,7 +41,7 @@ pub fn gc(a: GcArgs) -> Outcome {
         .iter()
         .filter(|r| r.stage == "retrain" && keep.contains(&r.key))
     {
-        if let Ok(bytes) = cache.store().get(&r.artifact)
+        if let Ok(bytes) = cache.get(&r.artifact)
             && let Ok(rr) = serde_json::from_slice::<flow_stages::stage::RetrainResult>(&bytes)
             && let Ok(k) = rr.policy_task.parse::<TaskKey>()
         {

@@ -148,10 +148,7 @@ pub fn report_files(
     let Some(row) = cache.index().result(report).map_err(anyhow::Error::from)? else {
         return Ok(None);
     };
-    let bytes = cache
-        .store()
-        .get(&row.artifact)
-        .map_err(anyhow::Error::from)?;
+    let bytes = cache.get(&row.artifact).map_err(anyhow::Error::from)?;
     serde_json::from_slice(&bytes)
         .context("decoding the report")
         .map(Some)

@@ -17,7 +17,7 @@ pub fn status(a: CacheOnly) -> Outcome {
         e.1 += r.size;
     }
     let named: HashSet<_> = results.iter().map(|r| r.artifact).collect();
-    let objects = cache.store().list().map_err(anyhow::Error::from)?;
+    let objects = cache.objects().map_err(anyhow::Error::from)?;
     let bytes: u64 = objects.iter().map(|(_, n)| n).sum();
     outln!(
         "cache {}: {}, {}",

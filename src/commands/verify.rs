@@ -19,7 +19,7 @@ pub fn verify(a: CacheOnly) -> Outcome {
     }
     let (mut bad, mut forgotten) = (0, 0);
     for (artifact, rows) in &by_artifact {
-        match cache.store().get(artifact) {
+        match cache.get(artifact) {
             Ok(_) => {}
             Err(e @ (flow_cache::Error::Corrupt { .. } | flow_cache::Error::Missing(_))) => {
                 bad += 1;
@@ -28,7 +28,7 @@ pub fn verify(a: CacheOnly) -> Outcome {
                     cache.index().forget(&r.key).map_err(anyhow::Error::from)?;
                     forgotten += 1;
                 }
-                let _ = cache.store().remove(artifact);
+                let _ = cache.remove(artifact);
             }
             // Unreadable is not corrupt: report it and leave the entry alone.
             Err(e) => {

@@ -275,8 +275,11 @@ fn status_and_verify_count_the_same_results_and_artifacts() {
         .iter()
         .filter(|r| r.artifact == victim.artifact)
         .count();
-    std::fs::write(cache.store().path_of(&victim.artifact), b"garbage").unwrap();
+    let artifact = victim.artifact;
     drop(cache);
+    super::util::tamper(&sb.path().join(".flow"), &artifact, |b| {
+        *b = b"garbage".to_vec()
+    });
     let out = sb.run(&["verify"]);
     let (verify, _) = text(&out);
     assert_eq!(out.status.code(), Some(1), "{verify}");

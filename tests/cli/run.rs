@@ -229,15 +229,15 @@ fn a_flipped_byte_is_detected_and_recomputed() {
     let want = results(sb.path(), "small");
     let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
     let rows = cache.index().all_results().unwrap();
+    drop(cache);
+    // A training (a few kilobytes: kept in the index) and the report (a file).
     for stage in ["train", "report"] {
         let row = rows.iter().find(|r| r.stage == stage).unwrap();
-        let path = cache.store().path_of(&row.artifact);
-        let mut bytes = std::fs::read(&path).unwrap();
-        let mid = bytes.len() / 2;
-        bytes[mid] ^= 0x20;
-        std::fs::write(&path, bytes).unwrap();
+        super::util::tamper(&sb.path().join(".flow"), &row.artifact, |b| {
+            let mid = b.len() / 2;
+            b[mid] ^= 0x20;
+        });
     }
-    drop(cache);
     let (_, err) = ok_run(&sb, &["run", "p.yaml", "-v"]);
     assert!(err.contains("corrupt"), "{err}");
     let j = run_json(sb.path(), "small");
@@ -258,11 +258,13 @@ fn a_flipped_byte_in_an_artifact_whose_stamp_is_remembered_is_still_detected() {
     ok_run(&sb, &["run", "p.yaml"]);
     let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
     let rows = cache.index().all_results().unwrap();
-    let row = rows.iter().find(|r| r.stage == "train").unwrap();
+    // The dataset: large enough to be a file of the store, and read by no task once
+    // everything is cached, so only the scan can find it damaged.
+    let row = rows.iter().find(|r| r.stage == "dataset").unwrap();
     let recorded = cache.index().artifacts_of(&[row.key]).unwrap();
     assert!(
-        recorded[0].is_some_and(|r| r.stamp.is_some()) || cfg!(not(unix)),
-        "the rerun remembered the training's stamp: {recorded:?}"
+        recorded[0].is_some_and(|r| !r.inline && (r.stamp.is_some() || cfg!(not(unix)))),
+        "the rerun remembered the dataset file's stamp: {recorded:?}"
     );
     let path = cache.store().path_of(&row.artifact);
     let mut bytes = std::fs::read(&path).unwrap();
@@ -273,7 +275,7 @@ fn a_flipped_byte_in_an_artifact_whose_stamp_is_remembered_is_still_detected() {
     let (_, err) = ok_run(&sb, &["run", "p.yaml", "-v"]);
     assert!(err.contains("corrupt"), "{err}");
     let j = run_json(sb.path(), "small");
-    assert_eq!(j["executed"]["train"], 1, "{j}");
+    assert_eq!(j["executed"]["dataset"], 1, "{j}");
     assert_eq!(results(sb.path(), "small"), want);
 }
 
@@ -410,8 +412,10 @@ fn show_status_verify_gc_dag_and_worker() {
     let cache = flow_cache::Cache::open(&sb.path().join(".flow")).unwrap();
     let k: flow_cache::TaskKey = key.parse().unwrap();
     let before = cache.index().result(&k).unwrap().unwrap().artifact;
-    std::fs::write(cache.store().path_of(&before), b"garbage").unwrap();
     drop(cache);
+    super::util::tamper(&sb.path().join(".flow"), &before, |b| {
+        *b = b"garbage".to_vec()
+    });
     let out = sb.run(&["verify"]);
     assert_eq!(
         out.status.code(),

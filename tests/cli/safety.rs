@@ -427,10 +427,9 @@ fn a_read_only_cache_serves_status_plan_verify_and_show_and_run_refuses() {
     let object = {
         let cache = flow_cache::Cache::open(&cache_dir).unwrap();
         let k: flow_cache::TaskKey = train.parse().unwrap();
-        let row = cache.index().result(&k).unwrap().unwrap();
-        cache.store().path_of(&row.artifact)
+        cache.index().result(&k).unwrap().unwrap().artifact
     };
-    std::fs::write(&object, b"garbage").unwrap();
+    super::util::tamper(&cache_dir, &object, |b| *b = b"garbage".to_vec());
 
     let check = |sb: &Sandbox, env: Option<(&str, &str)>| {
         let before = snapshot(&cache_dir);

@@ -52,3 +52,37 @@ pub fn text(o: &Output) -> (String, String) {
         String::from_utf8_lossy(&o.stderr).into_owned(),
     )
 }
+
+/// Rewrites an artifact's bytes with `edit`, wherever the cache keeps them: a file of the
+/// store, or (small artifacts) a row of the index's `blobs` table. What a failing disk or
+/// a stray write would do; a reader must notice.
+pub fn tamper(
+    cache_dir: &Path,
+    artifact: &flow_cache::ContentHash,
+    edit: impl FnOnce(&mut Vec<u8>),
+) {
+    let file = cache_dir
+        .join("objects")
+        .join(artifact.prefix())
+        .join(artifact.to_hex());
+    if file.is_file() {
+        let mut bytes = std::fs::read(&file).unwrap();
+        edit(&mut bytes);
+        std::fs::write(&file, bytes).unwrap();
+        return;
+    }
+    let db = rusqlite::Connection::open(cache_dir.join("index.sqlite")).unwrap();
+    let mut bytes: Vec<u8> = db
+        .query_row(
+            "SELECT bytes FROM blobs WHERE hash = ?1",
+            [artifact.to_hex()],
+            |r| r.get(0),
+        )
+        .expect("the artifact is neither a file nor an inline blob");
+    edit(&mut bytes);
+    db.execute(
+        "UPDATE blobs SET bytes = ?2 WHERE hash = ?1",
+        rusqlite::params![artifact.to_hex(), bytes],
+    )
+    .unwrap();
+}

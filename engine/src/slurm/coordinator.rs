@@ -350,7 +350,7 @@ impl<'a> Coordinator<'a> {
                 started,
                 finished,
             } => {
-                if let Err(e) = self.runner.cache().store().get(&artifact) {
+                if let Err(e) = self.runner.cache().get(&artifact) {
                     self.jobs.insert(*key, job);
                     let id = self.jobs[key].id.clone();
                     return self.job_failed(
@@ -649,7 +649,7 @@ impl<'a> Coordinator<'a> {
             // journal): its finished work counts.
             if let Some(m) = self.dir.read_marker(&key)?
                 && let Outcome::Done { artifact, .. } = &m.outcome
-                && self.runner.cache().store().get(artifact).is_ok()
+                && self.runner.cache().get(artifact).is_ok()
                 && self.claim(&key)?
             {
                 self.jobs.insert(

@@ -1,0 +1,85 @@
+//! Small artifacts kept in the index itself, committed in the same transaction as the
+//! result that names them.
+//!
+//! Most tasks of a grid write a few kilobytes (an evaluation, a bound, a true value), and
+//! a file per artifact cost more than the task: a new inode, two fsyncs (file and shard
+//! directory) and a rename, per task. In the index the bytes and their result row are one
+//! commit: a killed process loses neither, power loss loses both or neither (the WAL keeps
+//! a prefix of commits), and no row can name bytes that are not there. Larger artifacts
+//! (datasets, subsets, most trainings) stay files, read without holding the index.
+//!
+//! Readers rehash inline bytes exactly as they rehash files; `flow verify` checks both.
+
+use rusqlite::{OptionalExtension, TransactionBehavior, params};
+
+use super::{Index, ResultRow, insert_result};
+use crate::ContentHash;
+use crate::error::{Error, Result};
+
+/// Artifacts up to this size are kept in the index by [`crate::Cache::record`].
+pub const INLINE_MAX: usize = 64 * 1024;
+
+impl Index {
+    /// Records a finished task together with its artifact's bytes, in one transaction
+    /// (see [`Index::record`] for the rest).
+    pub fn record_inline(&self, row: &ResultRow, bytes: &[u8]) -> Result<()> {
+        self.with(|c| {
+            let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
+            tx.prepare_cached("INSERT OR IGNORE INTO blobs (hash, bytes) VALUES (?1, ?2)")?
+                .execute(params![row.artifact.to_hex(), bytes])?;
+            insert_result(&tx, row, true)?;
+            tx.commit()
+        })?;
+        self.committed()
+    }
+
+    /// The bytes of an inline artifact, unchecked; `None` if it is not inline. An index
+    /// made before inline artifacts existed, opened read-only, has none.
+    pub fn blob(&self, hash: &ContentHash) -> Result<Option<Vec<u8>>> {
+        let found = self.with(|c| {
+            c.prepare_cached("SELECT bytes FROM blobs WHERE hash = ?1")?
+                .query_row([hash.to_hex()], |r| r.get::<_, Vec<u8>>(0))
+                .optional()
+        });
+        match found {
+            Err(Error::Sql { error, .. }) if error.to_string().contains("no such table") => {
+                Ok(None)
+            }
+            other => other,
+        }
+    }
+
+    /// Deletes an inline artifact (found corrupt). Nothing is written to a read-only index.
+    pub fn remove_blob(&self, hash: &ContentHash) -> Result<()> {
+        if self.read_only {
+            return Ok(());
+        }
+        self.with(|c| {
+            c.prepare_cached("DELETE FROM blobs WHERE hash = ?1")?
+                .execute([hash.to_hex()])
+                .map(drop)
+        })
+    }
+
+    /// Every inline artifact and its size in bytes.
+    pub fn blobs(&self) -> Result<Vec<(ContentHash, u64)>> {
+        let rows: Vec<(String, i64)> = match self.with(|c| {
+            let mut st = c.prepare("SELECT hash, length(bytes) FROM blobs ORDER BY hash")?;
+            st.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect()
+        }) {
+            Err(Error::Sql { error, .. }) if error.to_string().contains("no such table") => {
+                Vec::new()
+            }
+            other => other?,
+        };
+        rows.into_iter()
+            .map(|(h, n)| {
+                let hash = h.parse().map_err(|_| Error::Metadata {
+                    key: h.clone(),
+                    msg: "bad blob hash".into(),
+                })?;
+                Ok((hash, n as u64))
+            })
+            .collect()
+    }
+}
