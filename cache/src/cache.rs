@@ -147,6 +147,17 @@ impl Cache {
         }
     }
 
+    /// [`Cache::get`] for an artifact as the index recorded it: only where it is kept.
+    pub fn read(&self, recorded: &Recorded) -> Result<Vec<u8>> {
+        if !recorded.inline {
+            return self.store.get(&recorded.artifact);
+        }
+        match self.index.blob(&recorded.artifact)? {
+            Some(bytes) => checked(&recorded.artifact, bytes),
+            None => Err(Error::Missing(recorded.artifact)),
+        }
+    }
+
     /// [`Store::check`] for an artifact as the index recorded it; an inline one is read
     /// from the index and rehashed (it has no file, hence no stamp).
     pub fn check(

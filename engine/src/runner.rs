@@ -244,12 +244,14 @@ impl Runner {
     /// The artifact of a finished task, verified. `None` if there is no result, or if the
     /// artifact is corrupt or missing (then the result is forgotten so it is recomputed).
     pub fn cached_artifact(&self, key: &TaskKey, label: &str) -> Result<Option<Vec<u8>>> {
-        let Some(row) = self.cache.index().result(key)? else {
+        let Some(recorded) = self.cache.index().artifacts_of(&[*key])?.pop().flatten() else {
             return Ok(None);
         };
-        match self.cache.get(&row.artifact) {
+        match self.cache.read(&recorded) {
             Ok(bytes) => Ok(Some(bytes)),
-            Err(e) => self.discard(key, label, &row.artifact, e).map(|()| None),
+            Err(e) => self
+                .discard(key, label, &recorded.artifact, e)
+                .map(|()| None),
         }
     }
 
