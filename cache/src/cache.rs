@@ -176,6 +176,18 @@ impl Cache {
             .check(&recorded.artifact, recorded.stamp.as_ref(), buf, now)
     }
 
+    /// Makes sure an artifact is also a file of the store: a cluster worker reads its
+    /// inputs from the shared store and never sees this index's inline artifacts.
+    pub fn to_file(&self, hash: &ContentHash) -> Result<()> {
+        if self.store.contains(hash) {
+            return Ok(());
+        }
+        match self.index.blob(hash)? {
+            Some(bytes) => self.store.put(&checked(hash, bytes)?).map(drop),
+            None => Ok(()), // a file that went missing: the worker says so
+        }
+    }
+
     /// Deletes an artifact (a corrupt one) wherever it is kept.
     pub fn remove(&self, hash: &ContentHash) -> Result<()> {
         self.index.remove_blob(hash)?;
@@ -313,7 +325,13 @@ mod tests {
             Err(Error::Missing(_))
         ));
 
-        // A cluster worker's cache over a scratch index writes every artifact as a file.
+        // A cluster worker's cache over a scratch index writes every artifact as a file,
+        // and reads its inputs from files: an inline one is written out for it.
+        let hs2 = cache.record(&[5u8; 10], |h| row(b"again", h, 10)).unwrap();
+        assert!(!cache.store().contains(&hs2));
+        cache.to_file(&hs2).unwrap();
+        assert!(cache.store().contains(&hs2));
+        assert_eq!(cache.store().get(&hs2).unwrap(), [5u8; 10]);
         let worker =
             Cache::open_with_index(dir.path(), &dir.path().join("scratch.sqlite")).unwrap();
         let h = worker.record(b"tiny", |h| row(b"w", h, 4)).unwrap();

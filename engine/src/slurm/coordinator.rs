@@ -709,6 +709,8 @@ impl<'a> Coordinator<'a> {
                     spec.label
                 ))
             })?;
+            // The worker reads its inputs from the shared store's files.
+            self.runner.cache().to_file(&row.artifact)?;
             artifacts.insert(*i, row.artifact);
         }
         Ok(TaskDescription {
