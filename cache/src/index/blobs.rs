@@ -16,8 +16,11 @@ use super::{Index, ResultRow, insert_result};
 use crate::ContentHash;
 use crate::error::{Error, Result};
 
-/// Artifacts up to this size are kept in the index by [`crate::Cache::record`].
-pub const INLINE_MAX: usize = 64 * 1024;
+/// Artifacts up to this size are kept in the index by [`crate::Cache::record`]. A run's
+/// scan rehashes inline artifacts (they have no file, hence no stamp), so the bound keeps
+/// that small: evaluations, bounds and true values (a few kilobytes) are inline; tabular
+/// trainings of the paper's grid (20 to 360 KB) mostly stay files.
+pub const INLINE_MAX: usize = 16 * 1024;
 
 impl Index {
     /// Records a finished task together with its artifact's bytes, in one transaction
