@@ -34,10 +34,14 @@ pub fn worker(a: WorkerArgs) -> Outcome {
         }
         flow_stages::algo::kill_running_commands();
     });
-    let marker = run_worker(root, &key, Arc::new(flow_stages::stage::registry()), cancel)
-        .map_err(|e| Failure::Other(e.into()))?;
+    let (marker, computed) =
+        run_worker(root, &key, Arc::new(flow_stages::stage::registry()), cancel)
+            .map_err(|e| Failure::Other(e.into()))?;
     let job = marker.job.as_deref().unwrap_or("-");
     match &marker.outcome {
+        Ended::Done { .. } if !computed => {
+            outln!("found {} already done by job {job}", key.to_hex())
+        }
         Ended::Done { .. } => outln!("executed {} job {job}", key.to_hex()),
         Ended::Needs { tasks } => {
             let labels: Vec<&str> = tasks.iter().map(|t| t.label.as_str()).collect();

@@ -329,6 +329,16 @@ impl<'a> Coordinator<'a> {
         };
         let job = &self.jobs[key];
         match &m.job {
+            // Another job of the task finished it (one a killed coordinator submitted and
+            // never journaled): its verified result is the task's result.
+            Some(j)
+                if *j != job.id
+                    && matches!(&m.outcome, Outcome::Done { artifact, .. }
+                        if self.runner.cache().get(artifact).is_ok()) =>
+            {
+                tracing::debug!(task = %key.short(), "job {j} finished the task of job {}", job.id);
+                Ok(Some(m))
+            }
             Some(j) if *j != job.id => {
                 tracing::debug!(task = %key.short(), "ignoring the marker of job {j}, not {}", job.id);
                 Ok(None)

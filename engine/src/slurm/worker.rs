@@ -19,14 +19,41 @@ use crate::stage::StageRegistry;
 /// A task the stage asks for at run time that is not among them is handed back in the
 /// marker ([`Outcome::Needs`]) for the coordinator to schedule.
 ///
+/// Two jobs of one task can exist: a coordinator killed while `sbatch` ran never
+/// journaled the job it submitted, and the next coordinator submits the task again. So
+/// a worker holds the task's lock file (`<cache>/slurm/done/<key>.lock`) while it works,
+/// and a worker that finds the task already done by another job (a `Done` marker whose
+/// artifact is in the store and hashes right) does not compute it again: it returns that
+/// marker, and `false` for "computed here".
+///
 /// An `Err` means no marker could be written (no description, an unwritable cache).
 pub fn run_worker(
     cache_root: &Path,
     key: &TaskKey,
     registry: Arc<StageRegistry>,
     cancel: Arc<AtomicBool>,
-) -> Result<Marker> {
+) -> Result<(Marker, bool)> {
     let dir = SlurmDir::new(cache_root);
+    let lock_path = dir.marker(key).with_extension("lock");
+    if let Some(parent) = lock_path.parent() {
+        std::fs::create_dir_all(parent).map_err(|e| super::files::io_error(parent, e))?;
+    }
+    let lock = std::fs::File::options()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&lock_path)
+        .map_err(|e| super::files::io_error(&lock_path, e))?;
+    lock.lock()
+        .map_err(|e| super::files::io_error(&lock_path, e))?;
+    if let Some(m) = dir.read_marker(key)?
+        && let Outcome::Done { artifact, .. } = &m.outcome
+        && flow_cache::Store::open_read_only(cache_root)
+            .get(artifact)
+            .is_ok()
+    {
+        return Ok((m, false));
+    }
     let desc = dir.read_description(key)?;
     let spec = desc.spec()?;
     let scratch = tempfile::Builder::new()
@@ -100,7 +127,8 @@ pub fn run_worker(
         outcome,
     };
     dir.write_marker(&marker)?;
-    Ok(marker)
+    drop(lock);
+    Ok((marker, true))
 }
 
 /// `1234_5` for an array element, `1234` for a plain job, from Slurm's environment.
