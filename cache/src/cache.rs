@@ -2,6 +2,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result, io};
 use crate::index::INLINE_MAX;
+use crate::store::hashes_to;
 use crate::{Checked, ContentHash, Index, Recorded, ResultRow, Store};
 
 /// Set (to anything but `0`) to open every cache read-only, as if its directory were not
@@ -142,7 +143,7 @@ impl Cache {
     /// An artifact's bytes, from the index or the store, checked against their hash.
     pub fn get(&self, hash: &ContentHash) -> Result<Vec<u8>> {
         match self.index.blob(hash)? {
-            Some(bytes) => checked(hash, bytes),
+            Some(bytes) => hashes_to(hash, &bytes).map(|()| bytes),
             None => self.store.get(hash),
         }
     }
@@ -153,7 +154,7 @@ impl Cache {
             return self.store.get(&recorded.artifact);
         }
         match self.index.blob(&recorded.artifact)? {
-            Some(bytes) => checked(&recorded.artifact, bytes),
+            Some(bytes) => hashes_to(&recorded.artifact, &bytes).map(|()| bytes),
             None => Err(Error::Missing(recorded.artifact)),
         }
     }
@@ -167,10 +168,7 @@ impl Cache {
         now: std::time::SystemTime,
     ) -> Result<Checked> {
         if recorded.inline {
-            return match self.index.blob(&recorded.artifact)? {
-                Some(bytes) => checked(&recorded.artifact, bytes).map(|_| Checked::Hashed(None)),
-                None => Err(Error::Missing(recorded.artifact)),
-            };
+            return self.read(recorded).map(|_| Checked::Hashed(None));
         }
         self.store
             .check(&recorded.artifact, recorded.stamp.as_ref(), buf, now)
@@ -183,7 +181,10 @@ impl Cache {
             return Ok(());
         }
         match self.index.blob(hash)? {
-            Some(bytes) => self.store.put(&checked(hash, bytes)?).map(drop),
+            Some(bytes) => {
+                hashes_to(hash, &bytes)?;
+                self.store.put(&bytes).map(drop)
+            }
             None => Ok(()), // a file that went missing: the worker says so
         }
     }
@@ -201,18 +202,6 @@ impl Cache {
         all.sort();
         Ok(all)
     }
-}
-
-/// `bytes` if they hash to `hash`.
-fn checked(hash: &ContentHash, bytes: Vec<u8>) -> Result<Vec<u8>> {
-    let actual = ContentHash::of(&bytes);
-    if actual != *hash {
-        return Err(Error::Corrupt {
-            expected: *hash,
-            actual,
-        });
-    }
-    Ok(bytes)
 }
 
 fn not_a_file(root: &Path) -> Result<()> {

@@ -160,20 +160,8 @@ impl Store {
     /// Reads an object and checks that its bytes still hash to its name.
     pub fn get(&self, hash: &ContentHash) -> Result<Vec<u8>> {
         let path = self.path_of(hash);
-        let bytes = match fs::read(&path) {
-            Ok(b) => b,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                return Err(Error::Missing(*hash));
-            }
-            Err(error) => return Err(Error::Io { path, error }),
-        };
-        let actual = ContentHash::of(&bytes);
-        if actual != *hash {
-            return Err(Error::Corrupt {
-                expected: *hash,
-                actual,
-            });
-        }
+        let bytes = fs::read(&path).map_err(|e| read_error(hash, path, e))?;
+        hashes_to(hash, &bytes)?;
         Ok(bytes)
     }
 
@@ -191,30 +179,18 @@ impl Store {
     ) -> Result<Checked> {
         use std::io::Read;
         let path = self.path_of(hash);
-        let missing = |error: std::io::Error, path: PathBuf| {
-            if error.kind() == std::io::ErrorKind::NotFound {
-                Error::Missing(*hash)
-            } else {
-                Error::Io { path, error }
-            }
-        };
+        let missing = |e| read_error(hash, path.clone(), e);
         if let Some(known) = known {
-            let meta = fs::metadata(&path).map_err(|e| missing(e, path.clone()))?;
+            let meta = fs::metadata(&path).map_err(missing)?;
             if FileStamp::of(&meta).as_ref() == Some(known) {
                 return Ok(Checked::Unchanged);
             }
         }
-        let mut f = File::open(&path).map_err(|e| missing(e, path.clone()))?;
+        let mut f = File::open(&path).map_err(missing)?;
         let stamp = f.metadata().ok().as_ref().and_then(FileStamp::of);
         buf.clear();
-        f.read_to_end(buf).map_err(|e| missing(e, path.clone()))?;
-        let actual = ContentHash::of(buf);
-        if actual != *hash {
-            return Err(Error::Corrupt {
-                expected: *hash,
-                actual,
-            });
-        }
+        f.read_to_end(buf).map_err(missing)?;
+        hashes_to(hash, buf)?;
         Ok(Checked::Hashed(stamp.filter(|s| s.settled(now))))
     }
 
@@ -256,6 +232,27 @@ impl Store {
         }
         out.sort();
         Ok(out)
+    }
+}
+
+/// `Ok` if `bytes` hash to `hash`; else the corruption, for every reader of the cache.
+pub(crate) fn hashes_to(hash: &ContentHash, bytes: &[u8]) -> Result<()> {
+    let actual = ContentHash::of(bytes);
+    if actual != *hash {
+        return Err(Error::Corrupt {
+            expected: *hash,
+            actual,
+        });
+    }
+    Ok(())
+}
+
+/// An object that could not be read: missing, or an I/O error on its path.
+fn read_error(hash: &ContentHash, path: PathBuf, error: std::io::Error) -> Error {
+    if error.kind() == std::io::ErrorKind::NotFound {
+        Error::Missing(*hash)
+    } else {
+        Error::Io { path, error }
     }
 }
 

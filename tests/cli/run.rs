@@ -266,12 +266,12 @@ fn a_flipped_byte_in_an_artifact_whose_stamp_is_remembered_is_still_detected() {
         recorded[0].is_some_and(|r| !r.inline && (r.stamp.is_some() || cfg!(not(unix)))),
         "the rerun remembered the dataset file's stamp: {recorded:?}"
     );
-    let path = cache.store().path_of(&row.artifact);
-    let mut bytes = std::fs::read(&path).unwrap();
-    let mid = bytes.len() / 2;
-    bytes[mid] ^= 0x20;
-    std::fs::write(&path, bytes).unwrap();
+    let artifact = row.artifact;
     drop(cache);
+    super::util::tamper(&sb.path().join(".flow"), &artifact, |b| {
+        let mid = b.len() / 2;
+        b[mid] ^= 0x20;
+    });
     let (_, err) = ok_run(&sb, &["run", "p.yaml", "-v"]);
     assert!(err.contains("corrupt"), "{err}");
     let j = run_json(sb.path(), "small");
