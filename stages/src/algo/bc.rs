@@ -9,11 +9,16 @@
 //! every observation and the mask is applied again per observation, using the mean
 //! behaviour probabilities logged at that observation (unseen observations keep the
 //! unmasked network output). TutorBot gets the unmasked network.
+//!
+//! Version 3: the fit is a `pretrain` task ([`pretraining`], `super::pretrain`), the
+//! same one `bc_pois` and `bc_mini_pois` of the same widths, epochs, safety and learning
+//! rate start from; its random stream is that task's.
 
 use ndarray::{Array2, ArrayView1, ArrayViewMut1, Axis, Slice};
 use rand_chacha::ChaCha20Rng;
 
 use super::params::BcParams;
+use super::pretrain::{Pretraining, Targets};
 use crate::data::{Activation, Dataset, Policy};
 use crate::error::{Error, Result};
 use crate::nn::{
@@ -137,24 +142,6 @@ pub(crate) fn fit_softmax_distinct(
     net
 }
 
-/// Trains a BC network on `tr`: [`fit_softmax_distinct`] towards the safety-masked
-/// behaviour distribution of every row.
-pub(crate) fn fit(
-    hidden: &[usize],
-    epochs: usize,
-    safety: f64,
-    lr: f64,
-    batch: usize,
-    tr: &Transitions,
-    rng: &mut ChaCha20Rng,
-) -> Mlp {
-    let mut targets = Array2::zeros((tr.len(), tr.n_actions));
-    for (b, t) in tr.behavior.rows().into_iter().zip(targets.rows_mut()) {
-        safe_behavior(b, safety, t);
-    }
-    fit_softmax_distinct(&targets, hidden, epochs, lr, batch, tr, rng)
-}
-
 /// Mean logged behaviour row per tabular observation, `(n_obs, n_actions)`, and whether
 /// each observation was seen.
 pub(crate) fn observed_behavior(tr: &Transitions, n_obs: usize) -> (Array2<f64>, Vec<bool>) {
@@ -221,9 +208,21 @@ pub(crate) fn checked(policy: Policy, data: &Dataset, algo: &'static str) -> Res
 }
 
 /// Trains `bc` on `data`.
-pub(crate) fn train(p: &BcParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+/// BC's softmax fit: towards the safe behaviour probabilities, BC's own batch.
+pub(crate) fn pretraining(p: &BcParams, seed: u32) -> Pretraining {
+    Pretraining {
+        targets: Targets::Behavior { safety: p.safety },
+        hidden: p.hidden.clone(),
+        epochs: p.epochs,
+        lr: p.lr,
+        batch: p.batch,
+        seed,
+    }
+}
+
+/// BC is its [`pretraining`] masked: the network comes fitted.
+pub(crate) fn train(p: &BcParams, data: &Dataset, net: Mlp) -> Result<Policy> {
     let tr = Transitions::from_dataset(data, "bc")?;
-    let net = fit(&p.hidden, p.epochs, p.safety, p.lr, p.batch, &tr, rng);
     let policy = masked_policy(&net, data, &tr, p.safety)?;
     checked(policy, data, "bc")
 }
@@ -233,6 +232,11 @@ pub(crate) mod tests {
     use super::*;
     use crate::data::{DomainKind, Step, Trajectory};
     use rand::{Rng, SeedableRng};
+
+    /// BC in one random stream: the fit drawn from `rng`, as `algo::train` runs it.
+    fn train(p: &BcParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+        super::train(p, data, pretraining(p, 0).fit(data, rng)?)
+    }
 
     /// Behaviour of the synthetic two-state problem: state 0 prefers action 0 (0.7),
     /// state 1 prefers action 1 (0.8) and rarely takes action 0 (0.005).

@@ -22,13 +22,17 @@
 //!
 //! Versions: 2 (MBS-QI 3) runs every network pass once per distinct observation
 //! ([`fit_q`]); the maths is version 1's (MBS-QI 2), the summation order of the gradients
-//! is not, so trained networks differ in the last bits.
+//! is not, so trained networks differ in the last bits. 3 (MBS-QI 4) fits G in a
+//! `pretrain` task of its own ([`g_pretraining`]), seeded from that task's key and shared
+//! by the pairs that differ only in `threshold` (and `beta`); Q's initialisation and
+//! shuffles come from the training's stream.
 
 use ndarray::{Array2, ArrayView1, ArrayView2};
 use rand_chacha::ChaCha20Rng;
 
-use super::bc::{ACTIVATION, fit_softmax_distinct};
+use super::bc::ACTIVATION;
 use super::params::BcqParams;
+use super::pretrain::{Pretraining, Targets};
 use crate::data::{Dataset, Policy};
 use crate::error::Result;
 use crate::nn::{
@@ -130,6 +134,7 @@ pub(crate) fn greedy_table(q: &Array2<f64>, mask: &Array2<bool>) -> Array2<f64> 
 }
 
 /// One-hot rows of the logged actions, `(n, n_actions)`: G's cross-entropy targets.
+#[cfg(test)]
 fn onehot_actions(tr: &Transitions) -> Array2<f64> {
     let mut onehot = Array2::zeros((tr.len(), tr.n_actions));
     for (i, &a) in tr.actions.iter().enumerate() {
@@ -163,12 +168,12 @@ fn td_targets(
     }
 }
 
-/// Trains G and Q on `tr`. With a `clip` (MBS-QI), the target of a row whose next row is
-/// `j` uses `max_{a' allowed}` of `Q'(s_j, a')` where `a'` is familiar at row `j` and
-/// `clip.floor` where it is not.
+/// Trains Q on `tr` from the fitted G ([`g_pretraining`]). With a `clip` (MBS-QI), the
+/// target of a row whose next row is `j` uses `max_{a' allowed}` of `Q'(s_j, a')` where
+/// `a'` is familiar at row `j` and `clip.floor` where it is not.
 ///
-/// Every network pass runs once per distinct input ([`crate::nn::DistinctBatch`]): G is
-/// fitted by [`fit_softmax_distinct`], G's probabilities and the target network's values
+/// Every network pass runs once per distinct input ([`crate::nn::DistinctBatch`]): G's
+/// probabilities and the target network's values
 /// are computed once per distinct observation of the data, and each Q minibatch's TD
 /// gradient is summed onto its distinct inputs (in batch row order) before one backward
 /// pass. The same shuffles, minibatches, targets and Adam steps as the per-row loop of
@@ -177,19 +182,11 @@ pub(crate) fn fit_q(
     p: &QParams,
     tr: &Transitions,
     clip: Option<Clip<'_>>,
+    g: Mlp,
     rng: &mut ChaCha20Rng,
 ) -> Result<QNets> {
     let n = tr.len();
     let na = tr.n_actions;
-    let g = fit_softmax_distinct(
-        &onehot_actions(tr),
-        &p.hidden,
-        p.epochs,
-        p.lr,
-        p.batch,
-        tr,
-        rng,
-    );
     let ids = InputIds::new(tr.x.view());
     let nd = ids.n_distinct();
     let xd = ids.distinct_rows(tr.x.view());
@@ -263,8 +260,32 @@ pub(crate) fn q_policy(
     Ok(table_policy(greedy_table(&qv, &mask)))
 }
 
-/// Trains `bcq` on `data`.
-pub(crate) fn train(p: &BcqParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+/// G's fit, shared by every BCQ and MBS-QI pair of the same widths, epochs, learning rate
+/// and batch: the `threshold` and MBS-QI's `beta` act only after it.
+pub(crate) fn g_pretraining(
+    hidden: &[usize],
+    epochs: usize,
+    lr: f64,
+    batch: usize,
+    seed: u32,
+) -> Pretraining {
+    Pretraining {
+        targets: Targets::Actions,
+        hidden: hidden.to_vec(),
+        epochs,
+        lr,
+        batch,
+        seed,
+    }
+}
+
+/// Trains `bcq` on `data` from its fitted G ([`g_pretraining`]).
+pub(crate) fn train(
+    p: &BcqParams,
+    data: &Dataset,
+    g: Mlp,
+    rng: &mut ChaCha20Rng,
+) -> Result<Policy> {
     let tr = Transitions::from_dataset(data, "bcq")?;
     let qp = QParams {
         hidden: p.hidden.clone(),
@@ -273,7 +294,7 @@ pub(crate) fn train(p: &BcqParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Res
         lr: p.lr,
         batch: p.batch,
     };
-    let nets = fit_q(&qp, &tr, None, rng)?;
+    let nets = fit_q(&qp, &tr, None, g, rng)?;
     let policy = q_policy(&nets, data, p.threshold, None)?;
     super::bc::checked(policy, data, "bcq")
 }
@@ -284,6 +305,23 @@ mod tests {
     use crate::algo::bc::tests::{sepsis_like, synthetic};
     use ndarray::array;
     use rand::SeedableRng;
+
+    /// BCQ in one random stream: G fitted from `rng` first, as `algo::train` runs it.
+    fn train(p: &BcqParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+        let g = g_pretraining(&p.hidden, p.epochs, p.lr, p.batch, 0).fit(data, rng)?;
+        super::train(p, data, g, rng)
+    }
+
+    /// [`super::fit_q`] in one random stream.
+    fn fit_q(
+        p: &QParams,
+        tr: &Transitions,
+        clip: Option<Clip<'_>>,
+        rng: &mut ChaCha20Rng,
+    ) -> Result<QNets> {
+        let g = g_pretraining(&p.hidden, p.epochs, p.lr, p.batch, 0).fit_transitions(tr, rng);
+        super::fit_q(p, tr, clip, g, rng)
+    }
 
     fn params() -> BcqParams {
         BcqParams {

@@ -37,6 +37,9 @@
 //! (`mu_hat >= beta`) at each observation, the argmax of `zeta o Q` with clipped actions
 //! at `V_min`, or over the allowed ones where none is familiar (there every action is
 //! worth `V_min` and Q breaks the tie). TutorBot exports the Q network as `bcq` does.
+//!
+//! Version 4: G is BCQ's shared `pretrain` fit (`bcq` module doc), so pairs that differ
+//! only in `threshold` or `beta` start Q from the same G.
 
 use ndarray::Array2;
 use rand_chacha::ChaCha20Rng;
@@ -45,7 +48,7 @@ use super::bcq::{Clip, GAMMA, QParams, fit_q, q_policy};
 use super::params::MbsqiParams;
 use crate::data::{Dataset, DomainKind, Policy};
 use crate::error::Result;
-use crate::nn::Transitions;
+use crate::nn::{Mlp, Transitions};
 
 /// Kernel bandwidth in standard deviations of each feature (continuous domains).
 pub(crate) const BANDWIDTH: f64 = 0.5;
@@ -103,8 +106,13 @@ pub(crate) fn return_floor(domain: DomainKind, tr: &Transitions) -> f64 {
     to_go.into_iter().fold(known, f64::min)
 }
 
-/// Trains `mbsqi` on `data`.
-pub(crate) fn train(p: &MbsqiParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+/// Trains `mbsqi` on `data` from its fitted G (`bcq::g_pretraining`, shared with BCQ).
+pub(crate) fn train(
+    p: &MbsqiParams,
+    data: &Dataset,
+    g: Mlp,
+    rng: &mut ChaCha20Rng,
+) -> Result<Policy> {
     let tr = Transitions::from_dataset(data, "mbsqi")?;
     let qp = QParams {
         hidden: p.hidden.clone(),
@@ -129,7 +137,7 @@ pub(crate) fn train(p: &MbsqiParams, data: &Dataset, rng: &mut ChaCha20Rng) -> R
         familiar: &familiar,
         floor: return_floor(data.domain, &tr),
     };
-    let nets = fit_q(&qp, &tr, Some(clip), rng)?;
+    let nets = fit_q(&qp, &tr, Some(clip), g, rng)?;
     let policy = q_policy(&nets, data, p.threshold, obs_familiar.as_ref())?;
     super::bc::checked(policy, data, "mbsqi")
 }
@@ -140,6 +148,13 @@ mod tests {
     use crate::algo::bc::tests::{sepsis_like, synthetic};
     use crate::data::{DomainKind, Step, Trajectory};
     use rand::SeedableRng;
+
+    /// MBS-QI in one random stream: G fitted from `rng` first, as `algo::train` runs it.
+    fn train(p: &MbsqiParams, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+        let g = crate::algo::bcq::g_pretraining(&p.hidden, p.epochs, p.lr, p.batch, 0)
+            .fit(data, rng)?;
+        super::train(p, data, g, rng)
+    }
 
     fn params(beta: f64) -> MbsqiParams {
         MbsqiParams {

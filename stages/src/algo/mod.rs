@@ -26,6 +26,7 @@ mod mopo;
 mod params;
 mod pmdp;
 mod pois;
+pub mod pretrain;
 
 use rand_chacha::ChaCha20Rng;
 use serde::{Deserialize, Serialize};
@@ -41,6 +42,8 @@ pub use params::{
 
 use crate::data::{Dataset, Policy};
 use crate::error::Result;
+use crate::nn::Mlp;
+pub use pretrain::{Pretraining, Targets};
 
 /// Declares every algorithm: its enum variant (with the parameter type), the name users
 /// write, its implementation version and the function that trains it.
@@ -111,38 +114,92 @@ macro_rules! algorithms {
             }
         }
 
-        /// Trains one AH pair on `data`. `command` pairs need a [`CommandContext`] and go
+        /// Trains one AH pair on `data` from its fitted [`AlgoConfig::pretraining`]
+        /// (`None` when it has none). `command` pairs need a [`CommandContext`] and go
         /// through [`train_command`]; passing one here is an error.
-        pub fn train(cfg: &AlgoConfig, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
-            match cfg { $(AlgoConfig::$variant(p) => ($train)(p, data, rng),)* }
+        pub fn train_from(
+            cfg: &AlgoConfig,
+            data: &Dataset,
+            pretrained: Option<Mlp>,
+            rng: &mut ChaCha20Rng,
+        ) -> Result<Policy> {
+            if cfg.pretraining(0).is_some() != pretrained.is_some() {
+                return Err(crate::Error::Algo {
+                    algo: cfg.name(),
+                    msg: match pretrained {
+                        Some(_) => "has no pretraining, but was given a pretrained network",
+                        None => "starts from its pretrained network, and none was given",
+                    }
+                    .into(),
+                });
+            }
+            match cfg { $(AlgoConfig::$variant(p) => ($train)(p, data, pretrained, rng),)* }
         }
     };
 }
 
+// `train` gets `(params, data, pretrained network, rng)`; the network is there exactly
+// when `AlgoConfig::pretraining` (below) gives the pair a fit, which `train_from` checks.
 algorithms! {
     /// Behaviour cloning.
-    Bc(BcParams) = "bc", version "2", train bc::train;
+    Bc(BcParams) = "bc", version "3",
+        train |p, d, g: Option<Mlp>, _| bc::train(p, d, g.expect("checked"));
     /// Discrete batch-constrained Q-learning.
-    Bcq(BcqParams) = "bcq", version "2", train bcq::train;
+    Bcq(BcqParams) = "bcq", version "3",
+        train |p, d, g: Option<Mlp>, r| bcq::train(p, d, g.expect("checked"), r);
     /// BCQ with state clipping.
-    Mbsqi(MbsqiParams) = "mbsqi", version "3", train mbsqi::train;
+    Mbsqi(MbsqiParams) = "mbsqi", version "4",
+        train |p, d, g: Option<Mlp>, r| mbsqi::train(p, d, g.expect("checked"), r);
     /// Policy optimisation through importance sampling.
     Pois(PoisParams) = "pois", version "2",
-        train |p, d, r| pois::train(p, pois::Init::Random, d, r);
+        train |p, d, _, r| pois::train(p, pois::Start::Random, d, r);
     /// BC initialisation, then POIS.
-    BcPois(PoisParams) = "bc_pois", version "2",
-        train |p, d, r| pois::train(p, pois::Init::Bc, d, r);
+    BcPois(PoisParams) = "bc_pois", version "3",
+        train |p, d, g: Option<Mlp>, r| pois::train(p, pois::Start::Bc(g.expect("checked")), d, r);
     /// BC initialisation, then POIS on minibatches of trajectories.
-    BcMiniPois(PoisParams) = "bc_mini_pois", version "2",
-        train |p, d, r| pois::train(p, pois::Init::Bc, d, r);
+    BcMiniPois(PoisParams) = "bc_mini_pois", version "3",
+        train |p, d, g: Option<Mlp>, r| pois::train(p, pois::Start::Bc(g.expect("checked")), d, r);
     /// Pessimistic ensemble MDP.
-    Pmdp(PmdpParams) = "pmdp", version "2", train pmdp::train;
+    Pmdp(PmdpParams) = "pmdp", version "2", train |p, d, _, r| pmdp::train(p, d, r);
     /// Model-based offline policy optimisation.
-    Mopo(MopoParams) = "mopo", version "1", train mopo::train;
+    Mopo(MopoParams) = "mopo", version "1", train |p, d, _, r| mopo::train(p, d, r);
     /// Chain MDP horizon planner.
-    Horizon(HorizonParams) = "horizon", version "1", train horizon::train;
+    Horizon(HorizonParams) = "horizon", version "1", train |p, d, _, r| horizon::train(p, d, r);
     /// External program.
-    Command(CommandParams) = "command", version "1", train refuse_command;
+    Command(CommandParams) = "command", version "1", train |p, d, _, r| refuse_command(p, d, r);
+}
+
+impl AlgoConfig {
+    /// The softmax fit this pair starts from, if any: a `pretrain` task of its own, shared
+    /// by every pair with the same fit on the same subset (module [`pretrain`]). `seed` is
+    /// the training's retrain seed (`TrainParams::seed`).
+    pub fn pretraining(&self, seed: u32) -> Option<Pretraining> {
+        match self {
+            AlgoConfig::Bc(p) => Some(bc::pretraining(p, seed)),
+            AlgoConfig::BcPois(p) | AlgoConfig::BcMiniPois(p) => {
+                Some(pois::bc_pretraining(p, seed))
+            }
+            AlgoConfig::Bcq(p) => {
+                Some(bcq::g_pretraining(&p.hidden, p.epochs, p.lr, p.batch, seed))
+            }
+            AlgoConfig::Mbsqi(p) => {
+                Some(bcq::g_pretraining(&p.hidden, p.epochs, p.lr, p.batch, seed))
+            }
+            AlgoConfig::Pois(_)
+            | AlgoConfig::Pmdp(_)
+            | AlgoConfig::Mopo(_)
+            | AlgoConfig::Horizon(_)
+            | AlgoConfig::Command(_) => None,
+        }
+    }
+}
+
+/// Trains one AH pair on `data` in one random stream: its pretraining, if any, is fitted
+/// from `rng` first (benches and tests; a pipeline runs the fit as a task of its own and
+/// calls [`train_from`]).
+pub fn train(cfg: &AlgoConfig, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+    let pretrained = cfg.pretraining(0).map(|p| p.fit(data, rng)).transpose()?;
+    train_from(cfg, data, pretrained, rng)
 }
 
 /// `command` pairs run through [`train_command`], which needs a working directory.

@@ -24,17 +24,20 @@
 //!
 //! One epoch is one pass over the trajectories in steps of `batch` trajectories in an
 //! order shuffled by the rng (`batch = 0`: all of them, one step per epoch, as in the
-//! full-data objective of POIS and POPCORN). `Init::Bc` first runs `bc` with the same
-//! hidden widths, safety threshold, learning rate and number of epochs, with minibatches
-//! of [`BC_BATCH`] transitions (`PoisParams` has no BC batch size).
+//! full-data objective of POIS and POPCORN). `bc_pois` and `bc_mini_pois` start from `bc`
+//! with the same hidden widths, safety threshold, learning rate and number of epochs, with
+//! minibatches of [`BC_BATCH`] transitions (`PoisParams` has no BC batch size): the
+//! [`bc_pretraining`], a `pretrain` task shared with every pair of the same BC parameters
+//! (version 3; `super::pretrain` says why that is the authors' behaviour too).
 
 use std::ops::Range;
 
 use ndarray::{Array2, ArrayView2, ArrayViewMut2, Axis, Slice};
 use rand_chacha::ChaCha20Rng;
 
-use super::bc::{ACTIVATION, allowed, fit, masked_policy, safe_behavior};
+use super::bc::{ACTIVATION, allowed, masked_policy, safe_behavior};
 use super::params::PoisParams;
+use super::pretrain::{Pretraining, Targets};
 use crate::data::{Dataset, Policy};
 use crate::error::Result;
 use crate::nn::{
@@ -42,12 +45,26 @@ use crate::nn::{
 };
 
 /// How the policy network starts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Init {
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Start {
     /// Random initialisation (`pois`).
     Random,
-    /// Behaviour cloning first (`bc_pois`, `bc_mini_pois`).
-    Bc,
+    /// The fitted network of [`bc_pretraining`] (`bc_pois`, `bc_mini_pois`).
+    Bc(Mlp),
+}
+
+/// The BC initialisation of `bc_pois` and `bc_mini_pois`: BC with the pair's widths,
+/// epochs, safety and learning rate, in minibatches of [`BC_BATCH`] transitions. It is the
+/// very fit of the `bc` pair of those parameters at BC's default batch, so one serves both.
+pub(crate) fn bc_pretraining(p: &PoisParams, seed: u32) -> Pretraining {
+    Pretraining {
+        targets: Targets::Behavior { safety: p.safety },
+        hidden: p.hidden.clone(),
+        epochs: p.epochs,
+        lr: p.lr,
+        batch: BC_BATCH,
+        seed,
+    }
 }
 
 /// Minibatch size (transitions) of the BC initialisation.
@@ -220,22 +237,27 @@ pub(crate) fn objective(
 /// Trains a POIS-family policy on `data`.
 pub(crate) fn train(
     p: &PoisParams,
-    init: Init,
+    start: Start,
     data: &Dataset,
     rng: &mut ChaCha20Rng,
 ) -> Result<Policy> {
     let tr = Transitions::from_dataset(data, "pois")?;
-    let net = fit_pois(p, init, &tr, rng);
+    let net = fit_pois(p, start, &tr, rng);
     let policy = masked_policy(&net, data, &tr, p.safety)?;
     super::bc::checked(policy, data, "pois")
 }
 
 /// The POIS training loop on `tr`; returns the policy network (logits).
-pub(crate) fn fit_pois(p: &PoisParams, init: Init, tr: &Transitions, rng: &mut ChaCha20Rng) -> Mlp {
+pub(crate) fn fit_pois(
+    p: &PoisParams,
+    start: Start,
+    tr: &Transitions,
+    rng: &mut ChaCha20Rng,
+) -> Mlp {
     let pd = PoisData::new(tr, p.safety);
-    let mut net = match init {
-        Init::Random => Mlp::new(tr.dim(), &p.hidden, tr.n_actions, ACTIVATION, rng),
-        Init::Bc => fit(&p.hidden, p.epochs, p.safety, p.lr, BC_BATCH, tr, rng),
+    let mut net = match start {
+        Start::Random => Mlp::new(tr.dim(), &p.hidden, tr.n_actions, ACTIVATION, rng),
+        Start::Bc(net) => net,
     };
     let nt = pd.trajs.len();
     let bs = if p.batch == 0 || p.batch >= nt {
@@ -291,6 +313,23 @@ mod tests {
     use crate::algo::bc::tests::{sepsis_like, synthetic};
     use crate::data::{DomainKind, Step, Trajectory};
     use rand::{Rng, SeedableRng};
+
+    /// Which start, for the one-stream trainings below.
+    #[derive(Clone, Copy)]
+    enum Init {
+        Random,
+        Bc,
+    }
+
+    /// A POIS-family training in one random stream: the BC fit drawn from `rng` first, as
+    /// `algo::train` runs it.
+    fn train(p: &PoisParams, init: Init, data: &Dataset, rng: &mut ChaCha20Rng) -> Result<Policy> {
+        let start = match init {
+            Init::Random => Start::Random,
+            Init::Bc => Start::Bc(bc_pretraining(p, 0).fit(data, rng)?),
+        };
+        super::train(p, start, data, rng)
+    }
 
     fn step(action: u32, reward: f64) -> Step {
         Step {

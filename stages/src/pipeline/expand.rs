@@ -296,12 +296,16 @@ impl Pipeline {
             let base_id = base.algo.id();
             for &(tr, va, role) in &jobs {
                 // The seed is the training's, not the algorithm's: one id for all.
-                let train = match role {
+                let tasks = match role {
                     Role::All { seed } => {
                         train_task_as(&base.with_seed(seed as u32), &base_id, tr.key, &tr.label)?
                     }
                     _ => train_task_as(&base, &base_id, tr.key, &tr.label)?,
                 };
+                if let Some(fit) = tasks.pretrain {
+                    dag.add(fit)?;
+                }
+                let train = tasks.train;
                 let truth = match self.truth {
                     Truth::None => None,
                     truth => Some(truth_task(truth, self.domain, &train)?),
@@ -489,6 +493,78 @@ mod tests {
     }
 
     #[test]
+    fn pairs_that_differ_only_after_the_fit_share_one_pretrain_task() {
+        // bc, bc_pois and bc_mini_pois of equal widths, epochs and safety start from one BC
+        // fit; bcq and mbsqi of equal widths and epochs from one G, whatever `ess_penalty`,
+        // `threshold` and `beta` say. Another safety or width is another fit.
+        let ahs = "  - algo: bc_pois\n    grid: {epochs: [1, 2], ess_penalty: [0, 0.05]}\n\
+                   \x20 - algo: bc_mini_pois\n    grid: {epochs: [2], safety: [0.01, 0.05]}\n\
+                   \x20 - algo: bcq\n    grid: {threshold: [0.1, 0.5]}\n\
+                   \x20 - algo: mbsqi\n    grid: {beta: [1, 4], hidden: [64, 32]}\n";
+        let e = pipeline_with("rrs-3, oracle", ahs, "retrain: {seeds: 2}")
+            .expand()
+            .unwrap();
+        // Training subsets: 3 splits x 2 halves (swaps), 5 folds, 2 all-data seeds.
+        let subsets = 3 * 2 + 5 + 2;
+        // BC fits: epochs 1 and 2 at safety 0.01, epochs 2 at 0.05. G fits: widths 64, 32.
+        assert_eq!(count(&e, "pretrain"), subsets * (3 + 2));
+        let fit_of = |t: &TaskSpec| {
+            let k = t.fingerprint.inputs[1];
+            let fit = e.dag.tasks().find(|f| f.key() == k).unwrap();
+            assert_eq!(fit.stage(), "pretrain", "{}", t.label);
+            assert_eq!(fit.fingerprint.inputs, [t.fingerprint.inputs[0]]);
+            k
+        };
+        // The fits of the pairs whose id is `id`, or starts with `id` when it ends in `*`.
+        let on = |id: &str| {
+            let trains: Vec<_> = e
+                .dag
+                .tasks()
+                .filter(|t| t.stage() == "train")
+                .filter_map(|t| Some((t, t.label.strip_suffix(" on rrs-1/train")?)))
+                .filter(|(_, l)| match id.strip_suffix('*') {
+                    Some(prefix) => l.starts_with(&format!("train {prefix}")),
+                    None => *l == format!("train {id}"),
+                })
+                .map(|(t, _)| t)
+                .collect();
+            assert!(!trains.is_empty(), "{id}");
+            trains
+                .into_iter()
+                .map(fit_of)
+                .collect::<std::collections::BTreeSet<_>>()
+        };
+        let bc_e2 = on("bc{epochs=2}");
+        assert_eq!(bc_e2.len(), 1);
+        assert_eq!(on("bc_pois{epochs=2*"), bc_e2, "both ess_penalty values");
+        assert_eq!(
+            on("bc_mini_pois{epochs=2}"),
+            bc_e2,
+            "safety 0.01 is the default"
+        );
+        assert_eq!(on("bc_mini_pois{epochs=2,safety=0.05}").len(), 1);
+        assert!(on("bc_mini_pois{epochs=2,safety=0.05}").is_disjoint(&bc_e2));
+        assert_eq!(on("bc{epochs=1}"), on("bc_pois{epochs=1*"));
+        let g = on("bcq*");
+        assert_eq!(g.len(), 1, "both thresholds");
+        assert_eq!(on("mbsqi{beta=1.0*"), on("mbsqi{beta=4.0*"));
+        assert_eq!(on("mbsqi{beta=1.0*").len(), 2, "two widths");
+        assert_eq!(on("mbsqi{beta=1.0}"), g, "bcq and mbsqi at [64,64]");
+        // Other subsets and the retrain seeds have fits of their own; pois and pmdp none.
+        let all: Vec<_> = e
+            .dag
+            .tasks()
+            .filter(|t| t.stage() == "train" && t.label == "train bcq{threshold=0.1} on all")
+            .collect();
+        assert_eq!(all.len(), 2);
+        assert_ne!(fit_of(all[0]), fit_of(all[1]));
+        assert!(!g.contains(&fit_of(all[0])));
+        for t in e.dag.tasks().filter(|t| t.label.starts_with("train pmdp")) {
+            assert_eq!(t.fingerprint.inputs.len(), 1);
+        }
+    }
+
+    #[test]
     fn replicates_resimulate_and_share_equal_keys() {
         let one = pipeline("rrs-3, oracle", "").expand().unwrap();
         let three = pipeline_with("rrs-3, oracle", "", "replicates: 3")
@@ -551,7 +627,7 @@ mod tests {
         let now = pipeline("rrs-3, oracle", "").expand().unwrap();
         let before = as_planned_by(&now.dag, |f| {
             if f.stage == "train" && f.version.contains("+bc.") {
-                f.version = f.version.replace("+bc.2", "+bc.1");
+                f.version = f.version.replace("+bc.3", "+bc.2");
             }
         });
         let done: std::collections::HashSet<TaskKey> = before.tasks().map(|t| t.key()).collect();
@@ -584,7 +660,7 @@ mod tests {
             let r = history.explain(now.dag.get(&t.key).unwrap(), &now.dag);
             assert_eq!(
                 r.versions(),
-                vec![("1+bc.1".to_string(), "1+bc.2".to_string())],
+                vec![("1+bc.2".to_string(), "1+bc.3".to_string())],
                 "{}",
                 t.label
             );

@@ -12,6 +12,7 @@ pub(crate) mod coverage;
 pub(crate) mod dataset;
 pub(crate) mod evaluate;
 pub(crate) mod file;
+pub(crate) mod pretrain;
 pub(crate) mod report;
 pub(crate) mod retrain;
 pub(crate) mod scores;
@@ -28,7 +29,7 @@ pub use bca::BcaParams;
 pub use bridge::read_csv_bytes;
 pub use dataset::{BehaviorPolicy, DatasetParams};
 pub use file::FileParams;
-pub use train::{FileRef, TrainParams, file_task, train_task, train_task_as};
+pub use train::{FileRef, TrainParams, TrainTasks, file_task, train_task, train_task_as};
 pub use truth::truth_task;
 
 /// Every task kind this crate provides.
@@ -38,6 +39,7 @@ pub fn registry() -> flow_engine::StageRegistry {
         .register(dataset::DatasetStage)
         .register(split::SplitStage)
         .register(subset::SubsetStage)
+        .register(pretrain::PretrainStage)
         .register(train::TrainStage)
         .register(evaluate::EvaluateStage)
         .register(bca::BcaStage)
@@ -72,6 +74,7 @@ mod tests {
             super::dataset::DatasetStage::NAME,
             super::split::SplitStage::NAME,
             super::subset::SubsetStage::NAME,
+            super::pretrain::PretrainStage::NAME,
             super::train::TrainStage::NAME,
             super::evaluate::EvaluateStage::NAME,
             super::bca::BcaStage::NAME,
@@ -84,6 +87,6 @@ mod tests {
         ] {
             assert!(r.contains(name), "{name}");
         }
-        assert_eq!(r.names().count(), 13);
+        assert_eq!(r.names().count(), 14);
     }
 }

@@ -50,7 +50,11 @@ impl TaskKind for RetrainStage {
         let mut deployed = None;
         let mut true_values = Vec::new();
         for seed in 0..p.seeds.max(1) {
-            let train = train_task(&p_train.with_seed(seed), all, "all")?;
+            let tasks = train_task(&p_train.with_seed(seed), all, "all")?;
+            if let Some(fit) = tasks.pretrain {
+                ctx.require(fit)?;
+            }
+            let train = tasks.train;
             ctx.require(train.clone())?;
             if p.truth != Truth::None {
                 let task = truth_task(p.truth, p.domain, &train)?;

@@ -4,8 +4,10 @@ use flow_engine::{StageError, TaskContext, TaskKey, TaskKind, TaskSpec};
 use serde::{Deserialize, Serialize};
 
 use super::file::{FileParams, FileStage};
+use super::pretrain::pretrain_task;
+use crate::algo::pretrain::from_artifact;
 use crate::algo::{self, AlgoConfig, CommandContext, CommandOutcome};
-use crate::data::{Dataset, Policy};
+use crate::data::{Dataset, NetworkPolicy, Policy};
 
 /// A user file a training reads (a `command` pair's `script` and `deps`): where it goes
 /// in the work directory, and its content's identity. Its bytes are the `file` task input
@@ -20,7 +22,9 @@ pub struct FileRef {
 }
 
 /// An AH pair as trained: its configuration and the user files it reads. Inputs: the
-/// subset, then one `file` task per entry of `files`, in order.
+/// subset, then the `pretrain` task of the pair's [`AlgoConfig::pretraining`] if it has
+/// one, then one `file` task per entry of `files`, in order (only `command` pairs have
+/// files, and they have no pretraining).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainParams {
@@ -73,13 +77,21 @@ impl TaskKind for TrainStage {
         let cfg = p.algo;
         cfg.check().map_err(super::fail)?;
         let data: Dataset = ctx.input_json(0)?;
+        let first_file = 1 + usize::from(cfg.pretraining(p.seed).is_some());
+        let pretrained = match cfg.pretraining(p.seed) {
+            Some(_) => {
+                let net: NetworkPolicy = ctx.input_json(1)?;
+                Some(from_artifact(&net).map_err(super::fail)?)
+            }
+            None => None,
+        };
         let policy: Policy = match &cfg {
             AlgoConfig::Command(c) => {
                 let deps = p
                     .files
                     .iter()
                     .enumerate()
-                    .map(|(i, f)| Ok((f.path.clone(), ctx.input(1 + i)?)))
+                    .map(|(i, f)| Ok((f.path.clone(), ctx.input(first_file + i)?)))
                     .collect::<Result<Vec<_>, StageError>>()?;
                 let cctx = CommandContext {
                     workdir: ctx.scratch_dir()?,
@@ -96,7 +108,7 @@ impl TaskKind for TrainStage {
                     Err(e) => Err(e),
                 }
             }
-            _ => algo::train(&cfg, &data, &mut ctx.rng()),
+            _ => algo::train_from(&cfg, &data, pretrained, &mut ctx.rng()),
         }
         .map_err(super::fail)?;
         policy
@@ -106,13 +118,23 @@ impl TaskKind for TrainStage {
     }
 }
 
+/// The train task of an AH pair on a subset, and the `pretrain` task it reads (input 1)
+/// when the pair has one. Add `pretrain` to a DAG before `train`.
+#[derive(Debug, Clone)]
+pub struct TrainTasks {
+    /// The shared softmax fit the training starts from.
+    pub pretrain: Option<TaskSpec>,
+    /// The training.
+    pub train: TaskSpec,
+}
+
 /// The train task of an AH pair on a subset. The planner and the retrain stage both build
 /// train tasks through here, so a selector's retraining is the very task the oracle plans.
 pub fn train_task(
     p: &TrainParams,
     subset: TaskKey,
     subset_label: &str,
-) -> flow_engine::Result<TaskSpec> {
+) -> flow_engine::Result<TrainTasks> {
     train_task_as(p, &p.algo.id(), subset, subset_label)
 }
 
@@ -124,14 +146,24 @@ pub fn train_task_as(
     id: &str,
     subset: TaskKey,
     subset_label: &str,
-) -> flow_engine::Result<TaskSpec> {
+) -> flow_engine::Result<TrainTasks> {
     debug_assert_eq!(id, p.algo.id());
     let mut inputs = vec![subset];
+    let pretrain = match p.algo.pretraining(p.seed) {
+        Some(fit) => Some(pretrain_task(&fit, subset, subset_label)?),
+        None => None,
+    };
+    if let Some(t) = &pretrain {
+        inputs.push(t.key());
+    }
     for f in &p.files {
         inputs.push(file_task(f)?.key());
     }
     let label = format!("train {id} on {subset_label}");
-    Ok(TrainStage::task(p, inputs, label)?.with_ah(id))
+    Ok(TrainTasks {
+        pretrain,
+        train: TrainStage::task(p, inputs, label)?.with_ah(id),
+    })
 }
 
 /// The `file` task holding a training's user file, ingested by `flow run`.

@@ -1,0 +1,37 @@
+use flow_engine::{StageError, TaskContext, TaskKey, TaskKind, TaskSpec};
+
+use crate::algo::Pretraining;
+use crate::algo::pretrain::to_artifact;
+use crate::data::Dataset;
+
+/// Fits the softmax network that several AH pairs start from (`algo::pretrain`): BC's
+/// fit, the BC initialisation of `bc_pois` and `bc_mini_pois`, BCQ's and MBS-QI's G.
+/// Input: the subset. Output: the network as a [`crate::data::NetworkPolicy`] (logits,
+/// temperature 1). Its key holds only what the fit depends on, so every pair that starts
+/// from the same fit on the same subset reads this one task.
+pub(crate) struct PretrainStage;
+
+impl TaskKind for PretrainStage {
+    const NAME: &'static str = "pretrain";
+    const VERSION: &'static str = "1";
+    type Params = Pretraining;
+
+    fn run(&self, p: Pretraining, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        let data: Dataset = ctx.input_json(0)?;
+        let net = p.fit(&data, &mut ctx.rng()).map_err(super::fail)?;
+        super::to_json(&to_artifact(&net))
+    }
+}
+
+/// The `pretrain` task of fit `p` on a subset.
+pub(crate) fn pretrain_task(
+    p: &Pretraining,
+    subset: TaskKey,
+    subset_label: &str,
+) -> flow_engine::Result<TaskSpec> {
+    PretrainStage::task(
+        p,
+        vec![subset],
+        format!("pretrain {} on {subset_label}", p.id()),
+    )
+}
