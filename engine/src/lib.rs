@@ -26,6 +26,7 @@
 
 pub mod canon;
 mod dag;
+mod decoded;
 mod error;
 mod events;
 mod executor;

@@ -4,7 +4,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-use flow_cache::{Cache, Checked, Claim, Owner, ResultRow, TaskKey};
+use flow_cache::{Cache, Checked, Claim, ContentHash, Owner, ResultRow, TaskKey};
 
 use crate::error::{Error, Result};
 use crate::events::{Event, Reporter};
@@ -38,6 +38,8 @@ pub struct Runner {
     /// collected, and the asking task fails with [`Error::Deferred`]: a cluster worker
     /// hands them back to its coordinator, which runs them and then the task again.
     deferred: Option<Mutex<Vec<TaskSpec>>>,
+    /// Inputs decoded once per process ([`crate::TaskContext::input_shared`]).
+    pub(crate) decoded: crate::decoded::Decoded,
 }
 
 #[derive(Default)]
@@ -104,6 +106,7 @@ impl Runner {
             in_flight: Mutex::new(HashSet::new()),
             in_flight_done: Condvar::new(),
             deferred: None,
+            decoded: Default::default(),
         }
     }
 
@@ -244,11 +247,20 @@ impl Runner {
     /// The artifact of a finished task, verified. `None` if there is no result, or if the
     /// artifact is corrupt or missing (then the result is forgotten so it is recomputed).
     pub fn cached_artifact(&self, key: &TaskKey, label: &str) -> Result<Option<Vec<u8>>> {
+        Ok(self.cached_artifact_hashed(key, label)?.map(|(_, b)| b))
+    }
+
+    /// [`Runner::cached_artifact`] with the hash the bytes were just checked against.
+    fn cached_artifact_hashed(
+        &self,
+        key: &TaskKey,
+        label: &str,
+    ) -> Result<Option<(ContentHash, Vec<u8>)>> {
         let Some(recorded) = self.cache.index().artifacts_of(&[*key])?.pop().flatten() else {
             return Ok(None);
         };
         match self.cache.read(&recorded) {
-            Ok(bytes) => Ok(Some(bytes)),
+            Ok(bytes) => Ok(Some((recorded.artifact, bytes))),
             Err(e) => self
                 .discard(key, label, &recorded.artifact, e)
                 .map(|()| None),
@@ -392,9 +404,14 @@ impl Runner {
         Some(InFlight { runner: self, key })
     }
 
-    fn input_bytes(&self, key: &TaskKey, consumer: &TaskSpec) -> Result<Arc<Vec<u8>>> {
-        if let Some(bytes) = self.cached_artifact(key, &consumer.label)? {
-            return Ok(Arc::new(bytes));
+    /// Input `key` of `consumer`, verified, with its content hash.
+    fn input_bytes(
+        &self,
+        key: &TaskKey,
+        consumer: &TaskSpec,
+    ) -> Result<(ContentHash, Arc<Vec<u8>>)> {
+        if let Some((hash, bytes)) = self.cached_artifact_hashed(key, &consumer.label)? {
+            return Ok((hash, Arc::new(bytes)));
         }
         // The input vanished or was corrupt: recompute it from its registered fingerprint.
         let row = self
@@ -406,7 +423,7 @@ impl Runner {
                 input: key.short(),
             })?;
         let spec = TaskSpec::from_row(&row)?;
-        self.ensure(&spec).map(|(b, _)| b)
+        self.ensure(&spec).map(|(b, _)| (ContentHash::of(&b), b))
     }
 
     fn compute(&self, spec: &TaskSpec) -> Result<Arc<Vec<u8>>> {
@@ -414,12 +431,12 @@ impl Runner {
         if !self.registry.contains(spec.stage()) {
             return Err(Error::UnknownStage(spec.stage().to_string()));
         }
-        let inputs = spec
+        let (input_hashes, inputs) = spec
             .fingerprint
             .inputs
             .iter()
             .map(|k| self.input_bytes(k, spec))
-            .collect::<Result<Vec<_>>>()?;
+            .collect::<Result<(Vec<_>, Vec<_>)>>()?;
         let span = tracing::info_span!("task", key = %key.short(), stage = spec.stage());
         let _guard = span.enter();
         self.reporter.event(&Event::Started {
@@ -432,6 +449,7 @@ impl Runner {
         let ctx = TaskContext {
             spec,
             inputs,
+            input_hashes,
             runner: self,
             scratch: Default::default(),
         };

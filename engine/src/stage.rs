@@ -187,6 +187,8 @@ impl StageRegistry {
 pub struct TaskContext<'a> {
     pub(crate) spec: &'a TaskSpec,
     pub(crate) inputs: Vec<Arc<Vec<u8>>>,
+    /// The content hash each input's bytes were checked against.
+    pub(crate) input_hashes: Vec<flow_cache::ContentHash>,
     pub(crate) runner: &'a Runner,
     pub(crate) scratch: std::sync::OnceLock<PathBuf>,
 }
@@ -226,6 +228,20 @@ impl TaskContext<'_> {
     pub fn input_json<T: DeserializeOwned>(&self, i: usize) -> Result<T, StageError> {
         serde_json::from_slice(self.input(i)?)
             .map_err(|e| StageError::wrap(format!("decoding input {i}"), e))
+    }
+
+    /// Input `i` decoded from JSON once per process: tasks that read the same bytes as
+    /// the same type share one decoded value (`decoded.rs`). For inputs many tasks read,
+    /// like a subset's dataset. The bytes are verified per task all the same.
+    pub fn input_shared<T>(&self, i: usize) -> Result<Arc<T>, StageError>
+    where
+        T: DeserializeOwned + Send + Sync + 'static,
+    {
+        let bytes = self.input(i)?;
+        let hash = self.input_hashes[i];
+        self.runner
+            .decoded
+            .get_or_decode(hash, bytes.len(), || self.input_json::<T>(i))
     }
 
     /// A 64-bit seed derived from the key.

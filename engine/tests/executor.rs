@@ -320,3 +320,59 @@ fn a_task_reading_one_input_twice_runs() {
     let s = run(dir.path(), &dag, LocalExecutor::builder().jobs(1).build());
     assert_eq!((s.total().executed, s.not_run), (2, 0), "{s:?}");
 }
+
+/// Reads its input through `input_shared` and notes where the decoded value lives.
+struct Shared;
+static SHARED_SEEN: Mutex<Vec<usize>> = Mutex::new(Vec::new());
+impl TaskKind for Shared {
+    const NAME: &'static str = "shared";
+    const VERSION: &'static str = "1";
+    type Params = serde_json::Value;
+    fn run(&self, params: Self::Params, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        let v = ctx.input_shared::<Vec<u64>>(0)?;
+        SHARED_SEEN.lock().unwrap().push(Arc::as_ptr(&v) as usize);
+        let k = params["k"].as_u64().unwrap();
+        Ok(serde_json::to_vec(&(v.iter().sum::<u64>() * k)).unwrap())
+    }
+}
+
+#[test]
+fn an_input_many_tasks_read_is_decoded_once_per_process() {
+    let mut r = StageRegistry::new();
+    r.register(Const).register(Shared);
+    let registry = Arc::new(r);
+    let mut dag = Dag::new();
+    let list = dag
+        .add(TaskSpec::new(
+            Fingerprint::new("const", "1", json!({"value": [1, 2, 3]}), vec![]),
+            "list",
+        ))
+        .unwrap();
+    let readers: Vec<TaskKey> = (1..=5)
+        .map(|k| {
+            dag.add(TaskSpec::new(
+                Fingerprint::new("shared", "1", json!({"k": k}), vec![list]),
+                format!("reader {k}"),
+            ))
+            .unwrap()
+        })
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    let cache = Arc::new(Cache::open(dir.path()).unwrap());
+    let runner = Runner::new(cache.clone(), registry, Arc::new(Recorder::default()));
+    LocalExecutor::builder()
+        .jobs(2)
+        .build()
+        .execute(&dag, &runner)
+        .unwrap();
+    let seen = SHARED_SEEN.lock().unwrap().clone();
+    assert_eq!(seen.len(), 5);
+    assert!(
+        seen.iter().all(|&p| p == seen[0]),
+        "one decoded value: {seen:?}"
+    );
+    for (k, key) in (1..=5u64).zip(&readers) {
+        let bytes = runner.cached_artifact(key, "reader").unwrap().unwrap();
+        assert_eq!(bytes, (6 * k).to_string().into_bytes());
+    }
+}

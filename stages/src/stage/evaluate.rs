@@ -46,7 +46,7 @@ impl TaskKind for EvaluateStage {
 
     fn run(&self, p: EvaluateParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let policy: Policy = ctx.input_json(0)?;
-        let data: Dataset = ctx.input_json(1)?;
+        let data = ctx.input_shared::<Dataset>(1)?;
         let contributions = ope::contributions(p.estimator, &data, &policy, &OpeConfig::default())
             .map_err(super::fail)?;
         let ess = ope::effective_sample_size(&data, &policy).map_err(super::fail)?;

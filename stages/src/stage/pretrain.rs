@@ -17,7 +17,7 @@ impl TaskKind for PretrainStage {
     type Params = Pretraining;
 
     fn run(&self, p: Pretraining, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let data: Dataset = ctx.input_json(0)?;
+        let data = ctx.input_shared::<Dataset>(0)?;
         let net = p.fit(&data, &mut ctx.rng()).map_err(super::fail)?;
         super::to_json(&to_artifact(&net))
     }

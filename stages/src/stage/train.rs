@@ -76,11 +76,11 @@ impl TaskKind for TrainStage {
     fn run(&self, p: TrainParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let cfg = p.algo;
         cfg.check().map_err(super::fail)?;
-        let data: Dataset = ctx.input_json(0)?;
+        let data = ctx.input_shared::<Dataset>(0)?;
         let first_file = 1 + usize::from(cfg.pretraining(p.seed).is_some());
         let pretrained = match cfg.pretraining(p.seed) {
             Some(_) => {
-                let net: NetworkPolicy = ctx.input_json(1)?;
+                let net = ctx.input_shared::<NetworkPolicy>(1)?;
                 Some(from_artifact(&net).map_err(super::fail)?)
             }
             None => None,
