@@ -86,11 +86,6 @@ pub enum Claim {
 pub struct Index {
     path: PathBuf,
     conn: Mutex<Connection>,
-    /// Idle connections for reads (`Index::read`), so the lookups of the tasks running on
-    /// other threads do not queue behind the writer's mutex: under WAL, readers and the
-    /// writer do not block each other. Empty for a read-only index, which reads through
-    /// `conn`.
-    readers: Mutex<Vec<Connection>>,
     read_only: bool,
     /// Runs begun through this index and not yet ended: every task it registers joins
     /// their root sets, so tasks a stage asks for at run time are held like planned ones.
@@ -105,10 +100,6 @@ pub struct Index {
 
 /// SQLite's page cache per connection, negative as SQLite wants kibibytes: 64 MiB.
 const PAGE_CACHE_KIB: i64 = -65_536;
-
-/// The page cache of each reader connection: 16 MiB. Readers look up rows by key (a few
-/// pages each); the writer's cache serves the scan of a plan.
-const READER_CACHE_KIB: i64 = -16_384;
 
 /// Longest time a recorded result may stay in the WAL without an fsync.
 pub const SYNC_EVERY: Duration = Duration::from_secs(1);
@@ -322,7 +313,6 @@ impl Index {
         Index {
             path: path.to_path_buf(),
             conn: Mutex::new(conn),
-            readers: Mutex::new(Vec::new()),
             read_only,
             live: Mutex::new(Vec::new()),
             announced: Mutex::new(HashSet::new()),
@@ -426,43 +416,6 @@ impl Index {
     ) -> Result<T> {
         let mut conn = self.conn.lock().unwrap_or_else(|p| p.into_inner());
         f(&mut conn).map_err(|e| sql(&self.path, e))
-    }
-
-    /// Runs a read on a connection of its own, taken from the pool (opened when none is
-    /// idle) and given back after, so reads of several threads run side by side and
-    /// beside the writer. A read sees every commit made before it starts, this
-    /// process's included. `f` must not write: the connection is `query_only`.
-    pub(crate) fn read<T>(
-        &self,
-        f: impl FnOnce(&mut Connection) -> rusqlite::Result<T>,
-    ) -> Result<T> {
-        if self.read_only {
-            return self.with(f);
-        }
-        let idle = self.readers.lock().unwrap_or_else(|p| p.into_inner()).pop();
-        let mut conn = match idle {
-            Some(c) => c,
-            None => Self::open_reader(&self.path).map_err(|e| sql(&self.path, e))?,
-        };
-        let out = f(&mut conn).map_err(|e| sql(&self.path, e));
-        self.readers
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .push(conn);
-        out
-    }
-
-    /// A connection for [`Index::read`] to the database `try_open` set up.
-    fn open_reader(path: &Path) -> rusqlite::Result<Connection> {
-        let conn = Connection::open_with_flags(
-            path,
-            OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
-        )?;
-        conn.busy_timeout(Duration::from_secs(60))?;
-        conn.pragma_update(None, "query_only", true)?;
-        conn.pragma_update(None, "cache_size", READER_CACHE_KIB)?;
-        conn.set_prepared_statement_cache_capacity(16);
-        Ok(conn)
     }
 
     /// Records task fingerprints (idempotent). While a [`LiveRun`] of this index is in
@@ -672,7 +625,7 @@ impl Index {
 
     /// A registered task.
     pub fn task(&self, key: &TaskKey) -> Result<Option<TaskRow>> {
-        let row = self.read(|c| {
+        let row = self.with(|c| {
             c.query_row(
                 "SELECT key, stage, label, ah, fingerprint FROM tasks WHERE key = ?1",
                 [key.to_hex()],
@@ -753,7 +706,7 @@ impl Index {
         // Parsed in place from SQLite's buffers: two allocations per key were a third of
         // the lookup.
         type Raw = (Option<ContentHash>, Option<FileStamp>, bool);
-        let raw: Vec<Option<Raw>> = self.read(|c| {
+        let raw: Vec<Option<Raw>> = self.with(|c| {
             let tx = c.transaction()?;
             let found = {
                 let mut st = tx
@@ -1053,42 +1006,6 @@ mod tests {
             host: "h".into(),
             pid: 1,
         }
-    }
-
-    #[test]
-    fn reads_do_not_wait_for_the_writer_and_see_its_commits() {
-        let dir = tempfile::tempdir().unwrap();
-        let idx = Index::open(&dir.path().join("index.sqlite")).unwrap();
-        let idx = &idx;
-        let k = TaskKey([3; 32]);
-        idx.record(&row(k)).unwrap();
-        let (held_tx, held_rx) = std::sync::mpsc::channel();
-        let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
-        std::thread::scope(|s| {
-            // The writer's connection stays locked until the read below is done.
-            s.spawn(move || {
-                idx.with(|_| {
-                    held_tx.send(()).unwrap();
-                    done_rx
-                        .recv_timeout(Duration::from_secs(30))
-                        .expect("the read finished while the writer was held");
-                    Ok(())
-                })
-                .unwrap();
-            });
-            held_rx.recv().unwrap();
-            let found = idx.artifacts_of(&[k, TaskKey([4; 32])]).unwrap();
-            assert_eq!(found[0].as_ref().unwrap().artifact, ContentHash::of(b"a"));
-            assert!(found[1].is_none());
-            done_tx.send(()).unwrap();
-        });
-        // A record made after a reader was pooled is visible to it.
-        idx.record(&row(TaskKey([4; 32]))).unwrap();
-        assert!(idx.artifacts_of(&[TaskKey([4; 32])]).unwrap()[0].is_some());
-        assert!(
-            idx.readers.lock().unwrap().len() == 1,
-            "one pooled reader, reused"
-        );
     }
 
     #[test]

@@ -39,7 +39,7 @@ impl Index {
     /// The bytes of an inline artifact, unchecked; `None` if it is not inline. An index
     /// made before inline artifacts existed, opened read-only, has none.
     pub fn blob(&self, hash: &ContentHash) -> Result<Option<Vec<u8>>> {
-        let found = self.read(|c| {
+        let found = self.with(|c| {
             c.prepare_cached("SELECT bytes FROM blobs WHERE hash = ?1")?
                 .query_row([hash.to_hex()], |r| r.get::<_, Vec<u8>>(0))
                 .optional()
