@@ -174,6 +174,75 @@ impl Cache {
             .check(&recorded.artifact, recorded.stamp.as_ref(), buf, now)
     }
 
+    /// [`Cache::check`] of every recorded artifact in `recorded` (`None`: no result, left
+    /// `None`), on `jobs` threads. Inline artifacts are read from the index a chunk at a
+    /// time, each chunk in one transaction, and hashed on the threads; files are checked
+    /// by their stamps as `check` does. An error reading the index fails the whole call.
+    pub fn check_many(
+        &self,
+        recorded: &[Option<Recorded>],
+        jobs: usize,
+        now: std::time::SystemTime,
+    ) -> Result<Vec<Option<Result<Checked>>>> {
+        /// Artifacts per chunk: bounds the inline bytes held at once.
+        const CHUNK: usize = 2048;
+        let mut out = Vec::with_capacity(recorded.len());
+        for chunk in recorded.chunks(CHUNK) {
+            let inline: Vec<ContentHash> = chunk
+                .iter()
+                .flatten()
+                .filter(|r| r.inline)
+                .map(|r| r.artifact)
+                .collect();
+            let mut blobs = self.index.blobs_of(&inline)?.into_iter();
+            // Per artifact: its record, and for an inline one the bytes found (or none).
+            let work: Vec<Option<(&Recorded, Fetched)>> = chunk
+                .iter()
+                .map(|r| {
+                    r.as_ref().map(|r| {
+                        let fetched = match r.inline {
+                            true => Fetched::Inline(blobs.next().flatten()),
+                            false => Fetched::File,
+                        };
+                        (r, fetched)
+                    })
+                })
+                .collect();
+            let next = std::sync::atomic::AtomicUsize::new(0);
+            let results: Vec<std::sync::Mutex<Option<Result<Checked>>>> =
+                work.iter().map(|_| Default::default()).collect();
+            std::thread::scope(|s| {
+                for _ in 0..jobs.max(1) {
+                    s.spawn(|| {
+                        let mut buf = Vec::new();
+                        loop {
+                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            let Some(item) = work.get(i) else { break };
+                            let Some((r, blob)) = item else { continue };
+                            let check = match blob {
+                                Fetched::Inline(Some(bytes)) => {
+                                    hashes_to(&r.artifact, bytes).map(|()| Checked::Hashed(None))
+                                }
+                                Fetched::Inline(None) => Err(Error::Missing(r.artifact)),
+                                Fetched::File => {
+                                    self.store
+                                        .check(&r.artifact, r.stamp.as_ref(), &mut buf, now)
+                                }
+                            };
+                            *results[i].lock().unwrap_or_else(|p| p.into_inner()) = Some(check);
+                        }
+                    });
+                }
+            });
+            out.extend(
+                results
+                    .into_iter()
+                    .map(|m| m.into_inner().unwrap_or_else(|p| p.into_inner())),
+            );
+        }
+        Ok(out)
+    }
+
     /// Makes sure an artifact is also a file of the store: a cluster worker reads its
     /// inputs from the shared store and never sees this index's inline artifacts.
     pub fn to_file(&self, hash: &ContentHash) -> Result<()> {
@@ -250,6 +319,14 @@ fn writable(dir: &Path) -> bool {
     }
 }
 
+/// What [`Cache::check_many`] fetched for one artifact before checking it.
+enum Fetched {
+    /// A file of the store, checked in place.
+    File,
+    /// An inline artifact's bytes, if the index had them.
+    Inline(Option<Vec<u8>>),
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -265,6 +342,56 @@ mod tests {
             finished: 2.0,
             host: crate::Owner::current().host,
             pid: std::process::id(),
+        }
+    }
+
+    #[test]
+    fn check_many_gives_each_artifact_the_verdict_check_gives_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Cache::open(dir.path()).unwrap();
+        let large = vec![9u8; INLINE_MAX + 1];
+        let mut recorded = vec![None];
+        for (i, bytes) in [vec![1u8; 10], vec![2u8; 20], vec![3u8; 30], large]
+            .iter()
+            .enumerate()
+        {
+            let key = [i as u8];
+            cache.record(bytes, |h| row(&key, h, bytes.len())).unwrap();
+            recorded.push(
+                cache
+                    .index()
+                    .artifacts_of(&[crate::TaskKey::of(&key)])
+                    .unwrap()
+                    .pop()
+                    .unwrap(),
+            );
+        }
+        // Damage the second inline artifact and delete the third.
+        let (bad, gone) = (recorded[2].unwrap().artifact, recorded[3].unwrap().artifact);
+        cache
+            .index
+            .with(|c| {
+                c.execute(
+                    "UPDATE blobs SET bytes = ?1 WHERE hash = ?2",
+                    rusqlite::params![vec![0u8; 20], bad.to_hex()],
+                )?;
+                c.execute("DELETE FROM blobs WHERE hash = ?1", [gone.to_hex()])
+            })
+            .unwrap();
+        let now = std::time::SystemTime::now();
+        for jobs in [1, 3] {
+            let many = cache.check_many(&recorded, jobs, now).unwrap();
+            assert_eq!(many.len(), recorded.len());
+            assert!(many[0].is_none());
+            for (r, verdict) in recorded.iter().zip(&many).skip(1) {
+                let one = cache.check(r.as_ref().unwrap(), &mut Vec::new(), now);
+                let verdict = verdict.as_ref().unwrap();
+                assert_eq!(format!("{one:?}"), format!("{verdict:?}"));
+            }
+            assert!(matches!(many[2], Some(Err(Error::Corrupt { .. }))));
+            assert!(matches!(many[3], Some(Err(Error::Missing(_)))));
+            assert!(matches!(many[1], Some(Ok(Checked::Hashed(None)))));
+            assert!(matches!(many[4], Some(Ok(_))));
         }
     }
 

@@ -276,31 +276,12 @@ impl Runner {
     pub fn cached_among(&self, tasks: &[&TaskSpec], jobs: usize) -> Result<Vec<bool>> {
         let keys: Vec<TaskKey> = tasks.iter().map(|t| t.key()).collect();
         let recorded = self.cache.index().artifacts_of(&keys)?;
-        let now = std::time::SystemTime::now();
-        let next = std::sync::atomic::AtomicUsize::new(0);
-        let checks: Vec<Mutex<Option<flow_cache::Result<Checked>>>> =
-            recorded.iter().map(|_| Mutex::new(None)).collect();
-        std::thread::scope(|s| {
-            for _ in 0..jobs.max(1) {
-                s.spawn(|| {
-                    let mut buf = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(row) = recorded.get(i) else {
-                            break;
-                        };
-                        if let Some(r) = row {
-                            let check = self.cache.check(r, &mut buf, now);
-                            *checks[i].lock().unwrap_or_else(|p| p.into_inner()) = Some(check);
-                        }
-                    }
-                });
-            }
-        });
+        let checks = self
+            .cache
+            .check_many(&recorded, jobs, std::time::SystemTime::now())?;
         let mut cached = Vec::with_capacity(tasks.len());
         let mut stamps = Vec::new();
         for ((task, row), check) in tasks.iter().zip(&recorded).zip(checks) {
-            let check = check.into_inner().unwrap_or_else(|p| p.into_inner());
             cached.push(match (row, check) {
                 (Some(r), Some(Ok(checked))) => {
                     if let Checked::Hashed(Some(stamp)) = checked {

@@ -52,6 +52,30 @@ impl Index {
         }
     }
 
+    /// [`Index::blob`] of many, in one transaction with one prepared statement: a run's
+    /// scan of its plan reads tens of thousands, and one implicit transaction each was
+    /// most of a no-op rerun.
+    pub fn blobs_of(&self, hashes: &[ContentHash]) -> Result<Vec<Option<Vec<u8>>>> {
+        if hashes.is_empty() {
+            return Ok(Vec::new());
+        }
+        self.with(|c| {
+            let tx = c.transaction()?;
+            let found = {
+                let mut st = tx.prepare_cached("SELECT bytes FROM blobs WHERE hash = ?1")?;
+                hashes
+                    .iter()
+                    .map(|h| {
+                        st.query_row([h.to_hex().as_str()], |r| r.get::<_, Vec<u8>>(0))
+                            .optional()
+                    })
+                    .collect::<rusqlite::Result<Vec<_>>>()?
+            };
+            tx.commit()?;
+            Ok(found)
+        })
+    }
+
     /// Deletes an inline artifact (found corrupt). Nothing is written to a read-only index.
     pub fn remove_blob(&self, hash: &ContentHash) -> Result<()> {
         if self.read_only {
