@@ -133,16 +133,6 @@ pub(crate) fn greedy_table(q: &Array2<f64>, mask: &Array2<bool>) -> Array2<f64> 
     out
 }
 
-/// One-hot rows of the logged actions, `(n, n_actions)`: G's cross-entropy targets.
-#[cfg(test)]
-fn onehot_actions(tr: &Transitions) -> Array2<f64> {
-    let mut onehot = Array2::zeros((tr.len(), tr.n_actions));
-    for (i, &a) in tr.actions.iter().enumerate() {
-        onehot[[i, a]] = 1.0;
-    }
-    onehot
-}
-
 /// The TD targets `y[i] = r_i + gamma * bootstrap(s_j)` for every row `i` with next row
 /// `j` (just `r_i` at an episode's end). `qa` and `allowed` hold row `at(j)` for row `j`:
 /// one row per distinct observation in [`fit_q`], one per transition in the per-row
@@ -387,7 +377,7 @@ mod tests {
         let n = tr.len();
         let na = tr.n_actions;
         let g = crate::algo::bc::fit_softmax(
-            &onehot_actions(tr),
+            &g_pretraining(&p.hidden, p.epochs, p.lr, p.batch, 0).targets(tr),
             &p.hidden,
             p.epochs,
             p.lr,

@@ -105,6 +105,19 @@ impl Pretraining {
 
     /// [`Pretraining::fit`] on transitions already built.
     pub(crate) fn fit_transitions(&self, tr: &Transitions, rng: &mut ChaCha20Rng) -> Mlp {
+        fit_softmax_distinct(
+            &self.targets(tr),
+            &self.hidden,
+            self.epochs,
+            self.lr,
+            self.batch,
+            tr,
+            rng,
+        )
+    }
+
+    /// The per-row targets of the fit on `tr`, `(n, n_actions)`.
+    pub(crate) fn targets(&self, tr: &Transitions) -> ndarray::Array2<f64> {
         let mut targets = ndarray::Array2::zeros((tr.len(), tr.n_actions));
         match self.targets {
             Targets::Behavior { safety } => {
@@ -118,15 +131,7 @@ impl Pretraining {
                 }
             }
         }
-        fit_softmax_distinct(
-            &targets,
-            &self.hidden,
-            self.epochs,
-            self.lr,
-            self.batch,
-            tr,
-            rng,
-        )
+        targets
     }
 }
 

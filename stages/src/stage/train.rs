@@ -77,13 +77,14 @@ impl TaskKind for TrainStage {
         let cfg = p.algo;
         cfg.check().map_err(super::fail)?;
         let data = ctx.input_shared::<Dataset>(0)?;
-        let first_file = 1 + usize::from(cfg.pretraining(p.seed).is_some());
-        let pretrained = match cfg.pretraining(p.seed) {
-            Some(_) => {
+        let has_fit = cfg.pretraining(p.seed).is_some();
+        let first_file = 1 + usize::from(has_fit);
+        let pretrained = match has_fit {
+            true => {
                 let net = ctx.input_shared::<NetworkPolicy>(1)?;
                 Some(from_artifact(&net).map_err(super::fail)?)
             }
-            None => None,
+            false => None,
         };
         let policy: Policy = match &cfg {
             AlgoConfig::Command(c) => {
