@@ -3,6 +3,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha20Rng;
 use rayon::prelude::*;
+use std::ops::Range;
 
 use super::model::SepsisModel;
 use super::state::{N_ACTIONS, N_FULL, N_OBS, State};
@@ -121,45 +122,63 @@ pub fn exact_outcomes(model: &SepsisModel, table: &[f64], horizon: usize) -> (f6
     (death, disch, len)
 }
 
-/// The model's rows with identical `(next states, probabilities)` stored once, built once
-/// per process: many `(s, a)` rows coincide (states that differ only in what the next
-/// step overrides), and [`Evaluator::value`] computes each distinct row's expectation
-/// once per sweep instead of once per `(s, a)`.
+/// The model laid out for [`Evaluator::value`], built once per process.
+///
+/// - Many `(s, a)` rows coincide (states that differ only in what the next step
+///   overrides): each distinct row is stored once, and its expectation computed once a
+///   sweep instead of once per `(s, a)`.
+/// - A terminal state's value is never read (a transition into it earns its reward, and
+///   the initial distribution gives it probability 0), so only the live states' values,
+///   and the rows their actions read, are computed.
 #[derive(Debug)]
 struct Evaluator {
     /// Distinct row of each `(s, a)`, `s * 8 + a`.
     row_of: Vec<u32>,
-    /// Row `k` spans `next[offsets[k]..offsets[k + 1]]`.
-    offsets: Vec<usize>,
-    next: Vec<u32>,
-    prob: Vec<f64>,
+    /// The non-terminal states, ascending.
+    live: Vec<usize>,
+    /// The distinct rows of every live `(s, a)`: `sum_j p_j x_j` over its transitions.
+    live_rows: Sums,
 }
 
 impl Evaluator {
     fn build(model: &SepsisModel) -> Evaluator {
         let mut seen: std::collections::HashMap<(Vec<u32>, Vec<u64>), u32> =
             std::collections::HashMap::new();
-        let mut ev = Evaluator {
-            row_of: Vec::with_capacity(N_FULL * N_ACTIONS),
-            offsets: vec![0],
-            next: Vec::new(),
-            prob: Vec::new(),
-        };
+        let mut row_of = Vec::with_capacity(N_FULL * N_ACTIONS);
+        let mut terms: Vec<(f64, u16)> = Vec::new();
+        let mut spans: Vec<Range<usize>> = Vec::new();
         for s in 0..N_FULL {
             for a in 0..N_ACTIONS {
                 let (next, prob) = model.row(s, a);
                 let key = (next.to_vec(), prob.iter().map(|p| p.to_bits()).collect());
-                let k = ev.offsets.len() as u32 - 1;
+                let k = spans.len() as u32;
                 let id = *seen.entry(key).or_insert(k);
                 if id == k {
-                    ev.next.extend_from_slice(next);
-                    ev.prob.extend_from_slice(prob);
-                    ev.offsets.push(ev.next.len());
+                    let start = terms.len();
+                    terms.extend(prob.iter().zip(next).map(|(&p, &j)| (p, j as u16)));
+                    spans.push(start..terms.len());
                 }
-                ev.row_of.push(id);
+                row_of.push(id);
             }
         }
-        ev
+        assert!(N_FULL <= STATE_SLOTS && spans.len() <= ROW_SLOTS);
+        let live: Vec<usize> = (0..N_FULL).filter(|&s| !model.is_terminal(s)).collect();
+        assert!((0..N_FULL).all(|s| !model.is_terminal(s) || model.initial[s] == 0.0));
+        let mut read = vec![false; spans.len()];
+        for &s in &live {
+            for a in 0..N_ACTIONS {
+                read[row_of[s * N_ACTIONS + a] as usize] = true;
+            }
+        }
+        let outputs = (0..spans.len())
+            .filter(|&k| read[k])
+            .map(|k| (k as u32, spans[k].clone()))
+            .collect();
+        Evaluator {
+            live_rows: Sums::new(&terms, outputs),
+            row_of,
+            live,
+        }
     }
 
     fn cached() -> &'static Evaluator {
@@ -167,55 +186,133 @@ impl Evaluator {
         EV.get_or_init(|| Evaluator::build(SepsisModel::cached()))
     }
 
-    fn rows(&self) -> usize {
-        self.offsets.len() - 1
-    }
-
     /// [`exact_value_table`] with the same products and sums in the same order, hence the
     /// same bits: `q(s, a) = sum_j p_j x_j` with `x_j` the reward of a terminal `j`, else
-    /// `v(j)`, computed once per distinct row the policy uses.
+    /// `v(j)`, and `v(s) = sum_a pi(a | s) q(s, a)` over the actions with
+    /// `pi(a | s) != 0`, in order. Every live row is summed, the policy's unused ones
+    /// too (they are never read), so the rows' layout is built once per process.
     fn value(&self, model: &SepsisModel, table: &[f64], horizon: usize) -> f64 {
         debug_assert_eq!(table.len(), N_FULL * N_ACTIONS);
-        let mut used = vec![false; self.rows()];
-        for (i, &pa) in table.iter().enumerate() {
-            if pa != 0.0 {
-                used[self.row_of[i] as usize] = true;
+        let mut terms = Vec::with_capacity(self.live.len() * N_ACTIONS);
+        let mut states = Vec::with_capacity(self.live.len());
+        for &s in &self.live {
+            let start = terms.len();
+            for a in 0..N_ACTIONS {
+                let pa = table[s * N_ACTIONS + a];
+                if pa != 0.0 {
+                    terms.push((pa, self.row_of[s * N_ACTIONS + a] as u16));
+                }
             }
+            states.push((s as u32, start..terms.len()));
         }
-        let used: Vec<usize> = (0..self.rows()).filter(|&k| used[k]).collect();
+        let actions = Sums::new(&terms, states);
         let mut v = vec![0.0; N_FULL];
-        let mut x = vec![0.0; N_FULL];
-        let mut q = vec![0.0; self.rows()];
+        let mut x = Box::new([0.0; STATE_SLOTS]);
+        let mut q = Box::new([0.0; ROW_SLOTS]);
         for _ in 0..horizon {
             for ((xj, &r), &vj) in x.iter_mut().zip(&model.reward).zip(&v) {
                 *xj = if r != 0.0 { r } else { vj };
             }
-            for &k in &used {
-                let (lo, hi) = (self.offsets[k], self.offsets[k + 1]);
-                let mut acc = 0.0;
-                for (&j, &p) in self.next[lo..hi].iter().zip(&self.prob[lo..hi]) {
-                    acc += p * x[j as usize];
-                }
-                q[k] = acc;
-            }
-            for (s, out) in v.iter_mut().enumerate() {
-                let mut acc = 0.0;
-                for a in 0..N_ACTIONS {
-                    let pa = table[s * N_ACTIONS + a];
-                    if pa == 0.0 {
-                        continue;
-                    }
-                    acc += pa * q[self.row_of[s * N_ACTIONS + a] as usize];
-                }
-                *out = acc;
-            }
+            self.live_rows.compute(&x, &mut q[..]);
+            actions.compute(&q, &mut v);
         }
         model.initial.iter().zip(&v).map(|(p, x)| p * x).sum()
     }
 }
 
+/// Room for the full states' values and rewards (a power of two above 1,440).
+const STATE_SLOTS: usize = 2048;
+/// Room for the model's distinct rows (a power of two above its 4,579).
+const ROW_SLOTS: usize = 8192;
+
+/// Weighted sums `out[i] = sum_t w_t src[j_t]`, each output's terms added one after the
+/// other in their given order, so the bits are those of the plain loop.
+///
+/// Such a sum is one chain of dependent additions: summed one output at a time, it waits
+/// on the adder's latency at every term. Outputs with equally many terms are therefore
+/// laid out [`LANES`] at a time with their terms interleaved, and summed in lockstep:
+/// each lane still adds its own terms in order, but the lanes' chains overlap. Outputs
+/// left over are summed alone.
+#[derive(Debug)]
+struct Sums {
+    /// Each block's outputs, the start of its interleaved terms, and its terms per output.
+    blocks: Vec<([u32; LANES], usize, usize)>,
+    /// Outputs summed alone, with the span of their terms.
+    singles: Vec<(u32, Range<usize>)>,
+    weight: Vec<f64>,
+    source: Vec<u16>,
+}
+
+/// Outputs summed side by side in [`Sums::compute`].
+const LANES: usize = 8;
+
+impl Sums {
+    /// Lays out the outputs: output `i` sums `terms[span]`, `(w, j)` each, in order.
+    fn new(terms: &[(f64, u16)], mut outputs: Vec<(u32, Range<usize>)>) -> Sums {
+        outputs.sort_by_key(|(i, span)| (span.len(), *i));
+        let mut sums = Sums {
+            blocks: Vec::new(),
+            singles: Vec::new(),
+            weight: Vec::with_capacity(terms.len()),
+            source: Vec::with_capacity(terms.len()),
+        };
+        for group in outputs.chunk_by(|a, b| a.1.len() == b.1.len()) {
+            let mut blocks = group.chunks_exact(LANES);
+            for block in &mut blocks {
+                let len = block[0].1.len();
+                let outs = std::array::from_fn(|l| block[l].0);
+                sums.blocks.push((outs, sums.weight.len(), len));
+                for t in 0..len {
+                    for (_, span) in block {
+                        let (w, j) = terms[span.start + t];
+                        sums.weight.push(w);
+                        sums.source.push(j);
+                    }
+                }
+            }
+            for (i, span) in blocks.remainder() {
+                let start = sums.weight.len();
+                sums.weight.extend(terms[span.clone()].iter().map(|t| t.0));
+                sums.source.extend(terms[span.clone()].iter().map(|t| t.1));
+                sums.singles.push((*i, start..sums.weight.len()));
+            }
+        }
+        sums
+    }
+
+    /// Writes every laid-out output's sum into `out`. `N` is a power of two, so masking
+    /// an index (each is below `N` when laid out) leaves no bounds check in the loop.
+    fn compute<const N: usize>(&self, src: &[f64; N], out: &mut [f64]) {
+        let term = |w: f64, j: u16| w * src[j as usize & (N - 1)];
+        for &(block, start, len) in &self.blocks {
+            let span = start..start + LANES * len;
+            let weights = self.weight[span.clone()].chunks_exact(LANES);
+            let sources = self.source[span].chunks_exact(LANES);
+            let mut acc = [0.0; LANES];
+            for (w, j) in weights.zip(sources) {
+                for l in 0..LANES {
+                    acc[l] += term(w[l], j[l]);
+                }
+            }
+            for (i, a) in block.into_iter().zip(acc) {
+                out[i as usize] = a;
+            }
+        }
+        for (i, span) in &self.singles {
+            let mut acc = 0.0;
+            for (&w, &j) in self.weight[span.clone()]
+                .iter()
+                .zip(&self.source[span.clone()])
+            {
+                acc += term(w, j);
+            }
+            out[*i as usize] = acc;
+        }
+    }
+}
+
 /// Exact value of any Sepsis policy (20-step horizon, undiscounted); bit-identical to
-/// [`exact_value_table`] on the cached model, faster by sharing identical model rows.
+/// [`exact_value_table`] on the cached model, and faster (see [`Evaluator`]).
 pub fn exact_value(policy: &Policy) -> Result<f64> {
     let table = full_state_table(policy)?;
     Ok(Evaluator::cached().value(SepsisModel::cached(), &table, super::state::HORIZON))
@@ -253,10 +350,10 @@ mod tests {
         let model = SepsisModel::cached();
         let ev = Evaluator::cached();
         println!(
-            "{} model rows, {} distinct; {} of {} transitions stored",
-            N_FULL * N_ACTIONS,
-            ev.rows(),
-            ev.next.len(),
+            "{} of {} states live; a sweep reads {} of the model's {} transitions",
+            ev.live.len(),
+            N_FULL,
+            ev.live_rows.weight.len(),
             model.nnz()
         );
         let mut rng = rand_chacha::ChaCha20Rng::seed_from_u64(5);
@@ -289,16 +386,21 @@ mod tests {
             }
         }
         // Timing, printed only.
+        let reps = 25;
         let t0 = std::time::Instant::now();
-        for t in &tables {
-            std::hint::black_box(exact_value_table(model, t, 20));
+        for _ in 0..reps {
+            for t in &tables {
+                std::hint::black_box(exact_value_table(model, t, 20));
+            }
         }
-        let full = t0.elapsed().as_secs_f64() / tables.len() as f64;
+        let full = t0.elapsed().as_secs_f64() / (reps * tables.len()) as f64;
         let t0 = std::time::Instant::now();
-        for t in &tables {
-            std::hint::black_box(ev.value(model, t, 20));
+        for _ in 0..reps {
+            for t in &tables {
+                std::hint::black_box(ev.value(model, t, 20));
+            }
         }
-        let shared = t0.elapsed().as_secs_f64() / tables.len() as f64;
+        let shared = t0.elapsed().as_secs_f64() / (reps * tables.len()) as f64;
         println!(
             "exact value: full sweep {:.3} ms, shared rows {:.3} ms",
             full * 1e3,
