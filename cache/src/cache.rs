@@ -3,7 +3,7 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Result, io};
 use crate::index::INLINE_MAX;
 use crate::store::hashes_to;
-use crate::{Checked, ContentHash, Index, Recorded, ResultRow, Store};
+use crate::{Checked, ContentHash, Index, Recorded, ResultRow, Staged, Store};
 
 /// Set (to anything but `0`) to open every cache read-only, as if its directory were not
 /// writable. It exists because a process running as root writes through `chmod a-w`.
@@ -137,6 +137,28 @@ impl Cache {
             let hash = self.store.put(bytes)?;
             self.index.record(&row(hash))?;
             Ok(hash)
+        }
+    }
+
+    /// The first half of [`Cache::record`]: a large artifact is written, synced and
+    /// renamed into the store now, a small one kept for the index; the row is written
+    /// later by [`Index::record_and_claim`], possibly with others.
+    pub fn stage(
+        &self,
+        bytes: &[u8],
+        row: impl FnOnce(ContentHash) -> ResultRow,
+    ) -> Result<Staged> {
+        if self.inline && bytes.len() <= INLINE_MAX {
+            Ok(Staged {
+                row: row(ContentHash::of(bytes)),
+                inline: Some(bytes.to_vec()),
+            })
+        } else {
+            let hash = self.store.put(bytes)?;
+            Ok(Staged {
+                row: row(hash),
+                inline: None,
+            })
         }
     }
 

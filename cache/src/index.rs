@@ -10,8 +10,10 @@ use crate::error::{Error, Result, sql};
 use crate::owner::now;
 use crate::{ContentHash, FileStamp, Owner, TaskKey};
 
+mod batch;
 mod blobs;
 mod jobs;
+pub use batch::Staged;
 pub use blobs::INLINE_MAX;
 pub use jobs::JobRow;
 
@@ -335,7 +337,7 @@ impl Index {
     }
 
     /// Notes a commit; syncs if the oldest unsynced commit is [`SYNC_EVERY`] old.
-    fn committed(&self) -> Result<()> {
+    pub(crate) fn committed(&self) -> Result<()> {
         let due = {
             let mut synced = self.synced.lock().unwrap_or_else(|p| p.into_inner());
             if !synced.1 {
@@ -819,43 +821,54 @@ impl Index {
     /// Tries to claim `key` for `owner`. A claim whose holder is dead (same host) or silent
     /// for [`STALE_AFTER_SECS`] (other hosts) is taken over.
     pub fn claim(&self, key: &TaskKey, owner: &Owner) -> Result<Claim> {
-        let k = key.to_hex();
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
-            let done: Option<i64> = tx
-                .prepare_cached("SELECT 1 FROM results WHERE key = ?1")?
-                .query_row([&k], |r| r.get(0))
-                .optional()?;
-            if done.is_some() {
-                return Ok(Claim::Done);
-            }
-            let held: Option<(String, i64, i64, f64)> = tx
-                .prepare_cached("SELECT host, pid, start, heartbeat FROM claims WHERE key = ?1")?
-                .query_row([&k], |r| {
-                    Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?))
-                })
-                .optional()?;
-            if let Some((host, pid, start, heartbeat)) = held {
-                let holder = Owner { host, pid: pid as u32, start: start as u64 };
-                if holder != *owner && alive(&holder, heartbeat) {
-                    if holder.host != owner.host {
-                        self.announce_remote_wait(key, &holder, heartbeat);
-                    }
-                    return Ok(Claim::HeldBy(holder));
-                }
-                if holder != *owner {
-                    tracing::info!(task = %key.short(), holder = ?holder, "taking over a dead claim");
-                }
-            }
-            tx.prepare_cached(
-                "INSERT OR REPLACE INTO claims (key, host, pid, start, heartbeat) VALUES (?1, ?2, ?3, ?4, ?5)",
-            )?
-            .execute(
-                params![k, owner.host, owner.pid, owner.start as i64, now()],
-            )?;
+            let claim = self.claim_in(&tx, key, owner)?;
             tx.commit()?;
-            Ok(Claim::Acquired)
+            Ok(claim)
         })
+    }
+
+    /// [`Index::claim`] inside a transaction of the caller's.
+    fn claim_in(
+        &self,
+        tx: &rusqlite::Transaction<'_>,
+        key: &TaskKey,
+        owner: &Owner,
+    ) -> rusqlite::Result<Claim> {
+        let k = key.to_hex();
+        let done: Option<i64> = tx
+            .prepare_cached("SELECT 1 FROM results WHERE key = ?1")?
+            .query_row([&k], |r| r.get(0))
+            .optional()?;
+        if done.is_some() {
+            return Ok(Claim::Done);
+        }
+        let held: Option<(String, i64, i64, f64)> = tx
+            .prepare_cached("SELECT host, pid, start, heartbeat FROM claims WHERE key = ?1")?
+            .query_row([&k], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))
+            .optional()?;
+        if let Some((host, pid, start, heartbeat)) = held {
+            let holder = Owner {
+                host,
+                pid: pid as u32,
+                start: start as u64,
+            };
+            if holder != *owner && alive(&holder, heartbeat) {
+                if holder.host != owner.host {
+                    self.announce_remote_wait(key, &holder, heartbeat);
+                }
+                return Ok(Claim::HeldBy(holder));
+            }
+            if holder != *owner {
+                tracing::info!(task = %key.short(), holder = ?holder, "taking over a dead claim");
+            }
+        }
+        tx.prepare_cached(
+            "INSERT OR REPLACE INTO claims (key, host, pid, start, heartbeat) VALUES (?1, ?2, ?3, ?4, ?5)",
+        )?
+        .execute(params![k, owner.host, owner.pid, owner.start as i64, now()])?;
+        Ok(Claim::Acquired)
     }
 
     /// Says once per (task, holder) that this process waits for another host's claim, and

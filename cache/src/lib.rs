@@ -38,7 +38,7 @@ pub use error::{Error, Result};
 pub use hash::{ContentHash, TaskKey};
 pub use index::{
     Claim, Forgotten, INLINE_MAX, Index, JobRow, LiveRun, Recorded, ResultRow, STALE_AFTER_SECS,
-    TaskRow,
+    Staged, TaskRow,
 };
 pub use owner::{Owner, now};
 pub use stamp::FileStamp;

@@ -9,7 +9,8 @@ use serde::Serialize;
 use crate::dag::Dag;
 use crate::error::{Error, Result};
 use crate::events::Event;
-use crate::runner::{Runner, Stop};
+use crate::fingerprint::TaskSpec;
+use crate::runner::{CHEAP, MAX_RUN, Runner, StagedRun, Stop};
 
 /// Per-stage task counts of a run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -133,6 +134,8 @@ struct State {
     stop: bool,
     failures: Vec<(String, String)>,
     finished: HashSet<TaskKey>,
+    /// How long the last task of each stage computed here ran, in seconds.
+    last_seconds: HashMap<String, f64>,
 }
 
 impl State {
@@ -148,6 +151,49 @@ impl State {
             .pop()
             .map(|Reverse((_, k))| k)
             .or_else(|| self.ready_rev.pop().map(|(_, k)| k))
+    }
+
+    /// The next ready task and, if its stage is cheap, the cheap ready tasks that follow
+    /// it, up to `n` in all, in the order [`State::pop`] gives them. A stage is cheap
+    /// when its last task here ran under [`CHEAP`]: an expensive task is never held in
+    /// a worker's run while another worker could start it.
+    fn pop_run(&mut self, dag: &Dag, reverse: bool, n: usize) -> Vec<TaskKey> {
+        let cheap = |st: &State, key: &TaskKey| {
+            dag.get(key)
+                .and_then(|t| st.last_seconds.get(t.stage()))
+                .is_some_and(|&s| s < CHEAP.as_secs_f64())
+        };
+        let mut run: Vec<TaskKey> = self.pop().into_iter().collect();
+        while run.len() < n && run.first().is_some_and(|k| cheap(self, k)) {
+            match self.pop() {
+                Some(k) if cheap(self, &k) => run.push(k),
+                Some(k) => {
+                    self.push(reverse, dag.position(&k).unwrap_or(0), k);
+                    break;
+                }
+                None => break,
+            }
+        }
+        run
+    }
+
+    fn ready_len(&self) -> usize {
+        self.ready.len() + self.ready_rev.len()
+    }
+
+    /// A task is recorded: its consumers may become ready.
+    fn finish(&mut self, dag: &Dag, reverse: bool, key: TaskKey) {
+        self.running -= 1;
+        self.finished.insert(key);
+        for c in dag.consumers(&key) {
+            if let Some(n) = self.waiting_on.get_mut(&c) {
+                *n -= 1;
+                if *n == 0 {
+                    self.waiting_on.remove(&c);
+                    self.push(reverse, dag.position(&c).unwrap_or(0), c);
+                }
+            }
+        }
     }
 }
 
@@ -186,6 +232,7 @@ impl Executor for LocalExecutor {
             stop: false,
             failures: Vec::new(),
             finished: HashSet::new(),
+            last_seconds: HashMap::new(),
         };
         for t in dag.tasks().filter(|t| pending.contains(&t.key())) {
             // Distinct inputs: the graph has one edge per input task, however often it is read.
@@ -244,20 +291,30 @@ impl Executor for LocalExecutor {
 }
 
 impl LocalExecutor {
+    /// Takes ready tasks until none are left. Tasks of cheap stages it takes in runs (at
+    /// most [`MAX_RUN`], and no more than its share of what is ready) and batches their
+    /// claims and records (`runner/batch.rs`); any other task alone, recorded as soon as
+    /// it is done.
     fn worker(&self, dag: &Dag, runner: &Runner, state: &Mutex<State>, wake: &Condvar) {
         let lock = || state.lock().unwrap_or_else(|p| p.into_inner());
+        let mut staged = StagedRun::default();
         loop {
-            let key = {
+            let keys = {
                 let mut st = lock();
                 loop {
                     if st.stop || runner.cancelled() {
                         st.stop = true;
                         wake.notify_all();
-                        return;
+                        break Vec::new();
                     }
-                    if let Some(k) = st.pop() {
-                        st.running += 1;
-                        break k;
+                    let n = (st.ready_len() / self.jobs).clamp(1, MAX_RUN);
+                    let keys = st.pop_run(dag, self.reverse_ready, n);
+                    if !keys.is_empty() {
+                        st.running += keys.len();
+                        break keys;
+                    }
+                    if !staged.is_empty() {
+                        break keys; // nothing ready: record what is staged first
                     }
                     if st.running == 0 {
                         wake.notify_all();
@@ -269,45 +326,136 @@ impl LocalExecutor {
                         .unwrap_or_else(|p| p.into_inner().0);
                 }
             };
-            let Some(task) = dag.get(&key) else { continue };
-            let result = runner.ensure(task);
-            let mut st = lock();
-            st.running -= 1;
-            match result {
-                Ok(_) => {
-                    st.finished.insert(key);
-                    for c in dag.consumers(&key) {
-                        if let Some(n) = st.waiting_on.get_mut(&c) {
-                            *n -= 1;
-                            if *n == 0 {
-                                st.waiting_on.remove(&c);
-                                st.push(self.reverse_ready, dag.position(&c).unwrap_or(0), c);
+            if keys.is_empty() {
+                let stop = lock().stop;
+                self.flush(dag, runner, state, wake, &mut staged);
+                if stop {
+                    return;
+                }
+                continue;
+            }
+            let tasks: Vec<&TaskSpec> = keys.iter().filter_map(|k| dag.get(k)).collect();
+            lock().running -= keys.len() - tasks.len();
+            let holds = match runner.claim_run(&tasks, &mut staged) {
+                Ok((recorded, holds)) => {
+                    self.finished(dag, state, wake, recorded);
+                    holds
+                }
+                Err(e) => {
+                    for key in staged.keys() {
+                        self.failed(dag, runner, state, key, &e);
+                    }
+                    staged = StagedRun::default();
+                    for t in &tasks {
+                        self.failed(dag, runner, state, t.key(), &e);
+                    }
+                    wake.notify_all();
+                    continue;
+                }
+            };
+            let mut holds = holds.into_iter();
+            for task in &tasks {
+                let key = task.key();
+                let hold = holds.next().flatten();
+                if lock().stop || runner.cancelled() {
+                    // Taken but not started: give it back.
+                    if hold.is_some() {
+                        drop(hold);
+                        let _ = runner.cache().index().release(&key, runner.owner());
+                    }
+                    lock().running -= 1;
+                    continue;
+                }
+                match hold {
+                    Some(hold) => match runner.compute_claimed(task, hold, &mut staged) {
+                        Ok(ran) => {
+                            let mut st = lock();
+                            match st.last_seconds.get_mut(task.stage()) {
+                                Some(s) => *s = ran.as_secs_f64(),
+                                None => {
+                                    st.last_seconds
+                                        .insert(task.stage().to_string(), ran.as_secs_f64());
+                                }
+                            }
+                            drop(st);
+                            if ran >= CHEAP || staged.is_due() {
+                                self.flush(dag, runner, state, wake, &mut staged);
                             }
                         }
-                    }
+                        Err(e) => self.failed(dag, runner, state, key, &e),
+                    },
+                    // Done, held by another process, or computing in another thread.
+                    None => match runner.ensure(task) {
+                        Ok(_) => self.finished(dag, state, wake, vec![key]),
+                        Err(e) => self.failed(dag, runner, state, key, &e),
+                    },
                 }
-                Err(Error::Interrupted) => st.stop = true,
-                Err(e) => {
-                    let msg = match &e {
-                        Error::Stage { source, .. } => source.chain(),
-                        other => other.to_string(),
-                    };
-                    tracing::error!(task = %key.short(), label = %task.label, "{msg}");
-                    runner.count(key, task.stage(), |c| c.failed += 1);
-                    runner.reporter().event(&Event::Failed {
-                        key,
-                        stage: task.stage().into(),
-                        label: task.label.clone(),
-                        error: msg.clone(),
-                    });
-                    st.failures.push((task.label.clone(), msg));
-                    skip_dependents(dag, runner, &mut st, key, &task.label);
-                    if !self.keep_going {
-                        st.stop = true;
-                    }
-                }
+                wake.notify_all();
             }
-            wake.notify_all();
+        }
+    }
+
+    /// Records the worker's staged results and releases their consumers.
+    fn flush(
+        &self,
+        dag: &Dag,
+        runner: &Runner,
+        state: &Mutex<State>,
+        wake: &Condvar,
+        staged: &mut StagedRun,
+    ) {
+        match runner.flush(staged) {
+            Ok(recorded) => self.finished(dag, state, wake, recorded),
+            Err(e) => {
+                for key in staged.keys() {
+                    self.failed(dag, runner, state, key, &e);
+                }
+                *staged = StagedRun::default();
+                wake.notify_all();
+            }
+        }
+    }
+
+    fn finished(&self, dag: &Dag, state: &Mutex<State>, wake: &Condvar, keys: Vec<TaskKey>) {
+        if keys.is_empty() {
+            return;
+        }
+        let mut st = state.lock().unwrap_or_else(|p| p.into_inner());
+        for key in keys {
+            st.finish(dag, self.reverse_ready, key);
+        }
+        wake.notify_all();
+    }
+
+    /// A task failed (or was interrupted): reported, and its dependents skipped.
+    fn failed(&self, dag: &Dag, runner: &Runner, state: &Mutex<State>, key: TaskKey, e: &Error) {
+        let mut st = state.lock().unwrap_or_else(|p| p.into_inner());
+        st.running -= 1;
+        if matches!(e, Error::Interrupted) {
+            st.stop = true;
+            return;
+        }
+        let label = dag.get(&key).map(|t| t.label.clone()).unwrap_or_default();
+        let stage = dag
+            .get(&key)
+            .map(|t| t.stage().to_string())
+            .unwrap_or_default();
+        let msg = match e {
+            Error::Stage { source, .. } => source.chain(),
+            other => other.to_string(),
+        };
+        tracing::error!(task = %key.short(), label = %label, "{msg}");
+        runner.count(key, &stage, |c| c.failed += 1);
+        runner.reporter().event(&Event::Failed {
+            key,
+            stage,
+            label: label.clone(),
+            error: msg.clone(),
+        });
+        st.failures.push((label.clone(), msg));
+        skip_dependents(dag, runner, &mut st, key, &label);
+        if !self.keep_going {
+            st.stop = true;
         }
     }
 }

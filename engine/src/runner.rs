@@ -4,13 +4,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-use flow_cache::{Cache, Checked, Claim, ContentHash, Owner, ResultRow, TaskKey};
+use flow_cache::{Cache, Checked, Claim, ContentHash, Owner, ResultRow, Staged, TaskKey};
 
 use crate::error::{Error, Result};
 use crate::events::{Event, Reporter};
 use crate::executor::StageCounts;
 use crate::fingerprint::TaskSpec;
 use crate::stage::{StageRegistry, TaskContext};
+
+mod batch;
+pub(crate) use batch::{CHEAP, MAX_RUN, StagedRun};
 
 /// How a task's artifact was obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -40,6 +43,9 @@ pub struct Runner {
     deferred: Option<Mutex<Vec<TaskSpec>>>,
     /// Inputs decoded once per process ([`crate::TaskContext::input_shared`]).
     pub(crate) decoded: crate::decoded::Decoded,
+    /// Results computed here and staged, not yet recorded (`runner/batch.rs`), with
+    /// their hashes: what this process's other threads read meanwhile.
+    unrecorded: Mutex<batch::Unrecorded>,
 }
 
 #[derive(Default)]
@@ -107,6 +113,7 @@ impl Runner {
             in_flight_done: Condvar::new(),
             deferred: None,
             decoded: Default::default(),
+            unrecorded: Default::default(),
         }
     }
 
@@ -256,6 +263,9 @@ impl Runner {
         key: &TaskKey,
         label: &str,
     ) -> Result<Option<(ContentHash, Vec<u8>)>> {
+        if let Some((hash, bytes)) = self.unrecorded_artifact(key) {
+            return Ok(Some((hash, bytes.as_ref().clone())));
+        }
         let Some(recorded) = self.cache.index().artifacts_of(&[*key])?.pop().flatten() else {
             return Ok(None);
         };
@@ -368,6 +378,12 @@ impl Runner {
         }
     }
 
+    /// Marks `key` as being computed by this thread, unless another thread already is.
+    fn try_start_local(&self, key: TaskKey) -> Option<InFlight<'_>> {
+        let mut set = self.in_flight.lock().unwrap_or_else(|p| p.into_inner());
+        set.insert(key).then_some(InFlight { runner: self, key })
+    }
+
     /// Marks `key` as being computed by this thread. If another thread already is, waits
     /// until it stops and returns `None`.
     fn start_local(&self, key: TaskKey) -> Option<InFlight<'_>> {
@@ -408,6 +424,19 @@ impl Runner {
     }
 
     fn compute(&self, spec: &TaskSpec) -> Result<Arc<Vec<u8>>> {
+        let done = self.run_stage(spec)?;
+        self.cache.index().record_and_claim(
+            std::slice::from_ref(&done.staged),
+            &[],
+            &self.owner,
+        )?;
+        self.finished(spec, done.seconds);
+        Ok(done.bytes)
+    }
+
+    /// Loads the task's inputs, runs its stage, and stages its result: a large artifact
+    /// is durably in the store when this returns; its row is not written yet.
+    fn run_stage(&self, spec: &TaskSpec) -> Result<Done> {
         let key = spec.key();
         if !self.registry.contains(spec.stage()) {
             return Err(Error::UnknownStage(spec.stage().to_string()));
@@ -454,7 +483,7 @@ impl Runner {
             }
         })?;
         let seconds = t0.elapsed().as_secs_f64();
-        self.cache.record(&bytes, |artifact| ResultRow {
+        let staged = self.cache.stage(&bytes, |artifact| ResultRow {
             key,
             stage: spec.stage().to_string(),
             label: spec.label.clone(),
@@ -465,20 +494,39 @@ impl Runner {
             host: self.owner.host.clone(),
             pid: self.owner.pid,
         })?;
-        tracing::debug!(seconds, "finished");
-        self.count(key, spec.stage(), |c| c.executed += 1);
+        Ok(Done {
+            bytes: Arc::new(bytes),
+            staged,
+            seconds,
+        })
+    }
+
+    /// Counts and reports a task whose result is recorded.
+    fn finished(&self, spec: &TaskSpec, seconds: f64) {
+        self.finished_as(spec.key(), spec.stage(), spec.label.clone(), seconds);
+    }
+
+    fn finished_as(&self, key: TaskKey, stage: &str, label: String, seconds: f64) {
+        tracing::debug!(task = %key.short(), seconds, "finished");
+        self.count(key, stage, |c| c.executed += 1);
         self.reporter.event(&Event::Finished {
             key,
-            stage: spec.stage().to_string(),
-            label: spec.label.clone(),
+            stage: stage.to_string(),
+            label,
             seconds,
         });
-        Ok(Arc::new(bytes))
     }
 }
 
+/// A task this process computed, with its result staged for the index.
+struct Done {
+    bytes: Arc<Vec<u8>>,
+    staged: Staged,
+    seconds: f64,
+}
+
 /// Removes a key from the in-flight set when the computing thread is done with it.
-struct InFlight<'a> {
+pub(crate) struct InFlight<'a> {
     runner: &'a Runner,
     key: TaskKey,
 }

@@ -23,7 +23,7 @@ impl TaskKind for Const {
 }
 
 /// Sums its inputs and adds a number from the task's random stream; sleeps a little so
-/// runs overlap.
+/// runs overlap, unless `quick` (then it is cheap, and workers batch it).
 struct Mix;
 impl TaskKind for Mix {
     const NAME: &'static str = "mix";
@@ -38,7 +38,9 @@ impl TaskKind for Mix {
         if params["fail"] == json!(true) {
             return Err(StageError::msg("asked to fail"));
         }
-        std::thread::sleep(std::time::Duration::from_millis(5));
+        if params["quick"] != json!(true) {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
         let noise: u64 = ctx.rng().random_range(0..1000);
         Ok(serde_json::to_vec(&(sum + noise)).unwrap())
     }
@@ -53,7 +55,12 @@ impl TaskKind for Dynamic {
     fn run(&self, params: Self::Params, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
         let input: TaskKey = serde_json::from_value(params["of"].clone()).unwrap();
         let child = TaskSpec::new(
-            Fingerprint::new("mix", "1", json!({"dyn": true}), vec![input]),
+            Fingerprint::new(
+                "mix",
+                "1",
+                json!({"dyn": true, "quick": params["quick"]}),
+                vec![input],
+            ),
             "dyn child",
         );
         Ok(ctx.require(child)?.to_vec())
@@ -104,6 +111,31 @@ fn graph(fail_at: Option<usize>) -> Dag {
             );
         }
         layer = next;
+    }
+    dag
+}
+
+/// Many cheap tasks: 48 constants, then 3 layers of quick mixes over pairs (186 tasks),
+/// so that ready tasks outnumber the workers and runs of them are batched.
+fn cheap_graph() -> Dag {
+    let mut dag = Dag::new();
+    let mut layer: Vec<TaskKey> = (0..48)
+        .map(|i| {
+            let f = Fingerprint::new("const", "1", json!({"value": i}), vec![]);
+            dag.add(TaskSpec::new(f, format!("c{i}"))).unwrap()
+        })
+        .collect();
+    for depth in 0..3 {
+        layer = layer
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| {
+                let p = json!({"d": depth, "i": i, "quick": true});
+                let f = Fingerprint::new("mix", "1", p, w.to_vec());
+                dag.add(TaskSpec::new(f, format!("mix d{depth} i{i}")))
+                    .unwrap()
+            })
+            .collect();
     }
     dag
 }
@@ -375,4 +407,113 @@ fn an_input_many_tasks_read_is_decoded_once_per_process() {
         let bytes = runner.cached_artifact(key, "reader").unwrap().unwrap();
         assert_eq!(bytes, (6 * k).to_string().into_bytes());
     }
+}
+
+/// Cheap tasks are claimed and recorded in runs (`runner/batch.rs`): the event stream
+/// shows a worker starting several before their results are recorded. Outputs are those
+/// of any other job count or order, every task runs once, and a second run finds all.
+#[test]
+fn cheap_tasks_batched_change_no_output() {
+    let dag = cheap_graph();
+    let mut outputs = Vec::new();
+    for (jobs, rev) in [(1, false), (2, false), (4, false), (3, true)] {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Arc::new(Cache::open(dir.path()).unwrap());
+        let events = Arc::new(Recorder::default());
+        let runner = Runner::new(cache.clone(), registry(), events.clone());
+        let exec = LocalExecutor::builder()
+            .jobs(jobs)
+            .reverse_ready(rev)
+            .build();
+        let s = exec.execute(&dag, &runner).unwrap();
+        assert_eq!(s.total().executed, dag.len(), "{s:?}");
+        let counts = cache.index().execution_counts().unwrap();
+        assert!(counts.iter().all(|(_, n)| *n == 1), "{counts:?}");
+        if jobs == 1 {
+            // One worker: a task's `Finished` follows other tasks' `Started` only when
+            // their records were written together.
+            let mut started_since = 0;
+            let mut most = 0;
+            for e in events.0.lock().unwrap().iter() {
+                match e {
+                    Event::Started { .. } => started_since += 1,
+                    Event::Finished { .. } => {
+                        most = most.max(started_since);
+                        started_since = 0;
+                    }
+                    _ => {}
+                }
+            }
+            assert!(most > 1, "no run of cheap tasks was batched");
+        }
+        drop(runner);
+        outputs.push(artifacts(dir.path(), &dag));
+        let again = run(
+            dir.path(),
+            &dag,
+            LocalExecutor::builder().jobs(jobs).build(),
+        );
+        assert_eq!(again.total().cached, dag.len());
+    }
+    assert!(outputs.windows(2).all(|w| w[0] == w[1]));
+}
+
+/// Two processes (simulated by claim identities) running the same cheap graph at once:
+/// batched claims still give every task to exactly one of them.
+#[test]
+fn concurrent_runners_batching_cheap_tasks_compute_each_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let dag = cheap_graph();
+    let mut other = flow_cache::Owner::current();
+    other.host = "simulated-second-host".into();
+    std::thread::scope(|s| {
+        for owner in [flow_cache::Owner::current(), other] {
+            let dag = &dag;
+            let path = dir.path();
+            s.spawn(move || {
+                let cache = Arc::new(Cache::open(path).unwrap());
+                let runner =
+                    Runner::new(cache, registry(), Arc::new(Recorder::default())).with_owner(owner);
+                let s = LocalExecutor::builder()
+                    .jobs(2)
+                    .build()
+                    .execute(dag, &runner)
+                    .unwrap();
+                assert_eq!(s.total().failed, 0);
+            });
+        }
+    });
+    let cache = Cache::open(dir.path()).unwrap();
+    let counts = cache.index().execution_counts().unwrap();
+    assert_eq!(counts.len(), dag.len());
+    assert!(counts.iter().all(|(_, n)| *n == 1), "{counts:?}");
+}
+
+/// Cheap run-time tasks asked for by cheap tasks of a batched run, from 4 threads: each
+/// computed once.
+#[test]
+fn cheap_run_time_tasks_from_batched_runs_are_computed_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut dag = Dag::new();
+    let consts: Vec<TaskKey> = (0..4)
+        .map(|i| {
+            let f = Fingerprint::new("const", "1", json!({"value": i}), vec![]);
+            dag.add(TaskSpec::new(f, format!("c{i}"))).unwrap()
+        })
+        .collect();
+    for n in 0..64 {
+        let c = consts[n % 4];
+        let p = json!({"of": c, "n": n, "quick": true});
+        dag.add(TaskSpec::new(
+            Fingerprint::new("dynamic", "1", p, vec![c]),
+            format!("d{n}"),
+        ))
+        .unwrap();
+    }
+    let s = run(dir.path(), &dag, LocalExecutor::builder().jobs(4).build());
+    assert_eq!(s.total().failed, 0, "{s:?}");
+    let cache = Cache::open(dir.path()).unwrap();
+    let counts = cache.index().execution_counts().unwrap();
+    assert!(counts.iter().all(|(_, n)| *n == 1), "{counts:?}");
+    assert_eq!(counts.len(), 4 + 64 + 4);
 }

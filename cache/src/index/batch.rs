@@ -1,0 +1,123 @@
+//! Several finished tasks recorded, and several tasks claimed, in one transaction.
+//!
+//! On pipelines of cheap tasks the index's two write transactions per task (claim, then
+//! record) were most of the engine's time, and all of it behind the index's one
+//! connection: each commit appends every page it touched to the WAL. A worker that
+//! runs a run of cheap tasks therefore claims them together, and records what it
+//! finished together with its next claims ([`Index::record_and_claim`]). The rules of
+//! single records hold for each row: its artifact is durably in the store, or its bytes
+//! are in the same transaction, before the row exists.
+
+use rusqlite::{TransactionBehavior, params};
+
+use super::{Claim, Index, ResultRow, insert_result};
+use crate::error::Result;
+use crate::{Owner, TaskKey};
+
+/// A finished task whose result row is not written yet: a file artifact already synced
+/// and renamed into the store, or small bytes that go into the index with the row. Made
+/// by [`crate::Cache::stage`]; written by [`Index::record_and_claim`].
+#[derive(Debug, Clone)]
+pub struct Staged {
+    /// The result row.
+    pub row: ResultRow,
+    /// The artifact's bytes, when they are kept in the index.
+    pub(crate) inline: Option<Vec<u8>>,
+}
+
+impl Index {
+    /// Records `staged` (dropping their claims) and then tries to claim each of `keys`
+    /// for `owner`, all in one `IMMEDIATE` transaction; the claims' outcomes in order, as
+    /// [`Index::claim`] gives them one at a time.
+    pub fn record_and_claim(
+        &self,
+        staged: &[Staged],
+        keys: &[TaskKey],
+        owner: &Owner,
+    ) -> Result<Vec<Claim>> {
+        if staged.is_empty() && keys.is_empty() {
+            return Ok(Vec::new());
+        }
+        let claims = self.with(|c| {
+            let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
+            for s in staged {
+                if let Some(bytes) = &s.inline {
+                    tx.prepare_cached("INSERT OR IGNORE INTO blobs (hash, bytes) VALUES (?1, ?2)")?
+                        .execute(params![s.row.artifact.to_hex(), bytes])?;
+                }
+                insert_result(&tx, &s.row, s.inline.is_some())?;
+            }
+            let claims = keys
+                .iter()
+                .map(|k| self.claim_in(&tx, k, owner))
+                .collect::<rusqlite::Result<Vec<_>>>()?;
+            tx.commit()?;
+            Ok(claims)
+        })?;
+        if !staged.is_empty() {
+            self.committed()?;
+        }
+        Ok(claims)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Cache, ContentHash};
+
+    fn row(key: TaskKey, artifact: ContentHash, owner: &Owner) -> ResultRow {
+        ResultRow {
+            key,
+            stage: "s".into(),
+            label: "l".into(),
+            artifact,
+            size: 3,
+            started: 0.0,
+            finished: 1.0,
+            host: owner.host.clone(),
+            pid: owner.pid,
+        }
+    }
+
+    /// One transaction records what was staged, drops those claims, and claims the next
+    /// keys with the same verdicts as single claims: acquired, done, or held by another
+    /// live process.
+    #[test]
+    fn records_and_claims_together() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Cache::open(dir.path()).unwrap();
+        let ix = cache.index();
+        let me = Owner::current();
+        let other = Owner {
+            host: "node-b".into(),
+            pid: 7,
+            start: 7,
+        };
+        let k = |i: u8| TaskKey([i; 32]);
+        // k(1), k(2) claimed one at a time and computed; k(3) is held by another host
+        // (alive: its heartbeat is fresh); k(4) is done.
+        for i in [1, 2] {
+            assert_eq!(ix.claim(&k(i), &me).unwrap(), Claim::Acquired);
+        }
+        assert_eq!(ix.claim(&k(3), &other).unwrap(), Claim::Acquired);
+        let done = cache.stage(b"four", |h| row(k(4), h, &me)).unwrap();
+        ix.record_and_claim(&[done], &[], &me).unwrap();
+        let small = cache.stage(b"one", |h| row(k(1), h, &me)).unwrap();
+        let large_bytes = vec![7u8; crate::INLINE_MAX + 1];
+        let large = cache.stage(&large_bytes, |h| row(k(2), h, &me)).unwrap();
+        assert!(small.inline.is_some() && large.inline.is_none());
+        let claims = ix
+            .record_and_claim(&[small, large], &[k(3), k(4), k(5)], &me)
+            .unwrap();
+        assert_eq!(claims[0], Claim::HeldBy(other));
+        assert_eq!(claims[1], Claim::Done);
+        assert_eq!(claims[2], Claim::Acquired);
+        // Both records are readable and hash right; their claims are gone.
+        for (i, bytes) in [(1, b"one".to_vec()), (2, large_bytes)] {
+            let rec = ix.artifacts_of(&[k(i)]).unwrap()[0].unwrap();
+            assert_eq!(cache.read(&rec).unwrap(), bytes);
+            assert_eq!(ix.claim(&k(i), &me).unwrap(), Claim::Done);
+        }
+    }
+}

@@ -1,0 +1,186 @@
+//! Runs of cheap tasks: claimed together, recorded together.
+//!
+//! A task costs the index two write transactions, its claim and its record, and on
+//! pipelines of cheap tasks (an evaluation, a bound, a true value: tens of microseconds
+//! each) those commits were most of the engine's time, all of it behind the index's one
+//! connection. A [`LocalExecutor`](crate::LocalExecutor) worker that finds its last task
+//! was cheap therefore takes several ready tasks at once and claims them in one
+//! transaction ([`Runner::claim_run`]), computes them one after the other, and stages
+//! their results ([`Runner::compute_claimed`]): a large artifact is in the store at
+//! once, and its row (with the small artifacts' bytes) is written with the worker's next
+//! claims or by [`Runner::flush`] — after an expensive task, after [`MAX_STAGED_FOR`],
+//! or when the worker finds nothing ready.
+//!
+//! Until then a staged result is visible to this process's other threads (it is the
+//! same bytes), and its task stays claimed in the index, so other processes wait for
+//! it. A `kill -9` loses what was staged: those tasks, like the ones running, are
+//! computed again by the next run; nothing recorded is lost, and no row ever names
+//! bytes that are not durably there.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use flow_cache::{Claim, ContentHash, Staged, TaskKey};
+
+use super::{InFlight, Runner};
+use crate::error::Result;
+use crate::fingerprint::TaskSpec;
+
+/// A task whose stage ran in less than this is cheap: the worker batches around it.
+pub(crate) const CHEAP: Duration = Duration::from_millis(2);
+
+/// A staged result is written at the latest once the oldest has waited this long.
+const MAX_STAGED_FOR: Duration = Duration::from_millis(5);
+
+/// Most tasks a worker claims at once.
+pub(crate) const MAX_RUN: usize = 16;
+
+/// Results staged by this process's workers, by task, with their hashes.
+pub(super) type Unrecorded = std::collections::HashMap<TaskKey, (ContentHash, Arc<Vec<u8>>)>;
+
+/// One worker's staged results, in the order they finished.
+#[derive(Debug, Default)]
+pub(crate) struct StagedRun {
+    rows: Vec<Staged>,
+    done: Vec<Report>,
+    since: Option<Instant>,
+}
+
+/// What is reported of a staged task once it is recorded.
+#[derive(Debug)]
+struct Report {
+    key: TaskKey,
+    stage: String,
+    label: String,
+    seconds: f64,
+}
+
+impl StagedRun {
+    /// Whether nothing is staged.
+    pub(crate) fn is_empty(&self) -> bool {
+        self.done.is_empty()
+    }
+
+    /// Whether the oldest staged result has waited long enough.
+    pub(crate) fn is_due(&self) -> bool {
+        self.since.is_some_and(|t| t.elapsed() >= MAX_STAGED_FOR)
+    }
+
+    /// The staged tasks' keys.
+    pub(crate) fn keys(&self) -> Vec<TaskKey> {
+        self.done.iter().map(|d| d.key).collect()
+    }
+}
+
+impl Runner {
+    /// Writes `staged` and claims `tasks`, in one index transaction. Returns the keys
+    /// now recorded, and per task this thread's hold on it if the claim is its own;
+    /// `None` means the task is done, held by another process, or being computed by
+    /// another thread here: [`Runner::ensure`] handles those.
+    pub(crate) fn claim_run<'r>(
+        &'r self,
+        tasks: &[&TaskSpec],
+        staged: &mut StagedRun,
+    ) -> Result<(Vec<TaskKey>, Vec<Option<InFlight<'r>>>)> {
+        let mut holds: Vec<Option<InFlight<'r>>> = tasks
+            .iter()
+            .map(|t| {
+                let key = t.key();
+                if self.unrecorded_artifact(&key).is_some() {
+                    None
+                } else {
+                    self.try_start_local(key)
+                }
+            })
+            .collect();
+        let keys: Vec<TaskKey> = tasks
+            .iter()
+            .zip(&holds)
+            .filter(|(_, h)| h.is_some())
+            .map(|(t, _)| t.key())
+            .collect();
+        let claims = self
+            .cache
+            .index()
+            .record_and_claim(&staged.rows, &keys, &self.owner)?;
+        let recorded = self.recorded(staged);
+        let mut claims = claims.into_iter();
+        for hold in holds.iter_mut().filter(|h| h.is_some()) {
+            if claims.next() != Some(Claim::Acquired) {
+                *hold = None;
+            }
+        }
+        Ok((recorded, holds))
+    }
+
+    /// Computes a task this thread claimed ([`Runner::claim_run`]) and stages its result.
+    /// Returns how long its stage ran. On error the claim is given back.
+    pub(crate) fn compute_claimed(
+        &self,
+        spec: &TaskSpec,
+        hold: InFlight<'_>,
+        staged: &mut StagedRun,
+    ) -> Result<Duration> {
+        let key = spec.key();
+        let done = match self.run_stage(spec) {
+            Ok(done) => done,
+            Err(e) => {
+                self.cache.index().release(&key, &self.owner)?;
+                return Err(e);
+            }
+        };
+        self.unrecorded
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .insert(key, (done.staged.row.artifact, done.bytes));
+        drop(hold);
+        staged.since.get_or_insert_with(Instant::now);
+        staged.rows.push(done.staged);
+        staged.done.push(Report {
+            key,
+            stage: spec.stage().to_string(),
+            label: spec.label.clone(),
+            seconds: done.seconds,
+        });
+        Ok(Duration::from_secs_f64(done.seconds))
+    }
+
+    /// Writes every staged result; returns their keys.
+    pub(crate) fn flush(&self, staged: &mut StagedRun) -> Result<Vec<TaskKey>> {
+        if staged.is_empty() {
+            return Ok(Vec::new());
+        }
+        self.cache
+            .index()
+            .record_and_claim(&staged.rows, &[], &self.owner)?;
+        Ok(self.recorded(staged))
+    }
+
+    /// After `staged` was written: counts and reports each task, and drops the copies
+    /// kept for this process's other threads.
+    fn recorded(&self, staged: &mut StagedRun) -> Vec<TaskKey> {
+        staged.since = None;
+        staged.rows.clear();
+        let done = std::mem::take(&mut staged.done);
+        let mut unrecorded = self.unrecorded.lock().unwrap_or_else(|p| p.into_inner());
+        for d in &done {
+            unrecorded.remove(&d.key);
+        }
+        drop(unrecorded);
+        done.into_iter()
+            .map(|d| {
+                self.finished_as(d.key, &d.stage, d.label, d.seconds);
+                d.key
+            })
+            .collect()
+    }
+
+    /// A result this process computed and has not recorded yet.
+    pub(super) fn unrecorded_artifact(&self, key: &TaskKey) -> Option<(ContentHash, Arc<Vec<u8>>)> {
+        self.unrecorded
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get(key)
+            .cloned()
+    }
+}
