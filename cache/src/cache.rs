@@ -208,23 +208,54 @@ impl Cache {
     ) -> Result<Vec<Option<Result<Checked>>>> {
         /// Artifacts per chunk: bounds the inline bytes held at once.
         const CHUNK: usize = 2048;
+        // When the plan holds at least half of the index's inline artifacts, read them
+        // all in one walk of the table and hash them there; else look each up.
+        let needed: std::collections::HashSet<ContentHash> = recorded
+            .iter()
+            .flatten()
+            .filter(|r| r.inline)
+            .map(|r| r.artifact)
+            .collect();
+        let scanned = if !needed.is_empty() && self.index.blob_count()? <= 2 * needed.len() {
+            let mut actual = std::collections::HashMap::with_capacity(needed.len());
+            self.index.scan_blobs(CHUNK, |rows| {
+                let rows: Vec<(ContentHash, Vec<u8>)> = rows
+                    .into_iter()
+                    .filter(|(h, _)| needed.contains(h))
+                    .collect();
+                let bytes: Vec<&[u8]> = rows.iter().map(|(_, b)| b.as_slice()).collect();
+                for ((h, _), a) in rows.iter().zip(hash_all(&bytes, jobs)) {
+                    actual.insert(*h, a);
+                }
+            })?;
+            Some(actual)
+        } else {
+            None
+        };
         let mut out = Vec::with_capacity(recorded.len());
         for chunk in recorded.chunks(CHUNK) {
-            let inline: Vec<ContentHash> = chunk
-                .iter()
-                .flatten()
-                .filter(|r| r.inline)
-                .map(|r| r.artifact)
-                .collect();
+            let inline: Vec<ContentHash> = match scanned {
+                Some(_) => Vec::new(),
+                None => chunk
+                    .iter()
+                    .flatten()
+                    .filter(|r| r.inline)
+                    .map(|r| r.artifact)
+                    .collect(),
+            };
             let mut blobs = self.index.blobs_of(&inline)?.into_iter();
-            // Per artifact: its record, and for an inline one the bytes found (or none).
+            // Per artifact: its record, and for an inline one the bytes found (or none),
+            // or, after a scan, the hash its bytes have (or none).
             let work: Vec<Option<(&Recorded, Fetched)>> = chunk
                 .iter()
                 .map(|r| {
                     r.as_ref().map(|r| {
-                        let fetched = match r.inline {
-                            true => Fetched::Inline(blobs.next().flatten()),
-                            false => Fetched::File,
+                        let fetched = match (r.inline, &scanned) {
+                            (true, Some(actual)) => {
+                                Fetched::Scanned(actual.get(&r.artifact).copied())
+                            }
+                            (true, None) => Fetched::Inline(blobs.next().flatten()),
+                            (false, _) => Fetched::File,
                         };
                         (r, fetched)
                     })
@@ -245,7 +276,16 @@ impl Cache {
                                 Fetched::Inline(Some(bytes)) => {
                                     hashes_to(&r.artifact, bytes).map(|()| Checked::Hashed(None))
                                 }
-                                Fetched::Inline(None) => Err(Error::Missing(r.artifact)),
+                                Fetched::Inline(None) | Fetched::Scanned(None) => {
+                                    Err(Error::Missing(r.artifact))
+                                }
+                                Fetched::Scanned(Some(actual)) if actual == &r.artifact => {
+                                    Ok(Checked::Hashed(None))
+                                }
+                                Fetched::Scanned(Some(actual)) => Err(Error::Corrupt {
+                                    expected: r.artifact,
+                                    actual: *actual,
+                                }),
                                 Fetched::File => {
                                     self.store
                                         .check(&r.artifact, r.stamp.as_ref(), &mut buf, now)
@@ -347,6 +387,24 @@ enum Fetched {
     File,
     /// An inline artifact's bytes, if the index had them.
     Inline(Option<Vec<u8>>),
+    /// An inline artifact already read and hashed by a scan of the table: the hash of its
+    /// bytes, if the index had them.
+    Scanned(Option<ContentHash>),
+}
+
+/// The content hash of each of `bytes`, on up to `jobs` threads.
+fn hash_all(bytes: &[&[u8]], jobs: usize) -> Vec<ContentHash> {
+    let per = bytes.len().div_ceil(jobs.max(1)).max(1);
+    std::thread::scope(|s| {
+        let parts: Vec<_> = bytes
+            .chunks(per)
+            .map(|part| s.spawn(|| part.iter().map(|b| ContentHash::of(b)).collect::<Vec<_>>()))
+            .collect();
+        parts
+            .into_iter()
+            .flat_map(|p| p.join().unwrap_or_default())
+            .collect()
+    })
 }
 
 #[cfg(test)]
@@ -401,7 +459,17 @@ mod tests {
             })
             .unwrap();
         let now = std::time::SystemTime::now();
-        for jobs in [1, 3] {
+        // First the plan holds most inline artifacts (they are read in one scan of the
+        // table), then, after 10 others are added, few (each is looked up).
+        for (round, jobs) in [(0, 1), (0, 3), (1, 1), (1, 3)] {
+            if round == 1 && jobs == 1 {
+                for i in 0..10u8 {
+                    let (key, bytes) = ([100 + i], vec![100 + i; 5]);
+                    cache.record(&bytes, |h| row(&key, h, 5)).unwrap();
+                }
+            }
+            let scans = cache.index().blob_count().unwrap() <= 2 * 3;
+            assert_eq!(scans, round == 0);
             let many = cache.check_many(&recorded, jobs, now).unwrap();
             assert_eq!(many.len(), recorded.len());
             assert!(many[0].is_none());

@@ -442,13 +442,34 @@ impl Index {
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             {
+                // Many keys (a plan): which are known, in one walk of the table rather
+                // than a B-tree descent per key.
+                let tasks: i64 = tx.query_row("SELECT COUNT(*) FROM tasks", [], |r| r.get(0))?;
+                let walked: Option<HashSet<TaskKey>> =
+                    if keys.len() >= 64 && tasks as usize <= 2 * keys.len() {
+                        let mut st = tx.prepare("SELECT key FROM tasks")?;
+                        let mut rows = st.query([])?;
+                        let mut known = HashSet::with_capacity(tasks as usize);
+                        while let Some(r) = rows.next()? {
+                            if let Some(k) = r.get_ref(0)?.as_str().ok().and_then(|k| k.parse().ok()) {
+                                known.insert(k);
+                            }
+                        }
+                        Some(known)
+                    } else {
+                        None
+                    };
                 let mut known = tx.prepare_cached("SELECT 1 FROM tasks WHERE key = ?1")?;
                 let mut st = tx.prepare_cached(
                     "INSERT OR IGNORE INTO tasks (key, stage, label, ah, fingerprint) VALUES (?1, ?2, ?3, ?4, ?5)",
                 )?;
                 for (i, k) in keys.iter().enumerate() {
                     let hex = k.to_hex();
-                    if !known.exists([&hex])? {
+                    let is_known = match &walked {
+                        Some(w) => w.contains(k),
+                        None => known.exists([&hex])?,
+                    };
+                    if !is_known {
                         let r = row(i);
                         st.execute(params![hex, r.stage, r.label, r.ah, r.fingerprint])?;
                     }
@@ -708,21 +729,37 @@ impl Index {
         // Parsed in place from SQLite's buffers: two allocations per key were a third of
         // the lookup.
         type Raw = (Option<ContentHash>, Option<FileStamp>, bool);
+        let parse = |r: &rusqlite::Row<'_>, at: usize| -> rusqlite::Result<Raw> {
+            let artifact = r.get_ref(at)?.as_str().ok().and_then(|a| a.parse().ok());
+            let stamp = r.get_ref(at + 1)?.as_blob_or_null()?.and_then(stamp_from);
+            let inline = r.get::<_, Option<i64>>(at + 2)?.is_some_and(|i| i != 0);
+            Ok((artifact, stamp, inline))
+        };
         let raw: Vec<Option<Raw>> = self.with(|c| {
             let tx = c.transaction()?;
-            let found = {
+            let results: i64 = tx.query_row("SELECT COUNT(*) FROM results", [], |r| r.get(0))?;
+            let found = if keys.len() >= 64 && results as usize <= 2 * keys.len() {
+                // Most results are asked for (a rerun of a plan): one walk of the table
+                // instead of two B-tree descents per key.
+                let at: std::collections::HashMap<TaskKey, usize> =
+                    keys.iter().enumerate().map(|(i, k)| (*k, i)).collect();
+                let mut found = vec![None; keys.len()];
+                let mut st = tx.prepare("SELECT key, artifact, stamp, inline FROM results")?;
+                let mut rows = st.query([])?;
+                while let Some(r) = rows.next()? {
+                    let key = r.get_ref(0)?.as_str().ok().and_then(|k| k.parse().ok());
+                    if let Some(&i) = key.and_then(|k: TaskKey| at.get(&k)) {
+                        found[i] = Some(parse(r, 1)?);
+                    }
+                }
+                found
+            } else {
                 let mut st = tx
                     .prepare_cached("SELECT artifact, stamp, inline FROM results WHERE key = ?1")?;
                 keys.iter()
                     .map(|k| {
                         let hex = blake3::Hash::from_bytes(k.0).to_hex();
-                        st.query_row([hex.as_str()], |r| {
-                            let artifact = r.get_ref(0)?.as_str().ok().and_then(|a| a.parse().ok());
-                            let stamp = r.get_ref(1)?.as_blob_or_null()?.and_then(stamp_from);
-                            let inline = r.get::<_, Option<i64>>(2)?.is_some_and(|i| i != 0);
-                            Ok((artifact, stamp, inline))
-                        })
-                        .optional()
+                        st.query_row([hex.as_str()], |r| parse(r, 0)).optional()
                     })
                     .collect::<rusqlite::Result<Vec<_>>>()?
             };
@@ -1395,5 +1432,64 @@ mod tests {
         assert_eq!(ix.task(&k).unwrap().unwrap(), t);
         assert_eq!(ix.resolve_prefix(&k.to_hex()[..8]).unwrap(), k);
         assert!(ix.resolve_prefix("abc").is_err());
+    }
+
+    /// A plan that asks for most results reads them in one walk of the table, a small
+    /// one looks each up: both give what a lookup of each key alone gives.
+    #[test]
+    fn artifacts_of_many_keys_or_few_agree_with_one_at_a_time() {
+        let dir = tempfile::tempdir().unwrap();
+        let ix = Index::open(&dir.path().join("index.sqlite")).unwrap();
+        let keys: Vec<TaskKey> = (0..100u32).map(|i| TaskKey::of(&i.to_le_bytes())).collect();
+        for (i, k) in keys.iter().enumerate() {
+            let mut r = row(*k);
+            r.artifact = ContentHash::of(&[i as u8]);
+            ix.record(&r).unwrap();
+        }
+        let unknown: Vec<TaskKey> = (0..5u8).map(|i| TaskKey::of(&[b'u', i])).collect();
+        let one = |k: &TaskKey| {
+            ix.artifacts_of(std::slice::from_ref(k))
+                .unwrap()
+                .pop()
+                .unwrap()
+        };
+        // Many (the walk): every recorded key and a few unknown ones, interleaved.
+        let mut many: Vec<TaskKey> = keys.clone();
+        for (i, u) in unknown.iter().enumerate() {
+            many.insert(i * 20, *u);
+        }
+        // Few (lookups): three recorded and one unknown.
+        let few = vec![keys[3], unknown[0], keys[50], keys[99]];
+        for asked in [many, few] {
+            let got = ix.artifacts_of(&asked).unwrap();
+            assert_eq!(got.len(), asked.len());
+            for (k, g) in asked.iter().zip(&got) {
+                assert_eq!(*g, one(k));
+                assert_eq!(g.is_some(), !unknown.contains(k));
+            }
+        }
+    }
+
+    /// Registering a plan that holds most known tasks (one walk of the table) and a few
+    /// keys (lookups) both insert exactly the unknown ones.
+    #[test]
+    fn register_inserts_only_unknown_tasks_for_many_keys_or_few() {
+        let dir = tempfile::tempdir().unwrap();
+        let ix = Index::open(&dir.path().join("index.sqlite")).unwrap();
+        let keys: Vec<TaskKey> = (0..150u32).map(|i| TaskKey::of(&i.to_le_bytes())).collect();
+        let built = std::cell::Cell::new(0);
+        let row = |k: TaskKey| {
+            built.set(built.get() + 1);
+            task(k)
+        };
+        ix.register_with(&keys[..100], |i| row(keys[i])).unwrap();
+        assert_eq!(built.replace(0), 100);
+        ix.register_with(&keys, |i| row(keys[i])).unwrap(); // 150 keys: the walk
+        assert_eq!(built.replace(0), 50);
+        let few: Vec<TaskKey> = (0..3u8).map(|i| TaskKey::of(&[b'f', i])).collect();
+        let asked = [few.clone(), keys[..2].to_vec()].concat(); // 5 keys: lookups
+        ix.register_with(&asked, |i| row(asked[i])).unwrap();
+        assert_eq!(built.get(), 3);
+        assert_eq!(ix.all_tasks().unwrap().len(), 153);
     }
 }

@@ -76,6 +76,48 @@ impl Index {
         })
     }
 
+    /// How many inline artifacts the index holds (0 for an index made before them).
+    pub fn blob_count(&self) -> Result<usize> {
+        match self.with(|c| c.query_row("SELECT COUNT(*) FROM blobs", [], |r| r.get::<_, i64>(0))) {
+            Err(Error::Sql { error, .. }) if error.to_string().contains("no such table") => Ok(0),
+            other => other.map(|n| n as usize),
+        }
+    }
+
+    /// Every inline artifact in the table's own order, handed to `f` `batch` at a time.
+    /// When a run's plan holds most of them, this is several times faster than looking
+    /// each up by hash (a 180 MB table: 0.15 s against 0.56 s, in Python's `sqlite3`),
+    /// since it walks the table once instead of descending two B-trees per artifact.
+    /// A row whose hash does not parse is skipped (its artifact then counts as missing).
+    pub fn scan_blobs(
+        &self,
+        batch: usize,
+        mut f: impl FnMut(Vec<(ContentHash, Vec<u8>)>),
+    ) -> Result<()> {
+        let scanned = self.with(|c| {
+            let mut st = c.prepare("SELECT hash, bytes FROM blobs")?;
+            let mut rows = st.query([])?;
+            let mut next = Vec::with_capacity(batch);
+            while let Some(row) = rows.next()? {
+                let hash: String = row.get(0)?;
+                if let Ok(hash) = hash.parse::<ContentHash>() {
+                    next.push((hash, row.get::<_, Vec<u8>>(1)?));
+                }
+                if next.len() == batch {
+                    f(std::mem::replace(&mut next, Vec::with_capacity(batch)));
+                }
+            }
+            if !next.is_empty() {
+                f(next);
+            }
+            Ok(())
+        });
+        match scanned {
+            Err(Error::Sql { error, .. }) if error.to_string().contains("no such table") => Ok(()),
+            other => other,
+        }
+    }
+
     /// Deletes an inline artifact (found corrupt). Nothing is written to a read-only index.
     pub fn remove_blob(&self, hash: &ContentHash) -> Result<()> {
         if self.read_only {
