@@ -342,10 +342,9 @@ impl LocalExecutor {
                     holds
                 }
                 Err(e) => {
-                    for key in staged.keys() {
+                    for key in runner.abandon(&mut staged) {
                         self.failed(dag, runner, state, key, &e);
                     }
-                    staged = StagedRun::default();
                     for t in &tasks {
                         self.failed(dag, runner, state, t.key(), &e);
                     }
@@ -407,10 +406,9 @@ impl LocalExecutor {
         match runner.flush(staged) {
             Ok(recorded) => self.finished(dag, state, wake, recorded),
             Err(e) => {
-                for key in staged.keys() {
+                for key in runner.abandon(staged) {
                     self.failed(dag, runner, state, key, &e);
                 }
-                *staged = StagedRun::default();
                 wake.notify_all();
             }
         }

@@ -156,6 +156,25 @@ impl Runner {
         Ok(self.recorded(staged))
     }
 
+    /// Gives up `staged` after its rows could not be written: the copies kept for other
+    /// threads are dropped and the claims given back, so the tasks count as not done.
+    /// Returns their keys.
+    pub(crate) fn abandon(&self, staged: &mut StagedRun) -> Vec<TaskKey> {
+        let keys = staged.keys();
+        *staged = StagedRun::default();
+        let mut unrecorded = self.unrecorded.lock().unwrap_or_else(|p| p.into_inner());
+        for key in &keys {
+            unrecorded.remove(key);
+        }
+        drop(unrecorded);
+        for key in &keys {
+            if let Err(e) = self.cache.index().release(key, &self.owner) {
+                tracing::warn!(task = %key.short(), "giving back a claim: {e}");
+            }
+        }
+        keys
+    }
+
     /// After `staged` was written: counts and reports each task, and drops the copies
     /// kept for this process's other threads.
     fn recorded(&self, staged: &mut StagedRun) -> Vec<TaskKey> {
@@ -182,5 +201,92 @@ impl Runner {
             .unwrap_or_else(|p| p.into_inner())
             .get(key)
             .cloned()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use flow_cache::{Cache, Claim, Owner};
+    use serde_json::json;
+
+    use super::StagedRun;
+    use crate::{Fingerprint, Runner, StageError, StageRegistry, TaskContext, TaskKind, TaskSpec};
+
+    struct Echo;
+    impl TaskKind for Echo {
+        const NAME: &'static str = "echo";
+        const VERSION: &'static str = "1";
+        type Params = serde_json::Value;
+        fn run(&self, p: Self::Params, _: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+            Ok(p.to_string().into_bytes())
+        }
+    }
+
+    /// A staged result is this process's to read before its row exists; once written it
+    /// is in the index; abandoned, it is gone and its claim is free for another process.
+    #[test]
+    fn staged_results_are_read_here_then_recorded_or_abandoned() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Arc::new(Cache::open(dir.path()).unwrap());
+        let mut registry = StageRegistry::new();
+        registry.register(Echo);
+        let runner = Runner::new(
+            cache.clone(),
+            Arc::new(registry),
+            Arc::new(crate::NullReporter),
+        );
+        let task = |v: i64| TaskSpec::new(Fingerprint::new("echo", "1", json!(v), vec![]), "e");
+        let (a, b) = (task(1), task(2));
+        let mut staged = StagedRun::default();
+        let (recorded, holds) = runner.claim_run(&[&a, &b], &mut staged).unwrap();
+        assert!(recorded.is_empty());
+        for (t, hold) in [&a, &b].into_iter().zip(holds) {
+            runner
+                .compute_claimed(t, hold.unwrap(), &mut staged)
+                .unwrap();
+        }
+        assert_eq!(staged.keys(), vec![a.key(), b.key()]);
+        for t in [&a, &b] {
+            let here = runner.cached_artifact(&t.key(), &t.label).unwrap();
+            assert!(
+                here.is_some(),
+                "visible to this process before it is recorded"
+            );
+            assert!(cache.index().result(&t.key()).unwrap().is_none());
+        }
+        let other = Owner {
+            host: "node-b".into(),
+            pid: 7,
+            start: 7,
+        };
+        assert!(matches!(
+            cache.index().claim(&a.key(), &other).unwrap(),
+            Claim::HeldBy(_)
+        ));
+        // Abandoned: neither kept here nor recorded, and the claims are given back.
+        assert_eq!(runner.abandon(&mut staged), vec![a.key(), b.key()]);
+        assert!(staged.is_empty());
+        for t in [&a, &b] {
+            assert!(
+                runner
+                    .cached_artifact(&t.key(), &t.label)
+                    .unwrap()
+                    .is_none()
+            );
+            assert_eq!(
+                cache.index().claim(&t.key(), &other).unwrap(),
+                Claim::Acquired
+            );
+        }
+        // Claimed, computed and flushed: recorded, and the claim is done.
+        let c = task(3);
+        let (_, holds) = runner.claim_run(&[&c], &mut staged).unwrap();
+        let hold = holds.into_iter().next().flatten().unwrap();
+        runner.compute_claimed(&c, hold, &mut staged).unwrap();
+        assert_eq!(runner.flush(&mut staged).unwrap(), vec![c.key()]);
+        assert!(cache.index().result(&c.key()).unwrap().is_some());
+        assert_eq!(cache.index().claim(&c.key(), &other).unwrap(), Claim::Done);
     }
 }
