@@ -129,15 +129,9 @@ impl Cache {
         bytes: &[u8],
         row: impl FnOnce(ContentHash) -> ResultRow,
     ) -> Result<ContentHash> {
-        if self.inline && bytes.len() <= INLINE_MAX {
-            let row = row(ContentHash::of(bytes));
-            self.index.record_inline(&row, bytes)?;
-            Ok(row.artifact)
-        } else {
-            let hash = self.store.put(bytes)?;
-            self.index.record(&row(hash))?;
-            Ok(hash)
-        }
+        let staged = self.stage(bytes, row)?;
+        self.index.record_staged(std::slice::from_ref(&staged))?;
+        Ok(staged.row.artifact)
     }
 
     /// The first half of [`Cache::record`]: a large artifact is written, synced and
@@ -208,15 +202,15 @@ impl Cache {
     ) -> Result<Vec<Option<Result<Checked>>>> {
         /// Artifacts per chunk: bounds the inline bytes held at once.
         const CHUNK: usize = 2048;
-        // When the plan holds at least half of the index's inline artifacts, read them
-        // all in one walk of the table and hash them there; else look each up.
+        // When the plan holds most of the index's inline artifacts, read them all in one
+        // walk of the table and hash them there; else look each up.
         let needed: std::collections::HashSet<ContentHash> = recorded
             .iter()
             .flatten()
             .filter(|r| r.inline)
             .map(|r| r.artifact)
             .collect();
-        let scanned = if !needed.is_empty() && self.index.blob_count()? <= 2 * needed.len() {
+        let scanned = if self.index.blobs_walk_pays(needed.len())? {
             let mut actual = std::collections::HashMap::with_capacity(needed.len());
             self.index.scan_blobs(CHUNK, |rows| {
                 let rows: Vec<(ContentHash, Vec<u8>)> = rows
@@ -458,17 +452,28 @@ mod tests {
                 c.execute("DELETE FROM blobs WHERE hash = ?1", [gone.to_hex()])
             })
             .unwrap();
+        // 64 more good inline artifacts, so that the plan is large enough to walk.
+        for i in 0..64u8 {
+            let (key, bytes) = ([b'p', i], vec![i; 40]);
+            cache.record(&bytes, |h| row(&key, h, 40)).unwrap();
+            let found = cache
+                .index()
+                .artifacts_of(&[crate::TaskKey::of(&key)])
+                .unwrap();
+            recorded.extend(found);
+        }
+        let inline = recorded.iter().flatten().filter(|r| r.inline).count();
         let now = std::time::SystemTime::now();
         // First the plan holds most inline artifacts (they are read in one scan of the
-        // table), then, after 10 others are added, few (each is looked up).
+        // table), then, after 100 others are added, too few (each is looked up).
         for (round, jobs) in [(0, 1), (0, 3), (1, 1), (1, 3)] {
             if round == 1 && jobs == 1 {
-                for i in 0..10u8 {
-                    let (key, bytes) = ([100 + i], vec![100 + i; 5]);
+                for i in 0..100u8 {
+                    let (key, bytes) = ([b'o', i], vec![i; 5]);
                     cache.record(&bytes, |h| row(&key, h, 5)).unwrap();
                 }
             }
-            let scans = cache.index().blob_count().unwrap() <= 2 * 3;
+            let scans = cache.index().blobs_walk_pays(inline).unwrap();
             assert_eq!(scans, round == 0);
             let many = cache.check_many(&recorded, jobs, now).unwrap();
             assert_eq!(many.len(), recorded.len());

@@ -207,6 +207,22 @@ fn insert_result(
     Ok(())
 }
 
+/// Fewer asked-for rows than this are looked up one by one without counting the table:
+/// the lookups of single tasks, on the hot path, never pay for a `COUNT(*)`, which walks
+/// the table too.
+const WALK_MIN: usize = 64;
+
+/// Whether `asked` rows of `table` are read faster in one walk of it than by a lookup
+/// each (two B-tree descents): when they are at least half of it. A plan's rerun asks for
+/// most results, inline artifacts and tasks of its cache.
+pub(crate) fn walk_pays(c: &Connection, table: &str, asked: usize) -> rusqlite::Result<bool> {
+    if asked < WALK_MIN {
+        return Ok(false);
+    }
+    let held: i64 = c.query_row(&format!("SELECT COUNT(*) FROM {table}"), [], |r| r.get(0))?;
+    Ok(held as usize <= 2 * asked)
+}
+
 /// Adds a column (`name TYPE`) to a table of a cache made before it existed.
 fn add_column(conn: &Connection, table: &str, column: &str) -> rusqlite::Result<()> {
     let name = column.split_whitespace().next().unwrap_or(column);
@@ -442,23 +458,20 @@ impl Index {
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             {
-                // Many keys (a plan): which are known, in one walk of the table rather
-                // than a B-tree descent per key.
-                let tasks: i64 = tx.query_row("SELECT COUNT(*) FROM tasks", [], |r| r.get(0))?;
-                let walked: Option<HashSet<TaskKey>> =
-                    if keys.len() >= 64 && tasks as usize <= 2 * keys.len() {
-                        let mut st = tx.prepare("SELECT key FROM tasks")?;
-                        let mut rows = st.query([])?;
-                        let mut known = HashSet::with_capacity(tasks as usize);
-                        while let Some(r) = rows.next()? {
-                            if let Some(k) = r.get_ref(0)?.as_str().ok().and_then(|k| k.parse().ok()) {
-                                known.insert(k);
-                            }
+                // Many keys (a plan): which are known, in one walk of the table.
+                let walked: Option<HashSet<TaskKey>> = if walk_pays(&tx, "tasks", keys.len())? {
+                    let mut st = tx.prepare("SELECT key FROM tasks")?;
+                    let mut rows = st.query([])?;
+                    let mut known = HashSet::new();
+                    while let Some(r) = rows.next()? {
+                        if let Some(k) = r.get_ref(0)?.as_str().ok().and_then(|k| k.parse().ok()) {
+                            known.insert(k);
                         }
-                        Some(known)
-                    } else {
-                        None
-                    };
+                    }
+                    Some(known)
+                } else {
+                    None
+                };
                 let mut known = tx.prepare_cached("SELECT 1 FROM tasks WHERE key = ?1")?;
                 let mut st = tx.prepare_cached(
                     "INSERT OR IGNORE INTO tasks (key, stage, label, ah, fingerprint) VALUES (?1, ?2, ?3, ?4, ?5)",
@@ -737,10 +750,8 @@ impl Index {
         };
         let raw: Vec<Option<Raw>> = self.with(|c| {
             let tx = c.transaction()?;
-            let results: i64 = tx.query_row("SELECT COUNT(*) FROM results", [], |r| r.get(0))?;
-            let found = if keys.len() >= 64 && results as usize <= 2 * keys.len() {
-                // Most results are asked for (a rerun of a plan): one walk of the table
-                // instead of two B-tree descents per key.
+            let found = if walk_pays(&tx, "results", keys.len())? {
+                // Most results are asked for (a rerun of a plan): one walk of the table.
                 let at: std::collections::HashMap<TaskKey, usize> =
                     keys.iter().enumerate().map(|(i, k)| (*k, i)).collect();
                 let mut found = vec![None; keys.len()];
@@ -951,12 +962,10 @@ impl Index {
     /// survives a killed process; it survives power loss after the next [`Index::sync`],
     /// which runs here when the oldest unsynced record is [`SYNC_EVERY`] old.
     pub fn record(&self, row: &ResultRow) -> Result<()> {
-        self.with(|c| {
-            let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
-            insert_result(&tx, row, false)?;
-            tx.commit()
-        })?;
-        self.committed()
+        self.record_staged(&[Staged {
+            row: row.clone(),
+            inline: None,
+        }])
     }
 
     /// Forgets a result (its artifact was found corrupt or missing), so it is recomputed.

@@ -177,6 +177,17 @@ impl State {
         run
     }
 
+    /// Notes how long a task of `stage` ran, for [`State::pop_run`].
+    fn ran(&mut self, stage: &str, ran: Duration) {
+        match self.last_seconds.get_mut(stage) {
+            Some(s) => *s = ran.as_secs_f64(),
+            None => {
+                self.last_seconds
+                    .insert(stage.to_string(), ran.as_secs_f64());
+            }
+        }
+    }
+
     fn ready_len(&self) -> usize {
         self.ready.len() + self.ready_rev.len()
     }
@@ -368,15 +379,7 @@ impl LocalExecutor {
                 match hold {
                     Some(hold) => match runner.compute_claimed(task, hold, &mut staged) {
                         Ok(ran) => {
-                            let mut st = lock();
-                            match st.last_seconds.get_mut(task.stage()) {
-                                Some(s) => *s = ran.as_secs_f64(),
-                                None => {
-                                    st.last_seconds
-                                        .insert(task.stage().to_string(), ran.as_secs_f64());
-                                }
-                            }
-                            drop(st);
+                            lock().ran(task.stage(), ran);
                             if ran >= CHEAP || staged.is_due() {
                                 self.flush(dag, runner, state, wake, &mut staged);
                             }
@@ -433,11 +436,9 @@ impl LocalExecutor {
             st.stop = true;
             return;
         }
-        let label = dag.get(&key).map(|t| t.label.clone()).unwrap_or_default();
-        let stage = dag
-            .get(&key)
-            .map(|t| t.stage().to_string())
-            .unwrap_or_default();
+        let task = dag.get(&key);
+        let label = task.map(|t| t.label.clone()).unwrap_or_default();
+        let stage = task.map(|t| t.stage().to_string()).unwrap_or_default();
         let msg = match e {
             Error::Stage { source, .. } => source.chain(),
             other => other.to_string(),

@@ -425,11 +425,9 @@ impl Runner {
 
     fn compute(&self, spec: &TaskSpec) -> Result<Arc<Vec<u8>>> {
         let done = self.run_stage(spec)?;
-        self.cache.index().record_and_claim(
-            std::slice::from_ref(&done.staged),
-            &[],
-            &self.owner,
-        )?;
+        self.cache
+            .index()
+            .record_staged(std::slice::from_ref(&done.staged))?;
         self.finished(spec, done.seconds);
         Ok(done.bytes)
     }

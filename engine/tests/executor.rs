@@ -260,13 +260,17 @@ fn corrupt_artifact_is_detected_and_recomputed() {
 
 #[test]
 fn concurrent_runners_compute_each_task_once() {
+    run_twice_at_once_and_count(&graph(None));
+}
+
+/// Runs `dag` in two simulated processes (two claim identities) on one cache at once,
+/// then checks that every task was computed exactly once.
+fn run_twice_at_once_and_count(dag: &Dag) {
     let dir = tempfile::tempdir().unwrap();
-    let dag = graph(None);
     let mut other = flow_cache::Owner::current();
     other.host = "simulated-second-host".into();
     std::thread::scope(|s| {
         for owner in [flow_cache::Owner::current(), other] {
-            let dag = &dag;
             let path = dir.path();
             s.spawn(move || {
                 let cache = Arc::new(Cache::open(path).unwrap());
@@ -462,31 +466,7 @@ fn cheap_tasks_batched_change_no_output() {
 /// batched claims still give every task to exactly one of them.
 #[test]
 fn concurrent_runners_batching_cheap_tasks_compute_each_once() {
-    let dir = tempfile::tempdir().unwrap();
-    let dag = cheap_graph();
-    let mut other = flow_cache::Owner::current();
-    other.host = "simulated-second-host".into();
-    std::thread::scope(|s| {
-        for owner in [flow_cache::Owner::current(), other] {
-            let dag = &dag;
-            let path = dir.path();
-            s.spawn(move || {
-                let cache = Arc::new(Cache::open(path).unwrap());
-                let runner =
-                    Runner::new(cache, registry(), Arc::new(Recorder::default())).with_owner(owner);
-                let s = LocalExecutor::builder()
-                    .jobs(2)
-                    .build()
-                    .execute(dag, &runner)
-                    .unwrap();
-                assert_eq!(s.total().failed, 0);
-            });
-        }
-    });
-    let cache = Cache::open(dir.path()).unwrap();
-    let counts = cache.index().execution_counts().unwrap();
-    assert_eq!(counts.len(), dag.len());
-    assert!(counts.iter().all(|(_, n)| *n == 1), "{counts:?}");
+    run_twice_at_once_and_count(&cheap_graph());
 }
 
 /// Cheap run-time tasks asked for by cheap tasks of a batched run, from 4 threads: each

@@ -26,6 +26,11 @@ pub struct Staged {
 }
 
 impl Index {
+    /// Records `staged` and drops their claims, in one `IMMEDIATE` transaction.
+    pub fn record_staged(&self, staged: &[Staged]) -> Result<()> {
+        self.write_staged(staged, |_| Ok(()))
+    }
+
     /// Records `staged` (dropping their claims) and then tries to claim each of `keys`
     /// for `owner`, all in one `IMMEDIATE` transaction; the claims' outcomes in order, as
     /// [`Index::claim`] gives them one at a time.
@@ -38,7 +43,18 @@ impl Index {
         if staged.is_empty() && keys.is_empty() {
             return Ok(Vec::new());
         }
-        let claims = self.with(|c| {
+        self.write_staged(staged, |tx| {
+            keys.iter().map(|k| self.claim_in(tx, k, owner)).collect()
+        })
+    }
+
+    /// Inserts `staged`, then runs `then`, in one transaction; notes the commit.
+    fn write_staged<T>(
+        &self,
+        staged: &[Staged],
+        then: impl FnOnce(&rusqlite::Transaction<'_>) -> rusqlite::Result<T>,
+    ) -> Result<T> {
+        let out = self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             for s in staged {
                 if let Some(bytes) = &s.inline {
@@ -47,17 +63,14 @@ impl Index {
                 }
                 insert_result(&tx, &s.row, s.inline.is_some())?;
             }
-            let claims = keys
-                .iter()
-                .map(|k| self.claim_in(&tx, k, owner))
-                .collect::<rusqlite::Result<Vec<_>>>()?;
+            let out = then(&tx)?;
             tx.commit()?;
-            Ok(claims)
+            Ok(out)
         })?;
         if !staged.is_empty() {
             self.committed()?;
         }
-        Ok(claims)
+        Ok(out)
     }
 }
 

@@ -10,9 +10,9 @@
 //!
 //! Readers rehash inline bytes exactly as they rehash files; `flow verify` checks both.
 
-use rusqlite::{OptionalExtension, TransactionBehavior, params};
+use rusqlite::OptionalExtension;
 
-use super::{Index, ResultRow, insert_result};
+use super::{Index, walk_pays};
 use crate::ContentHash;
 use crate::error::{Error, Result};
 
@@ -23,19 +23,6 @@ use crate::error::{Error, Result};
 pub const INLINE_MAX: usize = 16 * 1024;
 
 impl Index {
-    /// Records a finished task together with its artifact's bytes, in one transaction
-    /// (see [`Index::record`] for the rest).
-    pub fn record_inline(&self, row: &ResultRow, bytes: &[u8]) -> Result<()> {
-        self.with(|c| {
-            let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
-            tx.prepare_cached("INSERT OR IGNORE INTO blobs (hash, bytes) VALUES (?1, ?2)")?
-                .execute(params![row.artifact.to_hex(), bytes])?;
-            insert_result(&tx, row, true)?;
-            tx.commit()
-        })?;
-        self.committed()
-    }
-
     /// The bytes of an inline artifact, unchecked; `None` if it is not inline. An index
     /// made before inline artifacts existed, opened read-only, has none.
     pub fn blob(&self, hash: &ContentHash) -> Result<Option<Vec<u8>>> {
@@ -44,12 +31,7 @@ impl Index {
                 .query_row([hash.to_hex()], |r| r.get::<_, Vec<u8>>(0))
                 .optional()
         });
-        match found {
-            Err(Error::Sql { error, .. }) if error.to_string().contains("no such table") => {
-                Ok(None)
-            }
-            other => other,
-        }
+        no_table_as(found, || None)
     }
 
     /// [`Index::blob`] of many, in one transaction with one prepared statement: a run's
@@ -76,12 +58,11 @@ impl Index {
         })
     }
 
-    /// How many inline artifacts the index holds (0 for an index made before them).
-    pub fn blob_count(&self) -> Result<usize> {
-        match self.with(|c| c.query_row("SELECT COUNT(*) FROM blobs", [], |r| r.get::<_, i64>(0))) {
-            Err(Error::Sql { error, .. }) if error.to_string().contains("no such table") => Ok(0),
-            other => other.map(|n| n as usize),
-        }
+    /// Whether reading `asked` inline artifacts pays as one walk of the table
+    /// ([`Index::scan_blobs`]): when they are most of it (see `walk_pays`). An index made
+    /// before inline artifacts has none to walk.
+    pub fn blobs_walk_pays(&self, asked: usize) -> Result<bool> {
+        no_table_as(self.with(|c| walk_pays(c, "blobs", asked)), || false)
     }
 
     /// Every inline artifact in the table's own order, handed to `f` `batch` at a time.
@@ -112,10 +93,7 @@ impl Index {
             }
             Ok(())
         });
-        match scanned {
-            Err(Error::Sql { error, .. }) if error.to_string().contains("no such table") => Ok(()),
-            other => other,
-        }
+        no_table_as(scanned, || ())
     }
 
     /// Deletes an inline artifact (found corrupt). Nothing is written to a read-only index.
@@ -132,15 +110,13 @@ impl Index {
 
     /// Every inline artifact and its size in bytes.
     pub fn blobs(&self) -> Result<Vec<(ContentHash, u64)>> {
-        let rows: Vec<(String, i64)> = match self.with(|c| {
-            let mut st = c.prepare("SELECT hash, length(bytes) FROM blobs ORDER BY hash")?;
-            st.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect()
-        }) {
-            Err(Error::Sql { error, .. }) if error.to_string().contains("no such table") => {
-                Vec::new()
-            }
-            other => other?,
-        };
+        let rows: Vec<(String, i64)> = no_table_as(
+            self.with(|c| {
+                let mut st = c.prepare("SELECT hash, length(bytes) FROM blobs ORDER BY hash")?;
+                st.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect()
+            }),
+            Vec::new,
+        )?;
         rows.into_iter()
             .map(|(h, n)| {
                 let hash = h.parse().map_err(|_| Error::Metadata {
@@ -150,5 +126,14 @@ impl Index {
                 Ok((hash, n as u64))
             })
             .collect()
+    }
+}
+
+/// `result`, or `empty()` if it failed because the `blobs` table does not exist: an index
+/// made before inline artifacts, opened read-only (so not upgraded), holds none.
+fn no_table_as<T>(result: Result<T>, empty: impl FnOnce() -> T) -> Result<T> {
+    match result {
+        Err(Error::Sql { error, .. }) if error.to_string().contains("no such table") => Ok(empty()),
+        other => other,
     }
 }

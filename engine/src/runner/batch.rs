@@ -150,9 +150,7 @@ impl Runner {
         if staged.is_empty() {
             return Ok(Vec::new());
         }
-        self.cache
-            .index()
-            .record_and_claim(&staged.rows, &[], &self.owner)?;
+        self.cache.index().record_staged(&staged.rows)?;
         Ok(self.recorded(staged))
     }
 
@@ -162,11 +160,7 @@ impl Runner {
     pub(crate) fn abandon(&self, staged: &mut StagedRun) -> Vec<TaskKey> {
         let keys = staged.keys();
         *staged = StagedRun::default();
-        let mut unrecorded = self.unrecorded.lock().unwrap_or_else(|p| p.into_inner());
-        for key in &keys {
-            unrecorded.remove(key);
-        }
-        drop(unrecorded);
+        self.forget_unrecorded(&keys);
         for key in &keys {
             if let Err(e) = self.cache.index().release(key, &self.owner) {
                 tracing::warn!(task = %key.short(), "giving back a claim: {e}");
@@ -178,20 +172,24 @@ impl Runner {
     /// After `staged` was written: counts and reports each task, and drops the copies
     /// kept for this process's other threads.
     fn recorded(&self, staged: &mut StagedRun) -> Vec<TaskKey> {
+        self.forget_unrecorded(&staged.keys());
         staged.since = None;
         staged.rows.clear();
-        let done = std::mem::take(&mut staged.done);
-        let mut unrecorded = self.unrecorded.lock().unwrap_or_else(|p| p.into_inner());
-        for d in &done {
-            unrecorded.remove(&d.key);
-        }
-        drop(unrecorded);
-        done.into_iter()
+        std::mem::take(&mut staged.done)
+            .into_iter()
             .map(|d| {
                 self.finished_as(d.key, &d.stage, d.label, d.seconds);
                 d.key
             })
             .collect()
+    }
+
+    /// Drops the copies of staged results kept for this process's other threads.
+    fn forget_unrecorded(&self, keys: &[TaskKey]) {
+        let mut unrecorded = self.unrecorded.lock().unwrap_or_else(|p| p.into_inner());
+        for key in keys {
+            unrecorded.remove(key);
+        }
     }
 
     /// A result this process computed and has not recorded yet.
