@@ -27,11 +27,7 @@ pub fn encode(v: &Value, out: &mut Vec<u8>) {
                 out.extend_from_slice(&f.to_bits().to_le_bytes());
             }
         }
-        Value::String(s) => {
-            out.push(b's');
-            out.extend_from_slice(&(s.len() as u64).to_le_bytes());
-            out.extend_from_slice(s.as_bytes());
-        }
+        Value::String(s) => encode_str(s, out),
         Value::Array(a) => {
             out.push(b'a');
             out.extend_from_slice(&(a.len() as u64).to_le_bytes());
@@ -42,14 +38,25 @@ pub fn encode(v: &Value, out: &mut Vec<u8>) {
         Value::Object(m) => {
             out.push(b'o');
             out.extend_from_slice(&(m.len() as u64).to_le_bytes());
-            let mut keys: Vec<&String> = m.keys().collect();
-            keys.sort();
-            for k in keys {
-                encode(&Value::String(k.clone()), out);
-                encode(&m[k], out);
+            // serde_json's map is usually sorted already; sorting here keeps the bytes the
+            // same if a dependency turns on its `preserve_order` feature.
+            let mut entries: Vec<(&String, &Value)> = m.iter().collect();
+            if !entries.is_sorted_by(|a, b| a.0 <= b.0) {
+                entries.sort_unstable_by(|a, b| a.0.cmp(b.0));
+            }
+            for (k, v) in entries {
+                encode_str(k, out);
+                encode(v, out);
             }
         }
     }
+}
+
+/// A string's encoding (also every map key's).
+pub fn encode_str(s: &str, out: &mut Vec<u8>) {
+    out.push(b's');
+    out.extend_from_slice(&(s.len() as u64).to_le_bytes());
+    out.extend_from_slice(s.as_bytes());
 }
 
 /// Whether two values encode to the same canonical bytes (and so hash alike).

@@ -36,9 +36,9 @@ impl Fingerprint {
 
     /// The task key: blake3 over the canonical encoding of all four parts.
     pub fn key(&self) -> TaskKey {
-        let mut bytes = Vec::new();
-        crate::canon::encode(&Value::String(self.stage.clone()), &mut bytes);
-        crate::canon::encode(&Value::String(self.version.clone()), &mut bytes);
+        let mut bytes = Vec::with_capacity(512);
+        crate::canon::encode_str(&self.stage, &mut bytes);
+        crate::canon::encode_str(&self.version, &mut bytes);
         crate::canon::encode(&self.params, &mut bytes);
         bytes.extend_from_slice(&(self.inputs.len() as u64).to_le_bytes());
         for k in &self.inputs {
@@ -152,5 +152,28 @@ mod tests {
         let t =
             TaskSpec::new(Fingerprint::new("s", "1", json!([1, 2.5]), vec![]), "l").with_ah("ah1");
         assert_eq!(TaskSpec::from_row(&t.to_row()).unwrap(), t);
+    }
+}
+
+#[cfg(test)]
+mod pinned {
+    use super::*;
+    use serde_json::json;
+
+    /// Keys are what every user's cache is indexed by: a change to the canonical encoding
+    /// or to how the four parts are joined would silently recompute everything. This pins
+    /// one key, with nested maps out of order, floats, -0, integers, strings and inputs.
+    #[test]
+    fn a_known_fingerprint_keeps_its_key() {
+        let f = Fingerprint::new(
+            "train",
+            "1+bc.2",
+            json!({"z": [1, -0.0, 2.5, "s"], "a": {"y": null, "b": true}, "m": -7}),
+            vec![TaskKey::of(b"x"), TaskKey::of(b"y")],
+        );
+        assert_eq!(
+            f.key().to_hex(),
+            "c3aee3cb15371a0e2b6e0a0ab613808c69618e11286cbdf4dd4b741bce918b76"
+        );
     }
 }
