@@ -1,13 +1,14 @@
 //! Progress: a live bar on a terminal, a few short lines otherwise; colour choice; human
 //! readable times.
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, HashSet};
 use std::ffi::OsStr;
 use std::io::IsTerminal;
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread::ThreadId;
 use std::time::{Duration, Instant};
 
+use flow_cache::{KeyMap, KeySet};
 use flow_engine::{Dag, Event, Reporter, TaskKey};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
@@ -215,24 +216,24 @@ fn bump(counts: &mut BTreeMap<String, usize>, stage: &str) -> usize {
 #[derive(Debug)]
 struct Tally {
     /// Every planned task and its stage kind: the total never changes.
-    planned: HashMap<TaskKey, String>,
+    planned: KeyMap<TaskKey, String>,
     /// Planned tasks per stage kind.
     stage_total: BTreeMap<String, usize>,
     /// Planned tasks that finished, were cached or failed.
-    done: HashSet<TaskKey>,
+    done: KeySet<TaskKey>,
     stage_done: BTreeMap<String, usize>,
     /// Of `done`, found in the cache.
-    cached: HashSet<TaskKey>,
+    cached: KeySet<TaskKey>,
     stage_cached: BTreeMap<String, usize>,
     /// Of `done`, failed or skipped.
     failed: usize,
     /// Started and not yet finished (planned or not), and the thread computing each. A
     /// stage that asks for a task computes it on its own thread while it waits, so a
     /// thread may hold two; "running" counts threads, never more than the jobs.
-    running: HashMap<TaskKey, ThreadId>,
+    running: KeyMap<TaskKey, ThreadId>,
     /// Tasks a stage asked for at run time that are not in the plan.
-    extra: HashSet<TaskKey>,
-    extra_done: HashSet<TaskKey>,
+    extra: KeySet<TaskKey>,
+    extra_done: KeySet<TaskKey>,
     /// Durations of computed tasks, per stage kind, for the ETA.
     means: BTreeMap<String, Mean>,
     /// Planned tasks that were not cached when the run began.
@@ -243,7 +244,7 @@ struct Tally {
 
 impl Tally {
     fn new(planned: impl Iterator<Item = (TaskKey, String)>, jobs: usize, now: Instant) -> Tally {
-        let planned: HashMap<TaskKey, String> = planned.collect();
+        let planned: KeyMap<TaskKey, String> = planned.collect();
         let mut stage_total = BTreeMap::new();
         for s in planned.values() {
             *stage_total.entry(s.clone()).or_insert(0) += 1;
@@ -252,14 +253,14 @@ impl Tally {
             to_run: planned.len(),
             planned,
             stage_total,
-            done: HashSet::new(),
+            done: KeySet::default(),
             stage_done: BTreeMap::new(),
-            cached: HashSet::new(),
+            cached: KeySet::default(),
             stage_cached: BTreeMap::new(),
             failed: 0,
-            running: HashMap::new(),
-            extra: HashSet::new(),
-            extra_done: HashSet::new(),
+            running: KeyMap::default(),
+            extra: KeySet::default(),
+            extra_done: KeySet::default(),
             means: BTreeMap::new(),
             jobs: jobs.max(1),
             last_line: now,

@@ -1,4 +1,6 @@
+use std::collections::{HashMap, HashSet};
 use std::fmt;
+use std::hash::{BuildHasherDefault, Hasher};
 use std::str::FromStr;
 
 use crate::error::Error;
@@ -6,8 +8,18 @@ use crate::error::Error;
 macro_rules! digest_newtype {
     ($(#[$doc:meta])* $name:ident) => {
         $(#[$doc])*
-        #[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        #[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
         pub struct $name(pub [u8; 32]);
+
+        /// The first 8 bytes: a blake3 digest is uniform already, and the engine's maps of
+        /// 55,620 keys hashed all 32 bytes and a length through SipHash at every lookup.
+        impl std::hash::Hash for $name {
+            fn hash<H: std::hash::Hasher>(&self, state: &mut H) {
+                let mut head = [0u8; 8];
+                head.copy_from_slice(&self.0[..8]);
+                state.write_u64(u64::from_le_bytes(head));
+            }
+        }
 
         impl $name {
             /// Lowercase hex, 64 digits.
@@ -46,7 +58,7 @@ macro_rules! digest_newtype {
         impl FromStr for $name {
             type Err = Error;
             fn from_str(s: &str) -> Result<Self, Error> {
-                blake3::Hash::from_hex(s).map(|h| Self(*h.as_bytes())).map_err(|_| Error::BadKey(s.to_string()))
+                from_hex(s).map(Self).ok_or_else(|| Error::BadKey(s.to_string()))
             }
         }
 
@@ -63,6 +75,57 @@ macro_rules! digest_newtype {
             }
         }
     };
+}
+
+/// The hasher of [`KeyMap`] and [`KeySet`]: a digest's `Hash` writes one `u64` of uniform
+/// bits, which this keeps as the hash. Other writes (never made by a digest) are mixed in
+/// FxHash's way, so the type stays a correct `Hasher` for any key.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct DigestHasher(u64);
+
+impl Hasher for DigestHasher {
+    fn write_u64(&mut self, n: u64) {
+        self.0 = (self.0.rotate_left(5) ^ n).wrapping_mul(if self.0 == 0 { 1 } else { FX });
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(5) ^ u64::from(b)).wrapping_mul(FX);
+        }
+    }
+
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+const FX: u64 = 0x517c_c1b7_2722_0a95;
+
+/// A map keyed by task keys (or other digests), hashed by [`DigestHasher`].
+pub type KeyMap<K, V> = HashMap<K, V, BuildHasherDefault<DigestHasher>>;
+/// A set of task keys (or other digests), hashed by [`DigestHasher`].
+pub type KeySet<K> = HashSet<K, BuildHasherDefault<DigestHasher>>;
+
+/// 64 hex digits (either case) as 32 bytes. A rerun's scan parses two of these per result
+/// row of the index: through `blake3::Hash::from_hex` that was 4% of a no-op rerun's CPU.
+fn from_hex(s: &str) -> Option<[u8; 32]> {
+    fn nibble(c: u8) -> Option<u8> {
+        match c {
+            b'0'..=b'9' => Some(c - b'0'),
+            b'a'..=b'f' => Some(c - b'a' + 10),
+            b'A'..=b'F' => Some(c - b'A' + 10),
+            _ => None,
+        }
+    }
+    let b = s.as_bytes();
+    if b.len() != 64 {
+        return None;
+    }
+    let mut out = [0u8; 32];
+    for (o, pair) in out.iter_mut().zip(b.chunks_exact(2)) {
+        *o = (nibble(pair[0])? << 4) | nibble(pair[1])?;
+    }
+    Some(out)
 }
 
 digest_newtype!(
@@ -84,6 +147,20 @@ mod tests {
         assert_eq!(k.to_hex().parse::<TaskKey>().unwrap(), k);
         assert_eq!(k.short().len(), 12);
         assert!("zz".parse::<TaskKey>().is_err());
+        assert_eq!(k.to_hex().to_uppercase().parse::<TaskKey>().unwrap(), k);
+        let mut bad = k.to_hex();
+        bad.replace_range(63.., "g");
+        assert!(bad.parse::<TaskKey>().is_err());
+        assert!(format!("{}0", k.to_hex()).parse::<TaskKey>().is_err());
+        assert!(k.to_hex()[..63].parse::<TaskKey>().is_err());
+        // Agrees with blake3's own parser on every digit value.
+        for i in 0..=255u8 {
+            let h = ContentHash::of(&[i]).to_hex();
+            assert_eq!(
+                h.parse::<ContentHash>().unwrap().0,
+                *blake3::Hash::from_hex(&h).unwrap().as_bytes()
+            );
+        }
         let j = serde_json::to_string(&k).unwrap();
         assert_eq!(serde_json::from_str::<TaskKey>(&j).unwrap(), k);
     }

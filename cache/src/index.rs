@@ -111,7 +111,7 @@ pub const SYNC_EVERY: Duration = Duration::from_secs(1);
 #[derive(Debug)]
 struct LiveRoots {
     id: i64,
-    roots: HashSet<TaskKey>,
+    roots: crate::KeySet<TaskKey>,
 }
 
 /// A `flow run` in progress, registered in the index so that `flow gc` spares every
@@ -459,10 +459,10 @@ impl Index {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             {
                 // Many keys (a plan): which are known, in one walk of the table.
-                let walked: Option<HashSet<TaskKey>> = if walk_pays(&tx, "tasks", keys.len())? {
+                let walked: Option<crate::KeySet<TaskKey>> = if walk_pays(&tx, "tasks", keys.len())? {
                     let mut st = tx.prepare("SELECT key FROM tasks")?;
                     let mut rows = st.query([])?;
-                    let mut known = HashSet::new();
+                    let mut known = crate::KeySet::default();
                     while let Some(r) = rows.next()? {
                         if let Some(k) = r.get_ref(0)?.as_str().ok().and_then(|k| k.parse().ok()) {
                             known.insert(k);
@@ -507,7 +507,7 @@ impl Index {
     /// value of concatenated keys in the run's row, not a row per key: a rerun of the
     /// paper's grid inserted and then deleted 54,612 rows for it.
     pub fn begin_run(&self, owner: &Owner, keys: &[TaskKey]) -> Result<LiveRun<'_>> {
-        let roots: HashSet<TaskKey> = keys.iter().copied().collect();
+        let roots: crate::KeySet<TaskKey> = keys.iter().copied().collect();
         let blob: Vec<u8> = keys.iter().flat_map(|k| k.0).collect();
         let id = self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
@@ -752,7 +752,7 @@ impl Index {
             let tx = c.transaction()?;
             let found = if walk_pays(&tx, "results", keys.len())? {
                 // Most results are asked for (a rerun of a plan): one walk of the table.
-                let at: std::collections::HashMap<TaskKey, usize> =
+                let at: crate::KeyMap<TaskKey, usize> =
                     keys.iter().enumerate().map(|(i, k)| (*k, i)).collect();
                 let mut found = vec![None; keys.len()];
                 let mut st = tx.prepare("SELECT key, artifact, stamp, inline FROM results")?;

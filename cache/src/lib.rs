@@ -35,7 +35,7 @@ mod store;
 
 pub use cache::{Cache, READ_ONLY_ENV};
 pub use error::{Error, Result};
-pub use hash::{ContentHash, TaskKey};
+pub use hash::{ContentHash, DigestHasher, KeyMap, KeySet, TaskKey};
 pub use index::{
     Claim, Forgotten, INLINE_MAX, Index, JobRow, LiveRun, Recorded, ResultRow, STALE_AFTER_SECS,
     Staged, TaskRow,

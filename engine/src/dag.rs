@@ -1,6 +1,6 @@
-use std::collections::HashMap;
+use std::collections::HashSet;
 
-use flow_cache::TaskKey;
+use flow_cache::{KeyMap, TaskKey};
 use petgraph::graph::{DiGraph, NodeIndex};
 
 use crate::error::{Error, Result};
@@ -13,7 +13,7 @@ use crate::fingerprint::TaskSpec;
 #[derive(Debug, Default, Clone)]
 pub struct Dag {
     graph: DiGraph<TaskSpec, ()>,
-    by_key: HashMap<TaskKey, NodeIndex>,
+    by_key: KeyMap<TaskKey, NodeIndex>,
 }
 
 impl Dag {
@@ -31,15 +31,22 @@ impl Dag {
         // One edge per distinct input, in input order. The node is new, so no edge to it
         // exists yet: `add_edge` after a dedup, not `update_edge`, which walks every edge
         // of the input (a dataset feeds tens of thousands of tasks).
-        let mut input_nodes = Vec::with_capacity(task.fingerprint.inputs.len());
-        let mut seen = std::collections::HashSet::with_capacity(task.fingerprint.inputs.len());
-        for input in &task.fingerprint.inputs {
-            let n = self.by_key.get(input).ok_or_else(|| Error::UnknownInput {
+        // Most tasks have one to three inputs: those are deduplicated by a scan, not a set.
+        let inputs = &task.fingerprint.inputs;
+        let mut input_nodes = Vec::with_capacity(inputs.len());
+        let mut seen = HashSet::new();
+        for input in inputs {
+            let n = *self.by_key.get(input).ok_or_else(|| Error::UnknownInput {
                 task: task.label.clone(),
                 input: input.short(),
             })?;
-            if seen.insert(*n) {
-                input_nodes.push(*n);
+            let new = if inputs.len() <= 8 {
+                !input_nodes.contains(&n)
+            } else {
+                seen.insert(n)
+            };
+            if new {
+                input_nodes.push(n);
             }
         }
         let node = self.graph.add_node(task);

@@ -3,7 +3,7 @@ use std::collections::{BTreeMap, BinaryHeap, HashMap, HashSet};
 use std::sync::{Condvar, Mutex};
 use std::time::Duration;
 
-use flow_cache::TaskKey;
+use flow_cache::{KeyMap, KeySet, TaskKey};
 use serde::Serialize;
 
 use crate::dag::Dag;
@@ -129,11 +129,11 @@ struct State {
     /// Ready tasks by plan position (a max-heap of `Reverse` pops the earliest first).
     ready: BinaryHeap<Reverse<(usize, TaskKey)>>,
     ready_rev: BinaryHeap<(usize, TaskKey)>,
-    waiting_on: HashMap<TaskKey, usize>,
+    waiting_on: KeyMap<TaskKey, usize>,
     running: usize,
     stop: bool,
     failures: Vec<(String, String)>,
-    finished: HashSet<TaskKey>,
+    finished: KeySet<TaskKey>,
     /// How long the last task of each stage computed here ran, in seconds.
     last_seconds: HashMap<String, f64>,
 }
@@ -211,12 +211,17 @@ impl State {
 impl Executor for LocalExecutor {
     fn execute(&self, dag: &Dag, runner: &Runner) -> Result<RunSummary> {
         let index = runner.cache().index();
+        let at = std::time::Instant::now();
         dag.register(index)?;
+        tracing::debug!("register: {:.3} s", at.elapsed().as_secs_f64());
 
         // Cached means recorded *and* the artifact still hashes right.
+        let at = std::time::Instant::now();
         let tasks: Vec<&crate::TaskSpec> = dag.tasks().collect();
-        let mut pending: HashSet<TaskKey> = HashSet::new();
-        for (t, cached) in tasks.iter().zip(runner.cached_among(&tasks, self.jobs)?) {
+        let mut pending: KeySet<TaskKey> = KeySet::default();
+        let cached_among = runner.cached_among(&tasks, self.jobs)?;
+        tracing::debug!("scan: {:.3} s", at.elapsed().as_secs_f64());
+        for (t, cached) in tasks.iter().zip(cached_among) {
             if cached {
                 runner.count(t.key(), t.stage(), |c| c.cached += 1);
             } else {
@@ -238,11 +243,11 @@ impl Executor for LocalExecutor {
         let mut state = State {
             ready: BinaryHeap::new(),
             ready_rev: BinaryHeap::new(),
-            waiting_on: HashMap::new(),
+            waiting_on: KeyMap::default(),
             running: 0,
             stop: false,
             failures: Vec::new(),
-            finished: HashSet::new(),
+            finished: KeySet::default(),
             last_seconds: HashMap::new(),
         };
         for t in dag.tasks().filter(|t| pending.contains(&t.key())) {

@@ -1,10 +1,10 @@
-use std::collections::{BTreeMap, HashSet};
+use std::collections::BTreeMap;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-use flow_cache::{Cache, Checked, Claim, ContentHash, Owner, ResultRow, Staged, TaskKey};
+use flow_cache::{Cache, Checked, Claim, ContentHash, KeySet, Owner, ResultRow, Staged, TaskKey};
 
 use crate::error::{Error, Result};
 use crate::events::{Event, Reporter};
@@ -35,7 +35,7 @@ pub struct Runner {
     counts: Mutex<Counts>,
     /// Keys some thread of this process is computing: claims in the index tell processes
     /// apart, this tells threads apart (two retrains may ask for one training at once).
-    in_flight: Mutex<HashSet<TaskKey>>,
+    in_flight: Mutex<KeySet<TaskKey>>,
     in_flight_done: Condvar,
     /// When set, tasks asked for at run time that are not cached are not computed here but
     /// collected, and the asking task fails with [`Error::Deferred`]: a cluster worker
@@ -50,7 +50,7 @@ pub struct Runner {
 
 #[derive(Default)]
 struct Counts {
-    seen: HashSet<TaskKey>,
+    seen: KeySet<TaskKey>,
     per_stage: BTreeMap<String, StageCounts>,
 }
 
@@ -109,7 +109,7 @@ impl Runner {
             cancel: Arc::new(AtomicBool::new(false)),
             reporter,
             counts: Mutex::new(Counts::default()),
-            in_flight: Mutex::new(HashSet::new()),
+            in_flight: Mutex::new(KeySet::default()),
             in_flight_done: Condvar::new(),
             deferred: None,
             decoded: Default::default(),
@@ -285,10 +285,16 @@ impl Runner {
     /// `cached_artifact` would, so the outcome does not depend on the thread count.
     pub fn cached_among(&self, tasks: &[&TaskSpec], jobs: usize) -> Result<Vec<bool>> {
         let keys: Vec<TaskKey> = tasks.iter().map(|t| t.key()).collect();
+        let at = std::time::Instant::now();
         let recorded = self.cache.index().artifacts_of(&keys)?;
+        tracing::debug!("scan, results: {:.3} s", at.elapsed().as_secs_f64());
         let checks = self
             .cache
             .check_many(&recorded, jobs, std::time::SystemTime::now())?;
+        tracing::debug!(
+            "scan, artifacts checked: {:.3} s",
+            at.elapsed().as_secs_f64()
+        );
         let mut cached = Vec::with_capacity(tasks.len());
         let mut stamps = Vec::new();
         for ((task, row), check) in tasks.iter().zip(&recorded).zip(checks) {
