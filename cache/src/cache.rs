@@ -204,25 +204,14 @@ impl Cache {
         const CHUNK: usize = 2048;
         // When the plan holds most of the index's inline artifacts, read them all in one
         // walk of the table and hash them there; else look each up.
-        let needed: std::collections::HashSet<ContentHash> = recorded
+        let needed: crate::KeySet<ContentHash> = recorded
             .iter()
             .flatten()
             .filter(|r| r.inline)
             .map(|r| r.artifact)
             .collect();
         let scanned = if self.index.blobs_walk_pays(needed.len())? {
-            let mut actual = std::collections::HashMap::with_capacity(needed.len());
-            self.index.scan_blobs(CHUNK, |rows| {
-                let rows: Vec<(ContentHash, Vec<u8>)> = rows
-                    .into_iter()
-                    .filter(|(h, _)| needed.contains(h))
-                    .collect();
-                let bytes: Vec<&[u8]> = rows.iter().map(|(_, b)| b.as_slice()).collect();
-                for ((h, _), a) in rows.iter().zip(hash_all(&bytes, jobs)) {
-                    actual.insert(*h, a);
-                }
-            })?;
-            Some(actual)
+            Some(self.scan_and_hash(&needed, jobs)?)
         } else {
             None
         };
@@ -387,18 +376,91 @@ enum Fetched {
 }
 
 /// The content hash of each of `bytes`, on up to `jobs` threads.
-fn hash_all(bytes: &[&[u8]], jobs: usize) -> Vec<ContentHash> {
-    let per = bytes.len().div_ceil(jobs.max(1)).max(1);
-    std::thread::scope(|s| {
-        let parts: Vec<_> = bytes
-            .chunks(per)
-            .map(|part| s.spawn(|| part.iter().map(|b| ContentHash::of(b)).collect::<Vec<_>>()))
-            .collect();
-        parts
-            .into_iter()
-            .flat_map(|p| p.join().unwrap_or_default())
-            .collect()
-    })
+/// Inline artifacts copied out of SQLite's buffers, end to end, for hashing elsewhere.
+#[derive(Default)]
+struct Batch {
+    bytes: Vec<u8>,
+    /// Each artifact's recorded hash and where its bytes end in `bytes`.
+    ends: Vec<(ContentHash, usize)>,
+}
+
+impl Batch {
+    /// Bytes a batch holds before it is handed on: large enough that the hand-over costs
+    /// nothing, small enough that the reader and the hashers overlap.
+    const FULL: usize = 4 << 20;
+
+    fn hash(&self) -> impl Iterator<Item = (ContentHash, ContentHash)> + '_ {
+        let mut start = 0;
+        self.ends.iter().map(move |&(h, end)| {
+            let actual = ContentHash::of(&self.bytes[start..end]);
+            start = end;
+            (h, actual)
+        })
+    }
+}
+
+impl Cache {
+    /// The hash each inline artifact in `needed` actually has: one walk of the table on
+    /// this thread, which copies the bytes into a few reused batches, while `jobs` threads
+    /// hash the batches already read. Reading and hashing took about as long each, one
+    /// after the other; now they overlap, and no allocation or fresh page is taken per
+    /// artifact.
+    fn scan_and_hash(
+        &self,
+        needed: &crate::KeySet<ContentHash>,
+        jobs: usize,
+    ) -> Result<crate::KeyMap<ContentHash, ContentHash>> {
+        use std::sync::mpsc;
+        let jobs = jobs.max(1);
+        // Only the hashers hold the receiving end and the empty batches' sender, so the
+        // reader can never wait on a thread that is gone.
+        let (full_tx, full_rx) = mpsc::sync_channel::<Batch>(jobs);
+        let full_rx = std::sync::Arc::new(std::sync::Mutex::new(full_rx));
+        let (empty_tx, empty_rx) = mpsc::channel::<Batch>();
+        for _ in 0..jobs + 1 {
+            let _ = empty_tx.send(Batch::default());
+        }
+        std::thread::scope(|s| {
+            let hashers: Vec<_> = (0..jobs)
+                .map(|_| {
+                    let (full_rx, empty_tx) = (full_rx.clone(), empty_tx.clone());
+                    s.spawn(move || {
+                        let mut found = Vec::new();
+                        loop {
+                            let next = full_rx.lock().unwrap_or_else(|p| p.into_inner()).recv();
+                            let Ok(mut batch) = next else { break };
+                            found.extend(batch.hash());
+                            batch.bytes.clear();
+                            batch.ends.clear();
+                            let _ = empty_tx.send(batch);
+                        }
+                        found
+                    })
+                })
+                .collect();
+            drop((full_rx, empty_tx));
+            let mut batch = empty_rx.recv().unwrap_or_default();
+            let read = self.index.scan_blobs(|h, bytes| {
+                if !needed.contains(&h) {
+                    return;
+                }
+                batch.bytes.extend_from_slice(bytes);
+                batch.ends.push((h, batch.bytes.len()));
+                if batch.bytes.len() >= Batch::FULL {
+                    let next = empty_rx.recv().unwrap_or_default();
+                    let _ = full_tx.send(std::mem::replace(&mut batch, next));
+                }
+            });
+            let _ = full_tx.send(batch);
+            drop(full_tx);
+            let mut actual =
+                crate::KeyMap::with_capacity_and_hasher(needed.len(), Default::default());
+            for h in hashers {
+                actual.extend(h.join().unwrap_or_default());
+            }
+            read.map(|()| actual)
+        })
+    }
 }
 
 #[cfg(test)]

@@ -65,31 +65,21 @@ impl Index {
         no_table_as(self.with(|c| walk_pays(c, "blobs", asked)), || false)
     }
 
-    /// Every inline artifact in the table's own order, handed to `f` `batch` at a time.
-    /// When a run's plan holds most of them, this is several times faster than looking
-    /// each up by hash (a 180 MB table: 0.15 s against 0.56 s, in Python's `sqlite3`),
-    /// since it walks the table once instead of descending two B-trees per artifact.
-    /// A row whose hash does not parse is skipped (its artifact then counts as missing).
-    pub fn scan_blobs(
-        &self,
-        batch: usize,
-        mut f: impl FnMut(Vec<(ContentHash, Vec<u8>)>),
-    ) -> Result<()> {
+    /// Every inline artifact in the table's own order, handed to `f` as SQLite's own
+    /// buffer (no copy, no allocation per row). When a run's plan holds most of them, this
+    /// is several times faster than looking each up by hash (a 180 MB table: 0.15 s
+    /// against 0.56 s, in Python's `sqlite3`), since it walks the table once instead of
+    /// descending two B-trees per artifact. A row whose hash does not parse is skipped
+    /// (its artifact then counts as missing).
+    pub fn scan_blobs(&self, mut f: impl FnMut(ContentHash, &[u8])) -> Result<()> {
         let scanned = self.with(|c| {
             let mut st = c.prepare("SELECT hash, bytes FROM blobs")?;
             let mut rows = st.query([])?;
-            let mut next = Vec::with_capacity(batch);
             while let Some(row) = rows.next()? {
-                let hash: String = row.get(0)?;
-                if let Ok(hash) = hash.parse::<ContentHash>() {
-                    next.push((hash, row.get::<_, Vec<u8>>(1)?));
+                let hash = row.get_ref(0)?.as_str().ok().and_then(|h| h.parse().ok());
+                if let Some(hash) = hash {
+                    f(hash, row.get_ref(1)?.as_blob()?);
                 }
-                if next.len() == batch {
-                    f(std::mem::replace(&mut next, Vec::with_capacity(batch)));
-                }
-            }
-            if !next.is_empty() {
-                f(next);
             }
             Ok(())
         });
