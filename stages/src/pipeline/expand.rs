@@ -1,6 +1,7 @@
 use std::collections::BTreeMap;
 
 use flow_engine::{Dag, TaskKey, TaskKind, TaskSpec};
+use rayon::prelude::*;
 
 use super::validate::{Pipeline, Source};
 use crate::select::Selector;
@@ -286,66 +287,38 @@ impl Pipeline {
         // BCa bounds on every RRS score, so `bca` is drawn from the same pool.
         let bca = self.selectors.contains(&Selector::Bca);
 
-        let mut layout = Vec::new();
-        let mut score_inputs = Vec::new();
+        // Every pair's tasks are built on all threads (their canonical encodings and keys
+        // are most of an expansion), then added in the order a serial loop would add them,
+        // so the graph and the score table's layout do not depend on the threads.
         let est = EvaluateParams {
             estimator: self.ope,
         };
-        for ah in &self.ahs {
-            let base = ah.train_params();
-            let base_id = base.algo.id();
-            for &(tr, va, role) in &jobs {
-                // The seed is the training's, not the algorithm's: one id for all.
-                let tasks = match role {
-                    Role::All { seed } => {
-                        train_task_as(&base.with_seed(seed as u32), &base_id, tr.key, &tr.label)?
-                    }
-                    _ => train_task_as(&base, &base_id, tr.key, &tr.label)?,
-                };
-                if let Some(fit) = tasks.pretrain {
-                    dag.add(fit)?;
-                }
-                let train = tasks.train;
-                let truth = match self.truth {
-                    Truth::None => None,
-                    truth => Some(truth_task(truth, self.domain, &train)?),
-                };
-                let train_key = dag.add(train)?;
-                let train_label = match role {
-                    Role::All { seed } if seed > 0 => format!("{} (seed {seed})", tr.label),
-                    _ => tr.label.clone(),
-                };
-                let mut entry = Entry {
-                    ah: ah.id.clone(),
-                    algo: ah.config.name().to_string(),
-                    train: train_label,
-                    role,
-                    eval: None,
-                    score_input: None,
-                    bca_input: None,
-                    truth_input: None,
-                };
-                if let Some(va) = va {
-                    let label = format!("evaluate {} on {} ({})", ah.id, va.label, self.ope);
-                    let ev =
-                        EvaluateStage::task(&est, vec![train_key, va.key], label)?.with_ah(&ah.id);
-                    let ev_key = dag.add(ev)?;
-                    entry.eval = Some(va.label.clone());
-                    entry.score_input = Some(score_inputs.len());
-                    score_inputs.push(ev_key);
-                    if bca && matches!(role, Role::Rrs { .. }) {
-                        let label = format!("bca {} on {}", ah.id, va.label);
-                        let b = BcaStage::task(&self.bca, vec![ev_key], label)?.with_ah(&ah.id);
-                        entry.bca_input = Some(score_inputs.len());
-                        score_inputs.push(dag.add(b)?);
-                    }
-                }
-                if let Some(t) = truth {
-                    entry.truth_input = Some(score_inputs.len());
-                    score_inputs.push(dag.add(t)?);
-                }
-                layout.push(entry);
+        let built: Vec<Vec<PairTasks>> = self
+            .ahs
+            .par_iter()
+            .map(|ah| self.pair_tasks(ah, &jobs, &est, bca))
+            .collect::<flow_engine::Result<_>>()?;
+        let mut layout = Vec::new();
+        let mut score_inputs = Vec::new();
+        for t in built.into_iter().flatten() {
+            let mut entry = t.entry;
+            if let Some(fit) = t.pretrain {
+                dag.add(fit)?;
             }
+            dag.add(t.train)?;
+            if let Some(ev) = t.evaluate {
+                entry.score_input = Some(score_inputs.len());
+                score_inputs.push(dag.add(ev)?);
+            }
+            if let Some(b) = t.bca {
+                entry.bca_input = Some(score_inputs.len());
+                score_inputs.push(dag.add(b)?);
+            }
+            if let Some(truth) = t.truth {
+                entry.truth_input = Some(score_inputs.len());
+                score_inputs.push(dag.add(truth)?);
+            }
+            layout.push(entry);
         }
         let coverage_inputs = coverage
             .iter()
@@ -387,6 +360,80 @@ impl Pipeline {
         }
         Ok(out)
     }
+
+    /// One AH pair's tasks for every (train subset, evaluation subset, role), with its
+    /// score table entries (their input positions are filled in when they are added).
+    fn pair_tasks(
+        &self,
+        ah: &super::validate::Ah,
+        jobs: &[(&Subset, Option<&Subset>, Role)],
+        est: &EvaluateParams,
+        bca: bool,
+    ) -> flow_engine::Result<Vec<PairTasks>> {
+        let base = ah.train_params();
+        let base_id = base.algo.id();
+        let mut out = Vec::with_capacity(jobs.len());
+        for &(tr, va, role) in jobs {
+            // The seed is the training's, not the algorithm's: one id for all.
+            let tasks = match role {
+                Role::All { seed } => {
+                    train_task_as(&base.with_seed(seed as u32), &base_id, tr.key, &tr.label)?
+                }
+                _ => train_task_as(&base, &base_id, tr.key, &tr.label)?,
+            };
+            let train = tasks.train;
+            let truth = match self.truth {
+                Truth::None => None,
+                truth => Some(truth_task(truth, self.domain, &train)?),
+            };
+            let train_label = match role {
+                Role::All { seed } if seed > 0 => format!("{} (seed {seed})", tr.label),
+                _ => tr.label.clone(),
+            };
+            let mut entry = Entry {
+                ah: ah.id.clone(),
+                algo: ah.config.name().to_string(),
+                train: train_label,
+                role,
+                eval: None,
+                score_input: None,
+                bca_input: None,
+                truth_input: None,
+            };
+            let (mut evaluate, mut bound) = (None, None);
+            if let Some(va) = va {
+                let label = format!("evaluate {} on {} ({})", ah.id, va.label, self.ope);
+                let ev =
+                    EvaluateStage::task(est, vec![train.key(), va.key], label)?.with_ah(&ah.id);
+                entry.eval = Some(va.label.clone());
+                if bca && matches!(role, Role::Rrs { .. }) {
+                    let label = format!("bca {} on {}", ah.id, va.label);
+                    bound = Some(BcaStage::task(&self.bca, vec![ev.key()], label)?.with_ah(&ah.id));
+                }
+                evaluate = Some(ev);
+            }
+            out.push(PairTasks {
+                pretrain: tasks.pretrain,
+                train,
+                evaluate,
+                bca: bound,
+                truth,
+                entry,
+            });
+        }
+        Ok(out)
+    }
+}
+
+/// The tasks one AH pair needs for one (train subset, evaluation subset, role), in the
+/// order they are added to the graph.
+struct PairTasks {
+    pretrain: Option<TaskSpec>,
+    train: TaskSpec,
+    evaluate: Option<TaskSpec>,
+    bca: Option<TaskSpec>,
+    truth: Option<TaskSpec>,
+    entry: Entry,
 }
 
 #[cfg(test)]
