@@ -100,6 +100,9 @@ pub(crate) fn render(chart: &impl Chart, stem: &str) -> Result<Vec<(String, Vec<
         let mut enc = png::Encoder::new(&mut png_bytes, w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
+        // fdeflate: a rerun redraws every figure, and the default level's deflate was
+        // most of the report's time; flat-coloured charts compress well either way.
+        enc.set_compression(png::Compression::Fast);
         let mut writer = enc.write_header().map_err(|e| fail(e.to_string()))?;
         writer
             .write_image_data(&rgb)
