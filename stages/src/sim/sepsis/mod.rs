@@ -7,6 +7,7 @@ mod generate;
 mod model;
 mod planning;
 mod state;
+mod sums;
 mod value;
 
 pub use generate::{generate, sample_initial};

@@ -5,6 +5,7 @@ use std::sync::OnceLock;
 
 use super::model::SepsisModel;
 use super::state::{N_ACTIONS, N_FULL, N_OBS, State};
+use super::sums::{STATE_SLOTS, Sums};
 use crate::data::Policy;
 
 /// Discount used for planning (reported returns are undiscounted).
@@ -57,6 +58,10 @@ fn greedy(m: &SepsisModel, r_sa: &[f64], v: &[f64], s: usize) -> usize {
 /// near-ties, and with them the behaviour policy, so it is reproduced rather than
 /// replaced by an exact solve. Returns the action of every full state (length 1440) and
 /// the last value function.
+///
+/// Each evaluation sweep sums the policy's rows through [`Sums`], each row's terms in the
+/// same order as the plain loop (kept in the tests, which compare the bits), so only the
+/// additions of different rows overlap: it was 0.23 s of a cold run's first task.
 pub fn policy_iteration(m: &SepsisModel) -> (Vec<usize>, Vec<f64>) {
     let r_sa: Vec<f64> = (0..N_FULL * N_ACTIONS)
         .map(|i| expected_reward(m, i / N_ACTIONS, i % N_ACTIONS))
@@ -64,14 +69,17 @@ pub fn policy_iteration(m: &SepsisModel) -> (Vec<usize>, Vec<f64>) {
     let zero = vec![0.0; N_FULL];
     let mut pi: Vec<usize> = (0..N_FULL).map(|s| greedy(m, &r_sa, &zero, s)).collect();
     let threshold = (1.0 - GAMMA) / GAMMA * 1e-4;
-    let mut v = vec![0.0; N_FULL];
+    let mut v = Box::new([0.0; STATE_SLOTS]);
+    let mut nv = Box::new([0.0; STATE_SLOTS]);
+    let mut pv = vec![0.0; N_FULL];
     for _iter in 0..1000 {
-        v.iter_mut().for_each(|x| *x = 0.0);
-        let mut nv = vec![0.0; N_FULL];
+        let rows = policy_rows(m, &pi);
+        v.fill(0.0);
         for _sweep in 0..10_000 {
+            rows.compute(&v, &mut pv);
             let mut variation: f64 = 0.0;
             for s in 0..N_FULL {
-                nv[s] = q_value(m, &r_sa, &v, s, pi[s]);
+                nv[s] = r_sa[s * N_ACTIONS + pi[s]] + GAMMA * pv[s];
                 variation = variation.max((nv[s] - v[s]).abs());
             }
             std::mem::swap(&mut v, &mut nv);
@@ -79,13 +87,26 @@ pub fn policy_iteration(m: &SepsisModel) -> (Vec<usize>, Vec<f64>) {
                 break;
             }
         }
-        let next: Vec<usize> = (0..N_FULL).map(|s| greedy(m, &r_sa, &v, s)).collect();
+        let next: Vec<usize> = (0..N_FULL).map(|s| greedy(m, &r_sa, &v[..], s)).collect();
         if next == pi {
             break;
         }
         pi = next;
     }
-    (pi, v)
+    (pi, v[..N_FULL].to_vec())
+}
+
+/// `sum_s' P(s'|s, pi(s)) x(s')` of every full state, laid out for [`Sums::compute`].
+fn policy_rows(m: &SepsisModel, pi: &[usize]) -> Sums {
+    let mut terms = Vec::new();
+    let mut outputs = Vec::with_capacity(N_FULL);
+    for (s, &a) in pi.iter().enumerate() {
+        let (next, prob) = m.row(s, a);
+        let start = terms.len();
+        terms.extend(prob.iter().zip(next).map(|(&p, &j)| (p, j as u16)));
+        outputs.push((s as u32, start..terms.len()));
+    }
+    Sums::new(&terms, outputs)
 }
 
 /// The optimal actions of the exact model, computed once per process (length 1440).
@@ -149,5 +170,52 @@ pub fn no_treatment() -> Policy {
         n_obs: N_OBS,
         n_actions: N_ACTIONS,
         probs,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The plain loop policy iteration ran before its sweeps went through [`Sums`].
+    fn policy_iteration_plain(m: &SepsisModel) -> (Vec<usize>, Vec<f64>) {
+        let r_sa: Vec<f64> = (0..N_FULL * N_ACTIONS)
+            .map(|i| expected_reward(m, i / N_ACTIONS, i % N_ACTIONS))
+            .collect();
+        let zero = vec![0.0; N_FULL];
+        let mut pi: Vec<usize> = (0..N_FULL).map(|s| greedy(m, &r_sa, &zero, s)).collect();
+        let threshold = (1.0 - GAMMA) / GAMMA * 1e-4;
+        let mut v = vec![0.0; N_FULL];
+        for _iter in 0..1000 {
+            v.iter_mut().for_each(|x| *x = 0.0);
+            let mut nv = vec![0.0; N_FULL];
+            for _sweep in 0..10_000 {
+                let mut variation: f64 = 0.0;
+                for s in 0..N_FULL {
+                    nv[s] = q_value(m, &r_sa, &v, s, pi[s]);
+                    variation = variation.max((nv[s] - v[s]).abs());
+                }
+                std::mem::swap(&mut v, &mut nv);
+                if variation < threshold {
+                    break;
+                }
+            }
+            let next: Vec<usize> = (0..N_FULL).map(|s| greedy(m, &r_sa, &v, s)).collect();
+            if next == pi {
+                break;
+            }
+            pi = next;
+        }
+        (pi, v)
+    }
+
+    #[test]
+    fn laid_out_sweeps_give_the_plain_loops_bits() {
+        let m = SepsisModel::cached();
+        let (pi, v) = policy_iteration(m);
+        let (plain_pi, plain_v) = policy_iteration_plain(m);
+        assert_eq!(pi, plain_pi);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&v), bits(&plain_v));
     }
 }
