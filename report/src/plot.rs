@@ -100,9 +100,10 @@ pub(crate) fn render(chart: &impl Chart, stem: &str) -> Result<Vec<(String, Vec<
         let mut enc = png::Encoder::new(&mut png_bytes, w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        // fdeflate: a rerun redraws every figure, and the default level's deflate was
-        // most of the report's time; flat-coloured charts compress well either way.
-        enc.set_compression(png::Compression::Fast);
+        // A rerun redraws every figure, and deflate at the default level (6) was most of
+        // the report's time. On the paper grid's five figures level 1 writes 0.52 MB in
+        // 0.08 s against 0.31 MB in 0.15 s; png's `Fast` (fdeflate) as fast, but 1.16 MB.
+        enc.set_deflate_compression(png::DeflateCompression::Level(1));
         let mut writer = enc.write_header().map_err(|e| fail(e.to_string()))?;
         writer
             .write_image_data(&rgb)
