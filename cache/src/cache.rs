@@ -211,7 +211,7 @@ impl Cache {
             .map(|r| r.artifact)
             .collect();
         let scanned = if self.index.blobs_walk_pays(needed.len())? {
-            Some(self.scan_and_hash(&needed, jobs)?)
+            Some(self.scan_and_hash(&needed, jobs, Batch::FULL)?)
         } else {
             None
         };
@@ -402,16 +402,26 @@ impl Batch {
 impl Cache {
     /// The hash each inline artifact in `needed` actually has: one walk of the table on
     /// this thread, which copies the bytes into a few reused batches, while `jobs` threads
-    /// hash the batches already read. Reading and hashing took about as long each, one
+    /// hash the batches already read (with `jobs` = 1, this thread does both). Reading and hashing took about as long each, one
     /// after the other; now they overlap, and no allocation or fresh page is taken per
     /// artifact.
     fn scan_and_hash(
         &self,
         needed: &crate::KeySet<ContentHash>,
         jobs: usize,
+        batch_bytes: usize,
     ) -> Result<crate::KeyMap<ContentHash, ContentHash>> {
         use std::sync::mpsc;
-        let jobs = jobs.max(1);
+        let mut actual = crate::KeyMap::with_capacity_and_hasher(needed.len(), Default::default());
+        if jobs <= 1 {
+            // One thread asked for: it reads and hashes in turn.
+            self.index.scan_blobs(|h, bytes| {
+                if needed.contains(&h) {
+                    actual.insert(h, ContentHash::of(bytes));
+                }
+            })?;
+            return Ok(actual);
+        }
         // Only the hashers hold the receiving end and the empty batches' sender, so the
         // reader can never wait on a thread that is gone.
         let (full_tx, full_rx) = mpsc::sync_channel::<Batch>(jobs);
@@ -446,15 +456,13 @@ impl Cache {
                 }
                 batch.bytes.extend_from_slice(bytes);
                 batch.ends.push((h, batch.bytes.len()));
-                if batch.bytes.len() >= Batch::FULL {
+                if batch.bytes.len() >= batch_bytes {
                     let next = empty_rx.recv().unwrap_or_default();
                     let _ = full_tx.send(std::mem::replace(&mut batch, next));
                 }
             });
             let _ = full_tx.send(batch);
             drop(full_tx);
-            let mut actual =
-                crate::KeyMap::with_capacity_and_hasher(needed.len(), Default::default());
             for h in hashers {
                 actual.extend(h.join().unwrap_or_default());
             }
@@ -549,6 +557,48 @@ mod tests {
             assert!(matches!(many[3], Some(Err(Error::Missing(_)))));
             assert!(matches!(many[1], Some(Ok(Checked::Hashed(None)))));
             assert!(matches!(many[4], Some(Ok(_))));
+        }
+    }
+
+    /// Many small batches, so that the reader waits for batches coming back and several
+    /// hashers share the work: every needed artifact gets its bytes' hash, damaged or not,
+    /// and none that was not asked for.
+    #[test]
+    fn scan_and_hash_gives_every_needed_artifact_its_actual_hash_whatever_the_batches() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Cache::open(dir.path()).unwrap();
+        let mut hashes = Vec::new();
+        for i in 0..200u8 {
+            let (key, bytes) = ([b'b', i], vec![i; 1 + i as usize]);
+            hashes.push(cache.record(&bytes, |h| row(&key, h, bytes.len())).unwrap());
+        }
+        let damaged = hashes[8];
+        cache
+            .index
+            .with(|c| {
+                c.execute(
+                    "UPDATE blobs SET bytes = ?1 WHERE hash = ?2",
+                    rusqlite::params![vec![0u8; 8], damaged.to_hex()],
+                )
+            })
+            .unwrap();
+        let needed: crate::KeySet<ContentHash> = hashes.iter().step_by(2).copied().collect();
+        assert!(needed.contains(&damaged));
+        for (jobs, batch_bytes) in [(1, 64), (2, 1), (2, 64), (3, 300), (2, Batch::FULL)] {
+            let actual = cache.scan_and_hash(&needed, jobs, batch_bytes).unwrap();
+            assert_eq!(
+                actual.len(),
+                needed.len(),
+                "jobs {jobs}, batches {batch_bytes}"
+            );
+            for h in &needed {
+                let expected = if *h == damaged {
+                    ContentHash::of(&[0u8; 8])
+                } else {
+                    *h
+                };
+                assert_eq!(actual[h], expected, "jobs {jobs}, batches {batch_bytes}");
+            }
         }
     }
 
