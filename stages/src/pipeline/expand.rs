@@ -293,11 +293,14 @@ impl Pipeline {
         let est = EvaluateParams {
             estimator: self.ope,
         };
-        let built: Vec<Vec<PairTasks>> = self
+        // Collected in order first, so that of several failing pairs the first one's error
+        // is reported, as a serial loop would.
+        let built: Vec<flow_engine::Result<Vec<PairTasks>>> = self
             .ahs
             .par_iter()
             .map(|ah| self.pair_tasks(ah, &jobs, &est, bca))
-            .collect::<flow_engine::Result<_>>()?;
+            .collect();
+        let built = built.into_iter().collect::<flow_engine::Result<Vec<_>>>()?;
         let mut layout = Vec::new();
         let mut score_inputs = Vec::new();
         for t in built.into_iter().flatten() {
