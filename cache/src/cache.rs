@@ -489,6 +489,19 @@ mod tests {
         }
     }
 
+    /// Damages an inline artifact behind the cache's back.
+    fn overwrite_blob(cache: &Cache, hash: &ContentHash, bytes: &[u8]) {
+        cache
+            .index
+            .with(|c| {
+                c.execute(
+                    "UPDATE blobs SET bytes = ?1 WHERE hash = ?2",
+                    rusqlite::params![bytes, hash.to_hex()],
+                )
+            })
+            .unwrap();
+    }
+
     #[test]
     fn check_many_gives_each_artifact_the_verdict_check_gives_it() {
         let dir = tempfile::tempdir().unwrap();
@@ -512,15 +525,10 @@ mod tests {
         }
         // Damage the second inline artifact and delete the third.
         let (bad, gone) = (recorded[2].unwrap().artifact, recorded[3].unwrap().artifact);
+        overwrite_blob(&cache, &bad, &[0u8; 20]);
         cache
             .index
-            .with(|c| {
-                c.execute(
-                    "UPDATE blobs SET bytes = ?1 WHERE hash = ?2",
-                    rusqlite::params![vec![0u8; 20], bad.to_hex()],
-                )?;
-                c.execute("DELETE FROM blobs WHERE hash = ?1", [gone.to_hex()])
-            })
+            .with(|c| c.execute("DELETE FROM blobs WHERE hash = ?1", [gone.to_hex()]))
             .unwrap();
         // 64 more good inline artifacts, so that the plan is large enough to walk.
         for i in 0..64u8 {
@@ -573,15 +581,7 @@ mod tests {
             hashes.push(cache.record(&bytes, |h| row(&key, h, bytes.len())).unwrap());
         }
         let damaged = hashes[8];
-        cache
-            .index
-            .with(|c| {
-                c.execute(
-                    "UPDATE blobs SET bytes = ?1 WHERE hash = ?2",
-                    rusqlite::params![vec![0u8; 8], damaged.to_hex()],
-                )
-            })
-            .unwrap();
+        overwrite_blob(&cache, &damaged, &[0u8; 8]);
         let needed: crate::KeySet<ContentHash> = hashes.iter().step_by(2).copied().collect();
         assert!(needed.contains(&damaged));
         for (jobs, batch_bytes) in [(1, 64), (2, 1), (2, 64), (3, 300), (2, Batch::FULL)] {
