@@ -85,7 +85,12 @@ pub struct DigestHasher(u64);
 
 impl Hasher for DigestHasher {
     fn write_u64(&mut self, n: u64) {
-        self.0 = (self.0.rotate_left(5) ^ n).wrapping_mul(if self.0 == 0 { 1 } else { FX });
+        // The first write (a digest's only one) is kept as it is.
+        self.0 = if self.0 == 0 {
+            n
+        } else {
+            (self.0.rotate_left(5) ^ n).wrapping_mul(FX)
+        };
     }
 
     fn write(&mut self, bytes: &[u8]) {
@@ -140,6 +145,22 @@ digest_newtype!(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_digest_hashes_to_its_first_eight_bytes_and_other_writes_still_mix() {
+        use std::hash::{BuildHasher, BuildHasherDefault};
+        let build = BuildHasherDefault::<DigestHasher>::default();
+        let k = TaskKey::of(b"x");
+        let head = u64::from_le_bytes(k.0[..8].try_into().unwrap());
+        assert_eq!(build.hash_one(k), head);
+        assert_ne!(build.hash_one((k, 1u32)), build.hash_one((k, 2u32)));
+        assert_ne!(build.hash_one("ab"), build.hash_one("ba"));
+        let mut m: KeyMap<TaskKey, u8> = KeyMap::default();
+        for i in 0..=255u8 {
+            m.insert(TaskKey::of(&[i]), i);
+        }
+        assert!((0..=255u8).all(|i| m[&TaskKey::of(&[i])] == i));
+    }
 
     #[test]
     fn hex_round_trip() {
