@@ -1,3 +1,5 @@
+use std::sync::Arc;
+
 use flow_cache::TaskKey;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -12,8 +14,9 @@ pub struct Fingerprint {
     pub stage: String,
     /// The stage implementation's version string; bump it when outputs change.
     pub version: String,
-    /// Canonical parameters.
-    pub params: Value,
+    /// Canonical parameters; shared by the tasks of one [`crate::TaskTemplate`] (an AH
+    /// pair's trainings on every subset hold one copy).
+    pub params: Arc<Value>,
     /// Keys of the input tasks, in the order the stage reads them.
     pub inputs: Vec<TaskKey>,
 }
@@ -23,29 +26,45 @@ impl Fingerprint {
     pub fn new(
         stage: impl Into<String>,
         version: impl Into<String>,
-        params: Value,
+        params: impl Into<Arc<Value>>,
         inputs: Vec<TaskKey>,
     ) -> Self {
         Fingerprint {
             stage: stage.into(),
             version: version.into(),
-            params,
+            params: params.into(),
             inputs,
         }
     }
 
     /// The task key: blake3 over the canonical encoding of all four parts.
     pub fn key(&self) -> TaskKey {
-        let mut bytes = Vec::with_capacity(512);
-        crate::canon::encode_str(&self.stage, &mut bytes);
-        crate::canon::encode_str(&self.version, &mut bytes);
-        crate::canon::encode(&self.params, &mut bytes);
-        bytes.extend_from_slice(&(self.inputs.len() as u64).to_le_bytes());
-        for k in &self.inputs {
-            bytes.extend_from_slice(&k.0);
-        }
-        TaskKey::of(&bytes)
+        key_of(
+            &prefix(&self.stage, &self.version, &self.params),
+            &self.inputs,
+        )
     }
+}
+
+/// The canonical bytes of a fingerprint's stage, version and parameters, which every task
+/// of one template shares.
+pub(crate) fn prefix(stage: &str, version: &str, params: &Value) -> Vec<u8> {
+    let mut bytes = Vec::with_capacity(512);
+    crate::canon::encode_str(stage, &mut bytes);
+    crate::canon::encode_str(version, &mut bytes);
+    crate::canon::encode(params, &mut bytes);
+    bytes
+}
+
+/// The key of the fingerprint whose [`prefix`] is `prefix`, with `inputs`.
+pub(crate) fn key_of(prefix: &[u8], inputs: &[TaskKey]) -> TaskKey {
+    let mut h = blake3::Hasher::new();
+    h.update(prefix);
+    h.update(&(inputs.len() as u64).to_le_bytes());
+    for k in inputs {
+        h.update(&k.0);
+    }
+    TaskKey(*h.finalize().as_bytes())
 }
 
 /// A planned task: its fingerprint plus presentation (label, AH pair) that is not part of
@@ -65,6 +84,16 @@ impl TaskSpec {
     /// A task with no AH pair.
     pub fn new(fingerprint: Fingerprint, label: impl Into<String>) -> TaskSpec {
         let key = fingerprint.key();
+        TaskSpec::with_key(fingerprint, label, key)
+    }
+
+    /// A task whose key its template already computed.
+    pub(crate) fn with_key(
+        fingerprint: Fingerprint,
+        label: impl Into<String>,
+        key: TaskKey,
+    ) -> TaskSpec {
+        debug_assert_eq!(key, fingerprint.key());
         TaskSpec {
             fingerprint,
             label: label.into(),
@@ -139,7 +168,7 @@ mod tests {
         f.version = "2".into();
         assert_ne!(f.key(), k);
         let mut f = base.clone();
-        f.params = json!({"a": 2});
+        f.params = json!({"a": 2}).into();
         assert_ne!(f.key(), k);
         let mut f = base.clone();
         f.inputs = vec![TaskKey::of(b"y")];

@@ -46,4 +46,4 @@ pub use fingerprint::{Fingerprint, TaskSpec};
 pub use flow_cache::{Cache, TaskKey};
 pub use plan::{Plan, PlanEntry, TaskStatus};
 pub use runner::{Outcome, Runner, Stop};
-pub use stage::{StageRegistry, TaskContext, TaskKind};
+pub use stage::{StageRegistry, TaskContext, TaskKind, TaskTemplate};

@@ -42,20 +42,56 @@ pub trait TaskKind: Send + Sync + 'static {
     /// Computes the artifact bytes.
     fn run(&self, params: Self::Params, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError>;
 
-    /// A task of this kind. The only way domain code should build a [`TaskSpec`].
+    /// A task of this kind. The only way domain code should build a [`TaskSpec`] (or,
+    /// for many tasks with the same parameters, [`TaskKind::template`]).
     fn task(
         params: &Self::Params,
         inputs: Vec<TaskKey>,
         label: impl Into<String>,
     ) -> Result<TaskSpec, Error> {
+        Ok(Self::template(params)?.task(inputs, label))
+    }
+
+    /// These parameters serialised and encoded once, for tasks that differ only in their
+    /// inputs and labels.
+    fn template(params: &Self::Params) -> Result<TaskTemplate, Error> {
         let value = serde_json::to_value(params).map_err(|e| Error::Params {
             stage: Self::NAME.to_string(),
             msg: e.to_string(),
         })?;
-        Ok(TaskSpec::new(
-            Fingerprint::new(Self::NAME, Self::version(params), value, inputs),
-            label,
-        ))
+        let version = Self::version(params).into_owned();
+        Ok(TaskTemplate {
+            prefix: crate::fingerprint::prefix(Self::NAME, &version, &value),
+            stage: Self::NAME,
+            version,
+            params: Arc::new(value),
+        })
+    }
+}
+
+/// A kind and its parameters, serialised and canonically encoded once: an AH pair trains
+/// on every subset with the same parameters, and every evaluation of a pipeline shares
+/// its estimator's. Its tasks share one copy of the parameters and hash only their inputs
+/// on top of the encoded prefix; their keys are those of [`TaskKind::task`].
+#[derive(Debug, Clone)]
+pub struct TaskTemplate {
+    stage: &'static str,
+    version: String,
+    params: Arc<serde_json::Value>,
+    prefix: Vec<u8>,
+}
+
+impl TaskTemplate {
+    /// The task with these inputs.
+    pub fn task(&self, inputs: Vec<TaskKey>, label: impl Into<String>) -> TaskSpec {
+        let key = crate::fingerprint::key_of(&self.prefix, &inputs);
+        let fingerprint = Fingerprint::new(
+            self.stage,
+            self.version.clone(),
+            self.params.clone(),
+            inputs,
+        );
+        TaskSpec::with_key(fingerprint, label, key)
     }
 }
 
@@ -156,14 +192,28 @@ impl StageRegistry {
     /// and a stage that disagree fail before anything runs.
     /// The tasks are decoded on every core (the paper's grid has 54,612); the error
     /// reported is that of the earliest planned task that fails, whatever the cores.
+    /// Tasks of one [`TaskTemplate`] share their parameters: once one of them passed, the
+    /// others (same kind, same version, the very same parameters) are not decoded again.
     pub fn check_dag(&self, dag: &Dag) -> Result<(), Error> {
         let tasks: Vec<&TaskSpec> = dag.tasks().collect();
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
         let chunk = tasks.len().div_ceil(threads).max(1);
+        let check_all = |c: &[&TaskSpec]| {
+            let mut passed = std::collections::HashSet::new();
+            c.iter().try_for_each(|t| {
+                let f = &t.fingerprint;
+                let shared = (Arc::as_ptr(&f.params), f.stage.as_str(), f.version.as_str());
+                if !passed.contains(&shared) {
+                    self.check(t)?;
+                    passed.insert(shared);
+                }
+                Ok(())
+            })
+        };
         std::thread::scope(|s| {
             let checks: Vec<_> = tasks
                 .chunks(chunk)
-                .map(|c| s.spawn(move || c.iter().try_for_each(|t| self.check(t))))
+                .map(|c| s.spawn(move || check_all(c)))
                 .collect();
             checks
                 .into_iter()
@@ -321,6 +371,88 @@ pub(crate) fn sweep_dead_scratch(cache_root: &std::path::Path) {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
+    struct Kind;
+
+    #[derive(Serialize, Deserialize)]
+    struct P {
+        x: f64,
+        name: String,
+    }
+
+    impl TaskKind for Kind {
+        const NAME: &'static str = "k";
+        const VERSION: &'static str = "3";
+        type Params = P;
+        fn run(&self, _: P, _: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+            Ok(Vec::new())
+        }
+    }
+
+    /// A template's tasks are the tasks `TaskKind::task` builds, keys included (the key is
+    /// hashed from the template's prefix, not from the fingerprint), and share one copy of
+    /// the parameters.
+    #[test]
+    fn template_tasks_equal_tasks_and_share_their_parameters() {
+        let p = P {
+            x: -0.0,
+            name: "n".into(),
+        };
+        let t = Kind::template(&p).unwrap();
+        let mut seen = Vec::new();
+        for inputs in [vec![], vec![TaskKey::of(b"a")], vec![TaskKey::of(b"a"); 3]] {
+            let from_template = t.task(inputs.clone(), "l");
+            let direct = Kind::task(&p, inputs, "l").unwrap();
+            assert_eq!(from_template, direct);
+            assert_eq!(from_template.key(), from_template.fingerprint.key());
+            seen.push(from_template);
+        }
+        assert!(Arc::ptr_eq(
+            &seen[0].fingerprint.params,
+            &seen[2].fingerprint.params
+        ));
+        assert_ne!(seen[0].key(), seen[1].key());
+    }
+
+    /// A template's tasks are decoded once, but a task that shares the very parameters
+    /// and claims another version is still refused, however far down the plan it is.
+    #[test]
+    fn check_dag_skips_only_the_twins_of_a_task_that_passed() {
+        let mut registry = StageRegistry::new();
+        registry.register(Kind);
+        let t = Kind::template(&P {
+            x: 1.0,
+            name: "n".into(),
+        })
+        .unwrap();
+        let mut dag = Dag::new();
+        let mut last = dag
+            .add(
+                Kind::task(
+                    &P {
+                        x: 2.0,
+                        name: "r".into(),
+                    },
+                    vec![],
+                    "root",
+                )
+                .unwrap(),
+            )
+            .unwrap();
+        for i in 0..50 {
+            last = dag.add(t.task(vec![last], format!("t{i}"))).unwrap();
+        }
+        registry.check_dag(&dag).unwrap();
+        let twin = t.task(vec![last], "twin");
+        let mut f = twin.fingerprint.clone();
+        f.version = "0".into();
+        assert!(Arc::ptr_eq(&f.params, &twin.fingerprint.params));
+        dag.add(TaskSpec::new(f, "old version")).unwrap();
+        let err = registry.check_dag(&dag).unwrap_err();
+        assert!(matches!(err, Error::VersionMismatch { .. }), "{err}");
+    }
+
     #[test]
     fn dead_scratch_folders_of_this_host_are_swept_and_others_kept() {
         let dir = tempfile::tempdir().unwrap();

@@ -1,6 +1,6 @@
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, btree_map};
 
-use flow_engine::{Dag, TaskKey, TaskKind, TaskSpec};
+use flow_engine::{Dag, TaskKey, TaskKind, TaskSpec, TaskTemplate};
 use rayon::prelude::*;
 
 use super::validate::{Pipeline, Source};
@@ -17,7 +17,7 @@ use crate::stage::scores::{Entry, Role, ScoresParams, ScoresStage};
 use crate::stage::select::{SelectParams, SelectStage};
 use crate::stage::split::{SplitParams, SplitStage};
 use crate::stage::subset::{SubsetParams, SubsetStage};
-use crate::stage::{train_task_as, truth_task};
+use crate::stage::{TrainTemplate, truth_of, truth_template};
 
 /// Bytes that enter the cache from outside (a CSV file): `flow run` records them as the
 /// artifact of `spec` before executing, so no stage ever reads a path.
@@ -290,15 +290,22 @@ impl Pipeline {
         // Every pair's tasks are built on all threads (their canonical encodings and keys
         // are most of an expansion), then added in the order a serial loop would add them,
         // so the graph and the score table's layout do not depend on the threads.
-        let est = EvaluateParams {
-            estimator: self.ope,
+        let shared = Shared {
+            evaluate: EvaluateStage::template(&EvaluateParams {
+                estimator: self.ope,
+            })?,
+            bca: bca.then(|| BcaStage::template(&self.bca)).transpose()?,
+            truth: match self.truth {
+                Truth::None => None,
+                truth => Some(truth_template(truth, self.domain)?),
+            },
         };
         // Collected in order first, so that of several failing pairs the first one's error
         // is reported, as a serial loop would.
         let built: Vec<flow_engine::Result<Vec<PairTasks>>> = self
             .ahs
             .par_iter()
-            .map(|ah| self.pair_tasks(ah, &jobs, &est, bca))
+            .map(|ah| self.pair_tasks(ah, &jobs, &shared))
             .collect();
         let built = built.into_iter().collect::<flow_engine::Result<Vec<_>>>()?;
         let mut layout = Vec::new();
@@ -370,25 +377,29 @@ impl Pipeline {
         &self,
         ah: &super::validate::Ah,
         jobs: &[(&Subset, Option<&Subset>, Role)],
-        est: &EvaluateParams,
-        bca: bool,
+        shared: &Shared,
     ) -> flow_engine::Result<Vec<PairTasks>> {
         let base = ah.train_params();
         let base_id = base.algo.id();
+        // The seed is the training's, not the algorithm's: one id for all.
+        let trained = TrainTemplate::new(&base, &base_id)?;
+        let mut seeded: BTreeMap<usize, TrainTemplate> = BTreeMap::new();
         let mut out = Vec::with_capacity(jobs.len());
         for &(tr, va, role) in jobs {
-            // The seed is the training's, not the algorithm's: one id for all.
             let tasks = match role {
                 Role::All { seed } => {
-                    train_task_as(&base.with_seed(seed as u32), &base_id, tr.key, &tr.label)?
+                    let t = match seeded.entry(seed) {
+                        btree_map::Entry::Occupied(t) => t.into_mut(),
+                        btree_map::Entry::Vacant(slot) => {
+                            slot.insert(TrainTemplate::new(&base.with_seed(seed as u32), &base_id)?)
+                        }
+                    };
+                    t.tasks(tr.key, &tr.label)
                 }
-                _ => train_task_as(&base, &base_id, tr.key, &tr.label)?,
+                _ => trained.tasks(tr.key, &tr.label),
             };
             let train = tasks.train;
-            let truth = match self.truth {
-                Truth::None => None,
-                truth => Some(truth_task(truth, self.domain, &train)?),
-            };
+            let truth = shared.truth.as_ref().map(|t| truth_of(t, &train));
             let train_label = match role {
                 Role::All { seed } if seed > 0 => format!("{} (seed {seed})", tr.label),
                 _ => tr.label.clone(),
@@ -406,12 +417,16 @@ impl Pipeline {
             let (mut evaluate, mut bound) = (None, None);
             if let Some(va) = va {
                 let label = format!("evaluate {} on {} ({})", ah.id, va.label, self.ope);
-                let ev =
-                    EvaluateStage::task(est, vec![train.key(), va.key], label)?.with_ah(&ah.id);
+                let ev = shared
+                    .evaluate
+                    .task(vec![train.key(), va.key], label)
+                    .with_ah(&ah.id);
                 entry.eval = Some(va.label.clone());
-                if bca && matches!(role, Role::Rrs { .. }) {
+                if let Some(b) = &shared.bca
+                    && matches!(role, Role::Rrs { .. })
+                {
                     let label = format!("bca {} on {}", ah.id, va.label);
-                    bound = Some(BcaStage::task(&self.bca, vec![ev.key()], label)?.with_ah(&ah.id));
+                    bound = Some(b.task(vec![ev.key()], label).with_ah(&ah.id));
                 }
                 evaluate = Some(ev);
             }
@@ -426,6 +441,14 @@ impl Pipeline {
         }
         Ok(out)
     }
+}
+
+/// The parameters every pair's evaluations, BCa bounds and true values share, each
+/// serialised once for the whole pipeline.
+struct Shared {
+    evaluate: TaskTemplate,
+    bca: Option<TaskTemplate>,
+    truth: Option<TaskTemplate>,
 }
 
 /// The tasks one AH pair needs for one (train subset, evaluation subset, role), in the
@@ -740,7 +763,7 @@ mod tests {
         let ev = e.dag.tasks().find(|t| t.stage() == "evaluate").unwrap();
         // A planner that spelled a field differently from the stage.
         let mut f = ev.fingerprint.clone();
-        f.params = serde_json::json!({"estimatr": "wis"});
+        f.params = serde_json::json!({"estimatr": "wis"}).into();
         let err = registry
             .check(&TaskSpec::new(f, "bad"))
             .unwrap_err()

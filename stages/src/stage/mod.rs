@@ -29,8 +29,8 @@ pub use bca::BcaParams;
 pub use bridge::read_csv_bytes;
 pub use dataset::{BehaviorPolicy, DatasetParams};
 pub use file::FileParams;
-pub use train::{FileRef, TrainParams, TrainTasks, file_task, train_task, train_task_as};
-pub use truth::truth_task;
+pub use train::{FileRef, TrainParams, TrainTasks, TrainTemplate, file_task, train_task};
+pub use truth::{truth_of, truth_task, truth_template};
 
 /// Every task kind this crate provides.
 pub fn registry() -> flow_engine::StageRegistry {

@@ -1,4 +1,4 @@
-use flow_engine::{StageError, TaskContext, TaskKey, TaskKind, TaskSpec};
+use flow_engine::{StageError, TaskContext, TaskKind};
 
 use crate::algo::Pretraining;
 use crate::algo::pretrain::to_artifact;
@@ -21,17 +21,4 @@ impl TaskKind for PretrainStage {
         let net = p.fit(&data, &mut ctx.rng()).map_err(super::fail)?;
         super::to_json(&to_artifact(&net))
     }
-}
-
-/// The `pretrain` task of fit `p` on a subset.
-pub(crate) fn pretrain_task(
-    p: &Pretraining,
-    subset: TaskKey,
-    subset_label: &str,
-) -> flow_engine::Result<TaskSpec> {
-    PretrainStage::task(
-        p,
-        vec![subset],
-        format!("pretrain {} on {subset_label}", p.id()),
-    )
 }

@@ -1,10 +1,10 @@
 use std::borrow::Cow;
 
-use flow_engine::{StageError, TaskContext, TaskKey, TaskKind, TaskSpec};
+use flow_engine::{StageError, TaskContext, TaskKey, TaskKind, TaskSpec, TaskTemplate};
 use serde::{Deserialize, Serialize};
 
 use super::file::{FileParams, FileStage};
-use super::pretrain::pretrain_task;
+use super::pretrain::PretrainStage;
 use crate::algo::pretrain::from_artifact;
 use crate::algo::{self, AlgoConfig, CommandContext, CommandOutcome};
 use crate::data::{Dataset, NetworkPolicy, Policy};
@@ -130,41 +130,67 @@ pub struct TrainTasks {
 }
 
 /// The train task of an AH pair on a subset. The planner and the retrain stage both build
-/// train tasks through here, so a selector's retraining is the very task the oracle plans.
+/// train tasks through [`TrainTemplate`], so a selector's retraining is the very task the
+/// oracle plans.
 pub fn train_task(
     p: &TrainParams,
     subset: TaskKey,
     subset_label: &str,
 ) -> flow_engine::Result<TrainTasks> {
-    train_task_as(p, &p.algo.id(), subset, subset_label)
+    Ok(TrainTemplate::new(p, &p.algo.id())?.tasks(subset, subset_label))
 }
 
-/// [`train_task`] given the pair's id, `p.algo.id()`: the planner trains each pair on
-/// every subset, and working the id out of the parameters each time was a tenth of
-/// planning the paper's grid. The id names the task; it is not part of its key.
-pub fn train_task_as(
-    p: &TrainParams,
-    id: &str,
-    subset: TaskKey,
-    subset_label: &str,
-) -> flow_engine::Result<TrainTasks> {
-    debug_assert_eq!(id, p.algo.id());
-    let mut inputs = vec![subset];
-    let pretrain = match p.algo.pretraining(p.seed) {
-        Some(fit) => Some(pretrain_task(&fit, subset, subset_label)?),
-        None => None,
-    };
-    if let Some(t) = &pretrain {
-        inputs.push(t.key());
+/// An AH pair's `train` (and `pretrain`) tasks on any subset, their parameters serialised
+/// and encoded once: the planner trains each pair on every subset. Given the pair's id,
+/// `p.algo.id()`, since working it out of the parameters each time was a tenth of
+/// planning the paper's grid; the id names the tasks, it is not part of their keys.
+#[derive(Debug, Clone)]
+pub struct TrainTemplate {
+    id: String,
+    train: TaskTemplate,
+    /// The shared fit's template and its id, when the pair has one.
+    pretrain: Option<(TaskTemplate, String)>,
+    /// The `file` tasks of the pair's user files, read after the subset and the fit.
+    files: Vec<TaskKey>,
+}
+
+impl TrainTemplate {
+    /// The templates of pair `p`, named `id`.
+    pub fn new(p: &TrainParams, id: &str) -> flow_engine::Result<TrainTemplate> {
+        debug_assert_eq!(id, p.algo.id());
+        let pretrain = match p.algo.pretraining(p.seed) {
+            Some(fit) => Some((PretrainStage::template(&fit)?, fit.id())),
+            None => None,
+        };
+        let files = p
+            .files
+            .iter()
+            .map(|f| file_task(f).map(|t| t.key()))
+            .collect::<flow_engine::Result<_>>()?;
+        Ok(TrainTemplate {
+            id: id.to_string(),
+            train: TrainStage::template(p)?,
+            pretrain,
+            files,
+        })
     }
-    for f in &p.files {
-        inputs.push(file_task(f)?.key());
+
+    /// The pair's tasks on `subset`.
+    pub fn tasks(&self, subset: TaskKey, subset_label: &str) -> TrainTasks {
+        let mut inputs = vec![subset];
+        let pretrain = self.pretrain.as_ref().map(|(fit, fit_id)| {
+            fit.task(vec![subset], format!("pretrain {fit_id} on {subset_label}"))
+        });
+        if let Some(t) = &pretrain {
+            inputs.push(t.key());
+        }
+        inputs.extend(&self.files);
+        let label = format!("train {} on {subset_label}", self.id);
+        TrainTasks {
+            pretrain,
+            train: self.train.task(inputs, label).with_ah(&self.id),
+        }
     }
-    let label = format!("train {id} on {subset_label}");
-    Ok(TrainTasks {
-        pretrain,
-        train: TrainStage::task(p, inputs, label)?.with_ah(id),
-    })
 }
 
 /// The `file` task holding a training's user file, ingested by `flow run`.

@@ -1,4 +1,4 @@
-use flow_engine::{StageError, TaskContext, TaskKind, TaskSpec};
+use flow_engine::{StageError, TaskContext, TaskKind, TaskSpec, TaskTemplate};
 use serde::{Deserialize, Serialize};
 
 use crate::data::{DomainKind, Policy};
@@ -45,8 +45,18 @@ pub fn truth_task(
     domain: DomainKind,
     train: &TaskSpec,
 ) -> flow_engine::Result<TaskSpec> {
+    Ok(truth_of(&truth_template(truth, domain)?, train))
+}
+
+/// The parameters of every true-value task of a pipeline, for [`truth_of`].
+pub fn truth_template(truth: Truth, domain: DomainKind) -> flow_engine::Result<TaskTemplate> {
+    TruthStage::template(&TruthParams { truth, domain })
+}
+
+/// The true-value task of a trained policy, from [`truth_template`].
+pub fn truth_of(template: &TaskTemplate, train: &TaskSpec) -> TaskSpec {
     let label = train.label.replacen("train ", "truth of ", 1);
-    let mut t = TruthStage::task(&TruthParams { truth, domain }, vec![train.key()], label)?;
+    let mut t = template.task(vec![train.key()], label);
     t.ah = train.ah.clone();
-    Ok(t)
+    t
 }
