@@ -375,7 +375,6 @@ enum Fetched {
     Scanned(Option<ContentHash>),
 }
 
-/// The content hash of each of `bytes`, on up to `jobs` threads.
 /// Inline artifacts copied out of SQLite's buffers, end to end, for hashing elsewhere.
 #[derive(Default)]
 struct Batch {
@@ -402,9 +401,9 @@ impl Batch {
 impl Cache {
     /// The hash each inline artifact in `needed` actually has: one walk of the table on
     /// this thread, which copies the bytes into a few reused batches, while `jobs` threads
-    /// hash the batches already read (with `jobs` = 1, this thread does both). Reading and hashing took about as long each, one
-    /// after the other; now they overlap, and no allocation or fresh page is taken per
-    /// artifact.
+    /// hash the batches already read (with `jobs` = 1, this thread does both). Reading
+    /// and hashing took about as long each, one after the other; now they overlap, and no
+    /// allocation or fresh page is taken per artifact.
     fn scan_and_hash(
         &self,
         needed: &crate::KeySet<ContentHash>,

@@ -369,41 +369,36 @@ pub(crate) fn sweep_dead_scratch(cache_root: &std::path::Path) {
     }
 }
 
+/// The engine's unit tests' task kind: its artifact is its parameters' JSON.
+#[cfg(test)]
+pub(crate) struct Echo;
+
+#[cfg(test)]
+impl TaskKind for Echo {
+    const NAME: &'static str = "echo";
+    const VERSION: &'static str = "1";
+    type Params = serde_json::Value;
+    fn run(&self, p: Self::Params, _: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+        Ok(p.to_string().into_bytes())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    struct Kind;
-
-    #[derive(Serialize, Deserialize)]
-    struct P {
-        x: f64,
-        name: String,
-    }
-
-    impl TaskKind for Kind {
-        const NAME: &'static str = "k";
-        const VERSION: &'static str = "3";
-        type Params = P;
-        fn run(&self, _: P, _: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-            Ok(Vec::new())
-        }
-    }
+    use serde_json::json;
 
     /// A template's tasks are the tasks `TaskKind::task` builds, keys included (the key is
     /// hashed from the template's prefix, not from the fingerprint), and share one copy of
     /// the parameters.
     #[test]
     fn template_tasks_equal_tasks_and_share_their_parameters() {
-        let p = P {
-            x: -0.0,
-            name: "n".into(),
-        };
-        let t = Kind::template(&p).unwrap();
+        let p = json!({"x": -0.0, "name": "n"});
+        let t = Echo::template(&p).unwrap();
         let mut seen = Vec::new();
         for inputs in [vec![], vec![TaskKey::of(b"a")], vec![TaskKey::of(b"a"); 3]] {
             let from_template = t.task(inputs.clone(), "l");
-            let direct = Kind::task(&p, inputs, "l").unwrap();
+            let direct = Echo::task(&p, inputs, "l").unwrap();
             assert_eq!(from_template, direct);
             assert_eq!(from_template.key(), from_template.fingerprint.key());
             seen.push(from_template);
@@ -420,26 +415,11 @@ mod tests {
     #[test]
     fn check_dag_skips_only_the_twins_of_a_task_that_passed() {
         let mut registry = StageRegistry::new();
-        registry.register(Kind);
-        let t = Kind::template(&P {
-            x: 1.0,
-            name: "n".into(),
-        })
-        .unwrap();
+        registry.register(Echo);
+        let t = Echo::template(&json!({"x": 1.0})).unwrap();
         let mut dag = Dag::new();
-        let mut last = dag
-            .add(
-                Kind::task(
-                    &P {
-                        x: 2.0,
-                        name: "r".into(),
-                    },
-                    vec![],
-                    "root",
-                )
-                .unwrap(),
-            )
-            .unwrap();
+        let root = Echo::task(&json!({"x": 2.0}), vec![], "root").unwrap();
+        let mut last = dag.add(root).unwrap();
         for i in 0..50 {
             last = dag.add(t.task(vec![last], format!("t{i}"))).unwrap();
         }

@@ -36,7 +36,7 @@ const MAX_STAGED_FOR: Duration = Duration::from_millis(5);
 pub(crate) const MAX_RUN: usize = 16;
 
 /// Results staged by this process's workers, by task, with their hashes.
-pub(super) type Unrecorded = std::collections::HashMap<TaskKey, (ContentHash, Arc<Vec<u8>>)>;
+pub(super) type Unrecorded = flow_cache::KeyMap<TaskKey, (ContentHash, Arc<Vec<u8>>)>;
 
 /// One worker's staged results, in the order they finished.
 #[derive(Debug, Default)]
@@ -210,17 +210,8 @@ mod tests {
     use serde_json::json;
 
     use super::StagedRun;
-    use crate::{Fingerprint, Runner, StageError, StageRegistry, TaskContext, TaskKind, TaskSpec};
-
-    struct Echo;
-    impl TaskKind for Echo {
-        const NAME: &'static str = "echo";
-        const VERSION: &'static str = "1";
-        type Params = serde_json::Value;
-        fn run(&self, p: Self::Params, _: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-            Ok(p.to_string().into_bytes())
-        }
-    }
+    use crate::stage::Echo;
+    use crate::{Fingerprint, Runner, StageRegistry, TaskSpec};
 
     /// A staged result is this process's to read before its row exists; once written it
     /// is in the index; abandoned, it is gone and its claim is free for another process.

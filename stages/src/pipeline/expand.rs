@@ -1,4 +1,4 @@
-use std::collections::{BTreeMap, btree_map};
+use std::collections::BTreeMap;
 
 use flow_engine::{Dag, TaskKey, TaskKind, TaskSpec, TaskTemplate};
 use rayon::prelude::*;
@@ -287,9 +287,9 @@ impl Pipeline {
         // BCa bounds on every RRS score, so `bca` is drawn from the same pool.
         let bca = self.selectors.contains(&Selector::Bca);
 
-        // Every pair's tasks are built on all threads (their canonical encodings and keys
-        // are most of an expansion), then added in the order a serial loop would add them,
-        // so the graph and the score table's layout do not depend on the threads.
+        // Every pair's tasks are built on all threads (their keys and labels are most of an
+        // expansion), then added in the order a serial loop would add them, so the graph
+        // and the score table's layout do not depend on the threads.
         let shared = Shared {
             evaluate: EvaluateStage::template(&EvaluateParams {
                 estimator: self.ope,
@@ -381,21 +381,14 @@ impl Pipeline {
     ) -> flow_engine::Result<Vec<PairTasks>> {
         let base = ah.train_params();
         let base_id = base.algo.id();
-        // The seed is the training's, not the algorithm's: one id for all.
+        // The seed is the training's, not the algorithm's: one id for all. Each all-data
+        // seed is one job, so only the split trainings share a template.
         let trained = TrainTemplate::new(&base, &base_id)?;
-        let mut seeded: BTreeMap<usize, TrainTemplate> = BTreeMap::new();
         let mut out = Vec::with_capacity(jobs.len());
         for &(tr, va, role) in jobs {
             let tasks = match role {
-                Role::All { seed } => {
-                    let t = match seeded.entry(seed) {
-                        btree_map::Entry::Occupied(t) => t.into_mut(),
-                        btree_map::Entry::Vacant(slot) => {
-                            slot.insert(TrainTemplate::new(&base.with_seed(seed as u32), &base_id)?)
-                        }
-                    };
-                    t.tasks(tr.key, &tr.label)
-                }
+                Role::All { seed } => TrainTemplate::new(&base.with_seed(seed as u32), &base_id)?
+                    .tasks(tr.key, &tr.label),
                 _ => trained.tasks(tr.key, &tr.label),
             };
             let train = tasks.train;
