@@ -22,7 +22,17 @@ impl Dag {
         Dag::default()
     }
 
-    /// Adds a task (its inputs must already be in the graph) and returns its key.
+    /// Adds a typed task (its inputs must already be in the graph) and returns the handle
+    /// its readers take. Adding a task that is already there returns the same handle:
+    /// that is how one training serves every selector.
+    pub fn add_task<K: crate::TaskKind>(
+        &mut self,
+        task: crate::Task<K>,
+    ) -> Result<crate::Dep<K::Output>> {
+        self.add(task.into_spec()).map(crate::Dep::new)
+    }
+
+    /// Adds an untyped task (its inputs must already be in the graph) and returns its key.
     pub fn add(&mut self, task: TaskSpec) -> Result<TaskKey> {
         let key = task.key();
         if self.by_key.contains_key(&key) {

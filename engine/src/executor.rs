@@ -6,22 +6,12 @@ use std::time::Duration;
 use flow_cache::{KeyMap, KeySet, TaskKey};
 use serde::Serialize;
 
+use crate::counts::StageCounts;
 use crate::dag::Dag;
 use crate::error::{Error, Result};
 use crate::events::Event;
 use crate::fingerprint::TaskSpec;
 use crate::runner::{CHEAP, MAX_RUN, Runner, StagedRun, Stop};
-
-/// Per-stage task counts of a run.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct StageCounts {
-    /// Found in the cache.
-    pub cached: usize,
-    /// Computed by this run.
-    pub executed: usize,
-    /// Failed, or skipped because an input failed.
-    pub failed: usize,
-}
 
 /// What a run did.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]

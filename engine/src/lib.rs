@@ -24,26 +24,34 @@
 
 #![warn(missing_docs)]
 
+mod artifact;
 pub mod canon;
+mod context;
+mod counts;
 mod dag;
 mod decoded;
 mod error;
 mod events;
 mod executor;
 mod fingerprint;
+mod kind;
 mod plan;
+mod registry;
 mod runner;
 pub mod slurm;
 pub mod spec;
-mod stage;
 pub mod why;
 
+pub use artifact::{Artifact, Bytes, Json};
+pub use context::TaskContext;
+pub use counts::StageCounts;
 pub use dag::Dag;
 pub use error::{Error, Result, StageError};
 pub use events::{Event, NullReporter, Reporter};
-pub use executor::{Executor, LocalExecutor, LocalExecutorBuilder, RunSummary, StageCounts};
+pub use executor::{Executor, LocalExecutor, LocalExecutorBuilder, RunSummary};
 pub use fingerprint::{Fingerprint, TaskSpec};
 pub use flow_cache::{Cache, TaskKey};
+pub use kind::{Dep, Inputs, KeyReader, Task, TaskKind, TaskTemplate};
 pub use plan::{Plan, PlanEntry, TaskStatus};
+pub use registry::StageRegistry;
 pub use runner::{Outcome, Runner, Stop};
-pub use stage::{StageRegistry, TaskContext, TaskKind, TaskTemplate};

@@ -6,11 +6,12 @@ use std::time::{Duration, Instant};
 
 use flow_cache::{Cache, Checked, Claim, ContentHash, KeySet, Owner, ResultRow, Staged, TaskKey};
 
+use crate::context::{Host, TaskContext};
+use crate::counts::StageCounts;
 use crate::error::{Error, Result};
 use crate::events::{Event, Reporter};
-use crate::executor::StageCounts;
 use crate::fingerprint::TaskSpec;
-use crate::stage::{StageRegistry, TaskContext};
+use crate::registry::StageRegistry;
 
 mod batch;
 pub(crate) use batch::{CHEAP, MAX_RUN, StagedRun};
@@ -41,7 +42,7 @@ pub struct Runner {
     /// collected, and the asking task fails with [`Error::Deferred`]: a cluster worker
     /// hands them back to its coordinator, which runs them and then the task again.
     deferred: Option<Mutex<Vec<TaskSpec>>>,
-    /// Inputs decoded once per process ([`crate::TaskContext::input_shared`]).
+    /// Inputs decoded once per process ([`crate::TaskContext::get_shared`]).
     pub(crate) decoded: crate::decoded::Decoded,
     /// Results computed here and staged, not yet recorded (`runner/batch.rs`), with
     /// their hashes: what this process's other threads read meanwhile.
@@ -101,7 +102,7 @@ impl Runner {
         registry: Arc<StageRegistry>,
         reporter: Arc<dyn Reporter>,
     ) -> Runner {
-        crate::stage::sweep_dead_scratch(cache.root());
+        crate::context::sweep_dead_scratch(cache.root());
         Runner {
             cache,
             registry,
@@ -460,20 +461,14 @@ impl Runner {
         });
         let started_wall = flow_cache::now();
         let t0 = Instant::now();
-        let ctx = TaskContext {
-            spec,
-            inputs,
-            input_hashes,
-            runner: self,
-            scratch: Default::default(),
-        };
+        let ctx = TaskContext::new(spec, inputs, input_hashes, self);
         let out = catch_unwind(AssertUnwindSafe(|| self.registry.run(&ctx))).unwrap_or_else(|p| {
             Err(crate::StageError::msg(format!(
                 "stage panicked: {}",
                 panic_message(&p)
             )))
         });
-        if let Some(dir) = ctx.scratch.get() {
+        if let Some(dir) = ctx.scratch() {
             let _ = std::fs::remove_dir_all(dir);
         }
         let bytes = out.map_err(|source| {
@@ -552,4 +547,22 @@ fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
         .map(|s| s.to_string())
         .or_else(|| p.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown panic".into())
+}
+
+impl Host for Runner {
+    fn ensure_dynamic(&self, spec: &TaskSpec) -> Result<Arc<Vec<u8>>> {
+        Runner::ensure_dynamic(self, spec).map(|(bytes, _)| bytes)
+    }
+    fn cancelled(&self) -> bool {
+        Runner::cancelled(self)
+    }
+    fn cache_root(&self) -> &std::path::Path {
+        self.cache.root()
+    }
+    fn owner(&self) -> &Owner {
+        &self.owner
+    }
+    fn decoded(&self) -> &crate::decoded::Decoded {
+        &self.decoded
+    }
 }

@@ -5,10 +5,11 @@
 use std::sync::{Arc, Mutex};
 
 use flow_engine::{
-    Cache, Dag, Event, Executor, Fingerprint, LocalExecutor, Reporter, Runner, StageError,
+    Cache, Dag, Dep, Event, Executor, Fingerprint, LocalExecutor, Reporter, Runner, StageError,
     StageRegistry, TaskContext, TaskKey, TaskKind, TaskSpec,
 };
 use rand::Rng;
+use serde_json::Value;
 use serde_json::json;
 
 /// Emits its `value` parameter.
@@ -16,9 +17,11 @@ struct Const;
 impl TaskKind for Const {
     const NAME: &'static str = "const";
     const VERSION: &'static str = "1";
-    type Params = serde_json::Value;
-    fn run(&self, params: Self::Params, _: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        Ok(params["value"].to_string().into_bytes())
+    type Params = Value;
+    type Inputs = ();
+    type Output = Value;
+    fn run(&self, params: Value, _: (), _: &TaskContext<'_>) -> Result<Value, StageError> {
+        Ok(params["value"].clone())
     }
 }
 
@@ -28,11 +31,21 @@ struct Mix;
 impl TaskKind for Mix {
     const NAME: &'static str = "mix";
     const VERSION: &'static str = "1";
-    type Params = serde_json::Value;
-    fn run(&self, params: Self::Params, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+    type Params = Value;
+    type Inputs = Vec<Dep<Value>>;
+    type Output = Value;
+    fn run(
+        &self,
+        params: Value,
+        inputs: Self::Inputs,
+        ctx: &TaskContext<'_>,
+    ) -> Result<Value, StageError> {
         let mut sum: u64 = 0;
-        for i in 0..ctx.n_inputs() {
-            let v: u64 = ctx.input_json(i)?;
+        for i in &inputs {
+            let v = ctx
+                .get(i)?
+                .as_u64()
+                .ok_or_else(|| StageError::msg("not a number"))?;
             sum = sum.wrapping_add(v);
         }
         if params["fail"] == json!(true) {
@@ -42,7 +55,7 @@ impl TaskKind for Mix {
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
         let noise: u64 = ctx.rng().random_range(0..1000);
-        Ok(serde_json::to_vec(&(sum + noise)).unwrap())
+        Ok(json!(sum + noise))
     }
 }
 
@@ -51,19 +64,23 @@ struct Dynamic;
 impl TaskKind for Dynamic {
     const NAME: &'static str = "dynamic";
     const VERSION: &'static str = "1";
-    type Params = serde_json::Value;
-    fn run(&self, params: Self::Params, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+    type Params = Value;
+    type Inputs = Vec<Dep<Value>>;
+    type Output = Value;
+    fn run(
+        &self,
+        params: Value,
+        inputs: Self::Inputs,
+        ctx: &TaskContext<'_>,
+    ) -> Result<Value, StageError> {
         let input: TaskKey = serde_json::from_value(params["of"].clone()).unwrap();
-        let child = TaskSpec::new(
-            Fingerprint::new(
-                "mix",
-                "1",
-                json!({"dyn": true, "quick": params["quick"]}),
-                vec![input],
-            ),
+        assert_eq!(inputs[0].key(), input);
+        let child = Mix::task(
+            &json!({"dyn": true, "quick": params["quick"]}),
+            &vec![inputs[0]],
             "dyn child",
-        );
-        Ok(ctx.require(child)?.to_vec())
+        )?;
+        ctx.require(&child)
     }
 }
 
@@ -357,18 +374,31 @@ fn a_task_reading_one_input_twice_runs() {
     assert_eq!((s.total().executed, s.not_run), (2, 0), "{s:?}");
 }
 
-/// Reads its input through `input_shared` and notes where the decoded value lives.
+/// Reads its input through `get_shared` and notes where the decoded value lives.
 struct Shared;
 static SHARED_SEEN: Mutex<Vec<usize>> = Mutex::new(Vec::new());
 impl TaskKind for Shared {
     const NAME: &'static str = "shared";
     const VERSION: &'static str = "1";
-    type Params = serde_json::Value;
-    fn run(&self, params: Self::Params, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let v = ctx.input_shared::<Vec<u64>>(0)?;
+    type Params = Value;
+    type Inputs = Dep<Value>;
+    type Output = Value;
+    fn run(
+        &self,
+        params: Value,
+        list: Dep<Value>,
+        ctx: &TaskContext<'_>,
+    ) -> Result<Value, StageError> {
+        let v = ctx.get_shared(&list)?;
         SHARED_SEEN.lock().unwrap().push(Arc::as_ptr(&v) as usize);
         let k = params["k"].as_u64().unwrap();
-        Ok(serde_json::to_vec(&(v.iter().sum::<u64>() * k)).unwrap())
+        let sum: u64 = v
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap())
+            .sum();
+        Ok(json!(sum * k))
     }
 }
 

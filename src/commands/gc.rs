@@ -43,9 +43,8 @@ pub fn gc(a: GcArgs) -> Outcome {
     {
         if let Ok(bytes) = cache.get(&r.artifact)
             && let Ok(rr) = serde_json::from_slice::<flow_stages::stage::RetrainResult>(&bytes)
-            && let Ok(k) = rr.policy_task.parse::<TaskKey>()
         {
-            dynamic.insert(k);
+            dynamic.insert(rr.policy_task);
         }
     }
     // Every registered task's inputs: a live run also holds what is computed from it.

@@ -210,7 +210,7 @@ mod tests {
     use serde_json::json;
 
     use super::StagedRun;
-    use crate::stage::Echo;
+    use crate::registry::Echo;
     use crate::{Fingerprint, Runner, StageRegistry, TaskSpec};
 
     /// A staged result is this process's to read before its row exists; once written it

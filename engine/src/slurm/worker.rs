@@ -9,8 +9,8 @@ use flow_cache::{Cache, ResultRow, TaskKey};
 use super::files::{Marker, NeededTask, Outcome, SlurmDir};
 use crate::error::{Error, Result};
 use crate::events::NullReporter;
+use crate::registry::StageRegistry;
 use crate::runner::Runner;
-use crate::stage::StageRegistry;
 
 /// Computes the task described in `<cache>/slurm/tasks/<key>.json` and writes its
 /// completion marker, which it returns. The shared index is never opened: the task runs

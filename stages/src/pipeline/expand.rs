@@ -1,22 +1,29 @@
+//! A checked pipeline becomes its task graph: every task built through its kind's typed
+//! constructor, each reading the handles ([`Dep`]) the graph gave the tasks it reads.
+
 use std::collections::BTreeMap;
 
-use flow_engine::{Dag, TaskKey, TaskKind, TaskSpec, TaskTemplate};
+use flow_engine::{Bytes, Dag, Dep, Task, TaskKey, TaskKind, TaskSpec, TaskTemplate};
 use rayon::prelude::*;
 
-use super::validate::{Pipeline, Source};
+use super::validate::{Ah, Pipeline, Source};
+use crate::data::Dataset;
 use crate::select::Selector;
 use crate::sim::Truth;
 use crate::stage::bca::BcaStage;
-use crate::stage::coverage::{CoverageParams, CoverageStage};
-use crate::stage::dataset::{DatasetParams, DatasetStage};
+use crate::stage::coverage::{Coverage, CoverageParams, CoverageStage};
+use crate::stage::dataset::{DatasetInputs, DatasetParams, DatasetStage};
 use crate::stage::evaluate::{EvaluateParams, EvaluateStage};
 use crate::stage::file::{FileParams, FileStage};
-use crate::stage::report::{ReportParams, ReportStage};
+use crate::stage::pretrain::PretrainStage;
+use crate::stage::report::{ReplicateInputs, ReportInputs, ReportParams, ReportStage};
 use crate::stage::retrain::{RetrainParams, RetrainStage};
-use crate::stage::scores::{Entry, Role, ScoresParams, ScoresStage};
+use crate::stage::scores::{Entry, EntryInputs, Role, ScoresParams, ScoresStage};
 use crate::stage::select::{SelectParams, SelectStage};
 use crate::stage::split::{SplitParams, SplitStage};
-use crate::stage::subset::{SubsetParams, SubsetStage};
+use crate::stage::subset::{SubsetInputs, SubsetParams, SubsetStage};
+use crate::stage::train::TrainStage;
+use crate::stage::truth::TruthStage;
 use crate::stage::{TrainTemplate, truth_of, truth_template};
 
 /// Bytes that enter the cache from outside (a CSV file): `flow run` records them as the
@@ -43,9 +50,30 @@ pub struct Expanded {
 /// A named data subset in the graph.
 #[derive(Debug, Clone)]
 struct Subset {
-    key: TaskKey,
+    data: Dep<Dataset>,
     label: String,
 }
+
+/// The imported CSV every replicate reads: its `file` task, file name and format.
+struct CsvFile {
+    file: Dep<Bytes>,
+    name: String,
+    format: crate::data::csv::Format,
+}
+
+/// A replicate's training and evaluation subsets, and its RRS splits' coverage.
+struct Partitions {
+    /// `(train, valid)` of each RRS split.
+    rrs: Vec<(Subset, Subset)>,
+    /// `(train, valid)` of each fold, per M.
+    folds: BTreeMap<usize, Vec<(Subset, Subset)>>,
+    /// Theorem 1's success of each RRS split.
+    coverage: Vec<Dep<Coverage>>,
+}
+
+/// One training every AH pair needs: the subset it trains on, the one it is scored on
+/// (none on all data), and what it is for in the score table.
+type Job<'a> = (&'a Subset, Option<&'a Subset>, Role);
 
 impl Pipeline {
     /// Expands the checked pipeline into its task graph. Pure: reads nothing, runs nothing.
@@ -71,31 +99,34 @@ impl Pipeline {
                     .file_name()
                     .map(|n| n.to_string_lossy().to_string())
                     .unwrap_or_default();
-                let file = FileStage::task(&FileParams::of(bytes), vec![], format!("file {name}"))?;
-                let file_key = dag.add(file.clone())?;
+                let file = FileStage::task(&FileParams::of(bytes), &(), format!("file {name}"))?;
                 external.push(ExternalInput {
-                    spec: file,
+                    spec: file.spec().clone(),
                     bytes: bytes.clone(),
                 });
-                Some((file_key, name, *format))
+                Some(CsvFile {
+                    file: dag.add_task(file)?,
+                    name,
+                    format: *format,
+                })
             }
             Source::Simulated { .. } => None,
         };
 
         // User files (a command pair's script and deps), ingested like a CSV.
         for (f, bytes) in &self.user_files {
-            let spec = crate::stage::file_task(f)?;
-            dag.add(spec.clone())?;
+            let task = crate::stage::file_task(f)?;
             external.push(ExternalInput {
-                spec,
+                spec: task.spec().clone(),
                 bytes: bytes.clone(),
             });
+            dag.add_task(task)?;
         }
 
-        let mut report_inputs = Vec::new();
+        let mut inputs = ReportInputs::default();
         for r in 0..self.replicates {
             let rep = self.expand_replicate(&mut dag, r, csv_file.as_ref())?;
-            report_inputs.extend(rep);
+            inputs.replicates.push(rep);
         }
         let p = ReportParams {
             selectors: self.selectors.clone(),
@@ -105,32 +136,75 @@ impl Pipeline {
             pool: self.pool,
             draws: self.draws,
         };
-        let report = dag.add(ReportStage::task(&p, report_inputs, "report")?)?;
+        let report = dag.add_task(ReportStage::task(&p, &inputs, "report")?)?;
         // The planner and the stages share their parameter types; this catches any task
         // built another way before it can reach the cache.
         crate::stage::registry().check_dag(&dag)?;
         Ok(Expanded {
             dag,
             external,
-            report,
+            report: report.key(),
         })
     }
 
-    /// One replicate's tasks; returns its report inputs: the score table, then one
+    /// One replicate's tasks; returns its part of the report: the score table and one
     /// retraining per selector.
     fn expand_replicate(
         &self,
         dag: &mut Dag,
         r: u32,
-        csv_file: Option<&(TaskKey, String, crate::data::csv::Format)>,
-    ) -> flow_engine::Result<Vec<TaskKey>> {
+        csv_file: Option<&CsvFile>,
+    ) -> flow_engine::Result<ReplicateInputs> {
         // Labels only; never part of a key.
         let prefix = if r == 0 {
             String::new()
         } else {
             format!("rep-{}/", r + 1)
         };
-        let dataset = match (&self.source, csv_file) {
+        let dataset = self.dataset_task(dag, r, &prefix, csv_file)?;
+        let all = Subset {
+            data: dag.add_task(SubsetStage::task(
+                &SubsetParams::All,
+                &SubsetInputs {
+                    data: dataset,
+                    split: None,
+                },
+                format!("subset {prefix}all"),
+            )?)?,
+            label: format!("{prefix}all"),
+        };
+        let parts = self.partitions(dag, r, &prefix, dataset)?;
+        let jobs = self.jobs(&parts, &all);
+        let scores = self.score_table(dag, &prefix, &jobs, parts.coverage.clone())?;
+
+        let mut retrains = Vec::with_capacity(self.selectors.len());
+        for &selector in &self.selectors {
+            let choice = dag.add_task(SelectStage::task(
+                &SelectParams { selector },
+                &scores,
+                format!("{prefix}select {selector}"),
+            )?)?;
+            let p = RetrainParams {
+                selector,
+                truth: self.truth,
+                domain: self.domain,
+                seeds: self.retrain_seeds,
+            };
+            let label = format!("{prefix}retrain {selector} choice on all");
+            retrains.push(dag.add_task(RetrainStage::task(&p, &(choice, all.data), label)?)?);
+        }
+        Ok(ReplicateInputs { scores, retrains })
+    }
+
+    /// Replicate `r`'s dataset: drawn from the simulator, or imported from the CSV.
+    fn dataset_task(
+        &self,
+        dag: &mut Dag,
+        r: u32,
+        prefix: &str,
+        csv_file: Option<&CsvFile>,
+    ) -> flow_engine::Result<Dep<Dataset>> {
+        let task = match (&self.source, csv_file) {
             (
                 Source::Simulated {
                     domain,
@@ -156,37 +230,50 @@ impl Pipeline {
                 let label = format!(
                     "{prefix}simulate {domain} x{trajectories} ({policy}, epsilon {epsilon}{opt})"
                 );
-                dag.add(DatasetStage::task(&p, vec![], label)?)?
+                DatasetStage::task(&p, &DatasetInputs::default(), label)?
             }
-            (Source::Csv { .. }, Some((file_key, name, format))) => {
-                let p = DatasetParams::Import { format: *format };
-                dag.add(DatasetStage::task(
-                    &p,
-                    vec![*file_key],
-                    format!("import {name} ({format})"),
-                )?)?
-            }
+            (Source::Csv { .. }, Some(csv)) => DatasetStage::task(
+                &DatasetParams::Import { format: csv.format },
+                &DatasetInputs {
+                    file: Some(csv.file),
+                },
+                format!("import {} ({})", csv.name, csv.format),
+            )?,
             (Source::Csv { .. }, None) => unreachable!("a CSV source is ingested first"),
         };
+        dag.add_task(task)
+    }
 
-        let subset = |dag: &mut Dag,
-                      side: SubsetParams,
-                      inputs: Vec<TaskKey>,
-                      label: String|
+    /// The RRS splits and M-fold partitions of a replicate's dataset, their sides as
+    /// subsets, and each RRS split's coverage.
+    fn partitions(
+        &self,
+        dag: &mut Dag,
+        r: u32,
+        prefix: &str,
+        dataset: Dep<Dataset>,
+    ) -> flow_engine::Result<Partitions> {
+        let side = |dag: &mut Dag,
+                    side: SubsetParams,
+                    split: Dep<crate::stage::SplitArtifact>,
+                    label: String|
          -> flow_engine::Result<Subset> {
-            let key = dag.add(SubsetStage::task(&side, inputs, format!("subset {label}"))?)?;
-            Ok(Subset { key, label })
+            let inputs = SubsetInputs {
+                data: dataset,
+                split: Some(split),
+            };
+            let data = dag.add_task(SubsetStage::task(
+                &side,
+                &inputs,
+                format!("subset {label}"),
+            )?)?;
+            Ok(Subset { data, label })
         };
-        let all = subset(
-            dag,
-            SubsetParams::All,
-            vec![dataset],
-            format!("{prefix}all"),
-        )?;
-
-        // Partitions.
-        let mut rrs: Vec<(Subset, Subset)> = Vec::new();
-        let mut coverage = Vec::new();
+        let mut parts = Partitions {
+            rrs: Vec::new(),
+            folds: BTreeMap::new(),
+            coverage: Vec::new(),
+        };
         if let Some((repeats, valid_fraction)) = self.rrs {
             for k in 0..repeats {
                 let p = SplitParams::Rrs {
@@ -195,65 +282,69 @@ impl Pipeline {
                     seed: self.seed,
                     replicate: r,
                 };
-                let split = dag.add(SplitStage::task(
+                let name = format!("rrs-{}", k + 1);
+                let split = dag.add_task(SplitStage::task(
                     &p,
-                    vec![dataset],
-                    format!("{prefix}split rrs-{}", k + 1),
+                    &dataset,
+                    format!("{prefix}split {name}"),
                 )?)?;
-                coverage.push(dag.add(CoverageStage::task(
+                parts.coverage.push(dag.add_task(CoverageStage::task(
                     &CoverageParams {},
-                    vec![dataset, split],
-                    format!("{prefix}coverage of rrs-{}", k + 1),
+                    &(dataset, split),
+                    format!("{prefix}coverage of {name}"),
                 )?)?);
-                let tr = subset(
+                let tr = side(
                     dag,
                     SubsetParams::Train,
-                    vec![dataset, split],
-                    format!("{prefix}rrs-{}/train", k + 1),
+                    split,
+                    format!("{prefix}{name}/train"),
                 )?;
-                let va = subset(
+                let va = side(
                     dag,
                     SubsetParams::Valid,
-                    vec![dataset, split],
-                    format!("{prefix}rrs-{}/valid", k + 1),
+                    split,
+                    format!("{prefix}{name}/valid"),
                 )?;
-                rrs.push((tr, va));
+                parts.rrs.push((tr, va));
             }
         }
-        let mut folds: BTreeMap<usize, Vec<(Subset, Subset)>> = BTreeMap::new();
         for &m in &self.cv {
             let p = SplitParams::Cv {
                 folds: m,
                 seed: self.seed,
                 replicate: r,
             };
-            let split = dag.add(SplitStage::task(
+            let split = dag.add_task(SplitStage::task(
                 &p,
-                vec![dataset],
+                &dataset,
                 format!("{prefix}split cv-{m}"),
             )?)?;
             let mut v = Vec::new();
             for j in 0..m {
-                let tr = subset(
+                let fold = format!("{prefix}cv{m}-{}", j + 1);
+                let tr = side(
                     dag,
                     SubsetParams::Complement { fold: j },
-                    vec![dataset, split],
-                    format!("{prefix}cv{m}-{}/train", j + 1),
+                    split,
+                    format!("{fold}/train"),
                 )?;
-                let va = subset(
+                let va = side(
                     dag,
                     SubsetParams::Fold { fold: j },
-                    vec![dataset, split],
-                    format!("{prefix}cv{m}-{}/valid", j + 1),
+                    split,
+                    format!("{fold}/valid"),
                 )?;
                 v.push((tr, va));
             }
-            folds.insert(m, v);
+            parts.folds.insert(m, v);
         }
+        Ok(parts)
+    }
 
-        // Every (train subset, evaluation subset, role) an AH needs.
-        let mut jobs: Vec<(&Subset, Option<&Subset>, Role)> = Vec::new();
-        for (k, (tr, va)) in rrs.iter().enumerate() {
+    /// Every (train subset, evaluation subset, role) an AH pair needs.
+    fn jobs<'a>(&self, parts: &'a Partitions, all: &'a Subset) -> Vec<Job<'a>> {
+        let mut jobs: Vec<Job<'a>> = Vec::new();
+        for (k, (tr, va)) in parts.rrs.iter().enumerate() {
             jobs.push((
                 tr,
                 Some(va),
@@ -273,7 +364,7 @@ impl Pipeline {
                 ));
             }
         }
-        for (m, v) in &folds {
+        for (m, v) in &parts.folds {
             for (j, (tr, va)) in v.iter().enumerate() {
                 jobs.push((tr, Some(va), Role::Cv { folds: *m, fold: j }));
             }
@@ -281,15 +372,22 @@ impl Pipeline {
         // The figure procedure needs every pair's value on all data, listed oracle or not.
         if self.truth != Truth::None {
             for seed in 0..self.retrain_seeds as usize {
-                jobs.push((&all, None, Role::All { seed }));
+                jobs.push((all, None, Role::All { seed }));
             }
         }
+        jobs
+    }
+
+    /// Every pair's tasks for every job, and the score table over them.
+    fn score_table(
+        &self,
+        dag: &mut Dag,
+        prefix: &str,
+        jobs: &[Job<'_>],
+        coverage: Vec<Dep<Coverage>>,
+    ) -> flow_engine::Result<Dep<crate::stage::ScoresArtifact>> {
         // BCa bounds on every RRS score, so `bca` is drawn from the same pool.
         let bca = self.selectors.contains(&Selector::Bca);
-
-        // Every pair's tasks are built on all threads (their keys and labels are most of an
-        // expansion), then added in the order a serial loop would add them, so the graph
-        // and the score table's layout do not depend on the threads.
         let shared = Shared {
             evaluate: EvaluateStage::template(&EvaluateParams {
                 estimator: self.ope,
@@ -300,83 +398,45 @@ impl Pipeline {
                 truth => Some(truth_template(truth, self.domain)?),
             },
         };
-        // Collected in order first, so that of several failing pairs the first one's error
-        // is reported, as a serial loop would.
+        // Every pair's tasks are built on all threads (their keys and labels are most of an
+        // expansion), then added in the order a serial loop would add them, so the graph
+        // and the score table's layout do not depend on the threads. Collected in order
+        // first, so that of several failing pairs the first one's error is reported.
         let built: Vec<flow_engine::Result<Vec<PairTasks>>> = self
             .ahs
             .par_iter()
-            .map(|ah| self.pair_tasks(ah, &jobs, &shared))
+            .map(|ah| self.pair_tasks(ah, jobs, &shared))
             .collect();
         let built = built.into_iter().collect::<flow_engine::Result<Vec<_>>>()?;
-        let mut layout = Vec::new();
-        let mut score_inputs = Vec::new();
+        let mut trainings = Vec::new();
         for t in built.into_iter().flatten() {
-            let mut entry = t.entry;
             if let Some(fit) = t.pretrain {
-                dag.add(fit)?;
+                dag.add_task(fit)?;
             }
-            dag.add(t.train)?;
-            if let Some(ev) = t.evaluate {
-                entry.score_input = Some(score_inputs.len());
-                score_inputs.push(dag.add(ev)?);
-            }
-            if let Some(b) = t.bca {
-                entry.bca_input = Some(score_inputs.len());
-                score_inputs.push(dag.add(b)?);
-            }
-            if let Some(truth) = t.truth {
-                entry.truth_input = Some(score_inputs.len());
-                score_inputs.push(dag.add(truth)?);
-            }
-            layout.push(entry);
+            dag.add_task(t.train)?;
+            let inputs = EntryInputs {
+                score: t.evaluate.map(|e| dag.add_task(e)).transpose()?,
+                bca: t.bca.map(|b| dag.add_task(b)).transpose()?,
+                truth: t.truth.map(|v| dag.add_task(v)).transpose()?,
+            };
+            trainings.push((t.entry, inputs));
         }
-        let coverage_inputs = coverage
-            .iter()
-            .map(|&c| {
-                score_inputs.push(c);
-                score_inputs.len() - 1
-            })
-            .collect();
         let configs = self
             .ahs
             .iter()
             .map(|a| (a.id.clone(), a.train_params()))
             .collect();
-        let scores_params = ScoresParams {
-            layout,
-            estimator: self.ope,
-            configs,
-            coverage: coverage_inputs,
-        };
+        let (params, inputs) = ScoresParams::new(trainings, coverage, self.ope, configs);
         let label = format!("{prefix}scores ({} AH pairs)", self.ahs.len());
-        let scores = dag.add(ScoresStage::task(&scores_params, score_inputs, label)?)?;
-
-        let mut out = vec![scores];
-        for &selector in &self.selectors {
-            let s = SelectStage::task(
-                &SelectParams { selector },
-                vec![scores],
-                format!("{prefix}select {selector}"),
-            )?;
-            let s = dag.add(s)?;
-            let p = RetrainParams {
-                selector,
-                truth: self.truth,
-                domain: self.domain,
-                seeds: self.retrain_seeds,
-            };
-            let label = format!("{prefix}retrain {selector} choice on all");
-            out.push(dag.add(RetrainStage::task(&p, vec![s, all.key], label)?)?);
-        }
-        Ok(out)
+        dag.add_task(ScoresStage::task(&params, &inputs, label)?)
     }
 
     /// One AH pair's tasks for every (train subset, evaluation subset, role), with its
-    /// score table entries (their input positions are filled in when they are added).
+    /// score table entries (their input positions are filled in by [`ScoresParams::new`]).
     fn pair_tasks(
         &self,
-        ah: &super::validate::Ah,
-        jobs: &[(&Subset, Option<&Subset>, Role)],
+        ah: &Ah,
+        jobs: &[Job<'_>],
         shared: &Shared,
     ) -> flow_engine::Result<Vec<PairTasks>> {
         let base = ah.train_params();
@@ -388,8 +448,8 @@ impl Pipeline {
         for &(tr, va, role) in jobs {
             let tasks = match role {
                 Role::All { seed } => TrainTemplate::new(&base.with_seed(seed as u32), &base_id)?
-                    .tasks(tr.key, &tr.label),
-                _ => trained.tasks(tr.key, &tr.label),
+                    .tasks(tr.data, &tr.label),
+                _ => trained.tasks(tr.data, &tr.label),
             };
             let train = tasks.train;
             let truth = shared.truth.as_ref().map(|t| truth_of(t, &train));
@@ -412,14 +472,14 @@ impl Pipeline {
                 let label = format!("evaluate {} on {} ({})", ah.id, va.label, self.ope);
                 let ev = shared
                     .evaluate
-                    .task(vec![train.key(), va.key], label)
+                    .task(&(train.dep(), va.data), label)
                     .with_ah(&ah.id);
                 entry.eval = Some(va.label.clone());
                 if let Some(b) = &shared.bca
                     && matches!(role, Role::Rrs { .. })
                 {
                     let label = format!("bca {} on {}", ah.id, va.label);
-                    bound = Some(b.task(vec![ev.key()], label).with_ah(&ah.id));
+                    bound = Some(b.task(&ev.dep(), label).with_ah(&ah.id));
                 }
                 evaluate = Some(ev);
             }
@@ -439,19 +499,19 @@ impl Pipeline {
 /// The parameters every pair's evaluations, BCa bounds and true values share, each
 /// serialised once for the whole pipeline.
 struct Shared {
-    evaluate: TaskTemplate,
-    bca: Option<TaskTemplate>,
-    truth: Option<TaskTemplate>,
+    evaluate: TaskTemplate<EvaluateStage>,
+    bca: Option<TaskTemplate<BcaStage>>,
+    truth: Option<TaskTemplate<TruthStage>>,
 }
 
 /// The tasks one AH pair needs for one (train subset, evaluation subset, role), in the
 /// order they are added to the graph.
 struct PairTasks {
-    pretrain: Option<TaskSpec>,
-    train: TaskSpec,
-    evaluate: Option<TaskSpec>,
-    bca: Option<TaskSpec>,
-    truth: Option<TaskSpec>,
+    pretrain: Option<Task<PretrainStage>>,
+    train: Task<TrainStage>,
+    evaluate: Option<Task<EvaluateStage>>,
+    bca: Option<Task<BcaStage>>,
+    truth: Option<Task<TruthStage>>,
     entry: Entry,
 }
 

@@ -1,6 +1,7 @@
-use flow_engine::{StageError, TaskContext, TaskKind};
+use flow_engine::{Dep, StageError, TaskContext, TaskKind};
 use serde::{Deserialize, Serialize};
 
+use super::artifact::Bound;
 use super::evaluate::EvalArtifact;
 
 /// BCa bootstrap lower bound of an evaluation, resampling trajectories with the task's
@@ -41,12 +42,20 @@ impl TaskKind for BcaStage {
     /// authors' `np.quantile` does (was the nearest rank).
     const VERSION: &'static str = "2";
     type Params = BcaParams;
+    /// The evaluation whose contributions are resampled.
+    type Inputs = Dep<EvalArtifact>;
+    type Output = Bound;
 
-    fn run(&self, p: BcaParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let ev: EvalArtifact = ctx.input_json(0)?;
+    fn run(
+        &self,
+        p: BcaParams,
+        ev: Dep<EvalArtifact>,
+        ctx: &TaskContext<'_>,
+    ) -> Result<Bound, StageError> {
+        let ev = ctx.get(&ev)?;
         let lb =
             super::bridge::bca_lower_bound(&ev.contributions, p.resamples, p.alpha, &mut ctx.rng())
                 .map_err(super::fail)?;
-        super::to_json(&lb)
+        Ok(Bound(lb))
     }
 }

@@ -1,4 +1,4 @@
-use flow_engine::{StageError, TaskContext, TaskKind};
+use flow_engine::{Dep, StageError, TaskContext, TaskKind};
 use serde::{Deserialize, Serialize};
 
 use super::artifact::SplitArtifact;
@@ -36,14 +36,22 @@ impl TaskKind for CoverageStage {
     const NAME: &'static str = "coverage";
     const VERSION: &'static str = "1";
     type Params = CoverageParams;
+    /// The dataset and one of its RRS splits.
+    type Inputs = (Dep<Dataset>, Dep<SplitArtifact>);
+    type Output = Coverage;
 
-    fn run(&self, _p: CoverageParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let data: Dataset = ctx.input_json(0)?;
-        let split: SplitArtifact = ctx.input_json(1)?;
+    fn run(
+        &self,
+        _p: CoverageParams,
+        (data, split): Self::Inputs,
+        ctx: &TaskContext<'_>,
+    ) -> Result<Coverage, StageError> {
+        let data = ctx.get_shared(&data)?;
+        let split = ctx.get(&split)?;
         let SplitArtifact::Rrs { train, valid } = split else {
             return Err(StageError::msg("coverage reads an RRS split"));
         };
-        super::to_json(&coverage(&data, &train, &valid))
+        Ok(coverage(&data, &train, &valid))
     }
 }
 

@@ -1,8 +1,8 @@
-use flow_engine::{StageError, TaskContext, TaskKind};
+use flow_engine::{Bytes, Dep, Inputs, KeyReader, StageError, TaskContext, TaskKey, TaskKind};
 use serde::{Deserialize, Serialize};
 
-use crate::data::DomainKind;
 use crate::data::csv::Format;
+use crate::data::{Dataset, DomainKind};
 use crate::sim::NamedPolicy;
 
 /// The pipeline's data: simulated from a seed, or imported from ingested file bytes.
@@ -85,11 +85,21 @@ impl TaskKind for DatasetStage {
     const NAME: &'static str = "dataset";
     const VERSION: &'static str = "1";
     type Params = DatasetParams;
+    type Inputs = DatasetInputs;
+    type Output = Dataset;
 
-    fn run(&self, p: DatasetParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let data = match p {
+    fn run(
+        &self,
+        p: DatasetParams,
+        inputs: DatasetInputs,
+        ctx: &TaskContext<'_>,
+    ) -> Result<Dataset, StageError> {
+        match p {
             DatasetParams::Import { format } => {
-                super::bridge::read_csv_bytes(ctx.input(0)?, format, "ingested file")
+                let file = inputs
+                    .file
+                    .ok_or_else(|| StageError::msg("an imported dataset reads its file"))?;
+                super::bridge::read_csv_bytes(ctx.bytes(&file)?, format, "ingested file")
             }
             DatasetParams::Simulate {
                 env,
@@ -107,7 +117,23 @@ impl TaskKind for DatasetStage {
                 }
             }
         }
-        .map_err(super::fail)?;
-        super::to_json(&data)
+        .map_err(super::fail)
+    }
+}
+
+/// What a dataset reads: the `file` task of an imported CSV, nothing for a simulator's.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct DatasetInputs {
+    /// The ingested file (`import` only).
+    pub file: Option<Dep<Bytes>>,
+}
+
+impl Inputs<DatasetParams> for DatasetInputs {
+    fn keys(&self, out: &mut Vec<TaskKey>) {
+        out.extend(self.file.map(|d| d.key()));
+    }
+    fn read(p: &DatasetParams, r: &mut KeyReader<'_>) -> Result<Self, String> {
+        let file = r.dep_if(matches!(p, DatasetParams::Import { .. }))?;
+        Ok(DatasetInputs { file })
     }
 }

@@ -1,6 +1,6 @@
 use std::borrow::Cow;
 
-use flow_engine::{StageError, TaskContext, TaskKind};
+use flow_engine::{Dep, StageError, TaskContext, TaskKind};
 use serde::{Deserialize, Serialize};
 
 use crate::data::{Dataset, Policy};
@@ -34,6 +34,9 @@ impl TaskKind for EvaluateStage {
     const NAME: &'static str = "evaluate";
     const VERSION: &'static str = "2";
     type Params = EvaluateParams;
+    /// The policy, and the subset it is scored on.
+    type Inputs = (Dep<Policy>, Dep<Dataset>);
+    type Output = EvalArtifact;
 
     fn version(p: &EvaluateParams) -> Cow<'static, str> {
         Cow::Owned(format!(
@@ -44,13 +47,18 @@ impl TaskKind for EvaluateStage {
         ))
     }
 
-    fn run(&self, p: EvaluateParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let policy: Policy = ctx.input_json(0)?;
-        let data = ctx.input_shared::<Dataset>(1)?;
+    fn run(
+        &self,
+        p: EvaluateParams,
+        (policy, data): Self::Inputs,
+        ctx: &TaskContext<'_>,
+    ) -> Result<EvalArtifact, StageError> {
+        let policy = ctx.get(&policy)?;
+        let data = ctx.get_shared(&data)?;
         let contributions = ope::contributions(p.estimator, &data, &policy, &OpeConfig::default())
             .map_err(super::fail)?;
         let ess = ope::effective_sample_size(&data, &policy).map_err(super::fail)?;
-        super::to_json(&EvalArtifact {
+        Ok(EvalArtifact {
             estimate: contributions.estimate(),
             contributions,
             ess,

@@ -1,4 +1,4 @@
-use flow_engine::{StageError, TaskContext, TaskKind};
+use flow_engine::{Bytes, StageError, TaskContext, TaskKind};
 use serde::{Deserialize, Serialize};
 
 /// Bytes from outside the cache (a CSV file). `flow run` records them before executing;
@@ -29,8 +29,10 @@ impl TaskKind for FileStage {
     const NAME: &'static str = "file";
     const VERSION: &'static str = "1";
     type Params = FileParams;
+    type Inputs = ();
+    type Output = Bytes;
 
-    fn run(&self, _: FileParams, _ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+    fn run(&self, _: FileParams, _: (), _ctx: &TaskContext<'_>) -> Result<Bytes, StageError> {
         Err(StageError::msg(
             "file content is ingested by `flow run`; it cannot be recomputed here",
         ))

@@ -1,6 +1,7 @@
 //! The task kinds of an SSR pipeline: one kind per file, each with its typed parameters
 //! (shared by the planner in [`crate::pipeline`] and the stage), its version and its run.
-//! Artifacts are JSON (floats round-trip exactly).
+//! Each kind names its output type; artifacts are that type's JSON (floats round-trip
+//! exactly), or the raw bytes of an ingested file.
 //!
 //! Adding a kind: write `<kind>.rs` with a unit struct implementing
 //! [`flow_engine::TaskKind`] and register it in [`registry`].
@@ -29,8 +30,9 @@ pub use bca::BcaParams;
 pub use bridge::read_csv_bytes;
 pub use dataset::{BehaviorPolicy, DatasetParams};
 pub use file::FileParams;
-pub use train::{FileRef, TrainParams, TrainTasks, TrainTemplate, file_task, train_task};
-pub use truth::{truth_of, truth_task, truth_template};
+pub use train::{FileRef, TrainParams};
+pub(crate) use train::{TrainTemplate, file_task};
+pub(crate) use truth::{truth_of, truth_template};
 
 /// Every task kind this crate provides.
 pub fn registry() -> flow_engine::StageRegistry {
@@ -52,11 +54,6 @@ pub fn registry() -> flow_engine::StageRegistry {
     r
 }
 
-/// JSON encoding of an artifact.
-pub(crate) fn to_json<T: serde::Serialize>(v: &T) -> Result<Vec<u8>, flow_engine::StageError> {
-    serde_json::to_vec(v).map_err(|e| flow_engine::StageError::wrap("encoding artifact", e))
-}
-
 /// A stages error as a stage failure.
 pub(crate) fn fail(e: crate::Error) -> flow_engine::StageError {
     flow_engine::StageError::msg(e.to_string())
@@ -64,29 +61,28 @@ pub(crate) fn fail(e: crate::Error) -> flow_engine::StageError {
 
 #[cfg(test)]
 mod tests {
-    use flow_engine::TaskKind;
+    use std::collections::BTreeSet;
 
+    /// Every kind defined in this folder is registered, and nothing else is: the kinds are
+    /// read from the source files (each `impl TaskKind for X` and its `NAME`), so a kind
+    /// added without its `.register(...)` line fails here.
     #[test]
-    fn registry_has_every_kind() {
-        let r = super::registry();
-        for name in [
-            super::file::FileStage::NAME,
-            super::dataset::DatasetStage::NAME,
-            super::split::SplitStage::NAME,
-            super::subset::SubsetStage::NAME,
-            super::pretrain::PretrainStage::NAME,
-            super::train::TrainStage::NAME,
-            super::evaluate::EvaluateStage::NAME,
-            super::bca::BcaStage::NAME,
-            super::truth::TruthStage::NAME,
-            super::coverage::CoverageStage::NAME,
-            super::scores::ScoresStage::NAME,
-            super::select::SelectStage::NAME,
-            super::retrain::RetrainStage::NAME,
-            super::report::ReportStage::NAME,
-        ] {
-            assert!(r.contains(name), "{name}");
+    fn registry_has_every_kind_defined_in_this_folder() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/stage");
+        let mut defined = BTreeSet::new();
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let text = std::fs::read_to_string(e.unwrap().path()).unwrap();
+            for imp in text.split("impl TaskKind for ").skip(1) {
+                let name = imp
+                    .split("const NAME: &'static str = \"")
+                    .nth(1)
+                    .and_then(|r| r.split('"').next())
+                    .expect("a kind's NAME follows its impl");
+                defined.insert(name.to_string());
+            }
         }
-        assert_eq!(r.names().count(), 14);
+        let registered: BTreeSet<String> = super::registry().names().map(String::from).collect();
+        assert!(defined.len() >= 14, "{defined:?}");
+        assert_eq!(defined, registered);
     }
 }

@@ -1,8 +1,8 @@
-use flow_engine::{StageError, TaskContext, TaskKind};
+use flow_engine::{Dep, StageError, TaskContext, TaskKind};
 
 use crate::algo::Pretraining;
 use crate::algo::pretrain::to_artifact;
-use crate::data::Dataset;
+use crate::data::{Dataset, NetworkPolicy};
 
 /// Fits the softmax network that several AH pairs start from (`algo::pretrain`): BC's
 /// fit, the BC initialisation of `bc_pois` and `bc_mini_pois`, BCQ's and MBS-QI's G.
@@ -15,10 +15,18 @@ impl TaskKind for PretrainStage {
     const NAME: &'static str = "pretrain";
     const VERSION: &'static str = "1";
     type Params = Pretraining;
+    /// The subset it fits.
+    type Inputs = Dep<Dataset>;
+    type Output = NetworkPolicy;
 
-    fn run(&self, p: Pretraining, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let data = ctx.input_shared::<Dataset>(0)?;
+    fn run(
+        &self,
+        p: Pretraining,
+        data: Dep<Dataset>,
+        ctx: &TaskContext<'_>,
+    ) -> Result<NetworkPolicy, StageError> {
+        let data = ctx.get_shared(&data)?;
         let net = p.fit(&data, &mut ctx.rng()).map_err(super::fail)?;
-        super::to_json(&to_artifact(&net))
+        Ok(to_artifact(&net))
     }
 }

@@ -1,7 +1,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use flow_engine::{StageError, TaskContext, TaskKind};
+use flow_engine::{Dep, Inputs, KeyReader, StageError, TaskContext, TaskKey, TaskKind};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
@@ -25,8 +25,7 @@ use crate::sim::Truth;
 /// selectors, and the evaluations they need, are added or reordered.
 pub(crate) struct ReportStage;
 
-/// What the summary covers. Inputs, per replicate: the score table, then one retraining
-/// per selector.
+/// What the summary covers.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct ReportParams {
@@ -118,27 +117,25 @@ impl TaskKind for ReportStage {
     const NAME: &'static str = "report";
     const VERSION: &'static str = "3";
     type Params = ReportParams;
+    type Inputs = ReportInputs;
+    type Output = ReportFiles;
 
-    fn run(&self, p: ReportParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let per = 1 + p.selectors.len();
-        if ctx.n_inputs() != per * p.replicates as usize {
-            return Err(StageError::msg(format!(
-                "report: {} inputs for {} replicate(s) of {per}",
-                ctx.n_inputs(),
-                p.replicates
-            )));
-        }
+    fn run(
+        &self,
+        p: ReportParams,
+        inputs: ReportInputs,
+        ctx: &TaskContext<'_>,
+    ) -> Result<ReportFiles, StageError> {
         let mut reps = Vec::new();
-        for r in 0..p.replicates as usize {
-            let base = r * per;
-            let scores: ScoresArtifact = ctx.input_json(base)?;
-            let retrains: Vec<RetrainResult> = (1..per)
-                .map(|i| ctx.input_json::<RetrainResult>(base + i))
+        for r in &inputs.replicates {
+            let scores = ctx.get(&r.scores)?;
+            let retrains: Vec<RetrainResult> = r
+                .retrains
+                .iter()
+                .map(|d| ctx.get(d))
                 .collect::<Result<_, _>>()?;
-            let key = ctx.input_key(base).map(|k| k.0).unwrap_or_default();
-            let seed = blake3::Hash::from_hex(&scores.pool_seed)
-                .map(|h| *h.as_bytes())
-                .unwrap_or(key);
+            // Without RRS there is no pool: the table's own key seeds the draws.
+            let seed = scores.pool_seed.unwrap_or(r.scores.key().0);
             let oracle = scores.table.oracle_value();
             let coverage = (!scores.coverage.is_empty()).then_some(scores.coverage.as_slice());
             let methods = p
@@ -185,7 +182,44 @@ impl TaskKind for ReportStage {
             "summary.md".into(),
             summary_md(&p, &reps[0].1, &summaries, &paired),
         );
-        super::to_json(&ReportFiles { files })
+        Ok(ReportFiles { files })
+    }
+}
+
+/// One replicate's part of the report: its score table and each selector's retrained
+/// choice, in the pipeline's selector order.
+#[derive(Debug, Clone)]
+pub(crate) struct ReplicateInputs {
+    /// The score table.
+    pub scores: Dep<ScoresArtifact>,
+    /// One per selector.
+    pub retrains: Vec<Dep<RetrainResult>>,
+}
+
+/// What the report reads: every replicate's part, in order.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct ReportInputs {
+    /// One per replicate.
+    pub replicates: Vec<ReplicateInputs>,
+}
+
+impl Inputs<ReportParams> for ReportInputs {
+    fn keys(&self, out: &mut Vec<TaskKey>) {
+        for r in &self.replicates {
+            out.push(r.scores.key());
+            out.extend(r.retrains.iter().map(|d| d.key()));
+        }
+    }
+    fn read(p: &ReportParams, r: &mut KeyReader<'_>) -> Result<Self, String> {
+        let replicates = (0..p.replicates)
+            .map(|_| {
+                Ok(ReplicateInputs {
+                    scores: r.dep()?,
+                    retrains: r.deps(p.selectors.len())?,
+                })
+            })
+            .collect::<Result<_, String>>()?;
+        Ok(ReportInputs { replicates })
     }
 }
 
@@ -233,8 +267,8 @@ fn selection_json(rep: &Replicate) -> Result<String, StageError> {
         .iter()
         .map(|r| {
             (
-                r.selector.clone(),
-                json!({"ah": r.ah, "algo": r.algo, "params": r.params, "score": r.score,
+                r.selector.to_string(),
+                json!({"ah": r.ah, "algo": r.algo.name(), "params": r.algo.canonical_params(), "score": r.score,
                        "true_value": r.true_value, "true_values": r.true_values}),
             )
         })
@@ -266,8 +300,8 @@ fn deployed_csv(reps: &Reps) -> Result<String, StageError> {
             let values: Vec<String> = x.true_values.iter().map(|v| num(*v)).collect();
             rows.push(vec![
                 (r + 1).to_string(),
-                x.selector.clone(),
-                x.ah.clone(),
+                x.selector.to_string(),
+                x.ah.0.clone(),
                 num(Some(x.score)),
                 num(m),
                 num(sd),
@@ -295,13 +329,13 @@ fn ah_csv(rep: &Replicate) -> Result<String, StageError> {
         .table
         .rows
         .iter()
-        .map(|row| {
+        .map(|row| -> Result<Vec<String>, StageError> {
             let algo = rep
                 .scores
                 .configs
                 .get(&row.id.0)
-                .and_then(|c| c["algo"].as_str())
-                .unwrap_or_default();
+                .map(|c| c.0.algo.name())
+                .ok_or_else(|| StageError::msg(format!("no configuration for `{}`", row.id)))?;
             let (rm, rsd) = finite_mean_sd(&row.splits);
             let pairs: Vec<f64> = row
                 .splits
@@ -319,11 +353,11 @@ fn ah_csv(rep: &Replicate) -> Result<String, StageError> {
             let truth = row.true_value.or_else(|| {
                 rep.retrains
                     .iter()
-                    .find(|r| r.ah == row.id.0)
+                    .find(|r| r.ah == row.id)
                     .and_then(|r| r.true_value)
             });
             let (_, seeds_sd) = finite_mean_sd(&row.true_values);
-            vec![
+            Ok(vec![
                 row.id.0.clone(),
                 algo.to_string(),
                 num(rm),
@@ -334,9 +368,9 @@ fn ah_csv(rep: &Replicate) -> Result<String, StageError> {
                 num(row.bca_splits.first().copied()),
                 num(truth),
                 num(seeds_sd),
-            ]
+            ])
         })
-        .collect();
+        .collect::<Result<_, _>>()?;
     csv_bytes(
         &[
             "ah",
@@ -424,7 +458,7 @@ fn methods_csv(
             None => row.extend(std::iter::repeat_n(String::new(), 10)),
         }
         row.extend([
-            deployed.map(|d| d.ah.clone()).unwrap_or_default(),
+            deployed.map(|d| d.ah.0.clone()).unwrap_or_default(),
             num(dm.or(deployed.and_then(|d| d.true_value))),
             num(dsd),
         ]);

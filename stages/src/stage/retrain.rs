@@ -1,11 +1,10 @@
-use flow_engine::{StageError, TaskContext, TaskKind};
+use flow_engine::{Dep, StageError, TaskContext, TaskKind};
 use serde::{Deserialize, Serialize};
 
 use super::artifact::{RetrainResult, SelectArtifact};
-use super::train::{TrainParams, train_task};
+use super::train::train_task;
 use super::truth::truth_task;
-use crate::algo::AlgoConfig;
-use crate::data::DomainKind;
+use crate::data::{Dataset, DomainKind};
 use crate::select::Selector;
 use crate::sim::Truth;
 
@@ -16,7 +15,6 @@ use crate::sim::Truth;
 /// and spread over seeds say how much the retraining's own randomness moves its value.
 pub(crate) struct RetrainStage;
 
-/// Inputs: the selector's choice, then the `all` subset.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RetrainParams {
@@ -34,33 +32,29 @@ impl TaskKind for RetrainStage {
     const NAME: &'static str = "retrain";
     const VERSION: &'static str = "2";
     type Params = RetrainParams;
+    /// The selector's choice, and the `all` subset it is retrained on.
+    type Inputs = (Dep<SelectArtifact>, Dep<Dataset>);
+    type Output = RetrainResult;
 
-    fn run(&self, p: RetrainParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let choice: SelectArtifact = ctx.input_json(0)?;
-        let all = ctx
-            .input_key(1)
-            .ok_or_else(|| StageError::msg("retrain needs the `all` subset"))?;
-        let params = choice.params.as_object().cloned().unwrap_or_default();
-        let cfg = AlgoConfig::from_params(&choice.algo, &params).map_err(super::fail)?;
-        let p_train = TrainParams {
-            algo: cfg,
-            files: choice.files.clone(),
-            seed: 0,
-        };
+    fn run(
+        &self,
+        p: RetrainParams,
+        (choice, all): Self::Inputs,
+        ctx: &TaskContext<'_>,
+    ) -> Result<RetrainResult, StageError> {
+        let choice = ctx.get(&choice)?;
         let mut deployed = None;
         let mut true_values = Vec::new();
         for seed in 0..p.seeds.max(1) {
-            let tasks = train_task(&p_train.with_seed(seed), all, "all")?;
-            if let Some(fit) = tasks.pretrain {
-                ctx.require(fit)?;
+            let tasks = train_task(&choice.choice.with_seed(seed), all, "all")?;
+            if let Some(fit) = &tasks.pretrain {
+                ctx.ensure(fit)?;
             }
             let train = tasks.train;
-            ctx.require(train.clone())?;
+            ctx.ensure(&train)?;
             if p.truth != Truth::None {
                 let task = truth_task(p.truth, p.domain, &train)?;
-                let v = serde_json::from_slice::<Option<f64>>(&ctx.require(task)?)
-                    .map_err(|e| StageError::wrap("decoding true value", e))?;
-                true_values.push(v);
+                true_values.push(ctx.require(&task)?.0);
             }
             deployed.get_or_insert(train);
         }
@@ -72,16 +66,15 @@ impl TaskKind for RetrainStage {
             .collect::<Option<Vec<f64>>>()
             .filter(|v| !v.is_empty())
             .map(|v| v.iter().sum::<f64>() / v.len() as f64);
-        super::to_json(&RetrainResult {
-            selector: p.selector.to_string(),
+        Ok(RetrainResult {
+            selector: p.selector,
             ah: choice.ah,
-            algo: choice.algo,
-            params: choice.params,
+            algo: choice.choice.algo,
             score: choice.score,
             tied: choice.tied,
             true_value,
             true_values,
-            policy_task: train.key().to_hex(),
+            policy_task: train.key(),
         })
     }
 }

@@ -1,9 +1,9 @@
 use std::collections::BTreeMap;
 
-use flow_engine::{StageError, TaskContext, TaskKind};
+use flow_engine::{Dep, Inputs, KeyReader, StageError, TaskContext, TaskKey, TaskKind};
 use serde::{Deserialize, Serialize};
 
-use super::artifact::{ScoreRow, ScoresArtifact};
+use super::artifact::{Bound, PairConfig, ScoreRow, ScoresArtifact, TrueValue};
 use super::coverage::Coverage;
 use super::evaluate::EvalArtifact;
 use super::train::TrainParams;
@@ -11,7 +11,7 @@ use crate::ope::Estimator;
 use crate::select::{AhScores, ScoreTable};
 
 /// Gathers every evaluation, bound and true value into the score table selectors read.
-/// Its parameters carry the layout: which input is which AH's score on which subset.
+/// Its parameters carry the layout: which AH pair each training is, and on which subsets.
 pub(crate) struct ScoresStage;
 
 /// What one training means to the score table.
@@ -39,7 +39,9 @@ pub(crate) enum Role {
     },
 }
 
-/// One training of one AH pair and the inputs that hold its numbers.
+/// One training of one AH pair. The input positions are those [`ScoresParams::new`]
+/// gives its handles: they have been hashed into the table's key since version 3, so they
+/// stay, but nothing else writes them and [`ScoresInputs::read`] checks them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct Entry {
@@ -76,6 +78,100 @@ pub(crate) struct ScoresParams {
     pub coverage: Vec<usize>,
 }
 
+impl ScoresParams {
+    /// The parameters and inputs of a score table over these trainings (in plan order)
+    /// and RRS splits' coverage: each entry's positions are where its handles land.
+    pub(crate) fn new(
+        trainings: Vec<(Entry, EntryInputs)>,
+        coverage: Vec<Dep<Coverage>>,
+        estimator: Estimator,
+        configs: BTreeMap<String, TrainParams>,
+    ) -> (ScoresParams, ScoresInputs) {
+        let mut at = 0;
+        let mut place = |present: bool| {
+            present.then(|| {
+                at += 1;
+                at - 1
+            })
+        };
+        let mut layout = Vec::with_capacity(trainings.len());
+        let mut entries = Vec::with_capacity(trainings.len());
+        for (mut e, i) in trainings {
+            e.score_input = place(i.score.is_some());
+            e.bca_input = place(i.bca.is_some());
+            e.truth_input = place(i.truth.is_some());
+            layout.push(e);
+            entries.push(i);
+        }
+        let positions = coverage.iter().map(|_| place(true).unwrap_or(0)).collect();
+        let params = ScoresParams {
+            layout,
+            estimator,
+            configs,
+            coverage: positions,
+        };
+        (params, ScoresInputs { entries, coverage })
+    }
+}
+
+/// The numbers of one training, those it has: its evaluation (trainings on a split),
+/// the evaluation's BCa bound (RRS halves, when `bca` is listed) and its true value.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct EntryInputs {
+    /// The OPE evaluation on the other side of the split.
+    pub score: Option<Dep<EvalArtifact>>,
+    /// Its BCa lower bound.
+    pub bca: Option<Dep<Bound>>,
+    /// The policy's true value.
+    pub truth: Option<Dep<TrueValue>>,
+}
+
+/// What a score table reads: every training's numbers, then each RRS split's coverage.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct ScoresInputs {
+    /// One per entry of [`ScoresParams::layout`].
+    pub entries: Vec<EntryInputs>,
+    /// One per RRS split.
+    pub coverage: Vec<Dep<Coverage>>,
+}
+
+impl Inputs<ScoresParams> for ScoresInputs {
+    fn keys(&self, out: &mut Vec<TaskKey>) {
+        for e in &self.entries {
+            out.extend(e.score.map(|d| d.key()));
+            out.extend(e.bca.map(|d| d.key()));
+            out.extend(e.truth.map(|d| d.key()));
+        }
+        out.extend(self.coverage.iter().map(|c| c.key()));
+    }
+
+    fn read(p: &ScoresParams, r: &mut KeyReader<'_>) -> Result<Self, String> {
+        fn at<T>(r: &mut KeyReader<'_>, pos: Option<usize>) -> Result<Option<Dep<T>>, String> {
+            match pos {
+                Some(i) if i != r.position() => Err(format!(
+                    "layout names input {i} where input {} comes",
+                    r.position()
+                )),
+                pos => r.dep_if(pos.is_some()),
+            }
+        }
+        let mut entries = Vec::with_capacity(p.layout.len());
+        for e in &p.layout {
+            entries.push(EntryInputs {
+                score: at(r, e.score_input)?,
+                bca: at(r, e.bca_input)?,
+                truth: at(r, e.truth_input)?,
+            });
+        }
+        let coverage = p
+            .coverage
+            .iter()
+            .map(|&i| at(r, Some(i)).map(|d| d.expect("present")))
+            .collect::<Result<_, _>>()?;
+        Ok(ScoresInputs { entries, coverage })
+    }
+}
+
 /// Theorem 1's success of each RRS split, or nothing when the dataset holds a single
 /// best-return trajectory: then no split can hold one on both sides and the failure rate
 /// says nothing (TutorBot's returns are rarely tied).
@@ -98,26 +194,33 @@ impl TaskKind for ScoresStage {
     const NAME: &'static str = "scores";
     const VERSION: &'static str = "3";
     type Params = ScoresParams;
+    type Inputs = ScoresInputs;
+    type Output = ScoresArtifact;
 
-    fn run(&self, p: ScoresParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+    fn run(
+        &self,
+        p: ScoresParams,
+        inputs: ScoresInputs,
+        ctx: &TaskContext<'_>,
+    ) -> Result<ScoresArtifact, StageError> {
         let mut by_ah: BTreeMap<String, AhScores> = BTreeMap::new();
         let mut order: Vec<String> = Vec::new();
         let mut rows = Vec::with_capacity(p.layout.len());
         let mut retrained: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-        for e in &p.layout {
-            let (estimate, ess) = match e.score_input {
-                Some(i) => {
-                    let a = ctx.input_json::<EvalArtifact>(i)?;
+        for (e, i) in p.layout.iter().zip(&inputs.entries) {
+            let (estimate, ess) = match &i.score {
+                Some(d) => {
+                    let a = ctx.get(d)?;
                     (Some(a.estimate), Some(a.ess))
                 }
                 None => (None, None),
             };
-            let bca = match e.bca_input {
-                Some(i) => Some(ctx.input_json::<f64>(i)?),
+            let bca = match &i.bca {
+                Some(d) => Some(ctx.get(d)?.0),
                 None => None,
             };
-            let true_value = match e.truth_input {
-                Some(i) => ctx.input_json::<Option<f64>>(i)?,
+            let true_value = match &i.truth {
+                Some(d) => ctx.get(d)?.0,
                 None => None,
             };
             let row = by_ah.entry(e.ah.clone()).or_insert_with(|| {
@@ -161,39 +264,30 @@ impl TaskKind for ScoresStage {
         let table = ScoreTable {
             rows: order.iter().filter_map(|id| by_ah.remove(id)).collect(),
         };
-        let counts = p
+        let counts = inputs
             .coverage
             .iter()
-            .map(|&i| ctx.input_json::<Coverage>(i))
+            .map(|c| ctx.get(c))
             .collect::<Result<Vec<Coverage>, StageError>>()?;
         let coverage = split_success(&counts);
         // The coverage tasks are keyed by dataset and split alone: their keys name the pool.
-        let pool_seed = if p.coverage.is_empty() {
-            String::new()
-        } else {
+        let pool_seed = (!inputs.coverage.is_empty()).then(|| {
             let mut h = blake3::Hasher::new();
-            for &i in &p.coverage {
-                let k = ctx
-                    .input_key(i)
-                    .ok_or_else(|| StageError::msg(format!("scores: no input {i}")))?;
-                h.update(&k.0);
+            for c in &inputs.coverage {
+                h.update(&c.key().0);
             }
-            h.finalize().to_hex().to_string()
-        };
-        super::to_json(&ScoresArtifact {
-            estimator: p.estimator.to_string(),
+            *h.finalize().as_bytes()
+        });
+        Ok(ScoresArtifact {
+            estimator: p.estimator,
             table,
             rows,
             coverage,
             pool_seed,
             configs: p
                 .configs
-                .iter()
-                .map(|(id, t)| {
-                    let (c, files) = (&t.algo, &t.files);
-                    let v = serde_json::json!({"algo": c.name(), "params": c.canonical_params(), "files": files});
-                    (id.clone(), v)
-                })
+                .into_iter()
+                .map(|(id, t)| (id, PairConfig(t)))
                 .collect(),
         })
     }

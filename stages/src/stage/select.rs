@@ -1,4 +1,4 @@
-use flow_engine::{StageError, TaskContext, TaskKind};
+use flow_engine::{Dep, StageError, TaskContext, TaskKind};
 use serde::{Deserialize, Serialize};
 
 use super::artifact::{ScoresArtifact, SelectArtifact};
@@ -8,7 +8,7 @@ use crate::select::Selector;
 /// (seeded by its key), never settled by the spelling of the ids.
 pub(crate) struct SelectStage;
 
-/// Which selector. Input: the score table.
+/// Which selector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct SelectParams {
@@ -20,9 +20,17 @@ impl TaskKind for SelectStage {
     const NAME: &'static str = "select";
     const VERSION: &'static str = "2";
     type Params = SelectParams;
+    /// The score table.
+    type Inputs = Dep<ScoresArtifact>;
+    type Output = SelectArtifact;
 
-    fn run(&self, p: SelectParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let scores: ScoresArtifact = ctx.input_json(0)?;
+    fn run(
+        &self,
+        p: SelectParams,
+        scores: Dep<ScoresArtifact>,
+        ctx: &TaskContext<'_>,
+    ) -> Result<SelectArtifact, StageError> {
+        let scores = ctx.get(&scores)?;
         let choice = p
             .selector
             .select(&scores.table, &mut ctx.rng())
@@ -31,13 +39,10 @@ impl TaskKind for SelectStage {
             .configs
             .get(&choice.ah.0)
             .ok_or_else(|| StageError::msg(format!("no configuration for `{}`", choice.ah)))?;
-        super::to_json(&SelectArtifact {
-            selector: p.selector.to_string(),
-            ah: choice.ah.0.clone(),
-            algo: config["algo"].as_str().unwrap_or_default().to_string(),
-            params: config["params"].clone(),
-            files: serde_json::from_value(config["files"].clone())
-                .map_err(|e| StageError::wrap("the chosen pair's files", e))?,
+        Ok(SelectArtifact {
+            selector: p.selector,
+            ah: choice.ah,
+            choice: config.0.clone(),
             score: choice.score,
             tied: choice.tied,
         })

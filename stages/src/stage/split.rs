@@ -1,4 +1,4 @@
-use flow_engine::{StageError, TaskContext, TaskKind};
+use flow_engine::{Dep, StageError, TaskContext, TaskKind};
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
@@ -47,9 +47,16 @@ impl TaskKind for SplitStage {
     const NAME: &'static str = "split";
     const VERSION: &'static str = "1";
     type Params = SplitParams;
+    type Inputs = Dep<Dataset>;
+    type Output = SplitArtifact;
 
-    fn run(&self, p: SplitParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let data: Dataset = ctx.input_json(0)?;
+    fn run(
+        &self,
+        p: SplitParams,
+        data: Dep<Dataset>,
+        ctx: &TaskContext<'_>,
+    ) -> Result<SplitArtifact, StageError> {
+        let data = ctx.get_shared(&data)?;
         let mut ids: Vec<u32> = data.trajectories.iter().map(|t| t.id).collect();
         let mut rng = ctx.rng();
         ids.shuffle(&mut rng);
@@ -80,6 +87,6 @@ impl TaskKind for SplitStage {
                 SplitArtifact::Cv { folds: f }
             }
         };
-        super::to_json(&out)
+        Ok(out)
     }
 }

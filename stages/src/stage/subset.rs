@@ -1,4 +1,4 @@
-use flow_engine::{StageError, TaskContext, TaskKind};
+use flow_engine::{Dep, Inputs, KeyReader, StageError, TaskContext, TaskKey, TaskKind};
 use serde::{Deserialize, Serialize};
 
 use super::artifact::SplitArtifact;
@@ -33,13 +33,20 @@ impl TaskKind for SubsetStage {
     const NAME: &'static str = "subset";
     const VERSION: &'static str = "1";
     type Params = SubsetParams;
+    type Inputs = SubsetInputs;
+    type Output = Dataset;
 
-    fn run(&self, p: SubsetParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let data: Dataset = ctx.input_json(0)?;
-        if p == SubsetParams::All {
-            return super::to_json(&data);
-        }
-        let split: SplitArtifact = ctx.input_json(1)?;
+    fn run(
+        &self,
+        p: SubsetParams,
+        inputs: SubsetInputs,
+        ctx: &TaskContext<'_>,
+    ) -> Result<Dataset, StageError> {
+        let data: Dataset = ctx.get(&inputs.data)?;
+        let Some(split) = inputs.split else {
+            return Ok(data);
+        };
+        let split = ctx.get(&split)?;
         let ids: Vec<u32> = match (&split, p) {
             (SplitArtifact::Rrs { train, .. }, SubsetParams::Train) => train.clone(),
             (SplitArtifact::Rrs { valid, .. }, SubsetParams::Valid) => valid.clone(),
@@ -65,6 +72,28 @@ impl TaskKind for SubsetStage {
         if ids.is_empty() {
             return Err(StageError::msg("empty subset"));
         }
-        super::to_json(&data.subset(&ids))
+        Ok(data.subset(&ids))
+    }
+}
+
+/// What a subset reads: the dataset, and the split it is a side of (none for `all`).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SubsetInputs {
+    /// The whole dataset.
+    pub data: Dep<Dataset>,
+    /// The split, unless the side is `all`.
+    pub split: Option<Dep<SplitArtifact>>,
+}
+
+impl Inputs<SubsetParams> for SubsetInputs {
+    fn keys(&self, out: &mut Vec<TaskKey>) {
+        out.push(self.data.key());
+        out.extend(self.split.map(|d| d.key()));
+    }
+    fn read(p: &SubsetParams, r: &mut KeyReader<'_>) -> Result<Self, String> {
+        Ok(SubsetInputs {
+            data: r.dep()?,
+            split: r.dep_if(*p != SubsetParams::All)?,
+        })
     }
 }

@@ -1,6 +1,8 @@
 use std::borrow::Cow;
 
-use flow_engine::{StageError, TaskContext, TaskKey, TaskKind, TaskSpec, TaskTemplate};
+use flow_engine::{
+    Bytes, Dep, Inputs, KeyReader, StageError, Task, TaskContext, TaskKey, TaskKind, TaskTemplate,
+};
 use serde::{Deserialize, Serialize};
 
 use super::file::{FileParams, FileStage};
@@ -21,10 +23,8 @@ pub struct FileRef {
     pub file: FileParams,
 }
 
-/// An AH pair as trained: its configuration and the user files it reads. Inputs: the
-/// subset, then the `pretrain` task of the pair's [`AlgoConfig::pretraining`] if it has
-/// one, then one `file` task per entry of `files`, in order (only `command` pairs have
-/// files, and they have no pretraining).
+/// An AH pair as trained: its configuration and the user files it reads ([`TrainInputs`]
+/// says what the training reads).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainParams {
@@ -63,6 +63,8 @@ impl TaskKind for TrainStage {
     const NAME: &'static str = "train";
     const VERSION: &'static str = "1";
     type Params = TrainParams;
+    type Inputs = TrainInputs;
+    type Output = Policy;
 
     fn version(p: &TrainParams) -> Cow<'static, str> {
         Cow::Owned(format!(
@@ -73,26 +75,26 @@ impl TaskKind for TrainStage {
         ))
     }
 
-    fn run(&self, p: TrainParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
+    fn run(
+        &self,
+        p: TrainParams,
+        inputs: TrainInputs,
+        ctx: &TaskContext<'_>,
+    ) -> Result<Policy, StageError> {
         let cfg = p.algo;
         cfg.check().map_err(super::fail)?;
-        let data = ctx.input_shared::<Dataset>(0)?;
-        let has_fit = cfg.pretraining(p.seed).is_some();
-        let first_file = 1 + usize::from(has_fit);
-        let pretrained = match has_fit {
-            true => {
-                let net = ctx.input_shared::<NetworkPolicy>(1)?;
-                Some(from_artifact(&net).map_err(super::fail)?)
-            }
-            false => None,
+        let data = ctx.get_shared(&inputs.data)?;
+        let pretrained = match &inputs.pretrained {
+            Some(fit) => Some(from_artifact(&*ctx.get_shared(fit)?).map_err(super::fail)?),
+            None => None,
         };
         let policy: Policy = match &cfg {
             AlgoConfig::Command(c) => {
                 let deps = p
                     .files
                     .iter()
-                    .enumerate()
-                    .map(|(i, f)| Ok((f.path.clone(), ctx.input(first_file + i)?)))
+                    .zip(&inputs.files)
+                    .map(|(f, bytes)| Ok((f.path.clone(), ctx.bytes(bytes)?)))
                     .collect::<Result<Vec<_>, StageError>>()?;
                 let cctx = CommandContext {
                     workdir: ctx.scratch_dir()?,
@@ -115,26 +117,55 @@ impl TaskKind for TrainStage {
         policy
             .validate(data.n_actions())
             .map_err(|e| StageError::msg(format!("{}: {e}", cfg.name())))?;
-        super::to_json(&policy)
+        Ok(policy)
     }
 }
 
-/// The train task of an AH pair on a subset, and the `pretrain` task it reads (input 1)
-/// when the pair has one. Add `pretrain` to a DAG before `train`.
+/// What a training reads: the subset, the shared fit of the pair's
+/// [`AlgoConfig::pretraining`] if it has one, and one `file` task per entry of
+/// [`TrainParams::files`], in order (only `command` pairs have files, and they have no
+/// pretraining).
 #[derive(Debug, Clone)]
-pub struct TrainTasks {
+pub struct TrainInputs {
+    /// The subset it trains on.
+    pub data: Dep<Dataset>,
+    /// The shared softmax fit it starts from.
+    pub pretrained: Option<Dep<NetworkPolicy>>,
+    /// Its user files' bytes.
+    pub files: Vec<Dep<Bytes>>,
+}
+
+impl Inputs<TrainParams> for TrainInputs {
+    fn keys(&self, out: &mut Vec<TaskKey>) {
+        out.push(self.data.key());
+        out.extend(self.pretrained.map(|d| d.key()));
+        out.extend(self.files.iter().map(|f| f.key()));
+    }
+    fn read(p: &TrainParams, r: &mut KeyReader<'_>) -> Result<Self, String> {
+        Ok(TrainInputs {
+            data: r.dep()?,
+            pretrained: r.dep_if(p.algo.pretraining(p.seed).is_some())?,
+            files: r.deps(p.files.len())?,
+        })
+    }
+}
+
+/// The train task of an AH pair on a subset, and the `pretrain` task it reads when the
+/// pair has one. Add `pretrain` to a DAG before `train`.
+#[derive(Debug, Clone)]
+pub(crate) struct TrainTasks {
     /// The shared softmax fit the training starts from.
-    pub pretrain: Option<TaskSpec>,
+    pub pretrain: Option<Task<PretrainStage>>,
     /// The training.
-    pub train: TaskSpec,
+    pub train: Task<TrainStage>,
 }
 
 /// The train task of an AH pair on a subset. The planner and the retrain stage both build
 /// train tasks through [`TrainTemplate`], so a selector's retraining is the very task the
 /// oracle plans.
-pub fn train_task(
+pub(crate) fn train_task(
     p: &TrainParams,
-    subset: TaskKey,
+    subset: Dep<Dataset>,
     subset_label: &str,
 ) -> flow_engine::Result<TrainTasks> {
     Ok(TrainTemplate::new(p, &p.algo.id())?.tasks(subset, subset_label))
@@ -145,18 +176,18 @@ pub fn train_task(
 /// `p.algo.id()`, since working it out of the parameters each time was a tenth of
 /// planning the paper's grid; the id names the tasks, it is not part of their keys.
 #[derive(Debug, Clone)]
-pub struct TrainTemplate {
+pub(crate) struct TrainTemplate {
     id: String,
-    train: TaskTemplate,
+    train: TaskTemplate<TrainStage>,
     /// The shared fit's template and its id, when the pair has one.
-    pretrain: Option<(TaskTemplate, String)>,
+    pretrain: Option<(TaskTemplate<PretrainStage>, String)>,
     /// The `file` tasks of the pair's user files, read after the subset and the fit.
-    files: Vec<TaskKey>,
+    files: Vec<Dep<Bytes>>,
 }
 
 impl TrainTemplate {
     /// The templates of pair `p`, named `id`.
-    pub fn new(p: &TrainParams, id: &str) -> flow_engine::Result<TrainTemplate> {
+    pub(crate) fn new(p: &TrainParams, id: &str) -> flow_engine::Result<TrainTemplate> {
         debug_assert_eq!(id, p.algo.id());
         let pretrain = match p.algo.pretraining(p.seed) {
             Some(fit) => Some((PretrainStage::template(&fit)?, fit.id())),
@@ -165,7 +196,7 @@ impl TrainTemplate {
         let files = p
             .files
             .iter()
-            .map(|f| file_task(f).map(|t| t.key()))
+            .map(|f| file_task(f).map(|t| t.dep()))
             .collect::<flow_engine::Result<_>>()?;
         Ok(TrainTemplate {
             id: id.to_string(),
@@ -176,24 +207,25 @@ impl TrainTemplate {
     }
 
     /// The pair's tasks on `subset`.
-    pub fn tasks(&self, subset: TaskKey, subset_label: &str) -> TrainTasks {
-        let mut inputs = vec![subset];
-        let pretrain = self.pretrain.as_ref().map(|(fit, fit_id)| {
-            fit.task(vec![subset], format!("pretrain {fit_id} on {subset_label}"))
-        });
-        if let Some(t) = &pretrain {
-            inputs.push(t.key());
-        }
-        inputs.extend(&self.files);
+    pub(crate) fn tasks(&self, subset: Dep<Dataset>, subset_label: &str) -> TrainTasks {
+        let pretrain = self
+            .pretrain
+            .as_ref()
+            .map(|(fit, fit_id)| fit.task(&subset, format!("pretrain {fit_id} on {subset_label}")));
+        let inputs = TrainInputs {
+            data: subset,
+            pretrained: pretrain.as_ref().map(Task::dep),
+            files: self.files.clone(),
+        };
         let label = format!("train {} on {subset_label}", self.id);
         TrainTasks {
             pretrain,
-            train: self.train.task(inputs, label).with_ah(&self.id),
+            train: self.train.task(&inputs, label).with_ah(&self.id),
         }
     }
 }
 
 /// The `file` task holding a training's user file, ingested by `flow run`.
-pub fn file_task(f: &FileRef) -> flow_engine::Result<TaskSpec> {
-    FileStage::task(&f.file, vec![], format!("file {}", f.path))
+pub(crate) fn file_task(f: &FileRef) -> flow_engine::Result<Task<FileStage>> {
+    FileStage::task(&f.file, &(), format!("file {}", f.path))
 }

@@ -1,4 +1,7 @@
-use flow_engine::{StageError, TaskContext, TaskKind, TaskSpec, TaskTemplate};
+use flow_engine::{Dep, StageError, Task, TaskContext, TaskKind, TaskTemplate};
+
+use super::artifact::TrueValue;
+use super::train::TrainStage;
 use serde::{Deserialize, Serialize};
 
 use crate::data::{DomainKind, Policy};
@@ -22,9 +25,17 @@ impl TaskKind for TruthStage {
     const NAME: &'static str = "truth";
     const VERSION: &'static str = "1";
     type Params = TruthParams;
+    /// The trained policy.
+    type Inputs = Dep<Policy>;
+    type Output = TrueValue;
 
-    fn run(&self, p: TruthParams, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError> {
-        let policy: Policy = ctx.input_json(0)?;
+    fn run(
+        &self,
+        p: TruthParams,
+        policy: Dep<Policy>,
+        ctx: &TaskContext<'_>,
+    ) -> Result<TrueValue, StageError> {
+        let policy = ctx.get(&policy)?;
         let v: Option<f64> = match p.truth {
             Truth::None => None,
             Truth::Exact => {
@@ -35,28 +46,38 @@ impl TaskKind for TruthStage {
                     .map_err(super::fail)?,
             ),
         };
-        super::to_json(&v)
+        Ok(TrueValue(v))
     }
 }
 
-/// The true-value task of a trained policy.
-pub fn truth_task(
+/// The true value of a training's policy.
+pub(crate) fn truth_task(
     truth: Truth,
     domain: DomainKind,
-    train: &TaskSpec,
-) -> flow_engine::Result<TaskSpec> {
+    train: &Task<TrainStage>,
+) -> flow_engine::Result<Task<TruthStage>> {
     Ok(truth_of(&truth_template(truth, domain)?, train))
 }
 
-/// The parameters of every true-value task of a pipeline, for [`truth_of`].
-pub fn truth_template(truth: Truth, domain: DomainKind) -> flow_engine::Result<TaskTemplate> {
+/// The true-value tasks of a pipeline share their parameters: encoded once.
+pub(crate) fn truth_template(
+    truth: Truth,
+    domain: DomainKind,
+) -> flow_engine::Result<TaskTemplate<TruthStage>> {
     TruthStage::template(&TruthParams { truth, domain })
 }
 
-/// The true-value task of a trained policy, from [`truth_template`].
-pub fn truth_of(template: &TaskTemplate, train: &TaskSpec) -> TaskSpec {
-    let label = train.label.replacen("train ", "truth of ", 1);
-    let mut t = template.task(vec![train.key()], label);
-    t.ah = train.ah.clone();
-    t
+/// The true value of a training's policy, from the pipeline's template; labelled and
+/// assigned to the training's AH pair.
+pub(crate) fn truth_of(
+    template: &TaskTemplate<TruthStage>,
+    train: &Task<TrainStage>,
+) -> Task<TruthStage> {
+    let spec = train.spec();
+    let label = spec.label.replacen("train ", "truth of ", 1);
+    let t = template.task(&train.dep(), label);
+    match &spec.ah {
+        Some(ah) => t.with_ah(ah.clone()),
+        None => t,
+    }
 }
