@@ -8,7 +8,6 @@ use rayon::prelude::*;
 
 use super::validate::{Ah, Pipeline, Source};
 use crate::data::Dataset;
-use crate::select::Selector;
 use crate::sim::Truth;
 use crate::stage::bca::BcaStage;
 use crate::stage::coverage::{Coverage, CoverageParams, CoverageStage};
@@ -387,7 +386,7 @@ impl Pipeline {
         coverage: Vec<Dep<Coverage>>,
     ) -> flow_engine::Result<Dep<crate::stage::ScoresArtifact>> {
         // BCa bounds on every RRS score, so `bca` is drawn from the same pool.
-        let bca = self.selectors.contains(&Selector::Bca);
+        let bca = self.selectors.iter().any(|s| s.needs_bca());
         let shared = Shared {
             evaluate: EvaluateStage::template(&EvaluateParams {
                 estimator: self.ope,

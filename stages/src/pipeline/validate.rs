@@ -476,10 +476,10 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                 format!("`{sel}` needs a {m}-fold partition: add {m} to `splits.cv`"),
             ));
         }
-        if sel == Selector::Oracle && truth == Truth::None {
+        if sel.needs_truth() && truth == Truth::None {
             return Err(err(
                 &at,
-                "`oracle` needs true values, but `truth` is none".into(),
+                format!("`{sel}` needs true values, but `truth` is none"),
             ));
         }
         if !selectors.contains(&sel) {

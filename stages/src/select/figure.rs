@@ -257,7 +257,7 @@ mod tests {
     use rand_chacha::ChaCha20Rng;
 
     use super::*;
-    use crate::select::selector::tests::table;
+    use crate::select::selector::tests::{sel, table};
 
     fn mean_of(sel: Selector, pool: SplitPool, n: usize, seed: u64) -> (f64, bool) {
         let mut rng = ChaCha20Rng::seed_from_u64(seed);
@@ -269,20 +269,20 @@ mod tests {
     fn averages_over_drawn_splits() {
         // Tolerances 0.05: with 3000 draws the standard errors are about 0.01.
         // rrs-1 on splits: 0 -> a (true 1), 1 -> c (2), 2 -> c (2): 5/3.
-        let (v, r) = mean_of(Selector::Rrs(1), SplitPool::Splits, 3000, 7);
+        let (v, r) = mean_of(sel("rrs-1"), SplitPool::Splits, 3000, 7);
         assert!(r && (v - 5.0 / 3.0).abs() < 0.05, "{v}");
         // rrs-2 on split pairs: {0,1} -> a, {0,2} -> a, {1,2} -> c: 4/3.
-        let (v, _) = mean_of(Selector::Rrs(2), SplitPool::Splits, 3000, 7);
+        let (v, _) = mean_of(sel("rrs-2"), SplitPool::Splits, 3000, 7);
         assert!((v - 4.0 / 3.0).abs() < 0.05, "{v}");
         // cv-2 per split: s_0 -> a (1), s_1 -> c (2), s_2 -> c (2): 5/3, whatever the pool.
-        let (v, _) = mean_of(Selector::Cv2, SplitPool::Halves, 3000, 7);
+        let (v, _) = mean_of(sel("cv-2"), SplitPool::Halves, 3000, 7);
         assert!((v - 5.0 / 3.0).abs() < 0.05, "{v}");
         // one-split on the 6 halves: split 0 -> a (1), split 1 -> c, split 2 -> c,
         // swap 0 -> b (3, the only positive), swap 1 -> c, swap 2 -> c: (1 + 3 + 4 * 2) / 6.
-        let (v, _) = mean_of(Selector::OneSplit, SplitPool::Halves, 3000, 7);
+        let (v, _) = mean_of(sel("one-split"), SplitPool::Halves, 3000, 7);
         assert!((v - 2.0).abs() < 0.05, "{v}");
         // rrs-3 with 3 splits is drawn from the 6 halves too: not the default split set.
-        let (_, r) = mean_of(Selector::Rrs(3), SplitPool::Halves, 10, 7);
+        let (_, r) = mean_of(sel("rrs-3"), SplitPool::Halves, 10, 7);
         assert!(r);
     }
 
@@ -299,44 +299,38 @@ mod tests {
             }
         }
         let mut rng = ChaCha20Rng::seed_from_u64(1);
-        let d = draws(&t, Selector::Bca, SplitPool::Halves, None, 3000, &mut rng).unwrap();
+        let d = draws(&t, sel("bca"), SplitPool::Halves, None, 3000, &mut rng).unwrap();
         let v = d.summary(4.0).mean;
         assert!((v - (5.0 + 3.0) / 6.0).abs() < 0.05, "{v}");
         let mut rng = ChaCha20Rng::seed_from_u64(1);
-        let d = draws(&t, Selector::Bca, SplitPool::Splits, None, 100, &mut rng).unwrap();
+        let d = draws(&t, sel("bca"), SplitPool::Splits, None, 100, &mut rng).unwrap();
         assert!(d.draws.iter().all(|x| x.ah.0 == "a"));
     }
 
     #[test]
     fn deterministic_exact_and_failing_cases() {
         assert_eq!(
-            mean_of(Selector::OneSplit, SplitPool::Halves, 50, 3),
-            mean_of(Selector::OneSplit, SplitPool::Halves, 50, 3)
+            mean_of(sel("one-split"), SplitPool::Halves, 50, 3),
+            mean_of(sel("one-split"), SplitPool::Halves, 50, 3)
         );
         // The whole pool: no draw, rrs-3 on the 3 splits chooses c (true 2).
-        assert_eq!(
-            mean_of(Selector::Rrs(3), SplitPool::Splits, 5, 0),
-            (2.0, false)
-        );
+        assert_eq!(mean_of(sel("rrs-3"), SplitPool::Splits, 5, 0), (2.0, false));
         // cv-5 and oracle do not choose splits.
+        assert_eq!(mean_of(sel("cv-5"), SplitPool::Halves, 5, 0), (2.0, false));
         assert_eq!(
-            mean_of(Selector::CvFold(5), SplitPool::Halves, 5, 0),
-            (2.0, false)
-        );
-        assert_eq!(
-            mean_of(Selector::Oracle, SplitPool::Halves, 5, 0),
+            mean_of(sel("oracle"), SplitPool::Halves, 5, 0),
             (4.0, false)
         );
         let mut rng = ChaCha20Rng::seed_from_u64(0);
         let t = table();
-        assert!(draws(&t, Selector::Rrs(4), SplitPool::Splits, None, 5, &mut rng).is_err());
-        assert!(draws(&t, Selector::Rrs(1), SplitPool::Splits, None, 0, &mut rng).is_err());
+        assert!(draws(&t, sel("rrs-4"), SplitPool::Splits, None, 5, &mut rng).is_err());
+        assert!(draws(&t, sel("rrs-1"), SplitPool::Splits, None, 0, &mut rng).is_err());
         let mut no_swaps = table();
         no_swaps.rows[0].swaps.clear();
         assert!(
             draws(
                 &no_swaps,
-                Selector::Rrs(1),
+                sel("rrs-1"),
                 SplitPool::Halves,
                 None,
                 5,
@@ -353,7 +347,7 @@ mod tests {
         let mut rng = ChaCha20Rng::seed_from_u64(5);
         let d = draws(
             &table(),
-            Selector::OneSplit,
+            sel("one-split"),
             SplitPool::Halves,
             Some(&cov),
             6000,
@@ -370,7 +364,7 @@ mod tests {
         let mut rng = ChaCha20Rng::seed_from_u64(5);
         let d = draws(
             &table(),
-            Selector::Rrs(2),
+            sel("rrs-2"),
             SplitPool::Splits,
             Some(&cov),
             300,
@@ -393,7 +387,7 @@ mod tests {
         let mut rng = ChaCha20Rng::seed_from_u64(9);
         let d = draws(
             &t,
-            Selector::OneSplit,
+            sel("one-split"),
             SplitPool::Halves,
             None,
             4000,

@@ -174,7 +174,7 @@ fn average_ranks(v: &[f64]) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::select::selector::tests::table;
+    use crate::select::selector::tests::{sel, table};
 
     fn rng() -> rand_chacha::ChaCha20Rng {
         rand::SeedableRng::seed_from_u64(0)
@@ -201,25 +201,25 @@ mod tests {
         // rrs-3 scores a 5/3, b 2, c 8/3, d 1; true a 1, b 3, c 2, d 4.
         // Kendall: concordant (c,a), (b,a); the other 4 discordant -> -2/6.
         // Spearman: score ranks d1 a2 b3 c4, true ranks a1 c2 b3 d4, sum d^2 = 14 -> -0.4.
-        let c = correlations(&t, Selector::Rrs(3));
+        let c = correlations(&t, sel("rrs-3"));
         assert_eq!(c.n, 4);
         assert!((c.kendall_tau_b + 1.0 / 3.0).abs() < 1e-12);
         assert!((c.spearman_rho + 0.4).abs() < 1e-12);
         // cv-5 drops d (NaN score): a 1, b 2, c 3 vs true 1, 3, 2 -> tau 1/3, rho 0.5.
-        let c = correlations(&t, Selector::CvFold(5));
+        let c = correlations(&t, sel("cv-5"));
         assert_eq!(c.n, 3);
         assert!((c.kendall_tau_b - 1.0 / 3.0).abs() < 1e-12);
         assert!((c.spearman_rho - 0.5).abs() < 1e-12);
         // Ranking c, b, a, d: top-1 true 2, top-2 3, top-4 4; oracle 4.
-        let choice = Selector::Rrs(3).select(&t, &mut rng()).unwrap();
+        let choice = sel("rrs-3").select(&t, &mut rng()).unwrap();
         assert_eq!(regret(&t, &choice).unwrap(), 2.0);
-        assert_eq!(top_k_regret(&t, Selector::Rrs(3), 1).unwrap(), 2.0);
-        assert_eq!(top_k_regret(&t, Selector::Rrs(3), 2).unwrap(), 1.0);
-        assert_eq!(top_k_regret(&t, Selector::Rrs(3), 3).unwrap(), 1.0);
-        assert_eq!(top_k_regret(&t, Selector::Rrs(3), 9).unwrap(), 0.0);
-        assert!(top_k_regret(&t, Selector::Rrs(3), 0).is_err());
+        assert_eq!(top_k_regret(&t, sel("rrs-3"), 1).unwrap(), 2.0);
+        assert_eq!(top_k_regret(&t, sel("rrs-3"), 2).unwrap(), 1.0);
+        assert_eq!(top_k_regret(&t, sel("rrs-3"), 3).unwrap(), 1.0);
+        assert_eq!(top_k_regret(&t, sel("rrs-3"), 9).unwrap(), 0.0);
+        assert!(top_k_regret(&t, sel("rrs-3"), 0).is_err());
         assert_eq!(
-            regret(&t, &Selector::Oracle.select(&t, &mut rng()).unwrap()).unwrap(),
+            regret(&t, &sel("oracle").select(&t, &mut rng()).unwrap()).unwrap(),
             0.0
         );
     }

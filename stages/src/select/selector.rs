@@ -16,114 +16,246 @@ use std::str::FromStr;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use super::methods::METHODS;
 use super::{AhId, AhScores, Evaluation, ScoreTable};
 use crate::{Error, Result};
 
-/// A selection procedure (paper appendix "Experiment Detail Summary").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Selector {
-    /// `one-split`: the score of RRS split 0.
-    OneSplit,
-    /// `bca`: the BCa lower bound of the score on split 0 (in the figure procedure, on
-    /// one drawn half).
-    Bca,
-    /// `cv-2`: mean of split 0 and its swap.
-    Cv2,
-    /// `cv-M`, `M >= 3`: mean over the folds of the `M`-fold partition.
-    CvFold(usize),
-    /// `nested-cv-K`: mean over the first `K` splits of `s_i = (split i + swap i) / 2`.
-    NestedCv(usize),
-    /// `rrs-K` (SSR): mean over the first `K` splits.
-    Rrs(usize),
-    /// `oracle`: the best true value.
-    Oracle,
+/// One selection procedure, defined once (one file in `select/methods/`, listed in
+/// [`METHODS`]): its name, what it reads and how it scores a row. Everything else (the
+/// pipeline check, the planner, the select stage, the figure procedure, the report and
+/// the error message that lists the selectors) asks a [`Selector`], which asks this.
+pub(crate) trait Method: Sync + 'static {
+    /// The name users write (`one-split`), or the stem of a counted family (`rrs` for
+    /// `rrs-K`).
+    fn stem(&self) -> &'static str;
+    /// The count a family takes (`K` of `rrs-K`), if it takes one.
+    fn count(&self) -> Option<Count>;
+    /// What the selector reads with count `n` (0 for one without a count).
+    fn needs(&self, n: usize) -> Needs;
+    /// The selection score of one row on the given RRS evaluations (ignored by
+    /// selectors that read none). NaN when an evaluation is missing or NaN.
+    fn score(&self, n: usize, row: &AhScores, set: &SplitSet) -> f64;
+    /// Whether this is SSR, the method the report's paired differences compare every
+    /// other method with.
+    fn is_ssr(&self) -> bool {
+        false
+    }
+}
+
+/// A counted family's count: its letter in the docs and its least value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Count {
+    /// `K` or `M`.
+    pub letter: char,
+    /// The least count.
+    pub min: usize,
+}
+
+/// What a selector reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Needs {
+    /// How many RRS splits it averages (the first `K` by default; `K` drawn ones in the
+    /// figure procedure); `None` for a selector that reads no choice of splits.
+    pub rrs_splits: Option<usize>,
+    /// Whether it reads the swap of each split it uses.
+    pub swaps: bool,
+    /// The M-fold partition it reads.
+    pub folds: Option<usize>,
+    /// Whether it reads the BCa bounds of its splits' scores instead of the scores.
+    pub bca: bool,
+    /// Whether it reads true values (the oracle: selection on the test set).
+    pub truth: bool,
+}
+
+impl Needs {
+    /// The first `k` RRS splits' scores.
+    pub(crate) fn splits(k: usize) -> Needs {
+        Needs {
+            rrs_splits: Some(k),
+            ..Needs::default()
+        }
+    }
+}
+
+/// A selection procedure with its count, by the name users type (`one-split`, `bca`,
+/// `cv-2`, `cv-M`, `nested-cv-K`, `rrs-K`, `oracle`; paper appendix "Experiment Detail
+/// Summary"). Ordered as the paper's table lists the methods, then by count.
+#[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Selector {
+    /// Position in [`METHODS`].
+    method: u8,
+    /// The count (0 without one).
+    n: usize,
 }
 
 impl Selector {
+    fn method(self) -> &'static dyn Method {
+        METHODS[self.method as usize]
+    }
+
+    /// SSR with `k` splits (`rrs-k`).
+    pub fn ssr(k: usize) -> Selector {
+        let method = METHODS
+            .iter()
+            .position(|m| m.is_ssr())
+            .expect("SSR is listed");
+        Selector {
+            method: method as u8,
+            n: k,
+        }
+    }
+
+    /// Every selector users may write, as they write it (`rrs-K` for a family).
+    pub fn syntax() -> Vec<String> {
+        METHODS
+            .iter()
+            .map(|m| match m.count() {
+                Some(c) => format!("{}-{} ({} >= {})", m.stem(), c.letter, c.letter, c.min),
+                None => m.stem().to_string(),
+            })
+            .collect()
+    }
+
+    /// What it reads.
+    pub fn needs(self) -> Needs {
+        self.method().needs(self.n)
+    }
+
     /// RRS repeats the selector reads.
     pub fn rrs_needed(self) -> usize {
-        match self {
-            Selector::OneSplit | Selector::Bca | Selector::Cv2 => 1,
-            Selector::NestedCv(k) | Selector::Rrs(k) => k,
-            Selector::CvFold(_) | Selector::Oracle => 0,
-        }
+        self.needs().rrs_splits.unwrap_or(0)
     }
 
     /// The M-fold partition it reads, if one (`cv-2` uses the first RRS split instead).
     pub fn folds_needed(self) -> Option<usize> {
-        match self {
-            Selector::CvFold(m) => Some(m),
-            _ => None,
+        self.needs().folds
+    }
+
+    /// How many RRS splits the selector averages over (`None`: it uses no choice among
+    /// splits: `cv-M`, `oracle`). `one-split`, `bca` and `cv-2` use one.
+    pub fn rrs_splits_used(self) -> Option<usize> {
+        self.needs().rrs_splits
+    }
+
+    /// Whether the selector needs the swap of each split it uses.
+    pub fn needs_swaps(self) -> bool {
+        self.needs().swaps
+    }
+
+    /// Whether it reads BCa bounds (then every RRS score gets one).
+    pub fn needs_bca(self) -> bool {
+        self.needs().bca
+    }
+
+    /// Whether it reads true values: the oracle, which is the target, not a method.
+    pub fn needs_truth(self) -> bool {
+        self.needs().truth
+    }
+
+    /// Whether this is SSR (`rrs-K`).
+    pub fn is_ssr(self) -> bool {
+        self.method().is_ssr()
+    }
+
+    /// The evaluations the selector reads, for its default splits `0..K`. The pipeline
+    /// rejects a selector whose evaluations its file does not build. `bca` reads the
+    /// bootstrap of split 0 (its policy is trained on `train_0`).
+    pub fn required(self) -> Vec<Evaluation> {
+        let n = self.needs();
+        let k = n.rrs_splits.unwrap_or(0);
+        if n.truth {
+            vec![Evaluation::TrueValue]
+        } else if n.bca {
+            (0..k).map(Evaluation::BcaSplit).collect()
+        } else if let Some(m) = n.folds {
+            (0..m).map(|j| Evaluation::Fold { m, j }).collect()
+        } else {
+            let mut v: Vec<Evaluation> = (0..k).map(Evaluation::Split).collect();
+            if n.swaps {
+                v.extend((0..k).map(Evaluation::Swap));
+            }
+            v
+        }
+    }
+
+    /// The selection score of one row on the given RRS evaluations (ignored by selectors
+    /// that use none). NaN when an evaluation is missing or NaN.
+    pub fn score_with(self, row: &AhScores, set: &SplitSet) -> f64 {
+        self.method().score(self.n, row, set)
+    }
+
+    /// Errors naming the first evaluation the table lacks.
+    pub fn check(self, table: &ScoreTable) -> Result<()> {
+        if table.rows.is_empty() {
+            return Err(Error::Data("the score table has no AH pairs".into()));
+        }
+        match table.first_missing(&self.required()) {
+            None => Ok(()),
+            Some((e, ah)) => Err(Error::Data(format!(
+                "selector `{self}` needs the {e}, which AH pair `{ah}` lacks"
+            ))),
         }
     }
 }
 
 impl fmt::Display for Selector {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Selector::OneSplit => f.write_str("one-split"),
-            Selector::Bca => f.write_str("bca"),
-            Selector::Cv2 => f.write_str("cv-2"),
-            Selector::CvFold(m) => write!(f, "cv-{m}"),
-            Selector::NestedCv(k) => write!(f, "nested-cv-{k}"),
-            Selector::Rrs(k) => write!(f, "rrs-{k}"),
-            Selector::Oracle => f.write_str("oracle"),
+        let m = self.method();
+        match m.count() {
+            Some(_) => write!(f, "{}-{}", m.stem(), self.n),
+            None => f.write_str(m.stem()),
         }
     }
 }
 
-fn bad(s: &str, why: &str) -> Error {
-    Error::Param {
-        field: "selector".into(),
-        msg: format!(
-            "`{s}`: {why}; expected one-split, bca, cv-M (M >= 2), nested-cv-K, rrs-K (K >= 1) or oracle"
-        ),
+impl fmt::Debug for Selector {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Selector({self})")
     }
 }
+
+/// [`Selector::syntax`], made once for error messages.
+static SYNTAX: std::sync::LazyLock<Vec<&'static str>> = std::sync::LazyLock::new(|| {
+    Selector::syntax()
+        .into_iter()
+        .map(|x| &*Box::leak(x.into_boxed_str()))
+        .collect()
+});
 
 impl FromStr for Selector {
     type Err = Error;
 
+    /// The first method of [`METHODS`] whose name fits: an exact name, or a family's
+    /// stem, a dash and a count of at least its least value.
     fn from_str(s: &str) -> Result<Self> {
-        let count = |tail: &str, min: usize| -> Result<usize> {
+        let bad = |why: String| Error::Param {
+            field: "selector".into(),
+            msg: format!("`{s}`: {why}; expected {}", Selector::syntax().join(", ")),
+        };
+        for (i, m) in METHODS.iter().enumerate() {
+            let method = i as u8;
+            let Some(c) = m.count() else {
+                if s == m.stem() {
+                    return Ok(Selector { method, n: 0 });
+                }
+                continue;
+            };
+            let Some(tail) = s.strip_prefix(m.stem()).and_then(|t| t.strip_prefix('-')) else {
+                continue;
+            };
             let n: usize = tail
                 .parse()
-                .map_err(|_| bad(s, "the count is not a whole number"))?;
-            if n < min {
-                return Err(bad(s, &format!("the count must be at least {min}")));
+                .map_err(|_| bad("the count is not a whole number".into()))?;
+            if n < c.min {
+                return Err(bad(format!("the count must be at least {}", c.min)));
             }
-            Ok(n)
-        };
-        match s {
-            "one-split" => Ok(Selector::OneSplit),
-            "bca" => Ok(Selector::Bca),
-            "oracle" => Ok(Selector::Oracle),
-            _ => {
-                if let Some(k) = s.strip_prefix("nested-cv-") {
-                    Ok(Selector::NestedCv(count(k, 1)?))
-                } else if let Some(m) = s.strip_prefix("cv-") {
-                    match count(m, 2)? {
-                        2 => Ok(Selector::Cv2),
-                        m => Ok(Selector::CvFold(m)),
-                    }
-                } else if let Some(k) = s.strip_prefix("rrs-") {
-                    Ok(Selector::Rrs(count(k, 1)?))
-                } else {
-                    Err(Error::Name(crate::names::UnknownName {
-                        what: "selector",
-                        got: s.to_string(),
-                        expected: &[
-                            "one-split",
-                            "bca",
-                            "cv-M (M >= 2)",
-                            "nested-cv-K (K >= 1)",
-                            "rrs-K (K >= 1)",
-                            "oracle",
-                        ],
-                    }))
-                }
-            }
+            return Ok(Selector { method, n });
         }
+        Err(Error::Name(crate::names::UnknownName {
+            what: "selector",
+            got: s.to_string(),
+            expected: &SYNTAX,
+        }))
     }
 }
 
@@ -166,95 +298,6 @@ pub struct Choice {
 }
 
 impl Selector {
-    /// How many RRS splits the selector averages over (`None`: it uses no choice among
-    /// splits: `cv-M`, `oracle`). `one-split`, `bca` and `cv-2` use one.
-    pub fn rrs_splits_used(self) -> Option<usize> {
-        match self {
-            Selector::OneSplit | Selector::Bca | Selector::Cv2 => Some(1),
-            Selector::NestedCv(k) | Selector::Rrs(k) => Some(k),
-            Selector::CvFold(_) | Selector::Oracle => None,
-        }
-    }
-
-    /// Whether the selector needs the swap of each split it uses.
-    pub fn needs_swaps(self) -> bool {
-        matches!(self, Selector::Cv2 | Selector::NestedCv(_))
-    }
-
-    /// The evaluations the selector reads, for its default splits `0..K`. The pipeline
-    /// rejects a selector whose evaluations its file does not build. `bca` reads the
-    /// bootstrap of split 0 (its policy is trained on `train_0`).
-    pub fn required(self) -> Vec<Evaluation> {
-        match self {
-            Selector::Bca => vec![Evaluation::BcaSplit(0)],
-            Selector::CvFold(m) => (0..m).map(|j| Evaluation::Fold { m, j }).collect(),
-            Selector::Oracle => vec![Evaluation::TrueValue],
-            _ => {
-                let k = self.rrs_splits_used().unwrap_or(0);
-                let mut v: Vec<Evaluation> = (0..k).map(Evaluation::Split).collect();
-                if self.needs_swaps() {
-                    v.extend((0..k).map(Evaluation::Swap));
-                }
-                v
-            }
-        }
-    }
-
-    /// Errors naming the first evaluation the table lacks.
-    pub fn check(self, table: &ScoreTable) -> Result<()> {
-        if table.rows.is_empty() {
-            return Err(Error::Data("the score table has no AH pairs".into()));
-        }
-        match table.first_missing(&self.required()) {
-            None => Ok(()),
-            Some((e, ah)) => Err(Error::Data(format!(
-                "selector `{self}` needs the {e}, which AH pair `{ah}` lacks"
-            ))),
-        }
-    }
-
-    /// The selection score of one row on the given RRS evaluations (ignored by selectors
-    /// that use none). NaN when an evaluation is missing or NaN.
-    pub fn score_with(self, row: &AhScores, set: &SplitSet) -> f64 {
-        let get = |e| row.get(e).unwrap_or(f64::NAN);
-        let mean = |xs: &mut dyn Iterator<Item = f64>| {
-            let (mut sum, mut n) = (0.0, 0usize);
-            for x in xs {
-                sum += x;
-                n += 1;
-            }
-            if n == 0 { f64::NAN } else { sum / n as f64 }
-        };
-        let pair = |k| (get(Evaluation::Split(k)) + get(Evaluation::Swap(k))) / 2.0;
-        match (self, set) {
-            (Selector::Bca, SplitSet::Splits(ks)) => {
-                mean(&mut ks.iter().map(|&k| get(Evaluation::BcaSplit(k))))
-            }
-            (Selector::Bca, SplitSet::Halves(es)) => mean(&mut es.iter().map(|e| match e {
-                Evaluation::Split(k) => get(Evaluation::BcaSplit(*k)),
-                Evaluation::Swap(k) => get(Evaluation::BcaSwap(*k)),
-                _ => f64::NAN,
-            })),
-            (Selector::Oracle, _) => get(Evaluation::TrueValue),
-            (Selector::CvFold(m), _) => mean(&mut (0..m).map(|j| get(Evaluation::Fold { m, j }))),
-            (Selector::OneSplit | Selector::Rrs(_), SplitSet::Splits(ks)) => {
-                mean(&mut ks.iter().map(|&k| get(Evaluation::Split(k))))
-            }
-            (Selector::OneSplit | Selector::Rrs(_), SplitSet::Halves(es)) => {
-                mean(&mut es.iter().map(|&e| get(e)))
-            }
-            (Selector::Cv2 | Selector::NestedCv(_), SplitSet::Splits(ks)) => {
-                mean(&mut ks.iter().map(|&k| pair(k)))
-            }
-            (Selector::Cv2 | Selector::NestedCv(_), SplitSet::Halves(es)) => {
-                mean(&mut es.iter().map(|e| match e {
-                    Evaluation::Split(k) | Evaluation::Swap(k) => pair(*k),
-                    _ => f64::NAN,
-                }))
-            }
-        }
-    }
-
     /// The default splits: `0..K` for selectors that use `K` RRS splits, else none.
     pub fn default_splits(self) -> SplitSet {
         SplitSet::Splits((0..self.rrs_splits_used().unwrap_or(0)).collect())
@@ -360,6 +403,10 @@ pub(crate) mod tests {
         }
     }
 
+    pub(crate) fn sel(s: &str) -> Selector {
+        s.parse().unwrap()
+    }
+
     fn rng() -> rand_chacha::ChaCha20Rng {
         rand::SeedableRng::seed_from_u64(0)
     }
@@ -386,8 +433,8 @@ pub(crate) mod tests {
         ] {
             assert_eq!(s.parse::<Selector>().unwrap().to_string(), s);
         }
-        assert_eq!("cv-5".parse::<Selector>().unwrap(), Selector::CvFold(5));
-        assert_eq!("cv-2".parse::<Selector>().unwrap(), Selector::Cv2);
+        assert_eq!("cv-5".parse::<Selector>().unwrap(), sel("cv-5"));
+        assert_eq!("cv-2".parse::<Selector>().unwrap(), sel("cv-2"));
         for s in [
             "cv-1",
             "rrs-0",
@@ -399,17 +446,14 @@ pub(crate) mod tests {
         ] {
             assert!(s.parse::<Selector>().is_err(), "{s}");
         }
-        assert_eq!(Selector::Rrs(5).rrs_needed(), 5);
-        assert_eq!(Selector::Cv2.rrs_needed(), 1);
-        assert!(Selector::Cv2.needs_swaps() && !Selector::Rrs(2).needs_swaps());
-        assert_eq!(Selector::CvFold(5).folds_needed(), Some(5));
-        assert_eq!(Selector::Cv2.folds_needed(), None);
-        let j = serde_json::to_string(&Selector::Rrs(5)).unwrap();
+        assert_eq!(sel("rrs-5").rrs_needed(), 5);
+        assert_eq!(sel("cv-2").rrs_needed(), 1);
+        assert!(sel("cv-2").needs_swaps() && !sel("rrs-2").needs_swaps());
+        assert_eq!(sel("cv-5").folds_needed(), Some(5));
+        assert_eq!(sel("cv-2").folds_needed(), None);
+        let j = serde_json::to_string(&sel("rrs-5")).unwrap();
         assert_eq!(j, "\"rrs-5\"");
-        assert_eq!(
-            serde_json::from_str::<Selector>(&j).unwrap(),
-            Selector::Rrs(5)
-        );
+        assert_eq!(serde_json::from_str::<Selector>(&j).unwrap(), sel("rrs-5"));
     }
 
     #[test]
@@ -440,19 +484,19 @@ pub(crate) mod tests {
         let mut seen = std::collections::BTreeSet::new();
         for seed in 0..40 {
             let mut r: rand_chacha::ChaCha20Rng = rand::SeedableRng::seed_from_u64(seed);
-            let c = Selector::Bca.select(&t, &mut r).unwrap();
+            let c = sel("bca").select(&t, &mut r).unwrap();
             assert_eq!(c.tied, 2);
             // The same stream picks the same pair whatever the row order.
             let mut rev = t.clone();
             rev.rows.reverse();
             let mut r2: rand_chacha::ChaCha20Rng = rand::SeedableRng::seed_from_u64(seed);
-            assert_eq!(Selector::Bca.select(&rev, &mut r2).unwrap(), c);
+            assert_eq!(sel("bca").select(&rev, &mut r2).unwrap(), c);
             seen.insert(c.ah.0);
         }
         assert_eq!(seen.into_iter().collect::<Vec<_>>(), ["a", "d"]);
         // No tie: no draw is consumed.
         let mut r: rand_chacha::ChaCha20Rng = rand::SeedableRng::seed_from_u64(1);
-        let c = Selector::Rrs(3).select(&t, &mut r).unwrap();
+        let c = sel("rrs-3").select(&t, &mut r).unwrap();
         assert_eq!((c.ah.0.as_str(), c.tied), ("c", 1));
         let mut fresh: rand_chacha::ChaCha20Rng = rand::SeedableRng::seed_from_u64(1);
         assert_eq!(
@@ -464,16 +508,16 @@ pub(crate) mod tests {
     #[test]
     fn missing_evaluations_are_rejected() {
         let t = table();
-        let err = Selector::Rrs(5).check(&t).unwrap_err().to_string();
+        let err = sel("rrs-5").check(&t).unwrap_err().to_string();
         assert!(err.contains("rrs split 3"), "{err}");
-        assert!(Selector::CvFold(3).select(&t, &mut rng()).is_err());
-        assert!(Selector::NestedCv(4).select(&t, &mut rng()).is_err());
+        assert!(sel("cv-3").select(&t, &mut rng()).is_err());
+        assert!(sel("nested-cv-4").select(&t, &mut rng()).is_err());
         let mut t = t;
         t.rows[0].swaps.clear();
-        assert!(Selector::Cv2.select(&t, &mut rng()).is_err());
-        assert!(Selector::Rrs(3).select(&t, &mut rng()).is_ok());
+        assert!(sel("cv-2").select(&t, &mut rng()).is_err());
+        assert!(sel("rrs-3").select(&t, &mut rng()).is_ok());
         assert_eq!(
-            Selector::NestedCv(2).required(),
+            sel("nested-cv-2").required(),
             vec![
                 Evaluation::Split(0),
                 Evaluation::Split(1),
@@ -489,9 +533,9 @@ pub(crate) mod tests {
         for r in &mut t.rows {
             r.splits[0] = f64::NAN;
         }
-        assert!(Selector::OneSplit.select(&t, &mut rng()).is_err());
+        assert!(sel("one-split").select(&t, &mut rng()).is_err());
         t.rows[2].splits[0] = -100.0; // b
-        assert_eq!(Selector::OneSplit.select(&t, &mut rng()).unwrap().ah.0, "b");
+        assert_eq!(sel("one-split").select(&t, &mut rng()).unwrap().ah.0, "b");
         // Row order does not matter.
         let mut r = table();
         r.rows.reverse();

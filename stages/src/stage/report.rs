@@ -531,7 +531,7 @@ fn heatmap_csv(p: &ReportParams, reps: &Reps) -> Result<String, StageError> {
             let name = format!("heatmap rrs-{k}");
             let Ok(m) = draws(
                 table,
-                Selector::Rrs(k),
+                Selector::ssr(k),
                 p.pool,
                 None,
                 p.draws,
@@ -585,11 +585,11 @@ fn paired(p: &ReportParams, summaries: &[Vec<Option<DrawSummary>>]) -> Vec<Paire
         return out;
     }
     for (i, &m) in p.selectors.iter().enumerate() {
-        if !matches!(m, Selector::Rrs(_)) {
+        if !m.is_ssr() {
             continue;
         }
         for (j, &b) in p.selectors.iter().enumerate() {
-            if i == j || b == Selector::Oracle {
+            if i == j || b.needs_truth() {
                 continue;
             }
             let d: Option<Vec<f64>> = summaries[i]
@@ -677,7 +677,7 @@ fn summary_md(
             (Some(o), Some(v)) => format!("{:.4}", o - v),
             _ => "-".into(),
         };
-        let (kt, sr) = if first.oracle.is_some() && s != Selector::Oracle {
+        let (kt, sr) = if first.oracle.is_some() && !s.needs_truth() {
             let sc = s.scores(table);
             (
                 fmt3(kendall_tau_b(&sc, &truths)),

@@ -1,0 +1,43 @@
+//! The selection procedures, one file each, and the one list of them ([`METHODS`]).
+//!
+//! Adding a selector: write `<name>.rs` with a unit struct implementing
+//! [`super::Method`] (its name, what it reads, how it scores a row) and add it to
+//! [`METHODS`]. Validation, planning, the select stage, the figure procedure, the
+//! report and the error message that lists the selectors all read it from there
+//! (`dummy.rs`, compiled in tests only, is the proof).
+
+mod bca;
+mod cv2;
+mod cv_fold;
+#[cfg(test)]
+pub(crate) mod dummy;
+mod nested_cv;
+mod one_split;
+mod oracle;
+mod rrs;
+
+use super::selector::Method;
+
+/// Every selector, in the order the paper's table has them (which is the order a name is
+/// tried when parsing: exact names come before the counted family they would also fit).
+pub(crate) static METHODS: &[&dyn Method] = &[
+    &one_split::OneSplit,
+    &bca::Bca,
+    &cv2::Cv2,
+    &cv_fold::CvFold,
+    &nested_cv::NestedCv,
+    &rrs::Rrs,
+    &oracle::Oracle,
+    #[cfg(test)]
+    &dummy::Dummy,
+];
+
+/// Mean of the finite-or-not values (NaN in, NaN out); NaN when there are none.
+pub(crate) fn mean(xs: impl Iterator<Item = f64>) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for x in xs {
+        sum += x;
+        n += 1;
+    }
+    if n == 0 { f64::NAN } else { sum / n as f64 }
+}
