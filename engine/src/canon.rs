@@ -86,45 +86,85 @@ mod tests {
         assert_eq!(to_bytes(&json!(-0.0)), to_bytes(&json!(0.0)));
     }
 
-    /// Small deterministic generator of nested values, so the property below runs over many
-    /// shapes without a proptest dependency.
-    fn value(seed: &mut u64, depth: u32) -> Value {
-        *seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        let r = *seed >> 33;
-        match (r % 7, depth) {
-            (0, _) => Value::Null,
-            (1, _) => json!(r.is_multiple_of(2)),
-            (2, _) => json!((r % 1000) as i64 - 500),
-            (3, _) => json!((r % 1000) as f64 / 7.0),
-            (4, _) => json!(format!("s{}", r % 50)),
-            (5, d) if d < 3 => Value::Array((0..r % 4).map(|_| value(seed, d + 1)).collect()),
-            (_, d) if d < 3 => Value::Object(
-                (0..r % 4)
-                    .map(|i| (format!("k{}", (r + i) % 9), value(seed, d + 1)))
-                    .collect(),
-            ),
-            _ => json!(r),
-        }
+    use proptest::prelude::*;
+
+    /// Nested JSON values of every kind, floats included (finite: JSON has no others).
+    fn value() -> impl Strategy<Value = Value> {
+        let leaf = prop_oneof![
+            Just(Value::Null),
+            any::<bool>().prop_map(Value::from),
+            any::<i64>().prop_map(Value::from),
+            any::<u64>().prop_map(Value::from),
+            (-1e6f64..1e6).prop_map(Value::from),
+            // Tag letters: a string that spells another value's encoding is the
+            // collision an unprefixed encoding would have.
+            "[snt]{0,3}".prop_map(Value::from),
+        ];
+        leaf.prop_recursive(3, 24, 4, |inner| {
+            prop_oneof![
+                prop::collection::vec(inner.clone(), 0..4).prop_map(Value::Array),
+                prop::collection::btree_map("[sn]{1,2}", inner, 0..4)
+                    .prop_map(|m| Value::Object(m.into_iter().collect())),
+            ]
+        })
     }
 
-    #[test]
-    fn encoding_is_injective_on_generated_values_and_survives_json_round_trip() {
-        let mut seen = std::collections::HashMap::new();
-        let mut seed = 42;
-        for _ in 0..3000 {
-            let v = value(&mut seed, 0);
-            let bytes = to_bytes(&v);
-            let back: Value = serde_json::from_str(&serde_json::to_string(&v).unwrap()).unwrap();
-            assert_eq!(
-                to_bytes(&back),
-                bytes,
-                "round trip changed the encoding of {v}"
-            );
-            if let Some(prev) = seen.insert(bytes, v.clone()) {
-                assert_eq!(prev, v, "two values share an encoding");
+    /// Arrays of a few very short strings of tag letters: few enough that a case draws
+    /// pairs like `["n", "st"]` and `["ns", "t"]`, which only the length prefixes tell
+    /// apart.
+    fn short_strings() -> impl Strategy<Value = Value> {
+        prop::collection::vec("[snt]{0,2}", 0..3).prop_map(|v| Value::from(v))
+    }
+
+    /// A map's keys written in the given order, as text (what a YAML file or a struct's
+    /// serialisation hands over).
+    fn object_text(pairs: &[(String, Value)]) -> String {
+        let fields: Vec<String> = pairs
+            .iter()
+            .map(|(k, v)| format!("{}:{v}", Value::from(k.as_str())))
+            .collect();
+        format!("{{{}}}", fields.join(","))
+    }
+
+    proptest! {
+        /// Writing a value as JSON and reading it back keeps its encoding (floats
+        /// round-trip exactly), and distinct values never share an encoding (up to -0.0,
+        /// which keys treat as 0.0). Many small values per case, over small alphabets, so
+        /// near-collisions (`["ab"]` and `["a", "b"]`) are common.
+        #[test]
+        fn encoding_survives_json_and_is_injective(
+            vs in prop::collection::vec(prop_oneof![value(), short_strings()], 2..60)
+        ) {
+            let mut seen = std::collections::HashMap::new();
+            for v in vs {
+                let text = v.to_string();
+                let back: Value = serde_json::from_str(&text).unwrap();
+                prop_assert_eq!(to_bytes(&back), to_bytes(&v));
+                let plain = text.replace("-0.0", "0.0");
+                if let Some(prev) = seen.insert(to_bytes(&v), plain.clone()) {
+                    prop_assert_eq!(prev, plain, "two values share an encoding");
+                }
             }
+        }
+
+        /// A fingerprint's key does not depend on the order its parameters' keys were
+        /// written in.
+        #[test]
+        fn fingerprints_ignore_map_order(
+            pairs in prop::collection::btree_map("[a-h]{1,3}", value(), 0..6),
+            seed in any::<u64>(),
+        ) {
+            let mut pairs: Vec<(String, Value)> = pairs.into_iter().collect();
+            let forward: Value = serde_json::from_str(&object_text(&pairs)).unwrap();
+            // A seeded shuffle of the same pairs.
+            let mut s = seed;
+            for i in (1..pairs.len()).rev() {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                pairs.swap(i, (s >> 33) as usize % (i + 1));
+            }
+            let shuffled: Value = serde_json::from_str(&object_text(&pairs)).unwrap();
+            let key = |v: Value| crate::Fingerprint::new("k", "1", v, vec![]).key();
+            prop_assert_eq!(key(forward), key(shuffled));
         }
     }
 }

@@ -3,15 +3,21 @@
 use std::path::PathBuf;
 
 /// `../shared/reference/ssr-data/` next to the checkout, or `None` (with a line saying the
-/// test skipped) on a user's fresh clone that has no `shared/`.
+/// test skipped) on a user's fresh clone that has no `shared/`. With `FLOW_REQUIRE_DATA`
+/// set (CI), a missing folder fails the test instead.
 pub(crate) fn ssr_data(test: &str) -> Option<PathBuf> {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/reference/ssr-data");
     if dir.is_dir() {
-        Some(dir)
-    } else {
-        println!("skipped {test}: {} is absent", dir.display());
-        None
+        return Some(dir);
     }
+    // CI has the folder: there a missing one is a broken set-up, never a skip.
+    assert!(
+        std::env::var_os("FLOW_REQUIRE_DATA").is_none(),
+        "{test}: {} is absent and FLOW_REQUIRE_DATA is set",
+        dir.display()
+    );
+    println!("skipped {test}: {} is absent", dir.display());
+    None
 }
 
 /// A Sepsis-POMDP dataset of the given steps, trajectory ids 0, 1, ...

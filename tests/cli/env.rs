@@ -19,7 +19,8 @@ fn shipped(test: &str) -> Option<PathBuf> {
     if dir.is_dir() {
         Some(dir)
     } else {
-        println!("skipped {test}: {} is absent", dir.display());
+        crate::util::skip_without_data(&dir);
+        println!("skipped {test}");
         None
     }
 }

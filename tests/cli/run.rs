@@ -474,11 +474,13 @@ fn ctrl_c_stops_cleanly_and_the_next_run_resumes() {
     assert!(status.success());
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    if out.status.code() == Some(0) {
-        println!("skipped: the run finished before Ctrl-C arrived");
-        return;
-    }
-    assert_eq!(out.status.code(), Some(130), "{err}");
+    // `longer()` takes seconds: a run that exits 0 finished before Ctrl-C arrived, and
+    // the test would check nothing.
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "the run must be interrupted, not finish first: {err}"
+    );
     assert!(err.contains("interrupt"), "{err}");
     let interrupted = run_json(sb.path(), "longer");
     assert_eq!(interrupted["interrupted"], true);
@@ -497,7 +499,7 @@ fn the_authors_sepsis_file_runs_end_to_end_with_every_selector() {
     let data = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/reference/ssr-data/marginalized_sepsis_1000_w_noise_05.csv");
     if !data.is_file() {
-        println!("skipped: {} is absent", data.display());
+        crate::util::skip_without_data(&data);
         return;
     }
     let sb = Sandbox::new();

@@ -298,10 +298,12 @@ fn a_killed_run_leaves_no_result_file_of_an_older_plan() {
         std::thread::sleep(Duration::from_millis(10));
     }
     std::thread::sleep(Duration::from_millis(300));
-    if child.try_wait().unwrap().is_some() {
-        println!("skipped: the run finished before it could be killed");
-        return;
-    }
+    // `longer()` takes seconds: a run that is already over was not killed, and the test
+    // would check nothing.
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run finished before it could be killed: make `longer()` longer"
+    );
     child.kill().unwrap(); // SIGKILL: no code of flow runs after this
     child.wait().unwrap();
     assert_eq!(names(&sb.path().join("results/longer")), vec!["run.json"]);

@@ -86,3 +86,14 @@ pub fn tamper(
     )
     .unwrap();
 }
+
+/// Says that a test needing `../shared/` (absent on a user's fresh clone) is skipped, or,
+/// with `FLOW_REQUIRE_DATA` set (CI, where the folder is always there), fails it.
+pub fn skip_without_data(missing: &Path) {
+    assert!(
+        std::env::var_os("FLOW_REQUIRE_DATA").is_none(),
+        "{} is absent and FLOW_REQUIRE_DATA is set",
+        missing.display()
+    );
+    println!("skipped: {} is absent", missing.display());
+}
