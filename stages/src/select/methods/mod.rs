@@ -41,3 +41,34 @@ pub(crate) fn mean(xs: impl Iterator<Item = f64>) -> f64 {
     }
     if n == 0 { f64::NAN } else { sum / n as f64 }
 }
+
+#[cfg(test)]
+mod tests {
+    /// The README's table of selectors lists exactly the shipped ones, as users write
+    /// them (`rrs-K`), in this list's order.
+    #[test]
+    fn the_readme_lists_every_selector() {
+        let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
+            .unwrap();
+        let table = readme
+            .split("**Selectors.**")
+            .nth(1)
+            .expect("a Selectors section");
+        let listed: Vec<&str> = table
+            .lines()
+            .skip_while(|l| !l.starts_with('|'))
+            .take_while(|l| l.starts_with('|'))
+            .skip(2)
+            .filter_map(|l| l.split('`').nth(1))
+            .collect();
+        let shipped: Vec<String> = super::METHODS
+            .iter()
+            .filter(|m| m.stem() != super::Method::stem(&super::dummy::Dummy))
+            .map(|m| match m.count() {
+                Some(c) => format!("{}-{}", m.stem(), c.letter),
+                None => m.stem().to_string(),
+            })
+            .collect();
+        assert_eq!(listed, shipped);
+    }
+}
