@@ -51,7 +51,9 @@ impl TaskKind for SubsetStage {
             (SplitArtifact::Rrs { train, .. }, SubsetParams::Train) => train.clone(),
             (SplitArtifact::Rrs { valid, .. }, SubsetParams::Valid) => valid.clone(),
             (SplitArtifact::Cv { folds }, SubsetParams::Fold { fold }) => {
-                folds.get(fold).cloned().unwrap_or_default()
+                folds.get(fold).cloned().ok_or_else(|| {
+                    StageError::msg(format!("fold {fold} of a {}-fold partition", folds.len()))
+                })?
             }
             (SplitArtifact::Cv { folds }, SubsetParams::Complement { fold }) => {
                 let mut v: Vec<u32> = folds
