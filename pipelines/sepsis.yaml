@@ -1,5 +1,5 @@
 # The embedded default: Sepsis-POMDP, 1000 behaviour trajectories, 36 AH pairs over seven
-# algorithms, every selection method of the paper. From a cold cache it runs in a few
+# algorithms, every selection method of the paper. From a cold cache it runs in one to two
 # minutes on 2 cores; a second run reads everything from the cache.
 name: sepsis-pomdp-1000
 seed: 7

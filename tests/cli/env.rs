@@ -19,7 +19,7 @@ fn shipped(test: &str) -> Option<PathBuf> {
     if dir.is_dir() {
         Some(dir)
     } else {
-        crate::util::skip_without_data(&dir);
+        super::util::skip_without_data(&dir);
         println!("skipped {test}");
         None
     }

@@ -499,7 +499,7 @@ fn the_authors_sepsis_file_runs_end_to_end_with_every_selector() {
     let data = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/reference/ssr-data/marginalized_sepsis_1000_w_noise_05.csv");
     if !data.is_file() {
-        crate::util::skip_without_data(&data);
+        super::util::skip_without_data(&data);
         return;
     }
     let sb = Sandbox::new();
