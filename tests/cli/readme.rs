@@ -16,8 +16,8 @@ fn cells(row: &str) -> Vec<String> {
 
 #[test]
 fn the_readme_lists_every_column_of_the_summary_and_no_other() {
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md"))
-        .unwrap();
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
     let table = readme
         .split("| column | meaning |")
         .nth(1)

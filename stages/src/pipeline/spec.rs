@@ -125,23 +125,23 @@ pub struct BehaviorSpec {
     /// `behavior` (epsilon-noised optimal, marginalised for the POMDP) or `uniform`.
     #[serde(default = "default_behavior")]
     pub policy: String,
-    /// Noise mixed into the optimal policy.
-    #[serde(default = "default_epsilon")]
-    pub epsilon: f64,
+    /// Noise mixed into the optimal policy (`behavior` only; 0.05 when left out).
+    #[serde(default)]
+    pub epsilon: Option<f64>,
 }
 
 fn default_behavior() -> String {
     "behavior".into()
 }
-fn default_epsilon() -> f64 {
-    0.05
-}
+/// The behaviour policy's noise when the file leaves it out. A uniform policy has none,
+/// but its dataset task has always been keyed with this value, so it keeps it.
+pub(crate) const DEFAULT_EPSILON: f64 = 0.05;
 
 impl Default for BehaviorSpec {
     fn default() -> Self {
         BehaviorSpec {
             policy: default_behavior(),
-            epsilon: default_epsilon(),
+            epsilon: None,
         }
     }
 }

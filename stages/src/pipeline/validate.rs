@@ -173,7 +173,14 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                     .parse::<BehaviorPolicy>()
                     .map_err(|e| err("dataset.behavior.policy", e.to_string()))?,
             };
-            if !(0.0..=1.0).contains(&b.epsilon) {
+            if policy == BehaviorPolicy::Uniform && b.epsilon.is_some() {
+                return Err(err(
+                    "dataset.behavior.epsilon",
+                    "the uniform policy has no noise to set: remove `epsilon` (it goes with `policy: behavior`)".into(),
+                ));
+            }
+            let epsilon = b.epsilon.unwrap_or(super::spec::DEFAULT_EPSILON);
+            if !(0.0..=1.0).contains(&epsilon) {
                 return Err(err("dataset.behavior.epsilon", "must be in [0, 1]".into()));
             }
             if let Some(k) = d.optimal_episodes {
@@ -202,7 +209,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                     domain,
                     trajectories: n,
                     policy,
-                    epsilon: b.epsilon,
+                    epsilon,
                     optimal_episodes: d.optimal_episodes,
                 },
             )
@@ -680,5 +687,32 @@ truth: exact
         bad(("seed: 7", "seed: 7\ncolour: red"), 3, "colour");
         bad(("env: sepsis-pomdp", "env: atari"), 4, "unknown env");
         bad(("truth: exact", "truth: {rolouts: 3}"), 18, "rolouts");
+    }
+
+    /// Epsilon means nothing for the uniform policy, and would silently move its data
+    /// (it is part of the dataset's key): refused where it is written. Left out, the key
+    /// is the one it always was.
+    #[test]
+    fn epsilon_goes_with_the_behaviour_policy_only() {
+        let uniform = GOOD.replace(
+            "{policy: behavior, epsilon: 0.05}",
+            "{policy: uniform, epsilon: 0.3}",
+        );
+        let (_d, p) = write(&uniform);
+        let e = load(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("dataset.behavior.epsilon") && e.contains("uniform"),
+            "{e}"
+        );
+        assert!(e.contains(":6:"), "located at its line: {e}");
+        let plain = GOOD.replace("{policy: behavior, epsilon: 0.05}", "{policy: uniform}");
+        let (_d, p) = write(&plain);
+        let pl = load(&p).unwrap();
+        let Source::Simulated { epsilon, .. } = pl.source else {
+            panic!("simulated")
+        };
+        assert_eq!(epsilon, 0.05);
+        let (_d, p) = write(&GOOD.replace("epsilon: 0.05}", "epsilon: 1.5}"));
+        assert!(load(&p).unwrap_err().to_string().contains("[0, 1]"));
     }
 }

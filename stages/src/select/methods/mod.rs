@@ -48,8 +48,8 @@ mod tests {
     /// them (`rrs-K`), in this list's order.
     #[test]
     fn the_readme_lists_every_selector() {
-        let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
-            .unwrap();
+        let readme =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md")).unwrap();
         let table = readme
             .split("**Selectors.**")
             .nth(1)
