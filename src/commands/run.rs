@@ -20,6 +20,8 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     phase.done("load");
     let expanded = pipeline.expand().map_err(|e| Failure::Other(e.into()))?;
     phase.done("expand");
+    let out_dir = a.out.join(&pipeline.name);
+    ResultsDir::check(&out_dir, &expanded.report)?;
 
     // Only now, with every input checked, is the cache touched.
     let cache =
@@ -31,7 +33,6 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
         .begin_run(&flow_cache::Owner::current(), &plan_keys)
         .map_err(anyhow::Error::from)?;
     phase.done("open cache and begin run");
-    let out_dir = a.out.join(&pipeline.name);
     let results = ResultsDir::prepare(&out_dir, &expanded.report)?;
     let cancel = Arc::new(AtomicBool::new(false));
     let slurm = a.executor.executor.or(pipeline.executor.kind)
@@ -176,28 +177,42 @@ struct ResultsDir {
 }
 
 impl ResultsDir {
-    fn prepare(dir: &Path, report: &flow_engine::TaskKey) -> anyhow::Result<ResultsDir> {
-        let name = dir
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let previous = dir.with_file_name(format!("{name}.previous"));
+    /// Refuses, before anything is written, a results folder flow may not take: one that
+    /// holds files but no `run.json` of flow's, or an older plan's folder whose
+    /// `.previous` (which moving it aside would delete) is not flow's either. flow never
+    /// moves or deletes a folder it did not write.
+    fn check(dir: &Path, report: &flow_engine::TaskKey) -> Result<(), Failure> {
         if dir.is_dir() {
-            let theirs = std::fs::read(dir.join("run.json"))
-                .ok()
-                .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-                .and_then(|v| v["report"].as_str().map(str::to_string));
-            let mut others = false;
+            let theirs = flow_report_key(dir);
+            if theirs.is_none() && !holds_only_leftovers(dir) {
+                return Err(not_flows(dir));
+            }
+            let previous = previous_of(dir);
+            if theirs.as_deref() != Some(report.to_hex().as_str())
+                && has_results(dir)
+                && previous.is_dir()
+                && flow_report_key(&previous).is_none()
+                && !holds_only_leftovers(&previous)
+            {
+                return Err(not_flows(&previous));
+            }
+        }
+        Ok(())
+    }
+
+    fn prepare(dir: &Path, report: &flow_engine::TaskKey) -> Result<ResultsDir, Failure> {
+        ResultsDir::check(dir, report)?;
+        let previous = previous_of(dir);
+        if dir.is_dir() {
+            let theirs = flow_report_key(dir);
             for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
                 let e = e.with_context(|| format!("reading {}", dir.display()))?;
                 let n = e.file_name().to_string_lossy().into_owned();
                 if n.starts_with('.') && n.contains(".tmp-") {
                     let _ = std::fs::remove_file(e.path()); // a write cut short
-                } else if n != "run.json" {
-                    others = true;
                 }
             }
-            if others && theirs.as_deref() != Some(report.to_hex().as_str()) {
+            if has_results(dir) && theirs.as_deref() != Some(report.to_hex().as_str()) {
                 if previous.exists() {
                     std::fs::remove_dir_all(&previous)
                         .with_context(|| format!("removing {}", previous.display()))?;
@@ -280,6 +295,62 @@ impl ResultsDir {
         }
         written.with_context(|| format!("writing {}", dest.display()))
     }
+}
+
+/// `results/<name>.previous`, beside `results/<name>`.
+fn previous_of(dir: &Path) -> std::path::PathBuf {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    dir.with_file_name(format!("{name}.previous"))
+}
+
+/// The report key that the `run.json` in `dir` names, if flow wrote it: a regular file
+/// holding a JSON object with a `status` and a 64-digit hexadecimal `report`.
+pub(super) fn flow_report_key(dir: &Path) -> Option<String> {
+    let path = dir.join("run.json");
+    if !std::fs::symlink_metadata(&path).is_ok_and(|m| m.is_file()) {
+        return None;
+    }
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).ok()?).ok()?;
+    v["status"].as_str()?;
+    let report = v["report"].as_str()?;
+    (report.len() == 64 && report.bytes().all(|b| b.is_ascii_hexdigit()))
+        .then(|| report.to_string())
+}
+
+/// Whether `dir` holds anything besides `run.json` and flow's temporary files.
+fn has_results(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|entries| {
+        entries.flatten().any(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n != "run.json" && !(n.starts_with('.') && n.contains(".tmp-"))
+        })
+    })
+}
+
+/// Whether `dir` is empty but for what a flow killed while writing its first `run.json`
+/// leaves (`.run.json.tmp-PID`).
+fn holds_only_leftovers(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|entries| {
+        entries.flatten().all(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n.strip_prefix(".run.json.tmp-")
+                .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+                && e.file_type().is_ok_and(|t| t.is_file())
+        })
+    })
+}
+
+/// The refusal to take a folder flow did not write.
+fn not_flows(dir: &Path) -> Failure {
+    Failure::BadInput(format!(
+        "error: {} exists and was not written by flow (it holds no run.json of flow's); \
+         flow never moves or deletes a folder it did not write: move it away, or pick \
+         another --out or pipeline `name`",
+        dir.display()
+    ))
 }
 
 /// First Ctrl-C: stop starting tasks, let running ones finish and record. Second: leave now

@@ -8,6 +8,7 @@ mod env;
 mod figure;
 mod output;
 mod pipelines;
+mod reliability;
 mod report;
 mod run;
 mod safety;
