@@ -23,13 +23,35 @@ pub fn report(a: ReportArgs) -> Outcome {
         .iter()
         .map(|p| load_pipeline(p))
         .collect::<Result<Vec<_>, _>>()?;
+    for (i, p) in pipelines.iter().enumerate() {
+        if let Some(q) = pipelines[..i].iter().find(|q| q.name == p.name) {
+            return Err(Failure::BadInput(format!(
+                "error: {} and {} both name their pipeline `{}`, so both reports would go to \
+                 {}: give one of them another `name`",
+                q.file.display(),
+                p.file.display(),
+                p.name,
+                a.out.join(&p.name).display()
+            )));
+        }
+        if pipelines.len() > 1 && p.name == COMBINED {
+            return Err(Failure::BadInput(format!(
+                "error: {}: pipeline `{COMBINED}` would share {} with the combined report of \
+                 the pipelines given: give it another `name`",
+                p.file.display(),
+                a.out.join(COMBINED).display()
+            )));
+        }
+    }
     let Some(cache) = open_existing_cache(&a.cache.cache)? else {
         return Err(Failure::BadInput(format!(
             "error: no cache at {}: run `flow run` on the pipeline first",
             a.cache.cache.display()
         )));
     };
+    // Every folder is checked before any is written.
     let mut inputs = Vec::new();
+    let mut targets = Vec::new();
     for p in &pipelines {
         let expanded = p.expand().map_err(|e| Failure::Other(e.into()))?;
         let Some(files) = report_files(&cache, &expanded.report)? else {
@@ -41,11 +63,23 @@ pub fn report(a: ReportArgs) -> Outcome {
                 p.file.display()
             )));
         };
-        inputs.push(input(p, files));
+        let dir = a.out.join(&p.name);
+        let target = super::run::report_target(&dir, &expanded.report, &p.file, &a.out)?;
+        inputs.push(input(p, files.clone()));
+        targets.push((dir, expanded.report, target, files));
     }
-    for i in &inputs {
-        let dir = write_pipeline_report(&a.out, i)?;
-        outln!("report in {}", dir.join("index.html").display());
+    for (i, (dir, key, target, files)) in inputs.iter().zip(&targets) {
+        let draw = || write_pipeline_report(&a.out, i).map(drop);
+        match target {
+            super::run::ReportTarget::Own => draw()?,
+            super::run::ReportTarget::Fresh => {
+                super::run::write_for_report(dir, key, files, draw)?;
+            }
+        }
+        outln!(
+            "report in {}",
+            dir.join("report").join("index.html").display()
+        );
     }
     if inputs.len() > 1 {
         let links: Vec<(String, String)> = inputs

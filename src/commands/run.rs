@@ -174,6 +174,8 @@ struct ResultsDir {
     report: flow_engine::TaskKey,
     /// Where an older plan's files are, if anywhere.
     previous: Option<std::path::PathBuf>,
+    /// Written by `flow report`, which ran no task: `run.json` says so and has no counts.
+    by_report: bool,
 }
 
 impl ResultsDir {
@@ -228,6 +230,7 @@ impl ResultsDir {
             dir: dir.to_path_buf(),
             report: *report,
             previous: previous.is_dir().then_some(previous),
+            by_report: false,
         };
         results.write_run_json(&RunSummary::default(), Status::Running, None)?;
         Ok(results)
@@ -267,6 +270,14 @@ impl ResultsDir {
         if let Some(p) = &self.previous {
             v["previous"] = p.display().to_string().into();
         }
+        if self.by_report
+            && let Some(m) = v.as_object_mut()
+        {
+            for k in ["tasks", "cached", "executed", "failed", "interrupted"] {
+                m.remove(k);
+            }
+            m.insert("written_by".into(), "flow report".into());
+        }
         if let Some(e) = error {
             v["error"] = e.into();
         }
@@ -295,6 +306,66 @@ impl ResultsDir {
         }
         written.with_context(|| format!("writing {}", dest.display()))
     }
+}
+
+/// What `flow report` may do with a pipeline's results folder.
+pub(super) enum ReportTarget {
+    /// Its `run.json` names this plan: only `report/` is (re)drawn.
+    Own,
+    /// Absent or empty: the whole folder is written, `run.json` too.
+    Fresh,
+}
+
+/// Where `flow report` of the plan `report` (of `file`) may draw into `dir`, or why not:
+/// every file of a results folder belongs to the plan its `run.json` names, so a folder
+/// of another plan, or one flow did not write, is refused (exit 2), never mixed.
+pub(super) fn report_target(
+    dir: &Path,
+    report: &flow_engine::TaskKey,
+    file: &Path,
+    out: &Path,
+) -> Result<ReportTarget, Failure> {
+    if !dir.exists() {
+        return Ok(ReportTarget::Fresh);
+    }
+    match flow_report_key(dir) {
+        Some(theirs) if theirs == report.to_hex() => Ok(ReportTarget::Own),
+        Some(theirs) => Err(Failure::BadInput(format!(
+            "error: {} holds the results of another plan (its run.json names report {}, \
+             {} plans report {}); flow report never mixes two plans in one folder: \
+             `flow run {} --out {}` replaces them, or pass another --out",
+            dir.display(),
+            &theirs[..12],
+            file.display(),
+            &report.to_hex()[..12],
+            file.display(),
+            out.display()
+        ))),
+        None if holds_only_leftovers(dir) => Ok(ReportTarget::Fresh),
+        None => Err(not_flows(dir)),
+    }
+}
+
+/// Writes a [`ReportTarget::Fresh`] folder for `flow report`: `run.json` first (saying
+/// the folder is being written), the report task's files, the figures (`draw`), then
+/// `run.json` complete. Like a run's, the folder always names the plan its files belong to.
+pub(super) fn write_for_report(
+    dir: &Path,
+    report: &flow_engine::TaskKey,
+    files: &ReportFiles,
+    draw: impl FnOnce() -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let results = ResultsDir {
+        dir: dir.to_path_buf(),
+        report: *report,
+        previous: None,
+        by_report: true,
+    };
+    results.write_run_json(&RunSummary::default(), Status::Running, None)?;
+    results.write_files(files)?;
+    draw()?;
+    results.write_run_json(&RunSummary::default(), Status::Complete, None)
 }
 
 /// `results/<name>.previous`, beside `results/<name>`.

@@ -87,3 +87,99 @@ fn a_folder_flow_did_not_write_is_never_moved_or_deleted() {
     ok_run(&sb, &["run", "e.yaml", "-q", "--out", "."]);
     assert!(sb.path().join("empty/summary.md").is_file());
 }
+
+/// The key of the report task of `file`: the plan a results folder's `run.json` names.
+fn report_key(sb: &Sandbox, file: &str) -> String {
+    let (json, _) = ok_run(sb, &["plan", file, "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    v["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["stage"] == "report")
+        .unwrap()["key"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
+/// Every file under `dir`, by relative path.
+fn tree(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    fn walk(root: &Path, dir: &Path, out: &mut std::collections::BTreeMap<String, Vec<u8>>) {
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            let path = e.path();
+            if path.is_dir() {
+                walk(root, &path, out);
+            } else {
+                let rel = path
+                    .strip_prefix(root)
+                    .unwrap()
+                    .to_string_lossy()
+                    .into_owned();
+                out.insert(rel, std::fs::read(&path).unwrap());
+            }
+        }
+    }
+    let mut out = std::collections::BTreeMap::new();
+    walk(dir, dir, &mut out);
+    out
+}
+
+#[test]
+fn flow_report_never_mixes_two_plans_in_one_folder() {
+    let sb = Sandbox::new();
+    sb.write("seed3.yaml", TINY);
+    sb.write("seed4.yaml", &tiny_seed(4));
+    ok_run(&sb, &["run", "seed3.yaml", "--out", "rp", "-q"]);
+    ok_run(&sb, &["run", "seed4.yaml", "--out", "rq", "-q"]);
+    let before = tree(&sb.path().join("rp"));
+    let err = refused(
+        &sb,
+        &["report", "seed4.yaml", "--out", "rp"],
+        "holds the results of another plan",
+    );
+    assert!(err.contains("flow run seed4.yaml --out rp"), "{err}");
+    assert_eq!(tree(&sb.path().join("rp")), before, "rp changed");
+
+    // Its own plan's folder gets the same report a run draws.
+    let drawn = tree(&sb.path().join("rq/tiny/report"));
+    std::fs::remove_dir_all(sb.path().join("rq/tiny/report")).unwrap();
+    ok_run(&sb, &["report", "seed4.yaml", "--out", "rq"]);
+    assert_eq!(tree(&sb.path().join("rq/tiny/report")), drawn);
+
+    // A fresh folder gets the whole results folder, with a run.json naming the plan, so a
+    // later run of another plan moves it aside whole.
+    ok_run(&sb, &["report", "seed4.yaml", "--out", "fresh"]);
+    let fresh = tree(&sb.path().join("fresh/tiny"));
+    let run = tree(&sb.path().join("rq/tiny"));
+    for (name, bytes) in &run {
+        if name != "run.json" {
+            assert_eq!(fresh.get(name), Some(bytes), "{name}");
+        }
+    }
+    let v: serde_json::Value = serde_json::from_slice(&fresh["run.json"]).unwrap();
+    assert_eq!(v["report"], report_key(&sb, "seed4.yaml").as_str(), "{v}");
+    assert_eq!(v["status"], "complete", "{v}");
+    ok_run(&sb, &["run", "seed3.yaml", "--out", "fresh", "-q"]);
+    assert_eq!(
+        tree(&sb.path().join("fresh/tiny.previous")).len(),
+        fresh.len()
+    );
+}
+
+#[test]
+fn flow_report_of_two_pipelines_of_one_name_is_refused() {
+    let sb = Sandbox::new();
+    sb.write("a.yaml", TINY);
+    sb.write("b.yaml", &tiny_seed(4));
+    let err = refused(
+        &sb,
+        &["report", "a.yaml", "b.yaml"],
+        "both name their pipeline `tiny`",
+    );
+    assert!(err.contains("a.yaml") && err.contains("b.yaml"), "{err}");
+    assert!(!sb.path().join("results").exists());
+    assert!(!sb.path().join(".flow").exists());
+    sb.write("c.yaml", &TINY.replace("name: tiny", "name: combined"));
+    refused(&sb, &["report", "a.yaml", "c.yaml"], "combined report");
+}
