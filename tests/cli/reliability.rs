@@ -183,3 +183,67 @@ fn flow_report_of_two_pipelines_of_one_name_is_refused() {
     sb.write("c.yaml", &TINY.replace("name: tiny", "name: combined"));
     refused(&sb, &["report", "a.yaml", "c.yaml"], "combined report");
 }
+
+/// [`TINY`] with one `command` pair running `cmd` (YAML-quoted by the caller).
+fn with_command(cmd: &str) -> String {
+    TINY.replace(
+        "    params: {iterations: 20}\n",
+        &format!("    params: {{iterations: 20}}\n  - algo: command\n    params: {{command: {cmd}, timeout: 10}}\n"),
+    )
+}
+
+/// Runs `flow run p.yaml` with a deadline; its exit code and stderr.
+fn run_within(sb: &Sandbox, limit: std::time::Duration) -> (Option<i32>, String) {
+    let mut child = sb
+        .cmd(&["run", "p.yaml", "-j", "1", "--keep-going"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > limit {
+            child.kill().unwrap();
+            let out = child.wait_with_output().unwrap();
+            panic!("still running after {limit:?}:\n{}", text(&out).1);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let out = child.wait_with_output().unwrap();
+    (out.status.code(), text(&out).1)
+}
+
+#[test]
+fn a_fifo_or_a_link_to_a_device_at_policy_fails_the_task() {
+    for (cmd, what) in [
+        ("'mkfifo {policy}'", "a FIFO"),
+        ("'ln -s /dev/zero {policy}'", "a symbolic link"),
+    ] {
+        let sb = Sandbox::new();
+        sb.write("p.yaml", &with_command(cmd));
+        let (code, err) = run_within(&sb, std::time::Duration::from_secs(120));
+        assert_eq!(code, Some(1), "{cmd}: {err}");
+        assert!(
+            err.contains(what) && err.contains("regular file"),
+            "{cmd}: {err}"
+        );
+        let work = sb.path().join(".flow/work");
+        let left: Vec<_> = std::fs::read_dir(&work)
+            .map(|d| d.flatten().map(|e| e.file_name()).collect())
+            .unwrap_or_default();
+        assert!(left.is_empty(), "{cmd}: work folders left: {left:?}");
+    }
+}
+
+#[test]
+fn a_commands_escape_sequences_never_reach_the_terminal() {
+    let sb = Sandbox::new();
+    sb.write(
+        "p.yaml",
+        &with_command(r#""printf '\\033]0;pwned\\007\\033[2J\\033c' >&2; exit 1""#),
+    );
+    let (code, err) = run_within(&sb, std::time::Duration::from_secs(120));
+    assert_eq!(code, Some(1), "{err}");
+    assert!(!err.contains('\x1b') && !err.contains('\x07'), "{err:?}");
+    assert!(err.contains(r"\x1b]0;pwned\x07"), "{err}");
+}

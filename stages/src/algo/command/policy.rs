@@ -55,8 +55,9 @@ pub(super) fn read_policy(
     n_obs: usize,
     n_actions: usize,
 ) -> std::result::Result<Policy, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("could not read the policy {}: {e}", path.display()))?;
+    let bytes = super::process::read_output("the policy", path, super::process::OUTPUT_MAX)?;
+    let text = String::from_utf8(bytes)
+        .map_err(|e| format!("policy {} is not valid: {e}", path.display()))?;
     let file: PolicyFile = serde_json::from_str(&text)
         .map_err(|e| format!("policy {} is not valid: {e}", path.display()))?;
     table_from_file(file, n_obs, n_actions)

@@ -261,8 +261,98 @@ fn parse_stat(s: &str) -> Option<(char, i32)> {
     Some((state, pgrp))
 }
 
+/// The most bytes flow reads of a file a command wrote (`{policy}`). The largest table a
+/// domain has (Sepsis-MDP's 1440 x 8) is under half a MiB as JSON.
+pub(super) const OUTPUT_MAX: u64 = 64 << 20;
+
+/// Reads a file the command left at `path`, at most `max` bytes, refusing anything but a
+/// regular file: a FIFO would block the read for good, and a symbolic link (to
+/// `/dev/zero`, to a file outside the work directory) or a device could feed it without
+/// end. The file is opened without following a link and without blocking, then checked
+/// on the open descriptor, so swapping the path after the check changes nothing. A
+/// regular file of bounded size is read in bounded time, so this needs no deadline of its
+/// own.
+/// `what` names the file in messages (`the policy`).
+pub(super) fn read_output(what: &str, path: &Path, max: u64) -> Result<Vec<u8>, String> {
+    use std::os::unix::fs::OpenOptionsExt;
+    let shown = format!("{what} {}", path.display());
+    let meta =
+        std::fs::symlink_metadata(path).map_err(|e| format!("could not read {shown}: {e}"))?;
+    not_regular(&meta.file_type(), &shown)?;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(nix::libc::O_NOFOLLOW | nix::libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| format!("could not read {shown}: {e}"))?;
+    let meta = file
+        .metadata()
+        .map_err(|e| format!("could not read {shown}: {e}"))?;
+    not_regular(&meta.file_type(), &shown)?;
+    let too_big = || {
+        format!(
+            "{shown} is larger than {} MiB, more than any policy table needs; not read",
+            max >> 20
+        )
+    };
+    if meta.len() > max {
+        return Err(too_big());
+    }
+    let mut bytes = Vec::new();
+    file.take(max + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("could not read {shown}: {e}"))?;
+    if bytes.len() as u64 > max {
+        return Err(too_big()); // it grew while being read
+    }
+    Ok(bytes)
+}
+
+/// Why a file of type `t` (`shown` in messages) is not read, if it is not a regular file.
+fn not_regular(t: &std::fs::FileType, shown: &str) -> Result<(), String> {
+    use std::os::unix::fs::FileTypeExt;
+    let what = if t.is_file() {
+        return Ok(());
+    } else if t.is_symlink() {
+        "a symbolic link"
+    } else if t.is_fifo() {
+        "a FIFO (named pipe)"
+    } else if t.is_dir() {
+        "a folder"
+    } else if t.is_char_device() || t.is_block_device() {
+        "a device"
+    } else if t.is_socket() {
+        "a socket"
+    } else {
+        "not a regular file"
+    };
+    Err(format!(
+        "{shown} is {what}; the command must write a regular file there, which flow reads"
+    ))
+}
+
+/// `text` safe to print to a terminal: control characters (escape sequences that clear
+/// the screen, retitle the window or move the cursor, a carriage return that overwrites
+/// the line, C1 controls) and bidirectional overrides are shown as `\x1b`-style escapes.
+/// Line feeds and tabs stay; a CR before a line feed is dropped.
+pub(super) fn neutralise(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut chars = text.chars().peekable();
+    while let Some(c) = chars.next() {
+        match c {
+            '\n' | '\t' => out.push(c),
+            '\r' if chars.peek() == Some(&'\n') => {}
+            c if c.is_control() => out.push_str(&format!("\\x{:02x}", u32::from(c))),
+            '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}' => {
+                out.push_str(&format!("\\u{{{:04x}}}", u32::from(c)));
+            }
+            c => out.push(c),
+        }
+    }
+    out
+}
+
 /// The last `max` bytes of a file as text, marked when cut, read without loading the
-/// rest.
+/// rest, and [`neutralise`]d: it is shown on the terminal.
 pub(super) fn tail(path: &Path, max: u64) -> String {
     let Ok(mut f) = File::open(path) else {
         return String::new();
@@ -273,7 +363,7 @@ pub(super) fn tail(path: &Path, max: u64) -> String {
     if f.seek(SeekFrom::Start(start)).is_err() || f.take(max).read_to_end(&mut buf).is_err() {
         return String::new();
     }
-    let text = String::from_utf8_lossy(&buf).into_owned();
+    let text = neutralise(&String::from_utf8_lossy(&buf));
     if start > 0 {
         format!("[... {start} bytes cut ...]\n{text}")
     } else {

@@ -536,3 +536,73 @@ fn continuous_domain_is_an_error() {
     ));
     assert!(msg.contains("continuous"), "{msg}");
 }
+
+/// Issue 26: a FIFO at `{policy}` blocked the read in `open()` for good; a link to
+/// `/dev/zero` was read until memory ran out. Neither is read: the task fails at once.
+#[test]
+fn a_policy_that_is_not_a_regular_file_fails_at_once() {
+    let t = Task::new();
+    let good = t.outside("good.json");
+    std::fs::write(
+        &good,
+        r#"{"n_obs":6,"n_actions":2,"probs":[[1,0],[1,0],[1,0],[1,0],[1,0],[1,0]]}"#,
+    )
+    .unwrap();
+    let cases = [
+        ("mkfifo {policy}".to_string(), "a FIFO"),
+        // A writer holding the FIFO open does not make it readable either.
+        (
+            "mkfifo {policy}; (exec 3<>{policy}; sleep 30) &".to_string(),
+            "a FIFO",
+        ),
+        ("ln -s /dev/zero {policy}".to_string(), "a symbolic link"),
+        (format!("ln -s {good} {{policy}}"), "a symbolic link"),
+        ("mkdir {policy}".to_string(), "a folder"),
+    ];
+    for (cmd, want) in cases {
+        let start = Instant::now();
+        let (_, msg, _) = command_error(t.train(&params(&cmd, &[])));
+        assert!(
+            msg.contains(want) && msg.contains("regular file"),
+            "{cmd}: {msg}"
+        );
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "{cmd}: {:?}",
+            start.elapsed()
+        );
+        assert!(!t.work().exists(), "{cmd}: the work directory is left");
+    }
+}
+
+#[test]
+fn a_policy_larger_than_the_cap_is_not_read() {
+    let t = Task::new();
+    let p = params(
+        &format!("truncate -s {} {{policy}}", super::process::OUTPUT_MAX + 1),
+        &[],
+    );
+    let (_, msg, _) = command_error(t.train(&p));
+    assert!(msg.contains("larger than 64 MiB"), "{msg}");
+}
+
+/// Issue 26 item 13: a command's stderr reached the terminal raw, escape sequences and
+/// all (retitling the window, clearing the screen).
+#[test]
+fn escape_sequences_in_stderr_are_neutralised() {
+    let t = Task::new();
+    let p = params(
+        r"printf 'a\033]0;pwned\007b\033[2Jc\rd\r\ne\tf\342\200\256g\302\233h\n' >&2; exit 1",
+        &[],
+    );
+    let (_, _, stderr) = command_error(t.train(&p));
+    assert_eq!(
+        stderr,
+        "a\\x1b]0;pwned\\x07b\\x1b[2Jc\\x0dd\ne\tf\\u{202e}g\\x9bh\n"
+    );
+    assert!(
+        !stderr
+            .chars()
+            .any(|c| c.is_control() && c != '\n' && c != '\t')
+    );
+}
