@@ -86,11 +86,18 @@ fn resolve(s: &Scalar) -> Result<Plain<'_>, Error> {
     match t {
         "true" | "True" | "TRUE" => return Ok(Plain::Bool(true)),
         "false" | "False" | "FALSE" => return Ok(Plain::Bool(false)),
-        ".inf" | ".Inf" | ".INF" | "+.inf" | "+.Inf" | "+.INF" => {
-            return Ok(Plain::F64(f64::INFINITY));
+        // JSON, and so every parameter and key, has no infinity or NaN: refused here,
+        // where the value is still located, rather than read as null further on.
+        ".inf" | ".Inf" | ".INF" | "+.inf" | "+.Inf" | "+.INF" | "-.inf" | "-.Inf" | "-.INF" => {
+            return Err(de::Error::custom(format!(
+                "`{t}` is infinite; numbers must be finite"
+            )));
         }
-        "-.inf" | "-.Inf" | "-.INF" => return Ok(Plain::F64(f64::NEG_INFINITY)),
-        ".nan" | ".NaN" | ".NAN" => return Ok(Plain::F64(f64::NAN)),
+        ".nan" | ".NaN" | ".NAN" => {
+            return Err(de::Error::custom(format!(
+                "`{t}` is not a number (NaN); numbers must be finite"
+            )));
+        }
         _ => {}
     }
     let out_of_range = || de::Error::custom(format!("integer `{t}` is out of range"));
@@ -115,6 +122,20 @@ fn resolve(s: &Scalar) -> Result<Plain<'_>, Error> {
     if is_float(t)
         && let Ok(f) = t.parse::<f64>()
     {
+        if !f.is_finite() {
+            return Err(de::Error::custom(format!(
+                "`{t}` is out of range: a number must be finite, at most {:e} in size",
+                f64::MAX
+            )));
+        }
+        let mantissa = t.split(['e', 'E']).next().unwrap_or(t);
+        if f == 0.0 && mantissa.bytes().any(|b| matches!(b, b'1'..=b'9')) {
+            return Err(de::Error::custom(format!(
+                "`{t}` is out of range: too small to tell from 0 (the smallest number is \
+                 about {:e})",
+                f64::from_bits(1)
+            )));
+        }
         return Ok(Plain::F64(f));
     }
     Ok(Plain::Str(t))
@@ -426,5 +447,75 @@ impl<'de, 'a: 'de> de::VariantAccess<'de> for De<'a> {
         visitor: V,
     ) -> Result<V::Value, Error> {
         de::Deserializer::deserialize_map(self, visitor)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use serde::Deserialize;
+
+    #[derive(Debug, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Doc {
+        lr: Option<f64>,
+        grid: Option<serde_json::Value>,
+    }
+
+    fn err(text: &str) -> crate::spec::SpecError {
+        match crate::spec::parse_yaml::<Doc>(Path::new("p.yaml"), text.to_string()) {
+            Ok((d, _)) => panic!("accepted {text:?}: {d:?}"),
+            Err(e) => e,
+        }
+    }
+
+    #[test]
+    fn non_finite_numbers_are_refused_where_they_stand() {
+        for (text, col, field, needle) in [
+            ("lr: 1e400\n", 5, "lr", "`1e400` is out of range"),
+            ("lr: -1e400\n", 5, "lr", "`-1e400` is out of range"),
+            ("lr: 1e-400\n", 5, "lr", "too small to tell from 0"),
+            ("lr: .inf\n", 5, "lr", "`.inf` is infinite"),
+            ("lr: -.Inf\n", 5, "lr", "`-.Inf` is infinite"),
+            ("lr: .nan\n", 5, "lr", "`.nan` is not a number"),
+            // Free-form values (algorithm parameters, grids) were read as null.
+            (
+                "grid: {lr: [0.1, .inf]}\n",
+                18,
+                "grid.lr[1]",
+                "`.inf` is infinite",
+            ),
+            (
+                "grid: {timeout: .nan}\n",
+                17,
+                "grid.timeout",
+                "not a number (NaN)",
+            ),
+            ("grid: {lr: 1e400}\n", 12, "grid.lr", "out of range"),
+        ] {
+            let e = err(text);
+            assert_eq!(
+                (e.line, e.column, e.field.as_str()),
+                (1, col, field),
+                "{text}: {e}"
+            );
+            assert!(e.msg.contains(needle), "{text}: {e}");
+            assert!(!e.msg.contains("null"), "{text}: {e}");
+        }
+    }
+
+    #[test]
+    fn finite_numbers_and_strings_that_look_infinite_still_read() {
+        let (d, _) = crate::spec::parse_yaml::<Doc>(
+            Path::new("p.yaml"),
+            "lr: 1e308\ngrid: {a: 0e9, b: '.inf', c: -0.0}\n".into(),
+        )
+        .unwrap();
+        assert_eq!(d.lr, Some(1e308));
+        let g = d.grid.unwrap();
+        assert_eq!(g["a"], serde_json::json!(0.0));
+        assert_eq!(g["b"], serde_json::json!(".inf"));
     }
 }
