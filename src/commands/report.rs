@@ -64,6 +64,7 @@ pub fn report(a: ReportArgs) -> Outcome {
             )));
         };
         let dir = a.out.join(&p.name);
+        super::run::check_out(&a.out, &dir)?;
         let target = super::run::report_target(&dir, &expanded.report, &p.file, &a.out)?;
         inputs.push(input(p, files.clone()));
         targets.push((dir, expanded.report, target, files));

@@ -21,6 +21,7 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     let expanded = pipeline.expand().map_err(|e| Failure::Other(e.into()))?;
     phase.done("expand");
     let out_dir = a.out.join(&pipeline.name);
+    check_out(&a.out, &out_dir)?;
     ResultsDir::check(&out_dir, &expanded.report)?;
 
     // Only now, with every input checked, is the cache touched.
@@ -190,13 +191,21 @@ impl ResultsDir {
                 return Err(not_flows(dir));
             }
             let previous = previous_of(dir);
-            if theirs.as_deref() != Some(report.to_hex().as_str())
-                && has_results(dir)
-                && previous.is_dir()
-                && flow_report_key(&previous).is_none()
-                && !holds_only_leftovers(&previous)
-            {
-                return Err(not_flows(&previous));
+            if theirs.as_deref() != Some(report.to_hex().as_str()) && has_results(dir) {
+                if previous.exists() && !previous.is_dir() {
+                    return Err(Failure::BadInput(format!(
+                        "error: {} is {} (flow moves the results of an \
+                         older plan there): remove it, or pass another --out",
+                        previous.display(),
+                        a_file_or_not(&previous)
+                    )));
+                }
+                if previous.is_dir()
+                    && flow_report_key(&previous).is_none()
+                    && !holds_only_leftovers(&previous)
+                {
+                    return Err(not_flows(&previous));
+                }
             }
         }
         Ok(())
@@ -366,6 +375,49 @@ pub(super) fn write_for_report(
     results.write_files(files)?;
     draw()?;
     results.write_run_json(&RunSummary::default(), Status::Complete, None)
+}
+
+/// Refuses (exit 2) an output folder flow cannot write into: `out` (`--out`), or the
+/// nearest of its ancestors that exists, is not a directory (`--out /dev/null`,
+/// `--out FILE`, `--out FILE/sub`), or `dir` (`<out>/<name>`) exists and is not one.
+pub(super) fn check_out(out: &Path, dir: &Path) -> Result<(), Failure> {
+    for p in out.ancestors().filter(|p| !p.as_os_str().is_empty()) {
+        match std::fs::metadata(p) {
+            Ok(m) if m.is_dir() => break,
+            Ok(_) if p == out => {
+                return Err(Failure::BadInput(format!(
+                    "error: --out {} is not a directory",
+                    out.display()
+                )));
+            }
+            Ok(_) => {
+                return Err(Failure::BadInput(format!(
+                    "error: --out {}: {} is not a directory",
+                    out.display(),
+                    p.display()
+                )));
+            }
+            Err(_) => {} // absent (created later), or below a file found further up
+        }
+    }
+    if dir.exists() && !dir.is_dir() {
+        return Err(Failure::BadInput(format!(
+            "error: {} is {} (flow writes the pipeline's results \
+             there): remove it, or pass another --out",
+            dir.display(),
+            a_file_or_not(dir)
+        )));
+    }
+    Ok(())
+}
+
+/// What `p`, which is not a directory, is instead.
+fn a_file_or_not(p: &Path) -> &'static str {
+    if p.is_file() {
+        "a file, expected a directory"
+    } else {
+        "not a directory"
+    }
 }
 
 /// `results/<name>.previous`, beside `results/<name>`.

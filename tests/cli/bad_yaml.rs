@@ -266,3 +266,82 @@ fn the_message_shows_the_line_with_a_label_under_the_value() {
     );
     assert!(!err.contains('\x1b'), "no colour off a terminal: {err}");
 }
+
+/// `flow run` of [`GOOD`] with `args`: exit 2, `needle` in the message, and no cache.
+fn refused_run(sb: &Sandbox, args: &[&str], needle: &str) -> Vec<String> {
+    let mut all = vec!["run", "p.yaml"];
+    all.extend_from_slice(args);
+    let out = sb.run(&all);
+    let (_, err) = text(&out);
+    let mut problems = Vec::new();
+    if out.status.code() != Some(2) || !err.contains(needle) || err.contains("panicked") {
+        problems.push(format!(
+            "flow {all:?}: exit {:?}, wanted `{needle}` in:\n{err}",
+            out.status.code()
+        ));
+    }
+    if sb.path().join(".flow").exists() {
+        problems.push(format!("flow {all:?}: wrote a cache"));
+    }
+    problems
+}
+
+#[test]
+fn unusable_output_paths_are_refused_before_the_cache_is_touched() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", GOOD);
+    sb.write("file", "not a folder\n");
+    let mut problems = Vec::new();
+    for (args, needle) in [
+        (
+            vec!["--out", "/dev/null"],
+            "--out /dev/null is not a directory",
+        ),
+        (vec!["--out", "file"], "--out file is not a directory"),
+        (
+            vec!["--out", "file/sub"],
+            "--out file/sub: file is not a directory",
+        ),
+    ] {
+        problems.extend(refused_run(&sb, &args, needle));
+    }
+    std::fs::create_dir(sb.path().join("results")).unwrap();
+    sb.write("results/good", "x\n");
+    problems.extend(refused_run(
+        &sb,
+        &[],
+        "results/good is a file, expected a directory",
+    ));
+    // An older plan's folder (as flow writes it) whose `.previous` is a file.
+    std::fs::remove_file(sb.path().join("results/good")).unwrap();
+    std::fs::create_dir(sb.path().join("results/good")).unwrap();
+    sb.write(
+        "results/good/run.json",
+        &format!(
+            r#"{{"status": "complete", "report": "{}"}}"#,
+            "0".repeat(64)
+        ),
+    );
+    sb.write("results/good/summary.md", "older\n");
+    sb.write("results/good.previous", "x\n");
+    problems.extend(refused_run(
+        &sb,
+        &[],
+        "results/good.previous is a file, expected a directory",
+    ));
+    assert_eq!(
+        std::fs::read_to_string(sb.path().join("results/good/summary.md")).unwrap(),
+        "older\n"
+    );
+    // A folder flow did not write, at results/<name>.
+    std::fs::remove_dir_all(sb.path().join("results")).unwrap();
+    std::fs::create_dir_all(sb.path().join("results/good")).unwrap();
+    sb.write("results/good/notes.txt", "precious\n");
+    problems.extend(refused_run(
+        &sb,
+        &[],
+        "results/good exists and was not written by flow",
+    ));
+    assert!(sb.path().join("results/good/notes.txt").is_file());
+    assert!(problems.is_empty(), "{}", problems.join("\n\n"));
+}
