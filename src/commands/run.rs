@@ -216,13 +216,8 @@ impl ResultsDir {
         let previous = previous_of(dir);
         if dir.is_dir() {
             let theirs = flow_report_key(dir);
-            for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
-                let e = e.with_context(|| format!("reading {}", dir.display()))?;
-                let n = e.file_name().to_string_lossy().into_owned();
-                if n.starts_with('.') && n.contains(".tmp-") {
-                    let _ = std::fs::remove_file(e.path()); // a write cut short
-                }
-            }
+            // Writes cut short (a file, or a whole report folder) by a writer now gone.
+            super::report::sweep_leftovers(dir, None);
             if has_results(dir) && theirs.as_deref() != Some(report.to_hex().as_str()) {
                 if previous.exists() {
                     std::fs::remove_dir_all(&previous)
@@ -448,7 +443,7 @@ fn has_results(dir: &Path) -> bool {
     std::fs::read_dir(dir).is_ok_and(|entries| {
         entries.flatten().any(|e| {
             let n = e.file_name().to_string_lossy().into_owned();
-            n != "run.json" && !(n.starts_with('.') && n.contains(".tmp-"))
+            n != "run.json" && super::report::leftover_pid(&n).is_none()
         })
     })
 }

@@ -247,3 +247,43 @@ fn a_commands_escape_sequences_never_reach_the_terminal() {
     assert!(!err.contains('\x1b') && !err.contains('\x07'), "{err:?}");
     assert!(err.contains(r"\x1b]0;pwned\x07"), "{err}");
 }
+
+#[test]
+fn partial_report_folders_of_dead_runs_are_cleaned() {
+    let sb = Sandbox::new();
+    sb.write("a.yaml", TINY);
+    sb.write("b.yaml", &TINY.replace("name: tiny", "name: other"));
+    ok_run(&sb, &["run", "a.yaml", "-q"]);
+    ok_run(&sb, &["run", "b.yaml", "-q"]);
+    // What a kill -9 or a full disk leaves, from a process long gone (no pid is this
+    // large), and a live writer's folder (this test's pid), which must stay.
+    let dead = 999_999_999;
+    let live = std::process::id();
+    let dir = sb.path().join("results/tiny");
+    for name in [
+        format!(".report.tmp-{dead}"),
+        format!(".report.old-{dead}"),
+        format!(".report.tmp-{live}"),
+    ] {
+        std::fs::create_dir(dir.join(&name)).unwrap();
+        std::fs::write(dir.join(&name).join("index.html"), "partial").unwrap();
+    }
+    std::fs::write(dir.join(format!(".summary.md.tmp-{dead}")), "partial").unwrap();
+    std::fs::create_dir(sb.path().join(format!("results/.combined.tmp-{dead}"))).unwrap();
+    ok_run(&sb, &["run", "a.yaml", "-q"]);
+    let mut left: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    left.sort();
+    assert_eq!(left, vec![format!(".report.tmp-{live}")]);
+    ok_run(&sb, &["report", "a.yaml", "b.yaml"]);
+    assert!(
+        !sb.path()
+            .join(format!("results/.combined.tmp-{dead}"))
+            .exists()
+    );
+    assert!(sb.path().join("results/combined/index.html").is_file());
+}
