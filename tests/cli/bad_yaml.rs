@@ -345,3 +345,46 @@ fn unusable_output_paths_are_refused_before_the_cache_is_touched() {
     assert!(sb.path().join("results/good/notes.txt").is_file());
     assert!(problems.is_empty(), "{}", problems.join("\n\n"));
 }
+
+/// Issue 26: a 2 GiB sparse data file (a header, then NUL bytes) was read whole, and
+/// aborted on the allocation under a memory limit. It is refused at its first bad line.
+#[test]
+fn a_huge_data_file_of_zeros_is_refused_at_its_first_bad_line() {
+    use std::io::Write;
+    let sb = Sandbox::new();
+    let header = ",Trajectory,State_id,hr_state,sysbp_state,oxygen_state,antibiotic_state,vaso_state,vent_state,Reward,Action_taken,beh_p_0,beh_p_1,beh_p_2,beh_p_3,beh_p_4,beh_p_5,beh_p_6,beh_p_7,difficulty";
+    let mut f = std::fs::File::create(sb.path().join("data.csv")).unwrap();
+    writeln!(f, "{header}").unwrap();
+    f.set_len(2 << 30).unwrap(); // sparse: no disk space taken
+    drop(f);
+    sb.write(
+        "p.yaml",
+        "name: logged\ndataset: {csv: data.csv, format: ssr-sepsis}\nsplits: {rrs: {repeats: 2}}\n\
+         algorithms: [{algo: pmdp}]\nselectors: [rrs-2]\n",
+    );
+    for cmd in ["run", "plan"] {
+        // Within 1 GiB of address space: reading the file whole would need 2 GiB.
+        let mut c = std::process::Command::new("sh");
+        c.current_dir(sb.path())
+            .args(["-c", "ulimit -v 1048576 && exec \"$0\" \"$@\""])
+            .arg(env!("CARGO_BIN_EXE_flow"))
+            .args([cmd, "p.yaml"]);
+        for (k, _) in std::env::vars() {
+            if k.starts_with("FLOW_") {
+                c.env_remove(k);
+            }
+        }
+        let start = std::time::Instant::now();
+        let out = c.env("FLOW_LOG", "warn").output().unwrap();
+        let (_, err) = text(&out);
+        assert_eq!(out.status.code(), Some(2), "flow {cmd}: {err}");
+        assert!(err.contains("data.csv:2"), "names the file and line: {err}");
+        assert!(err.contains("NUL byte"), "{err}");
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(20),
+            "{:?}",
+            start.elapsed()
+        );
+        assert!(!sb.path().join(".flow").exists());
+    }
+}

@@ -66,6 +66,113 @@ pub fn read(path: &Path, format: Format) -> Result<Dataset> {
     read_from(std::io::BufReader::new(file), path, format)
 }
 
+/// The longest line a data file may hold. A row of any format is a few hundred bytes; a
+/// file that is one endless line (of zeros, say) is refused here instead of being
+/// gathered into one record.
+pub const MAX_LINE: usize = 1 << 20;
+
+/// Reads the data file at `path` in `format` and returns its bytes with the dataset (a
+/// CSV enters the cache as its bytes). The file is parsed as it is read: a malformed file
+/// is refused at its first bad row, a NUL byte or an over-long line where it stands,
+/// before the rest is read, so a huge bad file costs neither the time nor the memory of
+/// reading it. Only a valid file's bytes are kept whole. Errors: [`Error::Io`] when it
+/// cannot be opened or read (or is not a regular file), else [`Error::Csv`].
+pub fn read_keeping_bytes(path: &Path, format: Format) -> Result<(Dataset, Vec<u8>)> {
+    let io = |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let meta = file.metadata().map_err(io)?;
+    if !meta.is_file() {
+        return Err(io(std::io::Error::other("not a regular file")));
+    }
+    // Room for a file of ordinary size up front; a huge one grows as it proves valid.
+    let reserve = usize::try_from(meta.len().min(64 << 20)).unwrap_or(0);
+    read_keeping(file, reserve, path, format)
+}
+
+/// [`read_keeping_bytes`] of the bytes `reader` yields.
+fn read_keeping<R: Read>(
+    reader: R,
+    reserve: usize,
+    path: &Path,
+    format: Format,
+) -> Result<(Dataset, Vec<u8>)> {
+    let mut keeper = Keeper {
+        inner: reader,
+        bytes: Vec::with_capacity(reserve),
+        line: 1,
+        line_len: 0,
+        problem: None,
+    };
+    match read_from(&mut keeper, path, format) {
+        Ok(data) => Ok((data, keeper.bytes)),
+        // The reader's own refusal, at the line it found, not the record csv was on.
+        Err(e) => match keeper.problem {
+            Some((line, msg)) => Err(csv_err(path, line, "row", msg)),
+            None => Err(e),
+        },
+    }
+}
+
+/// A reader that keeps what it passes on and refuses, at the first, a NUL byte or a line
+/// longer than [`MAX_LINE`]: neither is CSV text.
+struct Keeper<R> {
+    inner: R,
+    bytes: Vec<u8>,
+    /// 1-based line of the next byte.
+    line: usize,
+    /// Bytes of that line so far.
+    line_len: usize,
+    /// The refusal, once made: its line and message.
+    problem: Option<(usize, String)>,
+}
+
+impl<R: Read> Read for Keeper<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        if self.problem.is_none() {
+            let n = self.inner.read(buf)?;
+            for &b in &buf[..n] {
+                match b {
+                    b'\n' => {
+                        self.line += 1;
+                        self.line_len = 0;
+                    }
+                    0 => {
+                        self.problem = Some((
+                            self.line,
+                            "holds a NUL byte: this is not CSV text (a binary file, or one \
+                             padded with zeros?)"
+                                .into(),
+                        ));
+                        break;
+                    }
+                    _ => {
+                        self.line_len += 1;
+                        if self.line_len > MAX_LINE {
+                            self.problem = Some((
+                                self.line,
+                                format!("is longer than {} MiB; no row is", MAX_LINE >> 20),
+                            ));
+                            break;
+                        }
+                    }
+                }
+            }
+            if self.problem.is_none() {
+                self.bytes.extend_from_slice(&buf[..n]);
+                return Ok(n);
+            }
+        }
+        let msg = self.problem.as_ref().map_or("", |(_, m)| m.as_str());
+        Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            msg.to_string(),
+        ))
+    }
+}
+
 /// Reads CSV text from `reader`; `path` only labels errors.
 pub fn read_from<R: Read>(reader: R, path: &Path, format: Format) -> Result<Dataset> {
     let mut rdr = csv::ReaderBuilder::new()
@@ -736,5 +843,87 @@ mod tests {
         assert_eq!(d.trajectories[0].steps.len(), 2);
         assert_eq!(d.trajectories[0].ret(), -1.0);
         assert_eq!(d.trajectories[0].steps[0].obs, 24);
+    }
+
+    /// Yields `head`, then `fill` without end, counting what was pulled.
+    struct Endless<'a> {
+        head: &'a [u8],
+        fill: u8,
+        pulled: &'a std::cell::Cell<usize>,
+    }
+
+    impl Read for Endless<'_> {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            let n = if self.head.is_empty() {
+                buf.fill(self.fill);
+                buf.len()
+            } else {
+                let n = self.head.len().min(buf.len());
+                buf[..n].copy_from_slice(&self.head[..n]);
+                self.head = &self.head[n..];
+                n
+            };
+            self.pulled.set(self.pulled.get() + n);
+            Ok(n)
+        }
+    }
+
+    /// Issue 26: a header then 2 GiB of NUL bytes was read whole before parsing (and
+    /// aborted on the allocation). Streamed, a bad file is refused at its first bad line
+    /// with little of it read.
+    #[test]
+    fn an_endless_bad_file_is_refused_at_its_first_bad_line() {
+        let head = format!("{HEAD}\n0,0,136,0,1,1,0,0,0,0.0,2,{P},\n");
+        for (fill, line, needle) in [(0u8, 3, "NUL byte"), (b'7', 3, "longer than 1 MiB")] {
+            let pulled = std::cell::Cell::new(0);
+            let reader = Endless {
+                head: head.as_bytes(),
+                fill,
+                pulled: &pulled,
+            };
+            match read_keeping(reader, 0, Path::new("t.csv"), Format::SsrSepsis) {
+                Err(Error::Csv { row, msg, .. }) => {
+                    assert_eq!(row, line, "{msg}");
+                    assert!(msg.contains(needle), "{msg}");
+                }
+                other => panic!("{other:?}"),
+            }
+            assert!(
+                pulled.get() < MAX_LINE + (1 << 20),
+                "read {} bytes",
+                pulled.get()
+            );
+        }
+        // A bad row stops the read too, however much follows it.
+        let pulled = std::cell::Cell::new(0);
+        let bad = format!("{HEAD}\n0,0,136,3,1,1,0,0,0,0.0,2,{P},\n");
+        let reader = Endless {
+            head: bad.as_bytes(),
+            fill: b'\n',
+            pulled: &pulled,
+        };
+        let e = read_keeping(reader, 0, Path::new("t.csv"), Format::SsrSepsis).unwrap_err();
+        assert!(matches!(e, Error::Csv { row: 2, .. }), "{e}");
+        assert!(pulled.get() < 1 << 20, "read {} bytes", pulled.get());
+    }
+
+    #[test]
+    fn a_valid_file_is_kept_byte_for_byte() {
+        let good = format!(
+            "{HEAD}\r\n0,0,136,0,1,1,0,0,0,0.0,2,{P},\r\n1,0,137,0,1,1,0,0,1,-1.0,2,{P},\n2,0,-1,0,1,1,0,0,1,0.0,-1,{P},"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("d.csv");
+        std::fs::write(&path, &good).unwrap();
+        let (d, bytes) = read_keeping_bytes(&path, Format::SsrSepsis).unwrap();
+        assert_eq!(bytes, good.as_bytes());
+        assert_eq!(
+            d,
+            read_from(good.as_bytes(), &path, Format::SsrSepsis).unwrap()
+        );
+        assert!(matches!(
+            read_keeping_bytes(dir.path(), Format::SsrSepsis),
+            Err(Error::Io { .. })
+        ));
     }
 }

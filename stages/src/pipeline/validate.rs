@@ -229,16 +229,17 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
             } else {
                 path.parent().unwrap_or(Path::new(".")).join(csv)
             };
-            let bytes = std::fs::read(&resolved).map_err(|e| {
-                err(
-                    "dataset.csv",
-                    format!("cannot read {}: {e}", resolved.display()),
-                )
-            })?;
-            // Parsed now, so a malformed row or too few trajectories stop the run before
-            // the cache is touched.
-            let data = crate::data::csv::read_from(bytes.as_slice(), &resolved, format)
-                .map_err(|e| err("dataset.csv", e.to_string()))?;
+            // Parsed now, as it is read, so a malformed row or too few trajectories stop
+            // the run before the cache is touched, and a bad file is read no further than
+            // its first bad line.
+            let (data, bytes) =
+                crate::data::csv::read_keeping_bytes(&resolved, format).map_err(|e| match e {
+                    crate::error::Error::Io { source, .. } => err(
+                        "dataset.csv",
+                        format!("cannot read {}: {source}", resolved.display()),
+                    ),
+                    e => err("dataset.csv", e.to_string()),
+                })?;
             n_trajectories = data.trajectories.len();
             if n_trajectories < 2 {
                 return Err(err(
