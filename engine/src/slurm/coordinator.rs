@@ -586,7 +586,13 @@ impl<'a> Coordinator<'a> {
         } else {
             String::new()
         };
-        self.fail(key, format!("{msg}{attempts}"))
+        let log = self.dir.log(&job.id);
+        let log = if log.is_file() {
+            format!("; its log: {}", log.display())
+        } else {
+            format!("; it left no log at {}", log.display())
+        };
+        self.fail(key, format!("{msg}{attempts}{log}"))
     }
 
     /// Fails a task for good, and everything that needs it.
@@ -762,7 +768,7 @@ impl<'a> Coordinator<'a> {
         }
         self.last_submit = Some(Instant::now());
         let resources = self.cfg.resources_of(stage);
-        let output = self.dir.logs().join("%A_%a.out");
+        let output = self.dir.log_pattern();
         let name = format!("flow-{stage}");
         let submitted = self.queue.submit(&Submission {
             name: &name,
@@ -892,6 +898,7 @@ fn scan_threads() -> usize {
 
 #[cfg(test)]
 mod tests {
+    use super::super::config::Resources;
     use super::*;
 
     #[test]
@@ -911,5 +918,50 @@ mod tests {
             "{s}"
         );
         assert_eq!(shell_quote("it's"), "'it'\\''s'");
+    }
+
+    /// `--cache cs3 --sbatch-arg=--chdir=/tmp`: the job starts in another folder, so the
+    /// key list its script reads, the script and its log must all be absolute.
+    #[test]
+    fn a_relative_cache_gives_a_job_only_absolute_paths() {
+        let dir = SlurmDir::new(std::path::Path::new("cs3"));
+        let root = std::env::current_dir().unwrap().join("cs3").join("slurm");
+        let list = dir.batches().join("b.keys");
+        let script = dir.batches().join("b.sh");
+        let s = job_script(
+            &[
+                "/opt/flow".into(),
+                "worker".into(),
+                "--cache".into(),
+                "/abs/cs3".into(),
+            ],
+            &list,
+            "train",
+            2,
+        );
+        let sed = s
+            .lines()
+            .find(|l| l.starts_with("key="))
+            .unwrap_or_else(|| panic!("no key line in {s}"));
+        let quoted = shell_quote(&root.join("batches/b.keys").display().to_string());
+        assert!(sed.ends_with(&format!("p\" {quoted})")), "{s}");
+        let extra = ["--chdir=/tmp".to_string()];
+        let args = Queue::sbatch_args(&Submission {
+            name: "flow-train",
+            script: &script,
+            n: 2,
+            output: &dir.log_pattern(),
+            partition: None,
+            account: None,
+            resources: &Resources::default(),
+            extra: &extra,
+        });
+        let output = format!("--output={}", root.join("logs/%A_%a.out").display());
+        assert!(args.contains(&output), "{args:?}");
+        assert_eq!(
+            args.last(),
+            Some(&root.join("batches/b.sh").display().to_string())
+        );
+        assert_eq!(dir.log("12_3"), root.join("logs/12_3.out"));
     }
 }

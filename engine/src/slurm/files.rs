@@ -126,10 +126,12 @@ pub struct SlurmDir {
 }
 
 impl SlurmDir {
-    /// The folder of the cache at `cache_root`.
+    /// The folder of the cache at `cache_root`, as an absolute path: a job reads its key
+    /// list and writes its log in its own working directory, which `--chdir` may move.
     pub fn new(cache_root: &Path) -> SlurmDir {
+        let root = std::path::absolute(cache_root).unwrap_or_else(|_| cache_root.to_path_buf());
         SlurmDir {
-            root: cache_root.join("slurm"),
+            root: root.join("slurm"),
         }
     }
 
@@ -169,6 +171,16 @@ impl SlurmDir {
     /// The folder of job output.
     pub fn logs(&self) -> PathBuf {
         self.root.join("logs")
+    }
+
+    /// The `sbatch --output` pattern: one log per array element, `<job>_<index>.out`.
+    pub fn log_pattern(&self) -> PathBuf {
+        self.logs().join("%A_%a.out")
+    }
+
+    /// The log of array element `job` (`12_3`), as [`SlurmDir::log_pattern`] names it.
+    pub fn log(&self, job: &str) -> PathBuf {
+        self.logs().join(format!("{job}.out"))
     }
 
     /// Writes a description.
