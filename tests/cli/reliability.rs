@@ -287,3 +287,28 @@ fn partial_report_folders_of_dead_runs_are_cleaned() {
     );
     assert!(sb.path().join("results/combined/index.html").is_file());
 }
+
+#[test]
+fn seed32_fits_32_bits_and_is_the_low_half_of_seed() {
+    let sb = Sandbox::new();
+    let probs = vec![vec![0.125; 8]; 144];
+    let policy = sb.write(
+        "uniform.json",
+        &serde_json::json!({"n_obs": 144, "n_actions": 8, "probs": probs}).to_string(),
+    );
+    let seeds = sb.path().join("seeds");
+    let cmd = format!(
+        "'echo {{seed}} {{seed32}} >> {}; test {{seed32}} -le 4294967295 && cp {} {{policy}}'",
+        seeds.display(),
+        policy.display()
+    );
+    sb.write("p.yaml", &with_command(&cmd));
+    ok_run(&sb, &["run", "p.yaml", "-q"]);
+    let lines = read(&seeds);
+    assert!(!lines.is_empty());
+    for line in lines.lines() {
+        let (seed, seed32) = line.split_once(' ').unwrap();
+        let (seed, seed32): (u64, u64) = (seed.parse().unwrap(), seed32.parse().unwrap());
+        assert_eq!(seed32, seed & 0xFFFF_FFFF, "{line}");
+    }
+}

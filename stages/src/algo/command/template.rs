@@ -10,8 +10,12 @@ use super::super::params::CommandParams;
 use super::Invalid;
 use super::deps::rel_path;
 
-/// Placeholders flow fills itself; parameters may not use these names.
-pub(super) const RESERVED: &[&str] = &["train", "policy", "seed"];
+/// Placeholders flow fills itself; parameters may not use these names. `{seed}` is the
+/// task's 64-bit seed (the first 8 bytes of its key, little-endian); `{seed32}` is its low
+/// 32 bits (the first 4 bytes), a number in `0..=4294967295` for the many libraries whose
+/// seeds must fit in 32 bits (`np.random.seed`, `d3rlpy.seed`, `torch.manual_seed` takes
+/// either). Both are deterministic: the same task gets the same seeds on every machine.
+pub(super) const RESERVED: &[&str] = &["train", "policy", "seed", "seed32"];
 
 /// Settings of the pair that are not substituted, so `{name}` of them is an error rather
 /// than, say, a JSON array pasted into a shell line.
@@ -123,6 +127,7 @@ fn resolve(
         "train" => Ok(shell_word(&train.to_string_lossy())),
         "policy" => Ok(shell_word(&policy.to_string_lossy())),
         "seed" => Ok(seed.to_string()),
+        "seed32" => Ok(seed32(seed).to_string()),
         "script" if p.script.is_some() => {
             let script = p.script.as_deref().unwrap_or_default();
             // The script appears at its normalised relative path in the work directory,
@@ -161,6 +166,11 @@ fn resolve(
             }
         },
     }
+}
+
+/// `{seed32}` of a task whose `{seed}` is `seed`: its low 32 bits.
+pub(super) fn seed32(seed: u64) -> u64 {
+    seed & u64::from(u32::MAX)
 }
 
 /// The text a parameter value is substituted as, or why it cannot be.
@@ -233,6 +243,21 @@ mod tests {
     }
 
     #[test]
+    fn seed32_is_the_low_32_bits_of_seed() {
+        // The 64-bit seed the issue's `np.random.seed` refused.
+        let seed = 15_736_031_204_415_197_444_u64;
+        let p = params("train --seed {seed32} --long-seed {seed}", &[]);
+        let s = expand(&p, Path::new("/t"), Path::new("/p"), seed).unwrap();
+        assert_eq!(
+            s,
+            format!("train --seed {} --long-seed {seed}", seed % (1 << 32))
+        );
+        assert_eq!(seed32(seed), 0xE1A1_5104);
+        assert_eq!(seed32(u64::MAX), u64::from(u32::MAX));
+        assert_eq!(seed32(42), 42);
+    }
+
+    #[test]
     fn script_is_its_normalised_relative_path() {
         let mut p = params("python3 {script} --x {x}", &[("x", serde_json::json!(0.5))]);
         p.script = Some("./bin//train me.py".into());
@@ -246,7 +271,7 @@ mod tests {
         let e = check(&p).unwrap_err();
         assert_eq!(e.field, "command");
         assert!(
-            e.msg.contains("`{lr}`") && e.msg.contains("policy, seed, smoothing, train"),
+            e.msg.contains("`{lr}`") && e.msg.contains("policy, seed, seed32, smoothing, train"),
             "{}",
             e.msg
         );
