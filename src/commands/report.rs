@@ -50,6 +50,15 @@ pub fn report(a: ReportArgs) -> Outcome {
         )));
     };
     // Every folder is checked before any is written.
+    let combined = a.out.join(COMBINED);
+    if pipelines.len() > 1 && !combined_is_flows(&combined) {
+        return Err(Failure::BadInput(format!(
+            "error: {} exists and was not written by flow (a combined report holds \
+             index.html and alldomains.md); flow never replaces a folder it did not write: \
+             move it away, or pass another --out",
+            combined.display()
+        )));
+    }
     let mut inputs = Vec::new();
     let mut targets = Vec::new();
     for p in &pipelines {
@@ -89,11 +98,26 @@ pub fn report(a: ReportArgs) -> Outcome {
             .collect();
         let report =
             flow_report::combined_report(&inputs, &links).context("drawing the combined report")?;
-        let dir = a.out.join(COMBINED);
-        write_dir(&dir, &report)?;
-        outln!("combined report in {}", dir.join("index.html").display());
+        write_dir(&combined, &report)?;
+        outln!(
+            "combined report in {}",
+            combined.join("index.html").display()
+        );
     }
     Ok(exit_code::OK)
+}
+
+/// Whether `dir` may take a combined report: absent, empty, or one flow drew (which
+/// always holds `index.html` and `alldomains.md`). Drawing replaces the folder whole.
+fn combined_is_flows(dir: &Path) -> bool {
+    if !dir.exists() {
+        return true;
+    }
+    let empty = std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_none());
+    empty
+        || ["index.html", "alldomains.md"]
+            .iter()
+            .all(|f| std::fs::symlink_metadata(dir.join(f)).is_ok_and(|m| m.is_file()))
 }
 
 /// What `flow-report` reads of a pipeline: its name and dataset, and its report's files.

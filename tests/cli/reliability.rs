@@ -312,3 +312,27 @@ fn seed32_fits_32_bits_and_is_the_low_half_of_seed() {
         assert_eq!(seed32, seed & 0xFFFF_FFFF, "{line}");
     }
 }
+
+#[test]
+fn a_combined_folder_flow_did_not_write_is_never_replaced() {
+    let sb = Sandbox::new();
+    sb.write("a.yaml", TINY);
+    sb.write("b.yaml", &TINY.replace("name: tiny", "name: other"));
+    ok_run(&sb, &["run", "a.yaml", "-q"]);
+    ok_run(&sb, &["run", "b.yaml", "-q"]);
+    std::fs::create_dir(sb.path().join("results/combined")).unwrap();
+    sb.write("results/combined/notes.txt", "precious\n");
+    refused(
+        &sb,
+        &["report", "a.yaml", "b.yaml"],
+        "results/combined exists and was not written by flow",
+    );
+    assert_eq!(
+        read(&sb.path().join("results/combined/notes.txt")),
+        "precious\n"
+    );
+    std::fs::remove_file(sb.path().join("results/combined/notes.txt")).unwrap();
+    ok_run(&sb, &["report", "a.yaml", "b.yaml"]);
+    ok_run(&sb, &["report", "a.yaml", "b.yaml"]);
+    assert!(sb.path().join("results/combined/alldomains.md").is_file());
+}
