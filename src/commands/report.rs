@@ -23,13 +23,44 @@ pub fn report(a: ReportArgs) -> Outcome {
         .iter()
         .map(|p| load_pipeline(p))
         .collect::<Result<Vec<_>, _>>()?;
+    for (i, p) in pipelines.iter().enumerate() {
+        if let Some(q) = pipelines[..i].iter().find(|q| q.name == p.name) {
+            return Err(Failure::BadInput(format!(
+                "error: {} and {} both name their pipeline `{}`, so both reports would go to \
+                 {}: give one of them another `name`",
+                q.file.display(),
+                p.file.display(),
+                p.name,
+                a.out.join(&p.name).display()
+            )));
+        }
+        if pipelines.len() > 1 && p.name == COMBINED {
+            return Err(Failure::BadInput(format!(
+                "error: {}: pipeline `{COMBINED}` would share {} with the combined report of \
+                 the pipelines given: give it another `name`",
+                p.file.display(),
+                a.out.join(COMBINED).display()
+            )));
+        }
+    }
     let Some(cache) = open_existing_cache(&a.cache.cache)? else {
         return Err(Failure::BadInput(format!(
             "error: no cache at {}: run `flow run` on the pipeline first",
             a.cache.cache.display()
         )));
     };
+    // Every folder is checked before any is written.
+    let combined = a.out.join(COMBINED);
+    if pipelines.len() > 1 && !combined_is_flows(&combined) {
+        return Err(Failure::BadInput(format!(
+            "error: {} exists and was not written by flow (a combined report holds \
+             index.html and alldomains.md); flow never replaces a folder it did not write: \
+             move it away, or pass another --out",
+            combined.display()
+        )));
+    }
     let mut inputs = Vec::new();
+    let mut targets = Vec::new();
     for p in &pipelines {
         let expanded = p.expand().map_err(|e| Failure::Other(e.into()))?;
         let Some(files) = report_files(&cache, &expanded.report)? else {
@@ -41,11 +72,24 @@ pub fn report(a: ReportArgs) -> Outcome {
                 p.file.display()
             )));
         };
-        inputs.push(input(p, files));
+        let dir = a.out.join(&p.name);
+        super::run::check_out(&a.out, &dir)?;
+        let target = super::run::report_target(&dir, &expanded.report, &p.file, &a.out)?;
+        inputs.push(input(p, files.clone()));
+        targets.push((dir, expanded.report, target, files));
     }
-    for i in &inputs {
-        let dir = write_pipeline_report(&a.out, i)?;
-        outln!("report in {}", dir.join("index.html").display());
+    for (i, (dir, key, target, files)) in inputs.iter().zip(&targets) {
+        let draw = || write_pipeline_report(&a.out, i).map(drop);
+        match target {
+            super::run::ReportTarget::Own => draw()?,
+            super::run::ReportTarget::Fresh => {
+                super::run::write_for_report(dir, key, files, draw)?;
+            }
+        }
+        outln!(
+            "report in {}",
+            dir.join("report").join("index.html").display()
+        );
     }
     if inputs.len() > 1 {
         let links: Vec<(String, String)> = inputs
@@ -54,11 +98,26 @@ pub fn report(a: ReportArgs) -> Outcome {
             .collect();
         let report =
             flow_report::combined_report(&inputs, &links).context("drawing the combined report")?;
-        let dir = a.out.join(COMBINED);
-        write_dir(&dir, &report)?;
-        outln!("combined report in {}", dir.join("index.html").display());
+        write_dir(&combined, &report)?;
+        outln!(
+            "combined report in {}",
+            combined.join("index.html").display()
+        );
     }
     Ok(exit_code::OK)
+}
+
+/// Whether `dir` may take a combined report: absent, empty, or one flow drew (which
+/// always holds `index.html` and `alldomains.md`). Drawing replaces the folder whole.
+fn combined_is_flows(dir: &Path) -> bool {
+    if !dir.exists() {
+        return true;
+    }
+    let empty = std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_none());
+    empty
+        || ["index.html", "alldomains.md"]
+            .iter()
+            .all(|f| std::fs::symlink_metadata(dir.join(f)).is_ok_and(|m| m.is_file()))
 }
 
 /// What `flow-report` reads of a pipeline: its name and dataset, and its report's files.
@@ -121,6 +180,7 @@ fn write_dir(dir: &Path, report: &flow_report::Report) -> anyhow::Result<()> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
+    sweep_leftovers(parent, Some(&base));
     let tmp = parent.join(format!(".{base}.tmp-{}", std::process::id()));
     let old = parent.join(format!(".{base}.old-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
@@ -138,6 +198,60 @@ fn write_dir(dir: &Path, report: &flow_report::Report) -> anyhow::Result<()> {
     let _ = std::fs::remove_dir_all(&old);
     let _ = std::fs::File::open(parent).and_then(|d| d.sync_all());
     Ok(())
+}
+
+/// The writer's pid in the name of a temporary file or folder flow writes beside its
+/// destination: `.<name>.tmp-<pid>` (a file or `report/` being written) or
+/// `.<name>.old-<pid>` (a replaced `report/` not yet removed).
+pub(super) fn leftover_pid(name: &str) -> Option<u32> {
+    let rest = name.strip_prefix('.')?;
+    let (_, pid) = rest
+        .rsplit_once(".tmp-")
+        .or_else(|| rest.rsplit_once(".old-"))?;
+    if pid.is_empty() || !pid.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    pid.parse().ok()
+}
+
+/// Removes, from `dir`, the temporary files and folders ([`leftover_pid`]) of writers
+/// that no longer run: what a `kill -9` or a full disk leaves. With `base`, only those of
+/// `<base>` (`.report.tmp-PID`, not a stranger's `.x.tmp-PID` in a shared folder). A
+/// writer still running (this process too) keeps its own; nothing is removed when
+/// `/proc` cannot tell.
+pub(super) fn sweep_leftovers(dir: &Path, base: Option<&str>) {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = leftover_pid(&name) else {
+            continue;
+        };
+        let ours = base.is_none_or(|b| {
+            name.strip_prefix('.')
+                .and_then(|n| n.strip_prefix(b))
+                .is_some_and(|n| n.starts_with(".tmp-") || n.starts_with(".old-"))
+        });
+        let running =
+            pid == std::process::id() || Path::new("/proc").join(pid.to_string()).exists();
+        if !ours || running {
+            continue;
+        }
+        let path = e.path();
+        // A folder is removed whole; a file or a link (never followed) by itself.
+        let removed = match e.file_type() {
+            Ok(t) if t.is_dir() => std::fs::remove_dir_all(&path),
+            _ => std::fs::remove_file(&path),
+        };
+        match removed {
+            Ok(()) => tracing::info!("removed {}, left by process {pid}", path.display()),
+            Err(err) => tracing::warn!("could not remove {}: {err}", path.display()),
+        }
+    }
 }
 
 /// The report task's files, read back from the cache; `None` when it was never computed.

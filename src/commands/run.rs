@@ -20,6 +20,9 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     phase.done("load");
     let expanded = pipeline.expand().map_err(|e| Failure::Other(e.into()))?;
     phase.done("expand");
+    let out_dir = a.out.join(&pipeline.name);
+    check_out(&a.out, &out_dir)?;
+    ResultsDir::check(&out_dir, &expanded.report)?;
 
     // Only now, with every input checked, is the cache touched.
     let cache =
@@ -31,7 +34,6 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
         .begin_run(&flow_cache::Owner::current(), &plan_keys)
         .map_err(anyhow::Error::from)?;
     phase.done("open cache and begin run");
-    let out_dir = a.out.join(&pipeline.name);
     let results = ResultsDir::prepare(&out_dir, &expanded.report)?;
     let cancel = Arc::new(AtomicBool::new(false));
     let slurm = a.executor.executor.or(pipeline.executor.kind)
@@ -173,31 +175,50 @@ struct ResultsDir {
     report: flow_engine::TaskKey,
     /// Where an older plan's files are, if anywhere.
     previous: Option<std::path::PathBuf>,
+    /// Written by `flow report`, which ran no task: `run.json` says so and has no counts.
+    by_report: bool,
 }
 
 impl ResultsDir {
-    fn prepare(dir: &Path, report: &flow_engine::TaskKey) -> anyhow::Result<ResultsDir> {
-        let name = dir
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let previous = dir.with_file_name(format!("{name}.previous"));
+    /// Refuses, before anything is written, a results folder flow may not take: one that
+    /// holds files but no `run.json` of flow's, or an older plan's folder whose
+    /// `.previous` (which moving it aside would delete) is not flow's either. flow never
+    /// moves or deletes a folder it did not write.
+    fn check(dir: &Path, report: &flow_engine::TaskKey) -> Result<(), Failure> {
         if dir.is_dir() {
-            let theirs = std::fs::read(dir.join("run.json"))
-                .ok()
-                .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-                .and_then(|v| v["report"].as_str().map(str::to_string));
-            let mut others = false;
-            for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
-                let e = e.with_context(|| format!("reading {}", dir.display()))?;
-                let n = e.file_name().to_string_lossy().into_owned();
-                if n.starts_with('.') && n.contains(".tmp-") {
-                    let _ = std::fs::remove_file(e.path()); // a write cut short
-                } else if n != "run.json" {
-                    others = true;
+            let theirs = flow_report_key(dir);
+            if theirs.is_none() && !holds_only_leftovers(dir) {
+                return Err(not_flows(dir));
+            }
+            let previous = previous_of(dir);
+            if theirs.as_deref() != Some(report.to_hex().as_str()) && has_results(dir) {
+                if previous.exists() && !previous.is_dir() {
+                    return Err(Failure::BadInput(format!(
+                        "error: {} is {} (flow moves the results of an \
+                         older plan there): remove it, or pass another --out",
+                        previous.display(),
+                        a_file_or_not(&previous)
+                    )));
+                }
+                if previous.is_dir()
+                    && flow_report_key(&previous).is_none()
+                    && !holds_only_leftovers(&previous)
+                {
+                    return Err(not_flows(&previous));
                 }
             }
-            if others && theirs.as_deref() != Some(report.to_hex().as_str()) {
+        }
+        Ok(())
+    }
+
+    fn prepare(dir: &Path, report: &flow_engine::TaskKey) -> Result<ResultsDir, Failure> {
+        ResultsDir::check(dir, report)?;
+        let previous = previous_of(dir);
+        if dir.is_dir() {
+            let theirs = flow_report_key(dir);
+            // Writes cut short (a file, or a whole report folder) by a writer now gone.
+            super::report::sweep_leftovers(dir, None);
+            if has_results(dir) && theirs.as_deref() != Some(report.to_hex().as_str()) {
                 if previous.exists() {
                     std::fs::remove_dir_all(&previous)
                         .with_context(|| format!("removing {}", previous.display()))?;
@@ -213,6 +234,7 @@ impl ResultsDir {
             dir: dir.to_path_buf(),
             report: *report,
             previous: previous.is_dir().then_some(previous),
+            by_report: false,
         };
         results.write_run_json(&RunSummary::default(), Status::Running, None)?;
         Ok(results)
@@ -252,6 +274,14 @@ impl ResultsDir {
         if let Some(p) = &self.previous {
             v["previous"] = p.display().to_string().into();
         }
+        if self.by_report
+            && let Some(m) = v.as_object_mut()
+        {
+            for k in ["tasks", "cached", "executed", "failed", "interrupted"] {
+                m.remove(k);
+            }
+            m.insert("written_by".into(), "flow report".into());
+        }
         if let Some(e) = error {
             v["error"] = e.into();
         }
@@ -280,6 +310,165 @@ impl ResultsDir {
         }
         written.with_context(|| format!("writing {}", dest.display()))
     }
+}
+
+/// What `flow report` may do with a pipeline's results folder.
+pub(super) enum ReportTarget {
+    /// Its `run.json` names this plan: only `report/` is (re)drawn.
+    Own,
+    /// Absent or empty: the whole folder is written, `run.json` too.
+    Fresh,
+}
+
+/// Where `flow report` of the plan `report` (of `file`) may draw into `dir`, or why not:
+/// every file of a results folder belongs to the plan its `run.json` names, so a folder
+/// of another plan, or one flow did not write, is refused (exit 2), never mixed.
+pub(super) fn report_target(
+    dir: &Path,
+    report: &flow_engine::TaskKey,
+    file: &Path,
+    out: &Path,
+) -> Result<ReportTarget, Failure> {
+    if !dir.exists() {
+        return Ok(ReportTarget::Fresh);
+    }
+    match flow_report_key(dir) {
+        Some(theirs) if theirs == report.to_hex() => Ok(ReportTarget::Own),
+        Some(theirs) => Err(Failure::BadInput(format!(
+            "error: {} holds the results of another plan (its run.json names report {}, \
+             {} plans report {}); flow report never mixes two plans in one folder: \
+             `flow run {} --out {}` replaces them, or pass another --out",
+            dir.display(),
+            &theirs[..12],
+            file.display(),
+            &report.to_hex()[..12],
+            file.display(),
+            out.display()
+        ))),
+        None if holds_only_leftovers(dir) => Ok(ReportTarget::Fresh),
+        None => Err(not_flows(dir)),
+    }
+}
+
+/// Writes a [`ReportTarget::Fresh`] folder for `flow report`: `run.json` first (saying
+/// the folder is being written), the report task's files, the figures (`draw`), then
+/// `run.json` complete. Like a run's, the folder always names the plan its files belong to.
+pub(super) fn write_for_report(
+    dir: &Path,
+    report: &flow_engine::TaskKey,
+    files: &ReportFiles,
+    draw: impl FnOnce() -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let results = ResultsDir {
+        dir: dir.to_path_buf(),
+        report: *report,
+        previous: None,
+        by_report: true,
+    };
+    results.write_run_json(&RunSummary::default(), Status::Running, None)?;
+    results.write_files(files)?;
+    draw()?;
+    results.write_run_json(&RunSummary::default(), Status::Complete, None)
+}
+
+/// Refuses (exit 2) an output folder flow cannot write into: `out` (`--out`), or the
+/// nearest of its ancestors that exists, is not a directory (`--out /dev/null`,
+/// `--out FILE`, `--out FILE/sub`), or `dir` (`<out>/<name>`) exists and is not one.
+pub(super) fn check_out(out: &Path, dir: &Path) -> Result<(), Failure> {
+    for p in out.ancestors().filter(|p| !p.as_os_str().is_empty()) {
+        match std::fs::metadata(p) {
+            Ok(m) if m.is_dir() => break,
+            Ok(_) if p == out => {
+                return Err(Failure::BadInput(format!(
+                    "error: --out {} is not a directory",
+                    out.display()
+                )));
+            }
+            Ok(_) => {
+                return Err(Failure::BadInput(format!(
+                    "error: --out {}: {} is not a directory",
+                    out.display(),
+                    p.display()
+                )));
+            }
+            Err(_) => {} // absent (created later), or below a file found further up
+        }
+    }
+    if dir.exists() && !dir.is_dir() {
+        return Err(Failure::BadInput(format!(
+            "error: {} is {} (flow writes the pipeline's results \
+             there): remove it, or pass another --out",
+            dir.display(),
+            a_file_or_not(dir)
+        )));
+    }
+    Ok(())
+}
+
+/// What `p`, which is not a directory, is instead.
+fn a_file_or_not(p: &Path) -> &'static str {
+    if p.is_file() {
+        "a file, expected a directory"
+    } else {
+        "not a directory"
+    }
+}
+
+/// `results/<name>.previous`, beside `results/<name>`.
+fn previous_of(dir: &Path) -> std::path::PathBuf {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    dir.with_file_name(format!("{name}.previous"))
+}
+
+/// The report key that the `run.json` in `dir` names, if flow wrote it: a regular file
+/// holding a JSON object with a `status` and a 64-digit hexadecimal `report`.
+pub(super) fn flow_report_key(dir: &Path) -> Option<String> {
+    let path = dir.join("run.json");
+    if !std::fs::symlink_metadata(&path).is_ok_and(|m| m.is_file()) {
+        return None;
+    }
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).ok()?).ok()?;
+    v["status"].as_str()?;
+    let report = v["report"].as_str()?;
+    (report.len() == 64 && report.bytes().all(|b| b.is_ascii_hexdigit()))
+        .then(|| report.to_string())
+}
+
+/// Whether `dir` holds anything besides `run.json` and flow's temporary files.
+fn has_results(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|entries| {
+        entries.flatten().any(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n != "run.json" && super::report::leftover_pid(&n).is_none()
+        })
+    })
+}
+
+/// Whether `dir` is empty but for what a flow killed while writing its first `run.json`
+/// leaves (`.run.json.tmp-PID`).
+fn holds_only_leftovers(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|entries| {
+        entries.flatten().all(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n.strip_prefix(".run.json.tmp-")
+                .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+                && e.file_type().is_ok_and(|t| t.is_file())
+        })
+    })
+}
+
+/// The refusal to take a folder flow did not write.
+fn not_flows(dir: &Path) -> Failure {
+    Failure::BadInput(format!(
+        "error: {} exists and was not written by flow (it holds no run.json of flow's); \
+         flow never moves or deletes a folder it did not write: move it away, or pick \
+         another --out or pipeline `name`",
+        dir.display()
+    ))
 }
 
 /// First Ctrl-C: stop starting tasks, let running ones finish and record. Second: leave now

@@ -266,3 +266,125 @@ fn the_message_shows_the_line_with_a_label_under_the_value() {
     );
     assert!(!err.contains('\x1b'), "no colour off a terminal: {err}");
 }
+
+/// `flow run` of [`GOOD`] with `args`: exit 2, `needle` in the message, and no cache.
+fn refused_run(sb: &Sandbox, args: &[&str], needle: &str) -> Vec<String> {
+    let mut all = vec!["run", "p.yaml"];
+    all.extend_from_slice(args);
+    let out = sb.run(&all);
+    let (_, err) = text(&out);
+    let mut problems = Vec::new();
+    if out.status.code() != Some(2) || !err.contains(needle) || err.contains("panicked") {
+        problems.push(format!(
+            "flow {all:?}: exit {:?}, wanted `{needle}` in:\n{err}",
+            out.status.code()
+        ));
+    }
+    if sb.path().join(".flow").exists() {
+        problems.push(format!("flow {all:?}: wrote a cache"));
+    }
+    problems
+}
+
+#[test]
+fn unusable_output_paths_are_refused_before_the_cache_is_touched() {
+    let sb = Sandbox::new();
+    sb.write("p.yaml", GOOD);
+    sb.write("file", "not a folder\n");
+    let mut problems = Vec::new();
+    for (args, needle) in [
+        (
+            vec!["--out", "/dev/null"],
+            "--out /dev/null is not a directory",
+        ),
+        (vec!["--out", "file"], "--out file is not a directory"),
+        (
+            vec!["--out", "file/sub"],
+            "--out file/sub: file is not a directory",
+        ),
+    ] {
+        problems.extend(refused_run(&sb, &args, needle));
+    }
+    std::fs::create_dir(sb.path().join("results")).unwrap();
+    sb.write("results/good", "x\n");
+    problems.extend(refused_run(
+        &sb,
+        &[],
+        "results/good is a file, expected a directory",
+    ));
+    // An older plan's folder (as flow writes it) whose `.previous` is a file.
+    std::fs::remove_file(sb.path().join("results/good")).unwrap();
+    std::fs::create_dir(sb.path().join("results/good")).unwrap();
+    sb.write(
+        "results/good/run.json",
+        &format!(
+            r#"{{"status": "complete", "report": "{}"}}"#,
+            "0".repeat(64)
+        ),
+    );
+    sb.write("results/good/summary.md", "older\n");
+    sb.write("results/good.previous", "x\n");
+    problems.extend(refused_run(
+        &sb,
+        &[],
+        "results/good.previous is a file, expected a directory",
+    ));
+    assert_eq!(
+        std::fs::read_to_string(sb.path().join("results/good/summary.md")).unwrap(),
+        "older\n"
+    );
+    // A folder flow did not write, at results/<name>.
+    std::fs::remove_dir_all(sb.path().join("results")).unwrap();
+    std::fs::create_dir_all(sb.path().join("results/good")).unwrap();
+    sb.write("results/good/notes.txt", "precious\n");
+    problems.extend(refused_run(
+        &sb,
+        &[],
+        "results/good exists and was not written by flow",
+    ));
+    assert!(sb.path().join("results/good/notes.txt").is_file());
+    assert!(problems.is_empty(), "{}", problems.join("\n\n"));
+}
+
+/// Issue 26: a 2 GiB sparse data file (a header, then NUL bytes) was read whole, and
+/// aborted on the allocation under a memory limit. It is refused at its first bad line.
+#[test]
+fn a_huge_data_file_of_zeros_is_refused_at_its_first_bad_line() {
+    use std::io::Write;
+    let sb = Sandbox::new();
+    let header = ",Trajectory,State_id,hr_state,sysbp_state,oxygen_state,antibiotic_state,vaso_state,vent_state,Reward,Action_taken,beh_p_0,beh_p_1,beh_p_2,beh_p_3,beh_p_4,beh_p_5,beh_p_6,beh_p_7,difficulty";
+    let mut f = std::fs::File::create(sb.path().join("data.csv")).unwrap();
+    writeln!(f, "{header}").unwrap();
+    f.set_len(2 << 30).unwrap(); // sparse: no disk space taken
+    drop(f);
+    sb.write(
+        "p.yaml",
+        "name: logged\ndataset: {csv: data.csv, format: ssr-sepsis}\nsplits: {rrs: {repeats: 2}}\n\
+         algorithms: [{algo: pmdp}]\nselectors: [rrs-2]\n",
+    );
+    for cmd in ["run", "plan"] {
+        // Within 1 GiB of address space: reading the file whole would need 2 GiB.
+        let mut c = std::process::Command::new("sh");
+        c.current_dir(sb.path())
+            .args(["-c", "ulimit -v 1048576 && exec \"$0\" \"$@\""])
+            .arg(env!("CARGO_BIN_EXE_flow"))
+            .args([cmd, "p.yaml"]);
+        for (k, _) in std::env::vars() {
+            if k.starts_with("FLOW_") {
+                c.env_remove(k);
+            }
+        }
+        let start = std::time::Instant::now();
+        let out = c.env("FLOW_LOG", "warn").output().unwrap();
+        let (_, err) = text(&out);
+        assert_eq!(out.status.code(), Some(2), "flow {cmd}: {err}");
+        assert!(err.contains("data.csv:2"), "names the file and line: {err}");
+        assert!(err.contains("NUL byte"), "{err}");
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(20),
+            "{:?}",
+            start.elapsed()
+        );
+        assert!(!sb.path().join(".flow").exists());
+    }
+}

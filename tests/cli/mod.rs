@@ -9,6 +9,7 @@ mod figure;
 mod output;
 mod pipelines;
 mod readme;
+mod reliability;
 mod report;
 mod run;
 mod safety;
