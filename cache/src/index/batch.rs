@@ -1,4 +1,5 @@
-//! Several finished tasks recorded, and several tasks claimed, in one transaction.
+//! Recording finished tasks: one ([`Index::record`]), or several recorded and several
+//! tasks claimed in one transaction.
 //!
 //! On pipelines of cheap tasks the index's two write transactions per task (claim, then
 //! record) were most of the engine's time, and all of it behind the index's one
@@ -10,7 +11,8 @@
 
 use rusqlite::{TransactionBehavior, params};
 
-use super::{Claim, Index, ResultRow, insert_result};
+use super::results::insert_result;
+use super::{Claim, Index, ResultRow};
 use crate::error::Result;
 use crate::{Owner, TaskKey};
 
@@ -26,6 +28,18 @@ pub struct Staged {
 }
 
 impl Index {
+    /// Records a finished task and drops its claim, in one transaction. Its statements are
+    /// prepared once per connection, like every statement run once per task. Call only after the
+    /// artifact is durably in the store. The row is visible to every process at once and
+    /// survives a killed process; it survives power loss after the next [`Index::sync`],
+    /// which runs here when the oldest unsynced record is [`SYNC_EVERY`](super::open::SYNC_EVERY) old.
+    pub fn record(&self, row: &ResultRow) -> Result<()> {
+        self.record_staged(&[Staged {
+            row: row.clone(),
+            inline: None,
+        }])
+    }
+
     /// Records `staged` and drops their claims, in one `IMMEDIATE` transaction.
     pub fn record_staged(&self, staged: &[Staged]) -> Result<()> {
         self.write_staged(staged, |_| Ok(()))
