@@ -42,4 +42,4 @@ pub use index::{
 };
 pub use owner::{Owner, now};
 pub use stamp::FileStamp;
-pub use store::{Checked, Store};
+pub use store::{Checked, Store, StoredObject};

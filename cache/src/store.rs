@@ -7,6 +7,9 @@ use crate::error::{Error, Result, io};
 use crate::stamp::FileStamp;
 use crate::{ContentHash, Owner};
 
+mod walk;
+pub use walk::StoredObject;
+
 /// How [`Store::check`] found an object sound.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Checked {
@@ -64,14 +67,15 @@ impl Store {
 
     /// Removes `tmp/` files whose writer is no longer running. A live writer's file is
     /// left alone, and so is any file written on another host (a shared cluster cache):
-    /// this host cannot tell whether that writer lives.
+    /// this host cannot tell whether that writer lives. Only regular files of a real
+    /// `tmp/` directory are removed (see `walk`): never through a symbolic link.
     fn sweep_tmp(&self) {
-        let Ok(entries) = fs::read_dir(self.root.join("tmp")) else {
-            return;
-        };
         let host = crate::owner::hostname();
-        for e in entries.flatten() {
-            let name = e.file_name().to_string_lossy().to_string();
+        for (path, file, dir) in walk::tmp_files(&self.root.join("tmp")) {
+            let Some(name) = path.file_name() else {
+                continue;
+            };
+            let name = name.to_string_lossy().to_string();
             let Some((owner, file_host)) =
                 name.strip_suffix(".part").and_then(|n| n.split_once('@'))
             else {
@@ -92,8 +96,8 @@ impl Store {
                 pid,
                 start,
             };
-            if owner.is_dead_locally() {
-                let _ = fs::remove_file(e.path());
+            if owner.is_dead_locally() && walk::still_listed(&path, file, dir).is_some() {
+                let _ = fs::remove_file(&path);
             }
         }
     }
@@ -196,11 +200,18 @@ impl Store {
 
     /// Deletes an object (a corrupt one, or one no pipeline reaches). Missing is fine. On a
     /// read-only store this does nothing: a read-only cache is reported on, never repaired.
+    /// Nothing is deleted through an `objects/` or shard directory that is a symbolic
+    /// link (it is said, through `tracing`): that would delete outside the cache.
     pub fn remove(&self, hash: &ContentHash) -> Result<()> {
         if self.read_only {
             return Ok(());
         }
         let path = self.path_of(hash);
+        let objects = self.root.join("objects");
+        let shard = objects.join(hash.prefix());
+        if walk::real_dir(&objects).is_none() || walk::real_dir(&shard).is_none() {
+            return Ok(());
+        }
         match fs::remove_file(&path) {
             Err(error) if error.kind() != std::io::ErrorKind::NotFound => {
                 Err(Error::Io { path, error })
@@ -216,22 +227,46 @@ impl Store {
             .ok()
     }
 
-    /// Every object hash in the store and its size in bytes.
+    /// Every object hash in the store and its size in bytes: those of
+    /// [`Store::objects_on_disk`].
     pub fn list(&self) -> Result<Vec<(ContentHash, u64)>> {
-        let mut out = Vec::new();
-        let objects = self.root.join("objects");
-        for shard in fs::read_dir(&objects).map_err(io(&objects))?.flatten() {
-            let Ok(files) = fs::read_dir(shard.path()) else {
-                continue;
-            };
-            for f in files.flatten() {
-                if let Ok(h) = f.file_name().to_string_lossy().parse::<ContentHash>() {
-                    out.push((h, f.metadata().map(|m| m.len()).unwrap_or(0)));
-                }
-            }
-        }
+        let mut out: Vec<_> = self
+            .objects_on_disk()?
+            .into_iter()
+            .map(|o| (o.hash, o.size))
+            .collect();
         out.sort();
         Ok(out)
+    }
+
+    /// Every object file of the store, with its size and modification time: regular
+    /// files in real shard directories, found without following a symbolic link (any
+    /// link or special file in `objects/` is skipped and said through `tracing`).
+    pub fn objects_on_disk(&self) -> Result<Vec<StoredObject>> {
+        walk::objects(&self.root.join("objects"))
+    }
+
+    /// Deletes an object listed by [`Store::objects_on_disk`] if it is still that file,
+    /// untouched since (same inode, same modification time, in the same real shard
+    /// directory); `false` if it was not deleted. For `flow gc`: a file touched since it
+    /// was listed is about to be recorded again, and a shard swapped for a link is
+    /// never followed. A read-only store deletes nothing.
+    pub fn remove_listed(&self, object: &StoredObject) -> Result<bool> {
+        if self.read_only {
+            return Ok(false);
+        }
+        let path = self.path_of(&object.hash);
+        let Some(now) = walk::still_listed(&path, object.id.0, object.id.1) else {
+            return Ok(false);
+        };
+        if now.modified().ok() != object.modified {
+            return Ok(false);
+        }
+        match fs::remove_file(&path) {
+            Ok(()) => Ok(true),
+            Err(error) if error.kind() == std::io::ErrorKind::NotFound => Ok(false),
+            Err(error) => Err(Error::Io { path, error }),
+        }
     }
 }
 

@@ -76,18 +76,21 @@ pub fn gc(a: GcArgs) -> Outcome {
     let now = std::time::SystemTime::now();
     let mut freed = 0u64;
     let mut removed = 0;
-    for (hash, size) in cache.store().list().map_err(anyhow::Error::from)? {
-        if kept_artifacts.contains(&hash) {
+    // Regular files in real shard directories only: a symbolic link in `objects/` is
+    // never followed (the store says so), so nothing outside the cache is deleted.
+    let store = cache.store();
+    for object in store.objects_on_disk().map_err(anyhow::Error::from)? {
+        if kept_artifacts.contains(&object.hash) {
             continue;
         }
         // Stored but perhaps not yet recorded: unknown age counts as young.
-        let young = cache
-            .store()
-            .modified(&hash)
+        let young = object
+            .modified
             .is_none_or(|t| now.duration_since(t).map(|d| d < GRACE).unwrap_or(true));
-        if !young {
-            cache.store().remove(&hash).map_err(anyhow::Error::from)?;
-            freed += size;
+        // Deleted only if untouched since it was listed: a run storing the same bytes
+        // again touches the file.
+        if !young && store.remove_listed(&object).map_err(anyhow::Error::from)? {
+            freed += object.size;
             removed += 1;
         }
     }

@@ -6,6 +6,7 @@ mod checks;
 mod command;
 mod env;
 mod figure;
+mod gc;
 mod output;
 mod pipelines;
 mod report;
