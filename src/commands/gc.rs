@@ -84,9 +84,7 @@ pub fn gc(a: GcArgs) -> Outcome {
             continue;
         }
         // Stored but perhaps not yet recorded: unknown age counts as young.
-        let young = object
-            .modified
-            .is_none_or(|t| now.duration_since(t).map(|d| d < GRACE).unwrap_or(true));
+        let young = collectable_from(object.modified, now).is_none_or(|at| at > now);
         // Deleted only if untouched since it was listed: a run storing the same bytes
         // again touches the file.
         if !young && store.remove_listed(&object).map_err(anyhow::Error::from)? {
@@ -106,4 +104,39 @@ pub fn gc(a: GcArgs) -> Outcome {
         );
     }
     Ok(crate::exit_code::OK)
+}
+
+/// When an object no result names may be deleted: [`GRACE`] after it was last
+/// modified. A modification time more than the grace in the future (a clock set wrong,
+/// a copy that kept a bad time) counts as old, or it would pin its bytes for as long as
+/// it lies. `None`: no time known, so never (a file written now might have no time).
+fn collectable_from(
+    modified: Option<std::time::SystemTime>,
+    now: std::time::SystemTime,
+) -> Option<std::time::SystemTime> {
+    let t = modified?;
+    if t > now + GRACE {
+        Some(now)
+    } else {
+        Some(t + GRACE)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, SystemTime};
+
+    #[test]
+    fn a_far_future_modification_time_counts_as_old() {
+        let now = SystemTime::UNIX_EPOCH + Duration::from_secs(2_000_000_000);
+        let at = |t| collectable_from(Some(t), now);
+        assert_eq!(at(now), Some(now + GRACE));
+        assert_eq!(at(now - GRACE * 2), Some(now - GRACE));
+        // Ahead by less than the grace (another host's clock): young a while longer.
+        assert_eq!(at(now + GRACE / 2), Some(now + GRACE / 2 + GRACE));
+        // Further ahead: collectable now.
+        assert_eq!(at(now + GRACE * 100), Some(now));
+        assert_eq!(collectable_from(None, now), None);
+    }
 }

@@ -118,3 +118,23 @@ fn gc_never_deletes_through_a_symbolic_link_out_of_the_cache() {
         "the skipped link is said: {err}"
     );
 }
+
+#[test]
+fn a_far_future_modification_time_does_not_pin_garbage() {
+    let (sb, cache) = sandbox();
+    let year = Duration::from_secs(365 * 86_400);
+    let far = garbage(&cache, b"from the future", SystemTime::now() + year);
+    // A clock a little ahead (another host's): within the grace, kept for now.
+    let near = garbage(
+        &cache,
+        b"from a clock ahead",
+        SystemTime::now() + Duration::from_secs(120),
+    );
+    let (out, _) = ok(&sb, &["gc", "kept.yaml"]);
+    assert!(!far.exists(), "{out}");
+    assert!(near.exists(), "{out}");
+    assert!(
+        out.starts_with("dropped 0 results and 1 artifacts"),
+        "{out}"
+    );
+}
