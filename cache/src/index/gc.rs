@@ -1,13 +1,14 @@
 //! Forgetting results no pipeline and no live run reaches, for `flow gc`.
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 
-use rusqlite::TransactionBehavior;
+use rusqlite::{Connection, TransactionBehavior};
 
-use super::Index;
+use super::claims::alive;
 use super::runs::sweep_dead_runs;
-use crate::TaskKey;
+use super::{Index, parse_key};
 use crate::error::Result;
+use crate::{Owner, TaskKey};
 
 /// What [`Index::forget_unreachable`] did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -19,6 +20,24 @@ pub struct Forgotten {
     pub held: usize,
     /// Live runs whose root sets were honoured.
     pub live_runs: usize,
+}
+
+/// What a collection decides, inside the transaction that reads the live runs.
+struct Decision {
+    /// The keys (hex) of the results to forget.
+    drop: Vec<String>,
+    held: usize,
+    live_runs: usize,
+}
+
+impl Decision {
+    fn forgotten(&self) -> Forgotten {
+        Forgotten {
+            dropped: self.drop.len(),
+            held: self.held,
+            live_runs: self.live_runs,
+        }
+    }
 }
 
 impl Index {
@@ -34,67 +53,17 @@ impl Index {
     pub fn forget_unreachable(
         &self,
         keep: &HashSet<TaskKey>,
-        inputs: &std::collections::HashMap<TaskKey, Vec<TaskKey>>,
+        inputs: &HashMap<TaskKey, Vec<TaskKey>>,
         since: f64,
     ) -> Result<Forgotten> {
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             sweep_dead_runs(&tx)?;
-            let live_runs: i64 = tx.query_row("SELECT COUNT(*) FROM runs", [], |r| r.get(0))?;
-            let mut held: HashSet<TaskKey> = {
-                let mut st = tx.prepare("SELECT DISTINCT key FROM run_roots")?;
-                st.query_map([], |r| r.get::<_, String>(0))?
-                    .filter_map(|k| k.map(|k| k.parse().ok()).transpose())
-                    .collect::<rusqlite::Result<_>>()?
-            };
-            {
-                let mut st = tx.prepare("SELECT roots FROM runs WHERE roots IS NOT NULL")?;
-                let blobs = st.query_map([], |r| r.get::<_, Vec<u8>>(0))?;
-                for blob in blobs {
-                    held.extend(blob?.chunks_exact(32).map(|c| {
-                        let mut k = [0u8; 32];
-                        k.copy_from_slice(c);
-                        TaskKey(k)
-                    }));
-                }
-            }
-            if !held.is_empty() {
-                loop {
-                    let grown: Vec<TaskKey> = inputs
-                        .iter()
-                        .filter(|(k, ins)| {
-                            !ins.is_empty()
-                                && !held.contains(*k)
-                                && ins.iter().all(|i| held.contains(i))
-                        })
-                        .map(|(k, _)| *k)
-                        .collect();
-                    if grown.is_empty() {
-                        break;
-                    }
-                    held.extend(grown);
-                }
-            }
-            let roots: HashSet<String> = held.iter().map(TaskKey::to_hex).collect();
-            let keep: HashSet<String> = keep.iter().map(TaskKey::to_hex).collect();
-            let rows: Vec<(String, Option<f64>)> = {
-                let mut st = tx.prepare("SELECT key, recorded FROM results")?;
-                st.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
-                    .collect::<rusqlite::Result<_>>()?
-            };
-            let (mut dropped, mut held) = (0, 0);
+            let decision = decide(&tx, keep, inputs, since)?;
             {
                 let mut del = tx.prepare("DELETE FROM results WHERE key = ?1")?;
-                for (key, recorded) in rows {
-                    if keep.contains(&key) {
-                        continue;
-                    }
-                    if roots.contains(&key) || recorded.unwrap_or(0.0) >= since {
-                        held += 1;
-                        continue;
-                    }
-                    del.execute([&key])?;
-                    dropped += 1;
+                for key in &decision.drop {
+                    del.execute([key])?;
                 }
             }
             // Inline artifacts go with the last result naming them, in the same
@@ -104,13 +73,133 @@ impl Index {
                 [],
             )?;
             tx.commit()?;
-            Ok(Forgotten {
-                dropped,
-                held,
-                live_runs: live_runs as usize,
-            })
+            Ok(decision.forgotten())
         })
     }
+
+    /// What [`Index::forget_unreachable`] would forget now, and the keys of those results,
+    /// writing nothing (not even the rows of dead runs, which are only ignored): for
+    /// `flow gc --dry-run`, also on a read-only index.
+    pub fn unreachable(
+        &self,
+        keep: &HashSet<TaskKey>,
+        inputs: &HashMap<TaskKey, Vec<TaskKey>>,
+        since: f64,
+    ) -> Result<(Forgotten, Vec<TaskKey>)> {
+        let decision = self.with(|c| {
+            let tx = c.transaction()?;
+            let decision = decide(&tx, keep, inputs, since)?;
+            tx.commit()?;
+            Ok(decision)
+        })?;
+        let keys = decision
+            .drop
+            .iter()
+            .map(|k| parse_key(k))
+            .collect::<Result<_>>()?;
+        Ok((decision.forgotten(), keys))
+    }
+}
+
+/// Which results to forget: see [`Index::forget_unreachable`].
+fn decide(
+    tx: &Connection,
+    keep: &HashSet<TaskKey>,
+    inputs: &HashMap<TaskKey, Vec<TaskKey>>,
+    since: f64,
+) -> rusqlite::Result<Decision> {
+    let (held, live_runs) = held_by_live_runs(tx, inputs)?;
+    let roots: HashSet<String> = held.iter().map(TaskKey::to_hex).collect();
+    let keep: HashSet<String> = keep.iter().map(TaskKey::to_hex).collect();
+    let rows: Vec<(String, Option<f64>)> = {
+        let mut st = tx.prepare("SELECT key, recorded FROM results")?;
+        st.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
+            .collect::<rusqlite::Result<_>>()?
+    };
+    let (mut drop, mut held) = (Vec::new(), 0);
+    for (key, recorded) in rows {
+        if keep.contains(&key) {
+            continue;
+        }
+        if roots.contains(&key) || recorded.unwrap_or(0.0) >= since {
+            held += 1;
+            continue;
+        }
+        drop.push(key);
+    }
+    Ok(Decision {
+        drop,
+        held,
+        live_runs,
+    })
+}
+
+/// Every task a live run holds (its root set, and what is computed only from what it
+/// holds, by `inputs`), and how many runs are live. Rows of dead runs are ignored here;
+/// a collection deletes them first.
+fn held_by_live_runs(
+    tx: &Connection,
+    inputs: &HashMap<TaskKey, Vec<TaskKey>>,
+) -> rusqlite::Result<(HashSet<TaskKey>, usize)> {
+    type RunRow = (i64, String, i64, i64, f64, Option<Vec<u8>>);
+    let runs: Vec<RunRow> = {
+        let mut st = tx.prepare("SELECT id, host, pid, start, heartbeat, roots FROM runs")?;
+        st.query_map([], |r| {
+            Ok((
+                r.get(0)?,
+                r.get(1)?,
+                r.get(2)?,
+                r.get(3)?,
+                r.get(4)?,
+                r.get(5)?,
+            ))
+        })?
+        .collect::<rusqlite::Result<_>>()?
+    };
+    let mut live: HashSet<i64> = HashSet::new();
+    let mut held: HashSet<TaskKey> = HashSet::new();
+    for (id, host, pid, start, heartbeat, roots) in runs {
+        let owner = Owner {
+            host,
+            pid: pid as u32,
+            start: start as u64,
+        };
+        if !alive(&owner, heartbeat) {
+            continue;
+        }
+        live.insert(id);
+        held.extend(roots.unwrap_or_default().chunks_exact(32).map(|c| {
+            let mut k = [0u8; 32];
+            k.copy_from_slice(c);
+            TaskKey(k)
+        }));
+    }
+    {
+        let mut st = tx.prepare("SELECT run, key FROM run_roots")?;
+        let rows = st.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?)))?;
+        for row in rows {
+            let (run, key) = row?;
+            if let (true, Ok(k)) = (live.contains(&run), key.parse()) {
+                held.insert(k);
+            }
+        }
+    }
+    if !held.is_empty() {
+        loop {
+            let grown: Vec<TaskKey> = inputs
+                .iter()
+                .filter(|(k, ins)| {
+                    !ins.is_empty() && !held.contains(*k) && ins.iter().all(|i| held.contains(i))
+                })
+                .map(|(k, _)| *k)
+                .collect();
+            if grown.is_empty() {
+                break;
+            }
+            held.extend(grown);
+        }
+    }
+    Ok((held, live.len()))
 }
 
 #[cfg(test)]
@@ -187,5 +276,44 @@ mod tests {
             .unwrap();
         let left: HashSet<TaskKey> = ix.all_results().unwrap().iter().map(|r| r.key).collect();
         assert_eq!(left, [data, all, train_all, truth].into(), "{f:?}");
+    }
+
+    /// `flow gc --dry-run`: the same verdicts as the collection, and nothing written, not
+    /// even the row of a dead run.
+    #[test]
+    fn unreachable_names_what_forget_unreachable_drops_and_writes_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let ix = Index::open(&dir.path().join("index.sqlite")).unwrap();
+        let [held, kept, gone1, gone2, ghostly] =
+            [b"h", b"k", b"1", b"2", b"g"].map(|b| TaskKey::of(b));
+        for k in [held, kept, gone1, gone2, ghostly] {
+            ix.record(&row(k)).unwrap();
+        }
+        let _run = ix.begin_run(&Owner::current(), &[held]).unwrap();
+        let ghost = Owner {
+            pid: u32::MAX - 1,
+            ..Owner::current()
+        };
+        std::mem::forget(ix.begin_run(&ghost, &[ghostly]).unwrap());
+        let keep: HashSet<TaskKey> = [kept].into();
+        let inputs = Default::default();
+        let since = now() + 1.0;
+        let runs = |ix: &Index| -> i64 {
+            ix.with(|c| c.query_row("SELECT COUNT(*) FROM runs", [], |r| r.get(0)))
+                .unwrap()
+        };
+        let (would, mut keys) = ix.unreachable(&keep, &inputs, since).unwrap();
+        keys.sort();
+        assert_eq!(ix.all_results().unwrap().len(), 5, "nothing forgotten");
+        assert_eq!(runs(&ix), 2, "the dead run's row is left");
+        let did = ix.forget_unreachable(&keep, &inputs, since).unwrap();
+        assert_eq!(would, did);
+        assert_eq!((did.dropped, did.held, did.live_runs), (3, 1, 1));
+        let mut gone = vec![gone1, gone2, ghostly];
+        gone.sort();
+        assert_eq!(keys, gone);
+        let left: HashSet<TaskKey> = ix.all_results().unwrap().iter().map(|r| r.key).collect();
+        assert_eq!(left, [held, kept].into());
+        assert_eq!(runs(&ix), 1);
     }
 }
