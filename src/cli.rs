@@ -199,6 +199,9 @@ pub struct GcArgs {
     /// Pipelines whose tasks to keep.
     #[arg(required = true)]
     pub pipelines: Vec<PathBuf>,
+    /// Print what would be dropped, and change nothing.
+    #[arg(long)]
+    pub dry_run: bool,
     #[command(flatten)]
     pub cache: CacheArgs,
 }

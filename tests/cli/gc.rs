@@ -138,3 +138,103 @@ fn a_far_future_modification_time_does_not_pin_garbage() {
         "{out}"
     );
 }
+
+#[test]
+fn gc_says_what_its_grace_keeps_back_and_until_when() {
+    let (sb, cache) = sandbox();
+    let old = garbage(&cache, b"old", hour_ago());
+    let fresh = garbage(&cache, &[7u8; 3 << 20], SystemTime::now());
+    let (out, _) = ok(&sb, &["gc", "kept.yaml"]);
+    assert!(!old.exists() && fresh.exists(), "{out}");
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(
+        lines[0], "dropped 0 results and 1 artifacts (0.0 MiB)",
+        "{out}"
+    );
+    let kept = lines
+        .iter()
+        .find(|l| l.starts_with("kept 1 artifacts no result names (3.0 MiB)"))
+        .unwrap_or_else(|| panic!("the grace is said: {out}"));
+    assert!(
+        kept.contains("less than 10 min ago")
+            && kept.contains("all by 20")
+            && kept.contains("(in "),
+        "{kept}"
+    );
+}
+
+/// Results and artifacts of the cache, as a `flow gc --dry-run` must leave them.
+fn contents(cache: &Path) -> (Vec<flow_cache::ResultRow>, Vec<(ContentHash, u64)>) {
+    let c = Cache::open(cache).unwrap();
+    (c.index().all_results().unwrap(), c.objects().unwrap())
+}
+
+#[test]
+fn gc_dry_run_says_what_gc_drops_and_changes_nothing() {
+    let (sb, cache) = sandbox();
+    sb.write("other.yaml", &KEPT.replace("seed: 3", "seed: 4"));
+    ok(&sb, &["run", "kept.yaml"]);
+    ok(&sb, &["run", "other.yaml"]);
+    let old = garbage(&cache, b"old", hour_ago());
+    let before = contents(&cache);
+    let (dry, _) = ok(&sb, &["gc", "kept.yaml", "--dry-run"]);
+    assert_eq!(contents(&cache), before, "{dry}");
+    assert!(old.exists());
+    let summary = dry
+        .lines()
+        .find(|l| l.starts_with("would drop ") && l.contains(" results and "))
+        .unwrap_or_else(|| panic!("{dry}"));
+    assert!(
+        summary.ends_with("nothing was changed (--dry-run)"),
+        "{summary}"
+    );
+    let counts = |line: &str| -> (u64, u64) {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        let at = words.iter().position(|w| *w == "results").unwrap();
+        (
+            words[at - 1].parse().unwrap(),
+            words[at + 2].parse().unwrap(),
+        )
+    };
+    let (results, artifacts) = counts(summary);
+    assert!(results > 0 && artifacts > 0, "{dry}");
+    let listed = dry
+        .lines()
+        .filter(|l| l.starts_with("would drop result "))
+        .count();
+    assert_eq!(listed as u64, results, "{dry}");
+    let other: Vec<String> = {
+        let (o, _) = ok(&sb, &["plan", "other.yaml", "--json"]);
+        let v: serde_json::Value = serde_json::from_str(&o).unwrap();
+        v["tasks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t["key"].as_str().unwrap()[..12].to_string())
+            .collect()
+    };
+    for l in dry.lines().filter(|l| l.starts_with("would drop result ")) {
+        let key = l.split_whitespace().nth(3).unwrap();
+        assert!(other.iter().any(|k| k == key), "only other.yaml's: {l}");
+    }
+    assert!(
+        dry.contains(&format!(
+            "would drop artifact {}",
+            old.file_name().unwrap().to_string_lossy()
+        )),
+        "{dry}"
+    );
+    // The real collection drops just that.
+    let (out, _) = ok(&sb, &["gc", "kept.yaml"]);
+    assert_eq!(
+        counts(out.lines().next().unwrap()),
+        (results, artifacts),
+        "{out}"
+    );
+    assert!(!old.exists());
+    let (again, _) = ok(&sb, &["gc", "kept.yaml", "--dry-run"]);
+    assert!(
+        again.contains("would drop 0 results and 0 artifacts"),
+        "{again}"
+    );
+}
