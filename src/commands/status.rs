@@ -2,8 +2,9 @@ use std::collections::{BTreeMap, HashSet};
 
 use super::{Outcome, open_existing_cache, outln, results_in_artifacts};
 use crate::cli::CacheOnly;
+use crate::reporter::{duration, timestamp};
 
-/// `flow status`: cache size and entries per stage.
+/// `flow status`: cache size, entries per stage, and the runs in progress that hold it.
 pub fn status(a: CacheOnly) -> Outcome {
     let Some(cache) = open_existing_cache(&a.cache.cache)? else {
         outln!("no cache at {}", a.cache.cache.display());
@@ -41,6 +42,26 @@ pub fn status(a: CacheOnly) -> Outcome {
             "  {stage:<9} {n:>6} results  {:>10.1} KiB",
             size as f64 / 1024.0
         );
+    }
+    // The `runs` table: `flow run`s registered and alive, whose plans gc keeps.
+    let runs = cache.index().live_runs().map_err(anyhow::Error::from)?;
+    if runs.is_empty() {
+        outln!("no run in progress holds the cache");
+    } else {
+        outln!(
+            "{} run(s) in progress hold the cache (gc keeps their tasks):",
+            runs.len()
+        );
+        let now = flow_cache::now();
+        for (owner, started) in runs {
+            outln!(
+                "  pid {} on {}, started {} ({} ago)",
+                owner.pid,
+                owner.host,
+                timestamp(started),
+                duration(now - started)
+            );
+        }
     }
     Ok(crate::exit_code::OK)
 }

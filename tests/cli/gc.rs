@@ -1,11 +1,12 @@
 //! `flow gc` on planted files: symbolic links out of the cache, future modification
-//! times, and what it says about the artifacts its grace keeps back.
+//! times, and what it says about the artifacts its grace keeps back; and `flow status`
+//! on the runs in progress, whose hold gc honours.
 
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
-use flow_cache::{Cache, ContentHash};
+use flow_cache::{Cache, ContentHash, Owner, TaskKey};
 
 use super::util::{Sandbox, text};
 
@@ -237,4 +238,27 @@ fn gc_dry_run_says_what_gc_drops_and_changes_nothing() {
         again.contains("would drop 0 results and 0 artifacts"),
         "{again}"
     );
+}
+
+#[test]
+fn status_lists_the_runs_in_progress_that_hold_the_cache() {
+    let (sb, cache) = sandbox();
+    let (out, _) = ok(&sb, &["status"]);
+    assert!(out.contains("no run in progress holds the cache"), "{out}");
+    let c = Cache::open(&cache).unwrap();
+    let me = Owner::current();
+    let _run = c.index().begin_run(&me, &[TaskKey::of(b"x")]).unwrap();
+    // A run killed without releasing its hold: its process is gone, so it holds nothing.
+    let ghost = Owner {
+        pid: u32::MAX - 1,
+        ..me.clone()
+    };
+    std::mem::forget(c.index().begin_run(&ghost, &[]).unwrap());
+    let (out, _) = ok(&sb, &["status"]);
+    assert!(
+        out.contains("1 run(s) in progress hold the cache")
+            && out.contains(&format!("pid {} on {}, started 20", me.pid, me.host)),
+        "{out}"
+    );
+    assert!(!out.contains(&format!("pid {}", ghost.pid)), "{out}");
 }
