@@ -43,11 +43,10 @@ pub fn status(a: CacheOnly) -> Outcome {
             size as f64 / 1024.0
         );
     }
-    // The `runs` table: `flow run`s registered and alive, whose plans gc keeps.
+    // The `runs` table: `flow run`s registered and alive, whose plans gc keeps. Said
+    // only when there are some: every line after the first is a stage's otherwise.
     let runs = cache.index().live_runs().map_err(anyhow::Error::from)?;
-    if runs.is_empty() {
-        outln!("no run in progress holds the cache");
-    } else {
+    if !runs.is_empty() {
         outln!(
             "{} run(s) in progress hold the cache (gc keeps their tasks):",
             runs.len()

@@ -244,7 +244,7 @@ fn gc_dry_run_says_what_gc_drops_and_changes_nothing() {
 fn status_lists_the_runs_in_progress_that_hold_the_cache() {
     let (sb, cache) = sandbox();
     let (out, _) = ok(&sb, &["status"]);
-    assert!(out.contains("no run in progress holds the cache"), "{out}");
+    assert!(!out.contains("in progress"), "{out}");
     let c = Cache::open(&cache).unwrap();
     let me = Owner::current();
     let _run = c.index().begin_run(&me, &[TaskKey::of(b"x")]).unwrap();
