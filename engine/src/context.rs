@@ -13,9 +13,9 @@ use rand_chacha::ChaCha20Rng;
 
 use crate::artifact::{Artifact, Bytes};
 use crate::decoded::Decoded;
+use crate::dep::Dep;
 use crate::error::{Error, StageError};
 use crate::fingerprint::TaskSpec;
-use crate::kind::{Dep, Task, TaskKind};
 
 /// What a context needs of the process running it (the [`crate::Runner`]).
 pub(crate) trait Host: Sync {
@@ -147,18 +147,9 @@ impl<'a> TaskContext<'a> {
         ChaCha20Rng::from_seed(self.key().0)
     }
 
-    /// Runs (or reads from the cache) another task and returns its output. Used for work
-    /// whose identity is known only at run time, like retraining a selector's choice.
-    pub fn require<K: TaskKind>(&self, task: &Task<K>) -> Result<K::Output, StageError> {
-        let bytes = self.host.ensure_dynamic(task.spec())?;
-        K::Output::decode(&bytes)
-    }
-
-    /// [`TaskContext::require`] for a task whose output the stage does not read (it is
-    /// only needed in the cache): not decoded.
-    pub fn ensure<K: TaskKind>(&self, task: &Task<K>) -> Result<Dep<K::Output>, StageError> {
-        self.host.ensure_dynamic(task.spec())?;
-        Ok(task.dep())
+    /// Computes (or reads from the cache) a task asked for at run time; its bytes.
+    pub(crate) fn ensure_spec(&self, spec: &TaskSpec) -> Result<Arc<Vec<u8>>, StageError> {
+        Ok(self.host.ensure_dynamic(spec)?)
     }
 
     /// A scratch directory private to this task, removed when the task ends.

@@ -20,6 +20,7 @@ use serde::de::DeserializeOwned;
 
 use crate::artifact::Artifact;
 use crate::context::TaskContext;
+pub use crate::dep::Dep;
 use crate::error::{Error, StageError};
 use crate::fingerprint::{Fingerprint, TaskSpec};
 
@@ -85,55 +86,6 @@ pub trait TaskKind: Send + Sync + Sized + 'static {
             params: Arc::new(value),
             kind: PhantomData,
         })
-    }
-}
-
-/// A handle on a planned task whose output is a `T`: what the planner passes to the
-/// tasks that read it, and what a stage reads with [`TaskContext::get`]. It is a key
-/// with a type: the graph hands them out ([`crate::Dag::add_task`]), a stage gets them
-/// back in its inputs, and the compiler checks that a task reading a `T` is given a task
-/// that makes one.
-pub struct Dep<T> {
-    key: TaskKey,
-    output: PhantomData<fn() -> T>,
-}
-
-impl<T> Dep<T> {
-    pub(crate) fn new(key: TaskKey) -> Dep<T> {
-        Dep {
-            key,
-            output: PhantomData,
-        }
-    }
-
-    /// The task's key.
-    pub fn key(&self) -> TaskKey {
-        self.key
-    }
-}
-
-impl<T> Clone for Dep<T> {
-    fn clone(&self) -> Self {
-        *self
-    }
-}
-impl<T> Copy for Dep<T> {}
-impl<T> PartialEq for Dep<T> {
-    fn eq(&self, other: &Self) -> bool {
-        self.key == other.key
-    }
-}
-impl<T> Eq for Dep<T> {}
-impl<T> std::hash::Hash for Dep<T> {
-    fn hash<H: std::hash::Hasher>(&self, h: &mut H) {
-        self.key.hash(h)
-    }
-}
-impl<T> fmt::Debug for Dep<T> {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let ty = std::any::type_name::<T>();
-        let ty = ty.rsplit("::").next().unwrap_or(ty);
-        write!(f, "Dep<{ty}>({})", self.key.short())
     }
 }
 
@@ -238,7 +190,7 @@ impl<P> Inputs<P> for () {
 /// One input.
 impl<P, T: Send> Inputs<P> for Dep<T> {
     fn keys(&self, out: &mut Vec<TaskKey>) {
-        out.push(self.key);
+        out.push(self.key());
     }
     fn read(_: &P, r: &mut KeyReader<'_>) -> Result<Self, String> {
         r.dep()
@@ -248,7 +200,7 @@ impl<P, T: Send> Inputs<P> for Dep<T> {
 /// Every key left (so only ever last in a tuple).
 impl<P, T: Send> Inputs<P> for Vec<Dep<T>> {
     fn keys(&self, out: &mut Vec<TaskKey>) {
-        out.extend(self.iter().map(|d| d.key));
+        out.extend(self.iter().map(|d| d.key()));
     }
     fn read(_: &P, r: &mut KeyReader<'_>) -> Result<Self, String> {
         Ok(r.rest())
@@ -379,5 +331,23 @@ impl<K: TaskKind> TaskTemplate<K> {
             spec: TaskSpec::with_key(fingerprint, label, key),
             kind: PhantomData,
         }
+    }
+}
+
+/// Tasks asked for at run time, typed by their kind (here rather than in `context.rs`, so
+/// that the context does not depend on the kinds it runs).
+impl TaskContext<'_> {
+    /// Runs (or reads from the cache) another task and returns its output. Used for work
+    /// whose identity is known only at run time, like retraining a selector's choice.
+    pub fn require<K: TaskKind>(&self, task: &Task<K>) -> Result<K::Output, StageError> {
+        let bytes = self.ensure_spec(task.spec())?;
+        K::Output::decode(&bytes)
+    }
+
+    /// [`TaskContext::require`] for a task whose output the stage does not read (it is
+    /// only needed in the cache): not decoded.
+    pub fn ensure<K: TaskKind>(&self, task: &Task<K>) -> Result<Dep<K::Output>, StageError> {
+        self.ensure_spec(task.spec())?;
+        Ok(task.dep())
     }
 }

@@ -30,6 +30,7 @@ mod context;
 mod counts;
 mod dag;
 mod decoded;
+mod dep;
 mod error;
 mod events;
 mod executor;

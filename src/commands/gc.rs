@@ -6,7 +6,7 @@ use flow_engine::{Cache, TaskKey};
 
 use super::{Failure, Outcome, load_pipeline, open_existing_cache, outln};
 use crate::cli::GcArgs;
-use crate::reporter::{duration, timestamp};
+use crate::clock::{duration, timestamp};
 
 /// Objects younger than this are never removed: a concurrent run may have stored one and
 /// not yet recorded it (storing bytes that already exist touches them, so this holds for

@@ -6,6 +6,7 @@ mod executor;
 mod gc;
 mod plan;
 mod report;
+mod results_dir;
 mod run;
 mod show;
 mod status;
@@ -105,12 +106,7 @@ pub fn emit(text: &str) {
     }
 }
 
-/// Writes to stderr, ignoring failure: a closed stderr (`flow run 2>&1 | head`) must not
-/// turn a message into a panic, and there is nowhere left to report it.
-pub fn emit_err(text: &str) {
-    let mut err = std::io::stderr().lock();
-    let _ = err.write_all(text.as_bytes()).and_then(|_| err.flush());
-}
+pub use crate::term::emit_err;
 
 /// `println!` through [`emit`].
 macro_rules! outln {
@@ -145,12 +141,12 @@ pub fn main() -> i32 {
             };
         }
     };
-    let color = crate::reporter::use_color(
+    let color = crate::logging::use_color(
         cli.color,
         std::io::stderr().is_terminal(),
         std::env::var_os("NO_COLOR").as_deref(),
     );
-    crate::reporter::init_tracing(cli.verbose, cli.quiet, color);
+    crate::logging::init_tracing(cli.verbose, cli.quiet, color);
     let result = match cli.command {
         Command::Run(a) => run::run(a, cli.quiet, color),
         Command::Report(a) => report::report(a),

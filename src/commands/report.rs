@@ -73,17 +73,17 @@ pub fn report(a: ReportArgs) -> Outcome {
             )));
         };
         let dir = a.out.join(&p.name);
-        super::run::check_out(&a.out, &dir)?;
-        let target = super::run::report_target(&dir, &expanded.report, &p.file, &a.out)?;
+        super::results_dir::check_out(&a.out, &dir)?;
+        let target = super::results_dir::report_target(&dir, &expanded.report, &p.file, &a.out)?;
         inputs.push(input(p, files.clone()));
         targets.push((dir, expanded.report, target, files));
     }
     for (i, (dir, key, target, files)) in inputs.iter().zip(&targets) {
         let draw = || write_pipeline_report(&a.out, i).map(drop);
         match target {
-            super::run::ReportTarget::Own => draw()?,
-            super::run::ReportTarget::Fresh => {
-                super::run::write_for_report(dir, key, files, draw)?;
+            super::results_dir::ReportTarget::Own => draw()?,
+            super::results_dir::ReportTarget::Fresh => {
+                super::results_dir::write_for_report(dir, key, files, draw)?;
             }
         }
         outln!(
@@ -180,7 +180,7 @@ fn write_dir(dir: &Path, report: &flow_report::Report) -> anyhow::Result<()> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    sweep_leftovers(parent, Some(&base));
+    super::results_dir::sweep_leftovers(parent, Some(&base));
     let tmp = parent.join(format!(".{base}.tmp-{}", std::process::id()));
     let old = parent.join(format!(".{base}.old-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
@@ -198,60 +198,6 @@ fn write_dir(dir: &Path, report: &flow_report::Report) -> anyhow::Result<()> {
     let _ = std::fs::remove_dir_all(&old);
     let _ = std::fs::File::open(parent).and_then(|d| d.sync_all());
     Ok(())
-}
-
-/// The writer's pid in the name of a temporary file or folder flow writes beside its
-/// destination: `.<name>.tmp-<pid>` (a file or `report/` being written) or
-/// `.<name>.old-<pid>` (a replaced `report/` not yet removed).
-pub(super) fn leftover_pid(name: &str) -> Option<u32> {
-    let rest = name.strip_prefix('.')?;
-    let (_, pid) = rest
-        .rsplit_once(".tmp-")
-        .or_else(|| rest.rsplit_once(".old-"))?;
-    if pid.is_empty() || !pid.bytes().all(|b| b.is_ascii_digit()) {
-        return None;
-    }
-    pid.parse().ok()
-}
-
-/// Removes, from `dir`, the temporary files and folders ([`leftover_pid`]) of writers
-/// that no longer run: what a `kill -9` or a full disk leaves. With `base`, only those of
-/// `<base>` (`.report.tmp-PID`, not a stranger's `.x.tmp-PID` in a shared folder). A
-/// writer still running (this process too) keeps its own; nothing is removed when
-/// `/proc` cannot tell.
-pub(super) fn sweep_leftovers(dir: &Path, base: Option<&str>) {
-    if !Path::new("/proc/self").exists() {
-        return;
-    }
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        let Some(pid) = leftover_pid(&name) else {
-            continue;
-        };
-        let ours = base.is_none_or(|b| {
-            name.strip_prefix('.')
-                .and_then(|n| n.strip_prefix(b))
-                .is_some_and(|n| n.starts_with(".tmp-") || n.starts_with(".old-"))
-        });
-        let running =
-            pid == std::process::id() || Path::new("/proc").join(pid.to_string()).exists();
-        if !ours || running {
-            continue;
-        }
-        let path = e.path();
-        // A folder is removed whole; a file or a link (never followed) by itself.
-        let removed = match e.file_type() {
-            Ok(t) if t.is_dir() => std::fs::remove_dir_all(&path),
-            _ => std::fs::remove_file(&path),
-        };
-        match removed {
-            Ok(()) => tracing::info!("removed {}, left by process {pid}", path.display()),
-            Err(err) => tracing::warn!("could not remove {}: {err}", path.display()),
-        }
-    }
 }
 
 /// The report task's files, read back from the cache; `None` when it was never computed.

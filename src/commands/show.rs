@@ -69,10 +69,10 @@ fn provenance(cache: &Cache, spec: &TaskSpec) -> Outcome {
             out += &format!("artifact: {} ({} bytes)\n", r.artifact, r.size);
             out += &format!(
                 "computed: {} on {} (pid {}), finished {}\n",
-                crate::reporter::duration(r.finished - r.started),
+                crate::clock::duration(r.finished - r.started),
                 r.host,
                 r.pid,
-                crate::reporter::timestamp(r.finished)
+                crate::clock::timestamp(r.finished)
             );
         }
         None => out += "artifact: none (pending)\n",

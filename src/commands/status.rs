@@ -2,7 +2,7 @@ use std::collections::{BTreeMap, HashSet};
 
 use super::{Outcome, open_existing_cache, outln, results_in_artifacts};
 use crate::cli::CacheOnly;
-use crate::reporter::{duration, timestamp};
+use crate::clock::{duration, timestamp};
 
 /// `flow status`: cache size, entries per stage, and the runs in progress that hold it.
 pub fn status(a: CacheOnly) -> Outcome {

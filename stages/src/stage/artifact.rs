@@ -286,7 +286,7 @@ pub struct ReportFiles {
     pub files: BTreeMap<String, String>,
 }
 
-// Every stage output is stored as its JSON.
+// Every stage output is stored as its JSON (a kind's own output type is marked beside it).
 impl Json for SplitArtifact {}
 impl Json for ScoresArtifact {}
 impl Json for SelectArtifact {}
@@ -297,5 +297,3 @@ impl Json for TrueValue {}
 impl Json for crate::data::Dataset {}
 impl Json for crate::data::Policy {}
 impl Json for crate::data::NetworkPolicy {}
-impl Json for super::evaluate::EvalArtifact {}
-impl Json for super::coverage::Coverage {}

@@ -74,6 +74,8 @@ fn coverage(data: &Dataset, train: &[u32], valid: &[u32]) -> Coverage {
     }
 }
 
+impl flow_engine::Json for Coverage {}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -65,3 +65,5 @@ impl TaskKind for EvaluateStage {
         })
     }
 }
+
+impl flow_engine::Json for EvalArtifact {}
