@@ -30,9 +30,9 @@
 use ndarray::{Array2, ArrayView1, ArrayView2};
 use rand_chacha::ChaCha20Rng;
 
-use super::bc::ACTIVATION;
 use super::params::BcqParams;
 use super::pretrain::{Pretraining, Targets};
+use super::softmax::ACTIVATION;
 use crate::data::{Dataset, Policy};
 use crate::error::Result;
 use crate::nn::{
@@ -376,7 +376,7 @@ mod tests {
         use crate::nn::gather_rows;
         let n = tr.len();
         let na = tr.n_actions;
-        let g = crate::algo::bc::fit_softmax(
+        let g = crate::algo::softmax::fit_softmax(
             &g_pretraining(&p.hidden, p.epochs, p.lr, p.batch, 0).targets(tr),
             &p.hidden,
             p.epochs,

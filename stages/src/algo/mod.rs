@@ -27,6 +27,7 @@ mod params;
 mod pmdp;
 mod pois;
 pub mod pretrain;
+mod softmax;
 
 use rand_chacha::ChaCha20Rng;
 use serde::{Deserialize, Serialize};

@@ -35,9 +35,10 @@ use std::ops::Range;
 use ndarray::{Array2, ArrayView2, ArrayViewMut2, Axis, Slice};
 use rand_chacha::ChaCha20Rng;
 
-use super::bc::{ACTIVATION, allowed, masked_policy, safe_behavior};
+use super::bc::masked_policy;
 use super::params::PoisParams;
 use super::pretrain::{Pretraining, Targets};
+use super::softmax::{ACTIVATION, allowed, safe_behavior};
 use crate::data::{Dataset, Policy};
 use crate::error::Result;
 use crate::nn::{

@@ -1,7 +1,7 @@
 //! The softmax fit that several AH pairs start from, computed once per subset and shared.
 //!
 //! Five algorithms begin with the same step, a softmax network fitted by minibatch Adam
-//! to per-row action targets ([`super::bc::fit_softmax_distinct`]):
+//! to per-row action targets ([`super::softmax::fit_softmax_distinct`]):
 //! - `bc` is that fit towards the safe behaviour probabilities (then masked);
 //! - `bc_pois` and `bc_mini_pois` start POIS from it (the BC initialisation, minibatches of
 //!   [`super::pois::BC_BATCH`] transitions);
@@ -30,7 +30,7 @@
 use rand_chacha::ChaCha20Rng;
 use serde::{Deserialize, Serialize};
 
-use super::bc::{fit_softmax_distinct, safe_behavior};
+use super::softmax::{fit_softmax_distinct, safe_behavior};
 use crate::data::{Dataset, NetworkPolicy};
 use crate::error::Result;
 use crate::nn::{Mlp, Transitions};
