@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use super::dynamics::{Draw, RngDraw, step};
 use super::state::{Action, HORIZON, N_ACTIONS, P_DIABETIC, P_GL, P_HR_BP, P_O2, State};
-use super::value::full_state_table;
+use super::table::full_state_table;
 use crate::data::categorical::sample_index;
 use crate::data::{Dataset, DomainKind, Policy, Step, Trajectory};
 use crate::error::{Error, Result};

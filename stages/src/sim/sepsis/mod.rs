@@ -8,6 +8,7 @@ mod model;
 mod planning;
 mod state;
 mod sums;
+mod table;
 mod value;
 
 pub use generate::{generate, sample_initial};
@@ -19,7 +20,8 @@ pub use planning::{
 pub use state::{
     Action, HORIZON, N_ACTIONS, N_FULL, N_OBS, P_DIABETIC, State, initial_distribution,
 };
-pub use value::{exact_outcomes, exact_value, exact_value_table, full_state_table, rollout_value};
+pub use table::full_state_table;
+pub use value::{exact_outcomes, exact_value, exact_value_table, rollout_value};
 
 /// Applies `action` (index `4 * abx + 2 * vent + vaso`) to `state` with the rule
 /// simulator, drawing every random event from `rng`.
