@@ -15,13 +15,54 @@
 //! rate start from; its random stream is that task's.
 
 use ndarray::Array2;
+use serde::{Deserialize, Serialize};
 
-use super::params::BcParams;
+use super::hyperparams::{self as hp, Hyperparams, batch_64, hidden_64, lr_default};
 use super::pretrain::{Pretraining, Targets};
 use super::softmax::allowed;
 use crate::data::{Dataset, Policy};
 use crate::error::{Error, Result};
 use crate::nn::{Mlp, Transitions, obs_feature_matrix, table_policy, tabulate_probs};
+
+/// Behaviour cloning (paper grid: hidden [32,32]/[64,64]/[128,128], epochs 15/20/25,
+/// safety 0/0.01/0.05).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BcParams {
+    /// Hidden layer widths.
+    #[serde(default = "hidden_64")]
+    pub hidden: Vec<usize>,
+    /// Passes over the data.
+    #[serde(default = "BcParams::epochs_default")]
+    pub epochs: usize,
+    /// Actions whose behaviour probability is below this are masked out.
+    #[serde(default = "BcParams::safety_default")]
+    pub safety: f64,
+    /// Adam learning rate.
+    #[serde(default = "lr_default")]
+    pub lr: f64,
+    /// Minibatch size in transitions.
+    #[serde(default = "batch_64")]
+    pub batch: usize,
+}
+impl BcParams {
+    pub(crate) fn epochs_default() -> usize {
+        20
+    }
+    pub(crate) fn safety_default() -> f64 {
+        0.01
+    }
+}
+
+impl Hyperparams for BcParams {
+    fn check(&self) -> Result<()> {
+        hp::hidden(&self.hidden)?;
+        hp::epochs(self.epochs)?;
+        hp::prob("safety", self.safety)?;
+        hp::pos("lr", self.lr > 0.0, "must be positive")?;
+        hp::batch(self.batch, false)
+    }
+}
 
 /// Mean logged behaviour row per tabular observation, `(n_obs, n_actions)`, and whether
 /// each observation was seen.

@@ -29,8 +29,9 @@
 
 use ndarray::{Array2, ArrayView1, ArrayView2};
 use rand_chacha::ChaCha20Rng;
+use serde::{Deserialize, Serialize};
 
-use super::params::BcqParams;
+use super::hyperparams::{self as hp, Hyperparams, batch_64, hidden_64, lr_default};
 use super::pretrain::{Pretraining, Targets};
 use super::softmax::ACTIVATION;
 use crate::data::{Dataset, Policy};
@@ -39,6 +40,45 @@ use crate::nn::{
     Adam, DistinctBatch, InputIds, Mlp, Scratch, Transitions, obs_feature_matrix, shuffle,
     softmax_rows, table_policy,
 };
+
+/// Discrete BCQ (paper grid: hidden 32/64/128, epochs 15/20/25, threshold 0.1/0.3/0.5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BcqParams {
+    /// Hidden layer widths of the Q and imitation networks.
+    #[serde(default = "hidden_64")]
+    pub hidden: Vec<usize>,
+    /// Passes over the data.
+    #[serde(default = "BcqParams::epochs_default")]
+    pub epochs: usize,
+    /// BCQ threshold: actions with relative behaviour probability below it are not maxed over.
+    #[serde(default = "BcqParams::threshold_default")]
+    pub threshold: f64,
+    /// Adam learning rate.
+    #[serde(default = "lr_default")]
+    pub lr: f64,
+    /// Minibatch size in transitions.
+    #[serde(default = "batch_64")]
+    pub batch: usize,
+}
+impl BcqParams {
+    pub(crate) fn epochs_default() -> usize {
+        20
+    }
+    pub(crate) fn threshold_default() -> f64 {
+        0.3
+    }
+}
+
+impl Hyperparams for BcqParams {
+    fn check(&self) -> Result<()> {
+        hp::hidden(&self.hidden)?;
+        hp::epochs(self.epochs)?;
+        hp::prob("threshold", self.threshold)?;
+        hp::pos("lr", self.lr > 0.0, "must be positive")?;
+        hp::batch(self.batch, false)
+    }
+}
 
 /// Discount of the TD targets.
 pub(crate) const GAMMA: f64 = 0.99;
@@ -267,6 +307,11 @@ pub(crate) fn g_pretraining(
         batch,
         seed,
     }
+}
+
+/// BCQ's fit of G ([`g_pretraining`]) at the pair's widths, epochs, rate and batch.
+pub(crate) fn pretraining(p: &BcqParams, seed: u32) -> Pretraining {
+    g_pretraining(&p.hidden, p.epochs, p.lr, p.batch, seed)
 }
 
 /// Trains `bcq` on `data` from its fitted G ([`g_pretraining`]).

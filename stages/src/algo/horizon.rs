@@ -30,10 +30,32 @@
 //! error. The rng is not used: A_h is deterministic.
 
 use rand_chacha::ChaCha20Rng;
+use serde::{Deserialize, Serialize};
 
-use super::params::HorizonParams;
+use super::hyperparams::{self as hp, Hyperparams};
 use crate::data::{Dataset, Policy};
 use crate::error::{Error, Result};
+
+/// The chain MDP's horizon-h MLE planner A_h of Theorem 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HorizonParams {
+    /// Planning horizon, 1..=6.
+    #[serde(default = "HorizonParams::h_default")]
+    pub h: usize,
+}
+impl HorizonParams {
+    fn h_default() -> usize {
+        6
+    }
+}
+
+impl Hyperparams for HorizonParams {
+    const TABULAR_ONLY: bool = true;
+    fn check(&self) -> Result<()> {
+        hp::pos("h", (1..=6).contains(&self.h), "must be in 1..=6")
+    }
+}
 
 /// Trains `horizon` (A_h) on `data`: a one-hot [`Policy::Table`] of `(n_obs, n_actions)`.
 pub(crate) fn train(p: &HorizonParams, data: &Dataset, _rng: &mut ChaCha20Rng) -> Result<Policy> {

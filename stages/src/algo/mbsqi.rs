@@ -43,12 +43,54 @@
 
 use ndarray::Array2;
 use rand_chacha::ChaCha20Rng;
+use serde::{Deserialize, Serialize};
 
-use super::bcq::{Clip, GAMMA, QParams, fit_q, q_policy};
-use super::params::MbsqiParams;
+use super::bcq::{BcqParams, Clip, GAMMA, QParams, fit_q, q_policy};
+use super::hyperparams::{self as hp, Hyperparams, batch_64, hidden_64, lr_default};
+use super::pretrain::Pretraining;
 use crate::data::{Dataset, DomainKind, Policy};
 use crate::error::Result;
 use crate::nn::{Mlp, Transitions};
+
+/// MBS-QI: BCQ plus state clipping (paper grid: BCQ's x beta 1/2/4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MbsqiParams {
+    /// Hidden layer widths.
+    #[serde(default = "hidden_64")]
+    pub hidden: Vec<usize>,
+    /// Passes over the data.
+    #[serde(default = "BcqParams::epochs_default")]
+    pub epochs: usize,
+    /// BCQ threshold.
+    #[serde(default = "BcqParams::threshold_default")]
+    pub threshold: f64,
+    /// State-clipping threshold on the estimated density.
+    #[serde(default = "MbsqiParams::beta_default")]
+    pub beta: f64,
+    /// Adam learning rate.
+    #[serde(default = "lr_default")]
+    pub lr: f64,
+    /// Minibatch size in transitions.
+    #[serde(default = "batch_64")]
+    pub batch: usize,
+}
+impl MbsqiParams {
+    fn beta_default() -> f64 {
+        2.0
+    }
+}
+
+impl Hyperparams for MbsqiParams {
+    fn check(&self) -> Result<()> {
+        hp::hidden(&self.hidden)?;
+        hp::epochs(self.epochs)?;
+        hp::prob("threshold", self.threshold)?;
+        hp::pos("beta", self.beta >= 0.0, "must be non-negative")?;
+        hp::pos("lr", self.lr > 0.0, "must be positive")?;
+        hp::batch(self.batch, false)
+    }
+}
 
 /// Kernel bandwidth in standard deviations of each feature (continuous domains).
 pub(crate) const BANDWIDTH: f64 = 0.5;
@@ -104,6 +146,12 @@ pub(crate) fn return_floor(domain: DomainKind, tr: &Transitions) -> f64 {
         to_go[i] = tr.rewards[i] + tr.next[i].map_or(0.0, |j| GAMMA * to_go[j]);
     }
     to_go.into_iter().fold(known, f64::min)
+}
+
+/// MBS-QI's fit of G: BCQ's ([`bcq::g_pretraining`](super::bcq::g_pretraining)) of the
+/// same widths, epochs, rate and batch, so one fit serves both.
+pub(crate) fn pretraining(p: &MbsqiParams, seed: u32) -> Pretraining {
+    super::bcq::g_pretraining(&p.hidden, p.epochs, p.lr, p.batch, seed)
 }
 
 /// Trains `mbsqi` on `data` from its fitted G (`bcq::g_pretraining`, shared with BCQ).

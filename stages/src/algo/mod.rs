@@ -7,9 +7,12 @@
 //!
 //! # Adding an algorithm
 //! Write `<name>.rs` with its hyperparameter struct (serde, `deny_unknown_fields`, the
-//! paper's defaults, an [`Hyperparams`] impl for range checks) and its `train`, then add
-//! one line to the `algorithms!` registry below. The pipeline schema, keys, plan and
-//! reports pick it up.
+//! paper's defaults, an [`Hyperparams`] impl for range checks) and its `train`, declare
+//! the module (`mod <name>;`) and add one line to the `algorithms!` registry below, with
+//! its pretraining (`pretrain`) if it starts from the shared softmax fit and its own
+//! parameter defaults (`defaults`) if a name shares another's struct. The pipeline
+//! schema, validation, keys, plan and reports pick it up; `dummy.rs`, registered in test
+//! builds only, is the proof.
 //!
 //! # Versions
 //! Each algorithm has its own implementation version, part of the key of every training
@@ -20,7 +23,10 @@
 mod bc;
 mod bcq;
 mod command;
+#[cfg(test)]
+mod dummy;
 mod horizon;
+mod hyperparams;
 mod mbsqi;
 mod mopo;
 mod params;
@@ -32,14 +38,20 @@ mod softmax;
 use rand_chacha::ChaCha20Rng;
 use serde::{Deserialize, Serialize};
 
+pub use bc::BcParams;
+pub use bcq::BcqParams;
 pub use command::{
-    CommandContext, CommandOutcome, DepFile, MAX_DEP_BYTES, MAX_DEP_FILES, check as check_command,
-    dependency_files, kill_running_commands, train_command,
+    CommandContext, CommandOutcome, CommandParams, DepFile, MAX_DEP_BYTES, MAX_DEP_FILES,
+    check as check_command, dependency_files, kill_running_commands, train_command,
 };
-pub use params::{
-    BcParams, BcqParams, CommandParams, HorizonParams, Hyperparams, MAX_BATCH, MAX_ENSEMBLES,
-    MAX_EPOCHS, MAX_ITERATIONS, MAX_LAYERS, MbsqiParams, MopoParams, PmdpParams, PoisParams,
+pub use horizon::HorizonParams;
+pub use hyperparams::{
+    Hyperparams, MAX_BATCH, MAX_ENSEMBLES, MAX_EPOCHS, MAX_ITERATIONS, MAX_LAYERS,
 };
+pub use mbsqi::MbsqiParams;
+pub use mopo::MopoParams;
+pub use pmdp::PmdpParams;
+pub use pois::PoisParams;
 
 use crate::data::{Dataset, Policy};
 use crate::error::Result;
@@ -47,51 +59,91 @@ use crate::nn::Mlp;
 pub use pretrain::{Pretraining, Targets};
 
 /// Declares every algorithm: its enum variant (with the parameter type), the name users
-/// write, its implementation version and the function that trains it.
+/// write, optionally a `cfg` it is built under, its implementation version, optionally
+/// its own parameter `defaults` (a `fn(&mut Map)` run on the parameter object before it
+/// is decoded) and its `pretrain`ing (a `fn(&Params, seed) -> Pretraining`, for pairs
+/// that start from the shared softmax fit), and the function that trains it.
 macro_rules! algorithms {
+    (@pretrain $p:ident, $seed:ident) => {{
+        let _ = ($p, $seed);
+        None
+    }};
+    (@pretrain $p:ident, $seed:ident, $pretrain:expr) => {
+        Some(($pretrain)($p, $seed))
+    };
     ($(
         $(#[$doc:meta])*
-        $variant:ident($params:ty) = $name:literal, version $version:literal, train $train:expr;
+        $variant:ident($params:ty) = $name:literal $(, cfg($cfg:meta))?, version $version:literal
+            $(, defaults $defaults:expr)? $(, pretrain $pretrain:expr)?, train $train:expr;
     )*) => {
         /// One algorithm with complete, checked hyperparameters: an AH pair. Serialised as
         /// `{"algo": NAME, ...parameters}`.
         #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
         #[serde(tag = "algo")]
         pub enum AlgoConfig {
-            $( $(#[$doc])* #[serde(rename = $name)] $variant($params), )*
+            $( $(#[cfg($cfg)])? $(#[$doc])* #[serde(rename = $name)] $variant($params), )*
         }
 
         /// Every algorithm name users may write, in registry order.
-        pub const ALGORITHMS: &[&str] = &[$($name),*];
+        pub const ALGORITHMS: &[&str] = &[$( $(#[cfg($cfg)])? $name ),*];
 
         impl AlgoConfig {
             /// The name users write.
             pub fn name(&self) -> &'static str {
-                match self { $(AlgoConfig::$variant(_) => $name,)* }
+                match self { $( $(#[cfg($cfg)])? AlgoConfig::$variant(_) => $name, )* }
             }
 
             /// The algorithm's implementation version.
             pub fn version(&self) -> &'static str {
-                match self { $(AlgoConfig::$variant(_) => $version,)* }
+                match self { $( $(#[cfg($cfg)])? AlgoConfig::$variant(_) => $version, )* }
             }
 
             /// Whether the algorithm needs a tabular domain.
             pub fn tabular_only(&self) -> bool {
-                match self { $(AlgoConfig::$variant(_) => <$params as Hyperparams>::TABULAR_ONLY,)* }
+                match self {
+                    $( $(#[cfg($cfg)])? AlgoConfig::$variant(_) =>
+                        <$params as Hyperparams>::TABULAR_ONLY, )*
+                }
             }
 
-            /// Decodes the complete parameter object of the algorithm named `name`. A wrong
-            /// type names the parameter at fault (its first path segment), decoding the
-            /// algorithm's own struct rather than the tagged enum, which forgets the path.
+            /// The parameters left out of the readable id ([`Hyperparams::ID_OMITS`]).
+            fn id_omits(&self) -> &'static [&'static str] {
+                match self {
+                    $( $(#[cfg($cfg)])? AlgoConfig::$variant(_) =>
+                        <$params as Hyperparams>::ID_OMITS, )*
+                }
+            }
+
+            /// What the readable id ends with ([`Hyperparams::id_suffix`]).
+            fn id_suffix(&self) -> String {
+                match self {
+                    $( $(#[cfg($cfg)])? AlgoConfig::$variant(p) => Hyperparams::id_suffix(p), )*
+                }
+            }
+
+            /// The softmax fit this pair starts from, if any: a `pretrain` task of its
+            /// own, shared by every pair with the same fit on the same subset (module
+            /// [`pretrain`]). `seed` is the training's retrain seed (`TrainParams::seed`).
+            pub fn pretraining(&self, seed: u32) -> Option<Pretraining> {
+                match self {
+                    $( $(#[cfg($cfg)])? AlgoConfig::$variant(p) =>
+                        algorithms!(@pretrain p, seed $(, $pretrain)?), )*
+                }
+            }
+
+            /// Decodes the parameter object of the algorithm named `name`, its own
+            /// `defaults` filled in first. A wrong type names the parameter at fault (its
+            /// first path segment), decoding the algorithm's own struct rather than the
+            /// tagged enum, which forgets the path.
             fn decode(
                 name: &str,
-                params: serde_json::Value,
+                mut params: serde_json::Map<String, serde_json::Value>,
             ) -> std::result::Result<AlgoConfig, crate::Error> {
                 fn at<T: serde::de::DeserializeOwned>(
                     name: &str,
-                    params: serde_json::Value,
+                    params: serde_json::Map<String, serde_json::Value>,
                 ) -> std::result::Result<T, crate::Error> {
-                    serde_path_to_error::deserialize(params).map_err(|e| {
+                    serde_path_to_error::deserialize(serde_json::Value::Object(params)).map_err(|e| {
                         let path = e.path().to_string();
                         let first = path.split(['.', '[']).next().unwrap_or_default();
                         crate::Error::Param {
@@ -101,7 +153,10 @@ macro_rules! algorithms {
                     })
                 }
                 match name {
-                    $($name => at(name, params).map(AlgoConfig::$variant),)*
+                    $( $(#[cfg($cfg)])? $name => {
+                        $( ($defaults)(&mut params); )?
+                        at(name, params).map(AlgoConfig::$variant)
+                    } )*
                     other => Err(crate::Error::Param {
                         field: other.to_string(),
                         msg: format!("unknown algorithm `{other}`, expected one of {}", ALGORITHMS.join(", ")),
@@ -111,7 +166,7 @@ macro_rules! algorithms {
 
             /// Range checks of the hyperparameters.
             pub fn check(&self) -> Result<()> {
-                match self { $(AlgoConfig::$variant(p) => Hyperparams::check(p),)* }
+                match self { $( $(#[cfg($cfg)])? AlgoConfig::$variant(p) => Hyperparams::check(p), )* }
             }
         }
 
@@ -134,31 +189,34 @@ macro_rules! algorithms {
                     .into(),
                 });
             }
-            match cfg { $(AlgoConfig::$variant(p) => ($train)(p, data, pretrained, rng),)* }
+            match cfg {
+                $( $(#[cfg($cfg)])? AlgoConfig::$variant(p) => ($train)(p, data, pretrained, rng), )*
+            }
         }
     };
 }
 
 // `train` gets `(params, data, pretrained network, rng)`; the network is there exactly
-// when `AlgoConfig::pretraining` (below) gives the pair a fit, which `train_from` checks.
+// when the line has a `pretrain`, which `train_from` checks.
 algorithms! {
     /// Behaviour cloning.
-    Bc(BcParams) = "bc", version "3",
+    Bc(BcParams) = "bc", version "3", pretrain bc::pretraining,
         train |p, d, g: Option<Mlp>, _| bc::train(p, d, g.expect("checked"));
     /// Discrete batch-constrained Q-learning.
-    Bcq(BcqParams) = "bcq", version "3",
+    Bcq(BcqParams) = "bcq", version "3", pretrain bcq::pretraining,
         train |p, d, g: Option<Mlp>, r| bcq::train(p, d, g.expect("checked"), r);
     /// BCQ with state clipping.
-    Mbsqi(MbsqiParams) = "mbsqi", version "4",
+    Mbsqi(MbsqiParams) = "mbsqi", version "4", pretrain mbsqi::pretraining,
         train |p, d, g: Option<Mlp>, r| mbsqi::train(p, d, g.expect("checked"), r);
     /// Policy optimisation through importance sampling.
     Pois(PoisParams) = "pois", version "2",
         train |p, d, _, r| pois::train(p, pois::Start::Random, d, r);
     /// BC initialisation, then POIS.
-    BcPois(PoisParams) = "bc_pois", version "3",
+    BcPois(PoisParams) = "bc_pois", version "3", pretrain pois::bc_pretraining,
         train |p, d, g: Option<Mlp>, r| pois::train(p, pois::Start::Bc(g.expect("checked")), d, r);
     /// BC initialisation, then POIS on minibatches of trajectories.
-    BcMiniPois(PoisParams) = "bc_mini_pois", version "3",
+    BcMiniPois(PoisParams) = "bc_mini_pois", version "3", defaults pois::mini_defaults,
+        pretrain pois::bc_pretraining,
         train |p, d, g: Option<Mlp>, r| pois::train(p, pois::Start::Bc(g.expect("checked")), d, r);
     /// Pessimistic ensemble MDP.
     Pmdp(PmdpParams) = "pmdp", version "2", train |p, d, _, r| pmdp::train(p, d, r);
@@ -168,31 +226,8 @@ algorithms! {
     Horizon(HorizonParams) = "horizon", version "1", train |p, d, _, r| horizon::train(p, d, r);
     /// External program.
     Command(CommandParams) = "command", version "1", train |p, d, _, r| refuse_command(p, d, r);
-}
-
-impl AlgoConfig {
-    /// The softmax fit this pair starts from, if any: a `pretrain` task of its own, shared
-    /// by every pair with the same fit on the same subset (module [`pretrain`]). `seed` is
-    /// the training's retrain seed (`TrainParams::seed`).
-    pub fn pretraining(&self, seed: u32) -> Option<Pretraining> {
-        match self {
-            AlgoConfig::Bc(p) => Some(bc::pretraining(p, seed)),
-            AlgoConfig::BcPois(p) | AlgoConfig::BcMiniPois(p) => {
-                Some(pois::bc_pretraining(p, seed))
-            }
-            AlgoConfig::Bcq(p) => {
-                Some(bcq::g_pretraining(&p.hidden, p.epochs, p.lr, p.batch, seed))
-            }
-            AlgoConfig::Mbsqi(p) => {
-                Some(bcq::g_pretraining(&p.hidden, p.epochs, p.lr, p.batch, seed))
-            }
-            AlgoConfig::Pois(_)
-            | AlgoConfig::Pmdp(_)
-            | AlgoConfig::Mopo(_)
-            | AlgoConfig::Horizon(_)
-            | AlgoConfig::Command(_) => None,
-        }
-    }
+    /// A test-only algorithm (`dummy.rs`): this line and its file are all it takes.
+    Dummy(dummy::DummyParams) = "dummy", cfg(test), version "1", train dummy::train;
 }
 
 /// Trains one AH pair on `data` in one random stream: its pretraining, if any, is fitted

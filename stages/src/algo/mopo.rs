@@ -59,11 +59,60 @@
 
 use rand::Rng;
 use rand_chacha::ChaCha20Rng;
+use serde::{Deserialize, Serialize};
 
-use super::params::MopoParams;
+use super::hyperparams::{self as hp, Hyperparams, batch_64, hidden_64, lr_default};
 use super::pmdp::{check_indices, softmax_table};
 use crate::data::{Dataset, Policy};
 use crate::error::{Error, Result};
+
+/// MOPO (paper grid: hidden [32,32]/[64,64]/[128,128], iterations 1000/2000/3000,
+/// lambda 0/0.1/0.2, ensembles 3/4/5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MopoParams {
+    /// Hidden layer widths of the policy and dynamics networks.
+    #[serde(default = "hidden_64")]
+    pub hidden: Vec<usize>,
+    /// Policy-optimisation iterations.
+    #[serde(default = "MopoParams::iterations_default")]
+    pub iterations: usize,
+    /// Uncertainty penalty.
+    #[serde(default = "MopoParams::lambda_default")]
+    pub lambda: f64,
+    /// Dynamics models in the ensemble.
+    #[serde(default = "MopoParams::ensembles_default")]
+    pub ensembles: usize,
+    /// Adam learning rate.
+    #[serde(default = "lr_default")]
+    pub lr: f64,
+    /// Minibatch size in transitions.
+    #[serde(default = "batch_64")]
+    pub batch: usize,
+}
+impl MopoParams {
+    fn iterations_default() -> usize {
+        2000
+    }
+    fn lambda_default() -> f64 {
+        0.1
+    }
+    fn ensembles_default() -> usize {
+        4
+    }
+}
+
+impl Hyperparams for MopoParams {
+    const TABULAR_ONLY: bool = true;
+    fn check(&self) -> Result<()> {
+        hp::hidden(&self.hidden)?;
+        hp::iterations(self.iterations)?;
+        hp::pos("lambda", self.lambda >= 0.0, "must be non-negative")?;
+        hp::ensembles(self.ensembles)?;
+        hp::pos("lr", self.lr > 0.0, "must be positive")?;
+        hp::batch(self.batch, false)
+    }
+}
 
 /// Model rollout length (MOPO uses 1 or 5).
 pub(crate) const ROLLOUT_LEN: usize = 5;

@@ -83,10 +83,55 @@
 
 use rand::Rng;
 use rand_chacha::ChaCha20Rng;
+use serde::{Deserialize, Serialize};
 
-use super::params::PmdpParams;
+use super::hyperparams::{self as hp, Hyperparams};
 use crate::data::{Dataset, DomainKind, Policy};
 use crate::error::{Error, Result};
+
+/// Pessimistic ensemble of tabular MLE MDPs (paper grid: iterations 1000/5000/10000,
+/// beta 0/0.1/0.5, ensembles 3/5/7, temperature 0.05/0.1/0.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PmdpParams {
+    /// Training iterations of the ensemble: each draws 64 logged transitions per model,
+    /// with replacement, into that model's counts (the authors' `trainDynamics`).
+    #[serde(default = "PmdpParams::iterations_default")]
+    pub iterations: usize,
+    /// Hoeffding penalty coefficient `beta` of `beta sqrt(2 ln(1/delta) / N(s,a))`.
+    #[serde(default = "PmdpParams::beta_default")]
+    pub beta: f64,
+    /// Number of MDP models; value iteration draws one of them per sweep.
+    #[serde(default = "PmdpParams::ensembles_default")]
+    pub ensembles: usize,
+    /// Softmax temperature of the final policy.
+    #[serde(default = "PmdpParams::temperature_default")]
+    pub temperature: f64,
+}
+impl PmdpParams {
+    fn iterations_default() -> usize {
+        5000
+    }
+    fn beta_default() -> f64 {
+        0.1
+    }
+    fn ensembles_default() -> usize {
+        5
+    }
+    fn temperature_default() -> f64 {
+        0.1
+    }
+}
+
+impl Hyperparams for PmdpParams {
+    const TABULAR_ONLY: bool = true;
+    fn check(&self) -> Result<()> {
+        hp::iterations(self.iterations)?;
+        hp::pos("beta", self.beta >= 0.0, "must be non-negative")?;
+        hp::ensembles(self.ensembles)?;
+        hp::pos("temperature", self.temperature > 0.0, "must be positive")
+    }
+}
 
 /// Confidence level of the Hoeffding penalty (the authors' `delta`).
 const DELTA: f64 = 0.01;

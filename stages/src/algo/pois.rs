@@ -30,13 +30,14 @@
 //! [`bc_pretraining`], a `pretrain` task shared with every pair of the same BC parameters
 //! (version 3; `super::pretrain` says why that is the authors' behaviour too).
 
+use serde::{Deserialize, Serialize};
 use std::ops::Range;
 
 use ndarray::{Array2, ArrayView2, ArrayViewMut2, Axis, Slice};
 use rand_chacha::ChaCha20Rng;
 
-use super::bc::masked_policy;
-use super::params::PoisParams;
+use super::bc::{BcParams, masked_policy};
+use super::hyperparams::{self as hp, Hyperparams, hidden_64, lr_default};
 use super::pretrain::{Pretraining, Targets};
 use super::softmax::{ACTIVATION, allowed, safe_behavior};
 use crate::data::{Dataset, Policy};
@@ -44,6 +45,51 @@ use crate::error::Result;
 use crate::nn::{
     Adam, DistinctBatch, InputIds, Mlp, Scratch, Transitions, masked_log_softmax_row, shuffle,
 };
+
+/// POIS and its BC-initialised variants (paper grid: hidden x epochs x safety x
+/// ess_penalty 0/0.01/0.05). `batch` counts trajectories; 0 means the whole train set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoisParams {
+    /// Hidden layer widths.
+    #[serde(default = "hidden_64")]
+    pub hidden: Vec<usize>,
+    /// Passes over the data.
+    #[serde(default = "BcParams::epochs_default")]
+    pub epochs: usize,
+    /// Behaviour probabilities below this are zeroed and the rest renormalised.
+    #[serde(default = "BcParams::safety_default")]
+    pub safety: f64,
+    /// Weight of the 1/ESS penalty.
+    #[serde(default = "PoisParams::ess_default")]
+    pub ess_penalty: f64,
+    /// Adam learning rate.
+    #[serde(default = "lr_default")]
+    pub lr: f64,
+    /// Trajectories per gradient step; 0 = all (POIS, BC+POIS), 4 for BC+mini-POIS.
+    #[serde(default)]
+    pub batch: usize,
+}
+impl PoisParams {
+    fn ess_default() -> f64 {
+        0.01
+    }
+}
+
+impl Hyperparams for PoisParams {
+    fn check(&self) -> Result<()> {
+        hp::hidden(&self.hidden)?;
+        hp::epochs(self.epochs)?;
+        hp::prob("safety", self.safety)?;
+        hp::pos(
+            "ess_penalty",
+            self.ess_penalty >= 0.0,
+            "must be non-negative",
+        )?;
+        hp::pos("lr", self.lr > 0.0, "must be positive")?;
+        hp::batch(self.batch, true)
+    }
+}
 
 /// How the policy network starts.
 #[derive(Debug, Clone, PartialEq)]
@@ -70,6 +116,17 @@ pub(crate) fn bc_pretraining(p: &PoisParams, seed: u32) -> Pretraining {
 
 /// Minibatch size (transitions) of the BC initialisation.
 pub(crate) const BC_BATCH: usize = 64;
+
+/// Trajectories per step of `bc_mini_pois` when the pair does not set `batch`.
+pub(crate) const MINI_BATCH: usize = 4;
+
+/// `bc_mini_pois`'s own default, filled into its parameter object before decoding:
+/// `batch` is [`MINI_BATCH`] trajectories, not `PoisParams`'s 0 (all of them).
+pub(crate) fn mini_defaults(params: &mut serde_json::Map<String, serde_json::Value>) {
+    if !params.contains_key("batch") {
+        params.insert("batch".into(), serde_json::json!(MINI_BATCH));
+    }
+}
 
 /// Cumulative importance weights are clipped to `[W_MIN, W_MAX]`, as the authors do.
 const W_MIN: f64 = 1e-16;

@@ -7,8 +7,7 @@ use std::collections::BTreeSet;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Component, Path, PathBuf};
 
-use super::super::params::CommandParams;
-use super::Invalid;
+use super::params::{CommandParams, Invalid};
 use crate::error::Result;
 
 /// Names flow writes at the top of the work directory; a dependency may not take them.

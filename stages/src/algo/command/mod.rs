@@ -61,6 +61,7 @@
 //! same description.
 
 mod deps;
+mod params;
 mod policy;
 mod process;
 mod template;
@@ -69,11 +70,13 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 pub use deps::{DepFile, MAX_DEP_BYTES, MAX_DEP_FILES, dependency_files};
+pub use params::CommandParams;
 pub use process::kill_running_commands;
 
-use super::params::CommandParams;
+use super::hyperparams::Hyperparams;
 use crate::data::{Dataset, Policy};
 use crate::error::{Error, Result};
+use params::Invalid;
 
 /// What a command task gets from the train stage.
 pub struct CommandContext<'a> {
@@ -103,31 +106,6 @@ pub enum CommandOutcome {
     Cancelled,
 }
 
-/// A refused parameter: its YAML name and why.
-#[derive(Debug, PartialEq)]
-struct Invalid {
-    field: String,
-    msg: String,
-}
-
-impl Invalid {
-    fn new(field: &str, msg: String) -> Invalid {
-        Invalid {
-            field: field.to_string(),
-            msg,
-        }
-    }
-}
-
-impl From<Invalid> for Error {
-    fn from(e: Invalid) -> Error {
-        Error::Param {
-            field: e.field,
-            msg: e.msg,
-        }
-    }
-}
-
 /// The file names of the protocol inside the work directory (see [`deps::FLOW_FILES`]).
 const TRAIN_FILE: &str = "train.json";
 const POLICY_FILE: &str = "policy.json";
@@ -135,6 +113,19 @@ const STDOUT_FILE: &str = "stdout.log";
 const STDERR_FILE: &str = "stderr.log";
 /// How much of the command's stderr is kept in an error.
 const STDERR_TAIL: u64 = 8 * 1024;
+
+impl Hyperparams for CommandParams {
+    const TABULAR_ONLY: bool = true;
+    /// The command line is long; the id carries a hash of it instead ([`Self::id_suffix`]).
+    const ID_OMITS: &'static [&'static str] = &["command"];
+    fn check(&self) -> Result<()> {
+        check(self)
+    }
+    /// `@` and the first 6 hex digits of the command line's blake3.
+    fn id_suffix(&self) -> String {
+        format!("@{}", &blake3::hash(self.command.as_bytes()).to_hex()[..6])
+    }
+}
 
 /// Every load-time rule of a command pair, without touching the disk or running
 /// anything: a non-empty command; `timeout` in (0, [`CommandParams::TIMEOUT_MAX`]];

@@ -6,9 +6,8 @@
 
 use std::path::Path;
 
-use super::super::params::CommandParams;
-use super::Invalid;
 use super::deps::rel_path;
+use super::params::{CommandParams, Invalid};
 
 /// Placeholders flow fills itself; parameters may not use these names.
 pub(super) const RESERVED: &[&str] = &["train", "policy", "seed"];
