@@ -3,7 +3,12 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Estimator;
+use super::config::OpeConfig;
+use super::estimator::Estimator;
+use super::terms::Terms;
+use super::weights::policy_pass;
+use crate::Result;
+use crate::data::{Dataset, Policy};
 
 /// What one pass of an estimator over a dataset leaves behind; cached as an artifact and
 /// reused by the BCa bootstrap and its jackknife.
@@ -16,53 +21,6 @@ pub struct Contributions {
     pub estimator: Estimator,
     /// The per-trajectory quantities.
     pub terms: Terms,
-}
-
-/// The shape of an estimator's per-trajectory quantities.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum Terms {
-    /// Estimate = mean of `values` (`n`). IS: `w_{i,T} G_i`; PDIS: `sum_t gamma^t w_{i,t} r_{i,t}`;
-    /// FQE: `V(s_{i,0})`.
-    Mean {
-        /// One value per trajectory.
-        values: Vec<f64>,
-    },
-    /// Estimate = `sum num / sum den` (both `n`). WIS: `num_i = w_{i,T} G_i`, `den_i = w_{i,T}`.
-    Ratio {
-        /// Numerators.
-        num: Vec<f64>,
-        /// Denominators (positive: clipped weights).
-        den: Vec<f64>,
-    },
-    /// CWPDIS: `sum_t gamma^t (sum_i w_{i,t} r_{i,t}) / (sum_i w_{i,t})`.
-    /// `w` is `n x horizon` (last weight carried past each end), `r[i]` has the
-    /// trajectory's length.
-    PerStep {
-        /// Discount.
-        gamma: f64,
-        /// Clipped cumulative weights, `n x horizon`.
-        w: Vec<Vec<f64>>,
-        /// Rewards, `n x len_i`.
-        r: Vec<Vec<f64>>,
-    },
-    /// Weighted (self-normalised) per-decision doubly robust:
-    /// `sum_t gamma^t sum_i [ wbar_{i,t} (r_{i,t} - q_{i,t}) + wbar_{i,t-1} v_{i,t} ]` with
-    /// `wbar_{i,t} = w_{i,t} / sum_j w_{j,t}` and `wbar_{i,-1} = 1/n`. `q_{i,t} = Q(s_t, a_t)`,
-    /// `v_{i,t} = sum_a pi(a|s_t) Q(s_t, a)` from a model fitted once on the full evaluation
-    /// data: resamples reuse it rather than refitting.
-    Dr {
-        /// Discount.
-        gamma: f64,
-        /// Clipped cumulative weights, `n x horizon`.
-        w: Vec<Vec<f64>>,
-        /// Rewards, `n x len_i`.
-        r: Vec<Vec<f64>>,
-        /// `Q(s_t, a_t)`, `n x len_i`.
-        q: Vec<Vec<f64>>,
-        /// `V(s_t)`, `n x len_i`.
-        v: Vec<Vec<f64>>,
-    },
 }
 
 impl Contributions {
@@ -150,9 +108,38 @@ impl Contributions {
     }
 }
 
+/// Runs `policy` once over `data` and returns the per-trajectory quantities of `est`, from
+/// which [`Contributions::estimate`] and the estimate on any resample follow.
+///
+/// Shapes: `data` has `n >= 1` non-empty trajectories whose steps carry `n_actions`
+/// behaviour probabilities; `policy` answers with `n_actions` probabilities. The result
+/// has `len() == n`, in `data`'s order.
+pub fn contributions(
+    est: Estimator,
+    data: &Dataset,
+    policy: &Policy,
+    cfg: &OpeConfig,
+) -> Result<Contributions> {
+    cfg.validate()?;
+    let pass = policy_pass(data, policy, cfg.clip)?;
+    let terms = est.terms(data, policy, pass, cfg)?;
+    Ok(Contributions {
+        estimator: est,
+        terms,
+    })
+}
+
+/// The estimate of `est` on `data`: [`contributions`] followed by
+/// [`Contributions::estimate`].
+pub fn estimate(est: Estimator, data: &Dataset, policy: &Policy, cfg: &OpeConfig) -> Result<f64> {
+    Ok(contributions(est, data, policy, cfg)?.estimate())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ope::fqe::tests::three;
+    use crate::ope::weights::tests::pi_08;
 
     #[test]
     fn mean_and_ratio_resamples() {
@@ -190,5 +177,54 @@ mod tests {
         let s = serde_json::to_string(&c).unwrap();
         let back: Contributions = serde_json::from_str(&s).unwrap();
         assert_eq!(back, c);
+    }
+
+    #[test]
+    fn resample_without_repeats_equals_the_estimate_on_the_subset() {
+        // The model-free estimators need nothing but the per-trajectory quantities, so a
+        // resample equals running the estimator on that sub-dataset. (FQE and WDR differ:
+        // resamples reuse the model fitted on the full data.)
+        let data = three();
+        for cfg in [
+            OpeConfig::default(),
+            OpeConfig {
+                gamma: 0.7,
+                clip: (0.5, 1.5),
+                ..OpeConfig::default()
+            },
+        ] {
+            for est in [
+                Estimator::Is,
+                Estimator::Wis,
+                Estimator::Pdis,
+                Estimator::Cwpdis,
+            ] {
+                let c = contributions(est, &data, &pi_08(), &cfg).unwrap();
+                for ids in [vec![0u32, 2], vec![1, 2], vec![2]] {
+                    let idx: Vec<usize> = ids.iter().map(|&i| i as usize).collect();
+                    let sub = estimate(est, &data.subset(&ids), &pi_08(), &cfg).unwrap();
+                    assert!((c.estimate_on(&idx) - sub).abs() < 1e-12, "{est} {ids:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_configuration_and_data_are_errors() {
+        let data = three();
+        let bad = OpeConfig {
+            gamma: 0.0,
+            ..OpeConfig::default()
+        };
+        assert!(estimate(Estimator::Wis, &data, &pi_08(), &bad).is_err());
+        let empty = Dataset {
+            domain: data.domain,
+            trajectories: vec![],
+        };
+        assert!(estimate(Estimator::Wis, &empty, &pi_08(), &OpeConfig::default()).is_err());
+        let mut far = data.clone();
+        far.trajectories[0].steps[0].obs = 7; // chain has 6 observations
+        let wide = Policy::uniform_table(8, 2);
+        assert!(estimate(Estimator::Fqe, &far, &wide, &OpeConfig::default()).is_err());
     }
 }

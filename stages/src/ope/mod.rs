@@ -44,6 +44,7 @@
 //! ```
 
 mod bca;
+mod config;
 mod contributions;
 mod cwpdis;
 mod estimator;
@@ -51,6 +52,7 @@ mod fqe;
 mod is;
 mod normal;
 mod pdis;
+mod terms;
 mod wdr;
 mod weights;
 mod wis;
@@ -58,7 +60,9 @@ mod wis;
 pub use bca::{
     BcaBound, BcaConfig, Quantile, bca_bound, bca_lower_bound, bca_lower_bound_with, bca_parts,
 };
-pub use contributions::{Contributions, Terms};
-pub use estimator::{Estimator, OpeConfig, contributions, estimate};
+pub use config::OpeConfig;
+pub use contributions::{Contributions, contributions, estimate};
+pub use estimator::Estimator;
 pub use normal::{norm_cdf, norm_ppf};
+pub use terms::Terms;
 pub use weights::{Clip, DEFAULT_CLIP, effective_sample_size};
