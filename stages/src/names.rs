@@ -1,6 +1,8 @@
 //! One definition per named concept: [`named!`] turns a list of `Variant = "name"` pairs
 //! into an enum with its names, parsing, `Display`, serde (as the name) and the list of
-//! values, so a name is spelled once and every error lists the valid ones.
+//! values, so a name is spelled once and every error lists the valid ones. A pair may end
+//! with `if <cfg>` (`Dummy = "dummy" if test`): the value exists only in builds where
+//! `#[cfg(<cfg>)]` holds.
 
 /// A name that is not one of a concept's values.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -60,29 +62,29 @@ macro_rules! named {
     (
         $(#[$meta:meta])*
         pub enum $ty:ident ($what:literal) {
-            $( $(#[$vmeta:meta])* $variant:ident = $name:literal ),* $(,)?
+            $( $(#[$vmeta:meta])* $variant:ident = $name:literal $(if $cfg:meta)? ),* $(,)?
         }
     ) => {
         $(#[$meta])*
         #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
         pub enum $ty {
-            $( $(#[$vmeta])* $variant ),*
+            $( $(#[cfg($cfg)])? $(#[$vmeta])* $variant ),*
         }
 
         impl $ty {
             /// Every value, in declaration order.
-            pub const ALL: &'static [$ty] = &[$($ty::$variant),*];
+            pub const ALL: &'static [$ty] = &[$( $(#[cfg($cfg)])? $ty::$variant ),*];
             /// Every name, in declaration order.
-            pub const NAMES: &'static [&'static str] = &[$($name),*];
+            pub const NAMES: &'static [&'static str] = &[$( $(#[cfg($cfg)])? $name ),*];
 
             /// The name users write.
             pub fn name(self) -> &'static str {
-                match self { $($ty::$variant => $name),* }
+                match self { $( $(#[cfg($cfg)])? $ty::$variant => $name, )* }
             }
 
             /// The value of a name, if it is one.
             pub fn from_name(s: &str) -> Option<$ty> {
-                match s { $($name => Some($ty::$variant),)* _ => None }
+                match s { $( $(#[cfg($cfg)])? $name => Some($ty::$variant), )* _ => None }
             }
         }
 
@@ -133,6 +135,8 @@ mod tests {
             Red = "red",
             /// Dark blue.
             DarkBlue = "dark-blue",
+            /// Only in builds with `cfg(any())`, i.e. none.
+            Never = "never" if any(),
         }
     }
 
@@ -148,6 +152,10 @@ mod tests {
         }
         let e = "green".parse::<Colour>().unwrap_err().to_string();
         assert_eq!(e, "unknown colour `green`, expected one of red, dark-blue");
+        assert!(
+            "never".parse::<Colour>().is_err(),
+            "a value its cfg leaves out"
+        );
         assert!(serde_json::from_str::<Colour>("\"green\"").is_err());
     }
 }

@@ -6,7 +6,7 @@
 //! variant; `contributions.rs` turns them into the estimate and the bootstrap's resample
 //! estimates), declare the module in `ope/mod.rs` and add one line to `estimators!`
 //! below. The pipeline schema, keys, the error message's list of names and the reports
-//! pick it up.
+//! pick it up; `dummy.rs`, registered in test builds only, is the proof.
 
 use super::config::OpeConfig;
 use super::terms::Terms;
@@ -22,12 +22,13 @@ use crate::data::{Dataset, Policy};
 macro_rules! estimators {
     ($(
         $(#[$doc:meta])*
-        $variant:ident = $name:literal, version $version:literal, terms $terms:expr;
+        $variant:ident = $name:literal $(, cfg($cfg:meta))?, version $version:literal,
+            terms $terms:expr;
     )*) => {
         named! {
             /// An off-policy estimator, by the name users type.
             pub enum Estimator ("estimator") {
-                $( $(#[$doc])* $variant = $name, )*
+                $( $(#[$doc])* $variant = $name $(if $cfg)?, )*
             }
         }
 
@@ -36,7 +37,7 @@ macro_rules! estimators {
             /// evaluation with it: bump it when its estimates change, and only its own
             /// evaluations rerun.
             pub fn version(self) -> &'static str {
-                match self { $( Estimator::$variant => $version, )* }
+                match self { $( $(#[cfg($cfg)])? Estimator::$variant => $version, )* }
             }
 
             /// The estimator's per-trajectory terms of `policy`'s `pass` over `data`.
@@ -47,7 +48,10 @@ macro_rules! estimators {
                 pass: PolicyPass,
                 cfg: &OpeConfig,
             ) -> Result<Terms> {
-                match self { $( Estimator::$variant => terms_of($terms, data, policy, pass, cfg), )* }
+                match self {
+                    $( $(#[cfg($cfg)])? Estimator::$variant =>
+                        terms_of($terms, data, policy, pass, cfg), )*
+                }
             }
         }
     };
@@ -77,6 +81,8 @@ estimators! {
     Wdr = "wdr", version "1", terms wdr::terms;
     /// Fitted Q evaluation.
     Fqe = "fqe", version "1", terms |data, policy, pass, cfg| fqe::terms(data, policy, &pass, cfg);
+    /// A test-only estimator (`dummy.rs`): this line and its file are all it takes.
+    Dummy = "dummy", cfg(test), version "1", terms super::dummy::terms;
 }
 
 #[cfg(test)]

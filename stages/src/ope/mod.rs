@@ -47,6 +47,8 @@ mod bca;
 mod config;
 mod contributions;
 mod cwpdis;
+#[cfg(test)]
+mod dummy;
 mod estimator;
 mod fqe;
 mod is;
