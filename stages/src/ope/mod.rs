@@ -44,13 +44,17 @@
 //! ```
 
 mod bca;
+mod config;
 mod contributions;
 mod cwpdis;
+#[cfg(test)]
+mod dummy;
 mod estimator;
 mod fqe;
 mod is;
 mod normal;
 mod pdis;
+mod terms;
 mod wdr;
 mod weights;
 mod wis;
@@ -58,7 +62,9 @@ mod wis;
 pub use bca::{
     BcaBound, BcaConfig, Quantile, bca_bound, bca_lower_bound, bca_lower_bound_with, bca_parts,
 };
-pub use contributions::{Contributions, Terms};
-pub use estimator::{Estimator, OpeConfig, contributions, estimate};
+pub use config::OpeConfig;
+pub use contributions::{Contributions, contributions, estimate};
+pub use estimator::Estimator;
 pub use normal::{norm_cdf, norm_ppf};
+pub use terms::Terms;
 pub use weights::{Clip, DEFAULT_CLIP, effective_sample_size};

@@ -6,9 +6,8 @@
 
 use std::path::Path;
 
-use super::super::params::CommandParams;
-use super::Invalid;
 use super::deps::rel_path;
+use super::params::{CommandParams, Invalid};
 
 /// Placeholders flow fills itself; parameters may not use these names. `{seed}` is the
 /// task's 64-bit seed (the first 8 bytes of its key, little-endian); `{seed32}` is its low
