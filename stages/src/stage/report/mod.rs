@@ -1,0 +1,28 @@
+//! The `report` task: the files of `results/<name>/` (`scores.csv`, `selection.json`,
+//! `deployed.csv`, `ah.csv`, `methods.csv`, `draws.csv`, `heatmap.csv`, `paired.csv` with
+//! replicates, and `summary.md`), built from artifacts only, so they are byte-identical for
+//! any `--jobs` or machine. Every figure of `flow report` reads these files; none
+//! recomputes a selection. Their rows are the types of `flow-results`.
+//!
+//! - `stage.rs`: the task kind, its inputs, and the figure procedure's draws per replicate;
+//! - `params.rs`, `replicate.rs`: what every file is built from;
+//! - `stats.rs`: Student-t, means and standard errors over replicates and seeds;
+//! - one file per result file: `scores.rs`, `selection.rs` (`selection.json`,
+//!   `deployed.csv`), `ah.rs`, `methods.rs`, `draws.rs`, `heatmap.rs`, `paired.rs`
+//!   (the paired differences and `paired.csv`), `summary.rs` (`summary.md`).
+
+mod ah;
+mod draws;
+mod heatmap;
+mod methods;
+mod paired;
+mod params;
+mod replicate;
+mod scores;
+mod selection;
+mod stage;
+mod stats;
+mod summary;
+
+pub(crate) use params::ReportParams;
+pub(crate) use stage::{ReplicateInputs, ReportInputs, ReportStage};

@@ -1,0 +1,155 @@
+//! The report task kind and its inputs.
+
+use std::collections::BTreeMap;
+
+use flow_engine::{Dep, Inputs, KeyReader, StageError, TaskContext, TaskKey, TaskKind};
+use flow_results::{
+    AhRow, DeployedRow, DrawRow, HeatRow, MethodRow, PairedRow, ResultFile, ScoreRow,
+    selection_json, to_csv,
+};
+
+use super::ah::ah_rows;
+use super::draws::draws_rows;
+use super::heatmap::heatmap_rows;
+use super::methods::methods_rows;
+use super::paired::{paired, paired_rows};
+use super::params::ReportParams;
+use super::replicate::{Replicate, stream, summaries};
+use super::scores::scores_rows;
+use super::selection::{deployed_rows, selection};
+use super::summary::summary_md;
+use crate::select::draws;
+use crate::stage::artifact::{ReportFiles, RetrainResult, ScoresArtifact};
+
+/// The files of `results/<name>/`: `scores.csv`, `selection.json`, `deployed.csv`,
+/// `ah.csv`, `methods.csv`, `draws.csv`, `heatmap.csv`, `paired.csv` (with replicates) and
+/// `summary.md`. Built from artifacts only, so they are byte-identical for any `--jobs` or
+/// machine. Every figure of `flow report` reads these files; none recomputes a selection.
+///
+/// Random streams: the draws of method `s` in replicate `r` come from ChaCha20 seeded by
+/// `blake3(pool seed of r's score table, name of s)`, the heat map's RRS-K draws by
+/// `blake3(pool seed, "heatmap rrs-K")`. The pool seed hashes the RRS splits' keys (the
+/// score table's key when there is no RRS), so a method's figures do not move when other
+/// selectors, and the evaluations they need, are added or reordered.
+pub(crate) struct ReportStage;
+
+/// Adds the CSV file of `rows`, named by their type.
+fn put<T: ResultFile>(files: &mut BTreeMap<String, String>, rows: &[T]) -> Result<(), StageError> {
+    let text = to_csv(rows).map_err(|e| StageError::wrap("writing csv", e))?;
+    files.insert(T::FILE.into(), text);
+    Ok(())
+}
+
+impl TaskKind for ReportStage {
+    const NAME: &'static str = "report";
+    const VERSION: &'static str = "3";
+    type Params = ReportParams;
+    type Inputs = ReportInputs;
+    type Output = ReportFiles;
+
+    fn run(
+        &self,
+        p: ReportParams,
+        inputs: ReportInputs,
+        ctx: &TaskContext<'_>,
+    ) -> Result<ReportFiles, StageError> {
+        let mut reps = Vec::new();
+        for r in &inputs.replicates {
+            let scores = ctx.get(&r.scores)?;
+            let retrains: Vec<RetrainResult> = r
+                .retrains
+                .iter()
+                .map(|d| ctx.get(d))
+                .collect::<Result<_, _>>()?;
+            // Without RRS there is no pool: the table's own key seeds the draws.
+            let seed = scores.pool_seed.unwrap_or(r.scores.key().0);
+            let oracle = scores.table.oracle_value();
+            let coverage = (!scores.coverage.is_empty()).then_some(scores.coverage.as_slice());
+            let methods = p
+                .selectors
+                .iter()
+                .map(|&s| {
+                    oracle.and_then(|_| {
+                        draws(
+                            &scores.table,
+                            s,
+                            p.pool,
+                            coverage,
+                            p.draws,
+                            &mut stream(&seed, &s.to_string()),
+                        )
+                        .ok()
+                    })
+                })
+                .collect();
+            reps.push((
+                seed,
+                Replicate {
+                    scores,
+                    retrains,
+                    methods,
+                    oracle,
+                },
+            ));
+        }
+        let mut files = BTreeMap::new();
+        put::<ScoreRow>(&mut files, &scores_rows(&reps))?;
+        files.insert(
+            "selection.json".into(),
+            selection_json(&selection(&reps[0].1))
+                .map_err(|e| StageError::wrap("selection.json", e))?,
+        );
+        put::<DeployedRow>(&mut files, &deployed_rows(&reps))?;
+        put::<AhRow>(&mut files, &ah_rows(&reps[0].1)?)?;
+        let summaries = summaries(&p, &reps);
+        put::<MethodRow>(&mut files, &methods_rows(&p, &reps, &summaries))?;
+        put::<DrawRow>(&mut files, &draws_rows(&p, &reps))?;
+        put::<HeatRow>(&mut files, &heatmap_rows(&p, &reps))?;
+        let paired = paired(&p, &summaries);
+        if p.replicates >= 2 {
+            put::<PairedRow>(&mut files, &paired_rows(&paired))?;
+        }
+        files.insert(
+            "summary.md".into(),
+            summary_md(&p, &reps[0].1, &summaries, &paired),
+        );
+        Ok(ReportFiles { files })
+    }
+}
+
+/// One replicate's part of the report: its score table and each selector's retrained
+/// choice, in the pipeline's selector order.
+#[derive(Debug, Clone)]
+pub(crate) struct ReplicateInputs {
+    /// The score table.
+    pub scores: Dep<ScoresArtifact>,
+    /// One per selector.
+    pub retrains: Vec<Dep<RetrainResult>>,
+}
+
+/// What the report reads: every replicate's part, in order.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct ReportInputs {
+    /// One per replicate.
+    pub replicates: Vec<ReplicateInputs>,
+}
+
+impl Inputs<ReportParams> for ReportInputs {
+    fn keys(&self, out: &mut Vec<TaskKey>) {
+        for r in &self.replicates {
+            out.push(r.scores.key());
+            out.extend(r.retrains.iter().map(|d| d.key()));
+        }
+    }
+    fn read(p: &ReportParams, r: &mut KeyReader<'_>) -> Result<Self, String> {
+        let replicates = (0..p.replicates)
+            .map(|_| {
+                Ok(ReplicateInputs {
+                    scores: r.dep()?,
+                    retrains: r.deps(p.selectors.len())?,
+                })
+            })
+            .collect::<Result<_, String>>()?;
+        Ok(ReportInputs { replicates })
+    }
+}

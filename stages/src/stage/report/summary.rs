@@ -1,0 +1,229 @@
+//! `summary.md`: the chosen pairs and the figure procedure's numbers, as Markdown tables.
+
+use std::fmt::Write as _;
+
+use super::paired::Paired;
+use super::params::ReportParams;
+use super::replicate::{Replicate, Summaries};
+use super::stats::{over, seeds_mean_sd};
+use crate::select::{DrawSummary, Selector, SplitPool, kendall_tau_b, spearman_rho};
+use crate::sim::Truth;
+
+/// The whole file: replicate 1's table, the replicates' table and the paired differences
+/// (with 2 or more), and the notes.
+pub(super) fn summary_md(
+    p: &ReportParams,
+    first: &Replicate,
+    summaries: &Summaries,
+    paired: &[Paired],
+) -> String {
+    let mut md = choices(p, first, summaries);
+    let _ = writeln!(
+        md,
+        "\nChosen AH and true value: the method's pick on its default splits, retrained on all data (mean ± sd over {} retrain seed(s)). Resampled: mean true value of the pick over {} draws of the splits the method sees from one pool of {} (± its standard error), with the 5-95% range of the draws; p_best: the fraction of draws picking a pair with the best true value; split failure: the fraction of draws where no drawn split holds a best-return trajectory on both sides (Theorem 1; blank when only one trajectory has the best return). `methods.csv` has the same per method.",
+        first
+            .retrains
+            .first()
+            .map(|r| r.true_values.len())
+            .unwrap_or(1)
+            .max(1),
+        p.draws,
+        match p.pool {
+            SplitPool::Halves => "every split and its swap",
+            SplitPool::Splits => "the splits",
+        }
+    );
+    if p.replicates >= 2 {
+        md.push_str(&over_replicates(p, summaries, paired));
+    }
+    if p.truth == Truth::None {
+        let _ = writeln!(
+            md,
+            "\nNo true values: the data are logged, not simulated (`truth: none`)."
+        );
+    }
+    md
+}
+
+/// Replicate 1's table: one row per selector, its retrained choice and its draws.
+fn choices(p: &ReportParams, first: &Replicate, summaries: &Summaries) -> String {
+    let table = &first.scores.table;
+    let truths: Vec<f64> = table
+        .rows
+        .iter()
+        .map(|r| r.true_value.unwrap_or(f64::NAN))
+        .collect();
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "| selector | chosen AH | score ({}) | true value | regret | resampled | 5-95% | p_best | split failure | kendall | spearman |",
+        p.estimator
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
+    for (i, &s) in p.selectors.iter().enumerate() {
+        let Some(r) = first.retrains.get(i) else {
+            continue;
+        };
+        let (m, sd) = seeds_mean_sd(r);
+        let tv = match (m.or(r.true_value), sd) {
+            (Some(m), Some(sd)) => format!("{m:.4} ± {sd:.4}"),
+            (Some(m), None) => format!("{m:.4}"),
+            _ => "-".into(),
+        };
+        let regret = match (first.oracle, m.or(r.true_value)) {
+            (Some(o), Some(v)) => format!("{:.4}", o - v),
+            _ => "-".into(),
+        };
+        let (kt, sr) = if first.oracle.is_some() && s != Selector::Oracle {
+            let sc = s.scores(table);
+            (
+                fmt3(kendall_tau_b(&sc, &truths)),
+                fmt3(spearman_rho(&sc, &truths)),
+            )
+        } else {
+            ("-".into(), "-".into())
+        };
+        let (res, range, pb, fail) = draws_cells(summaries[i].first().copied().flatten());
+        let tie = if r.tied > 1 {
+            format!(" (tie of {})", r.tied)
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            md,
+            "| {s} | {}{tie} | {:.4} | {tv} | {regret} | {res} | {range} | {pb} | {fail} | {kt} | {sr} |",
+            code(&r.ah.0),
+            r.score
+        );
+    }
+    md
+}
+
+/// The resampled mean, the 5-95% range, p_best and the split failure of one replicate's
+/// draws (`-` without).
+fn draws_cells(x: Option<DrawSummary>) -> (String, String, String, String) {
+    let Some(x) = x else {
+        return ("-".into(), "-".into(), "-".into(), "-".into());
+    };
+    let res = match x.se {
+        Some(se) => format!("{:.4} ± {se:.4}", x.mean),
+        None => format!("{:.4}", x.mean),
+    };
+    (
+        res,
+        format!("{:.4} to {:.4}", x.p05, x.p95),
+        format!("{:.3}", x.p_best),
+        x.split_failure
+            .map(|f| format!("{f:.3}"))
+            .unwrap_or_else(|| "-".into()),
+    )
+}
+
+/// The means over replicates and the paired differences.
+fn over_replicates(p: &ReportParams, summaries: &Summaries, paired: &[Paired]) -> String {
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "\n## Over {} replicates\n\n| selector | resampled mean | regret | p_best |\n|---|---|---|---|",
+        p.replicates
+    );
+    for (i, s) in p.selectors.iter().enumerate() {
+        let Some(sums) = summaries[i].iter().copied().collect::<Option<Vec<_>>>() else {
+            continue;
+        };
+        let col = |f: &dyn Fn(&DrawSummary) -> f64| {
+            let v: Vec<f64> = sums.iter().map(f).collect();
+            let (m, se) = over(&v);
+            format!("{m:.4} ± {}", f4(se))
+        };
+        let _ = writeln!(
+            md,
+            "| {s} | {} | {} | {} |",
+            col(&|x| x.mean),
+            col(&|x| x.regret),
+            col(&|x| x.p_best)
+        );
+    }
+    if !paired.is_empty() {
+        let _ = writeln!(
+            md,
+            "\n| paired difference | mean | 95% interval |\n|---|---|---|"
+        );
+        for x in paired {
+            let _ = writeln!(
+                md,
+                "| {} - {} | {:.4} | {} to {} |",
+                x.method,
+                x.baseline,
+                x.mean,
+                f4(Some(x.lo)),
+                f4(Some(x.hi))
+            );
+        }
+    }
+    let _ = writeln!(
+        md,
+        "\nEach cell: mean over replicates ± standard error over replicates. A paired difference compares the resampled means of two methods replicate by replicate (Student-t interval)."
+    );
+    md
+}
+
+/// `text` as a code span in a table cell: a line break becomes a space (it would end the
+/// row), `|` is escaped (it would end the cell, even inside a code span), and a text
+/// holding backticks gets a fence one longer than its longest run, padded with spaces.
+fn code(text: &str) -> String {
+    let text = text.replace(['\r', '\n'], " ").replace('|', "\\|");
+    let mut longest = 0;
+    let mut run = 0;
+    for c in text.chars() {
+        run = if c == '`' { run + 1 } else { 0 };
+        longest = longest.max(run);
+    }
+    let fence = "`".repeat(longest + 1);
+    if longest == 0 {
+        format!("{fence}{text}{fence}")
+    } else {
+        format!("{fence} {text} {fence}")
+    }
+}
+
+fn f4(x: Option<f64>) -> String {
+    match x {
+        Some(v) if v.is_finite() => format!("{v:.4}"),
+        _ => "-".into(),
+    }
+}
+
+fn fmt3(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:.3}")
+    } else {
+        "-".into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_plain_id_is_one_code_span_as_before() {
+        assert_eq!(
+            code("bc{epochs=1,hidden=[16,16]}"),
+            "`bc{epochs=1,hidden=[16,16]}`"
+        );
+    }
+
+    #[test]
+    fn pipes_newlines_and_backticks_cannot_break_the_table() {
+        assert_eq!(code("cmd{sep=a|b}"), "`cmd{sep=a\\|b}`");
+        assert_eq!(code("cmd{s=line 1\nline 2\r\n}"), "`cmd{s=line 1 line 2  }`");
+        assert_eq!(code("cmd{q=`x`}"), "`` cmd{q=`x`} ``");
+        assert_eq!(code("cmd{q=a``b}"), "``` cmd{q=a``b} ```");
+        // A row of such a cell still has its 11 cells.
+        let row = format!("| rrs-5 | {} | 1 |", code("a|b`c\nd"));
+        assert!(!row.contains('\n'), "{row}");
+        let unescaped = row.replace("\\|", "");
+        assert_eq!(unescaped.matches('|').count(), 4, "{row}");
+    }
+}
