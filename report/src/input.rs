@@ -3,8 +3,8 @@
 
 use std::collections::BTreeMap;
 
-use serde::Deserialize;
-use serde::de::DeserializeOwned;
+pub(crate) use flow_results::{DrawRow, HeatRow, MethodRow, PairedRow, ScoreRow};
+use flow_results::{ResultFile, from_csv};
 
 use crate::Error;
 
@@ -19,83 +19,6 @@ pub struct PipelineInput {
     pub trajectories: Option<usize>,
     /// File name -> content: the pipeline's report artifact.
     pub files: BTreeMap<String, String>,
-}
-
-/// A row of `scores.csv`: one training of one AH pair.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub(crate) struct ScoreRow {
-    pub ah: String,
-    pub algo: String,
-    pub train: String,
-    #[allow(dead_code)]
-    pub eval: String,
-    pub estimate: Option<f64>,
-    #[allow(dead_code)]
-    pub bca_lower: Option<f64>,
-    pub true_value: Option<f64>,
-}
-
-/// A row of `methods.csv`: one selector, summarised over the figure procedure's draws
-/// (`resampled_*`, `p_best`, `regret_*`, `split_failure`) and over retrain seeds
-/// (`deployed_*`).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub(crate) struct MethodRow {
-    pub selector: String,
-    pub splits: Option<u32>,
-    pub replicates: Option<u32>,
-    pub draws: Option<u32>,
-    pub resampled_mean: Option<f64>,
-    pub resampled_se: Option<f64>,
-    #[allow(dead_code)]
-    pub resampled_p05: Option<f64>,
-    #[allow(dead_code)]
-    pub resampled_p95: Option<f64>,
-    pub p_best: Option<f64>,
-    pub p_best_se: Option<f64>,
-    #[allow(dead_code)]
-    pub regret_mean: Option<f64>,
-    #[allow(dead_code)]
-    pub regret_se: Option<f64>,
-    pub split_failure: Option<f64>,
-    pub deployed_ah: Option<String>,
-    pub deployed_mean: Option<f64>,
-    pub deployed_sd: Option<f64>,
-}
-
-/// A row of `draws.csv`: one draw of the figure procedure.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub(crate) struct DrawRow {
-    pub replicate: u32,
-    pub selector: String,
-    #[allow(dead_code)]
-    pub draw: u32,
-    #[allow(dead_code)]
-    pub ah: String,
-    pub true_value: f64,
-    pub best: u8,
-}
-
-/// A row of `heatmap.csv`: how often RRS with `k` splits picked `ah`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub(crate) struct HeatRow {
-    pub replicate: u32,
-    pub k: u32,
-    pub ah: String,
-    pub true_value: f64,
-    pub count: u64,
-    pub draws: u64,
-}
-
-/// A row of `paired.csv`: a method against a baseline over replicates.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub(crate) struct PairedRow {
-    pub method: String,
-    pub baseline: String,
-    pub n: u32,
-    pub mean_diff: f64,
-    pub se: Option<f64>,
-    pub ci_low: Option<f64>,
-    pub ci_high: Option<f64>,
 }
 
 /// A pipeline's parsed files.
@@ -119,11 +42,11 @@ impl Tables {
             name: p.name.clone(),
             domain: p.domain.clone(),
             trajectories: p.trajectories,
-            scores: rows(p, "scores.csv", true)?,
-            methods: rows(p, "methods.csv", false)?,
-            draws: rows(p, "draws.csv", false)?,
-            heatmap: rows(p, "heatmap.csv", false)?,
-            paired: rows(p, "paired.csv", false)?,
+            scores: rows(p, true)?,
+            methods: rows(p, false)?,
+            draws: rows(p, false)?,
+            heatmap: rows(p, false)?,
+            paired: rows(p, false)?,
         })
     }
 
@@ -147,27 +70,21 @@ impl Tables {
     }
 }
 
-fn rows<T: DeserializeOwned>(
-    p: &PipelineInput,
-    file: &str,
-    required: bool,
-) -> Result<Vec<T>, Error> {
-    let Some(text) = p.files.get(file) else {
+/// The rows of `T`'s file; none when it is absent and not `required`.
+fn rows<T: ResultFile>(p: &PipelineInput, required: bool) -> Result<Vec<T>, Error> {
+    let Some(text) = p.files.get(T::FILE) else {
         return if required {
             Err(Error::MissingFile {
                 pipeline: p.name.clone(),
-                file: file.to_string(),
+                file: T::FILE.to_string(),
             })
         } else {
             Ok(Vec::new())
         };
     };
-    csv::Reader::from_reader(text.as_bytes())
-        .deserialize()
-        .collect::<Result<Vec<T>, _>>()
-        .map_err(|source| Error::Csv {
-            pipeline: p.name.clone(),
-            file: file.to_string(),
-            source,
-        })
+    from_csv(text).map_err(|source| Error::Csv {
+        pipeline: p.name.clone(),
+        file: T::FILE.to_string(),
+        source,
+    })
 }

@@ -10,13 +10,21 @@
 //! them all. [`combined_report`] does the same over several pipelines. The crate knows
 //! nothing of the cache or of how the numbers were computed: it only reads and draws.
 //!
+//! The files are those `flow run` writes, rows of `flow-results` types:
+//!
 //! ```
 //! use std::collections::BTreeMap;
+//! use flow_results::{MethodRow, ResultFile, ScoreRow, to_csv};
+//! let oracle = MethodRow {
+//!     selector: "oracle".into(), splits: None, replicates: 1, draws: None,
+//!     resampled_mean: None, resampled_se: None, resampled_p05: None, resampled_p95: None,
+//!     p_best: None, p_best_se: None, regret_mean: None, regret_se: None,
+//!     split_failure: None, deployed_ah: Some("a".into()), deployed_mean: Some(1.5),
+//!     deployed_sd: None,
+//! };
 //! let files = BTreeMap::from([
-//!     ("scores.csv".to_string(), "ah,algo,train,eval,estimate,bca_lower,true_value\n".to_string()),
-//!     ("methods.csv".to_string(), "selector,splits,replicates,draws,resampled_mean,resampled_se,\
-//!         resampled_p05,resampled_p95,p_best,p_best_se,regret_mean,regret_se,split_failure,\
-//!         deployed_ah,deployed_mean,deployed_sd\noracle,,1,,,,,,,,,,,a,1.5,\n".to_string()),
+//!     (ScoreRow::FILE.to_string(), to_csv::<ScoreRow>(&[]).unwrap()),
+//!     (MethodRow::FILE.to_string(), to_csv(&[oracle]).unwrap()),
 //! ]);
 //! let p = flow_report::PipelineInput {
 //!     name: "demo".into(), domain: "chain".into(), trajectories: Some(200), files,

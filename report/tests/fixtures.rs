@@ -1,38 +1,20 @@
-//! The report of hand-written result files of exactly the columns `flow run` writes
-//! (`tests/fixtures/<name>/`). Set `FLOW_REPORT_OUT=DIR` to keep the files for a look.
+//! The report of result files built from `flow-results` rows and written by its writer, the
+//! one `flow run` uses (`tests/fixture/`). Set `FLOW_REPORT_OUT=DIR` to keep the files for a
+//! look.
 #![allow(clippy::unwrap_used)]
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use flow_report::{PipelineInput, Report, combined_report, pipeline_report};
 
-fn fixture(dir: &str, name: &str, domain: &str, n: usize) -> PipelineInput {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures")
-        .join(dir);
-    let mut files = BTreeMap::new();
-    for e in std::fs::read_dir(root).unwrap() {
-        let e = e.unwrap();
-        files.insert(
-            e.file_name().to_string_lossy().into_owned(),
-            std::fs::read_to_string(e.path()).unwrap(),
-        );
-    }
-    PipelineInput {
-        name: name.to_string(),
-        domain: domain.to_string(),
-        trajectories: Some(n),
-        files,
-    }
-}
+mod fixture;
 
 fn small() -> PipelineInput {
-    fixture("small", "small", "sepsis-pomdp", 120)
+    fixture::small().input()
 }
 
 fn chain() -> PipelineInput {
-    fixture("chain", "chain", "chain", 200)
+    fixture::chain().input()
 }
 
 fn keep(r: &Report, sub: &str) {
@@ -163,22 +145,11 @@ fn several_pipelines_give_one_table() {
 
 #[test]
 fn a_method_with_one_draw_is_marked_as_not_resampled() {
-    let mut p = small();
+    let mut f = fixture::small();
     // As `flow run` writes it: cv-5's folds are fixed, so it has one draw.
-    let methods = p.files["methods.csv"]
-        .lines()
-        .map(|l| {
-            if l.starts_with("cv-5,") {
-                let mut f: Vec<&str> = l.split(',').collect();
-                f[3] = "1";
-                f.join(",")
-            } else {
-                l.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
-    p.files.insert("methods.csv".into(), methods + "\n");
+    let cv5 = f.methods.iter_mut().find(|m| m.selector == "cv-5").unwrap();
+    cv5.draws = Some(1);
+    let p = f.input();
     let md = text(&pipeline_report(&p).unwrap(), "alldomains.md");
     let row: Vec<&str> = md
         .lines()

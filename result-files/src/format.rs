@@ -58,7 +58,10 @@ impl<'de> Deserialize<'de> for NumList {
             if cell.is_empty() {
                 return Ok(NumList(Vec::new()));
             }
-            cell.split(' ').map(parse).collect::<Result<_, _>>().map(NumList)
+            cell.split(' ')
+                .map(parse)
+                .collect::<Result<_, _>>()
+                .map(NumList)
         }))
     }
 }

@@ -143,7 +143,7 @@ pub(crate) fn section(tables: &[&Tables]) -> Section {
                 cell(m.deployed_mean),
                 cell(m.deployed_sd),
                 m.splits.map(|x| x.to_string()).unwrap_or_default(),
-                m.replicates.map(|x| x.to_string()).unwrap_or_default(),
+                m.replicates.to_string(),
                 m.draws.map(|x| x.to_string()).unwrap_or_default(),
             ]);
             let bold = col != "oracle" && v.mean == best;

@@ -17,7 +17,7 @@ use crate::stats::cell;
 
 struct Heat {
     title: String,
-    ks: Vec<u32>,
+    ks: Vec<usize>,
     /// True value per AH rank.
     values: Vec<f64>,
     /// `freq[k][rank]`.
@@ -147,15 +147,15 @@ pub(crate) fn section(t: &Tables) -> Result<Option<Section>, Error> {
     if t.heatmap.is_empty() {
         return Ok(None);
     }
-    let mut ks: Vec<u32> = t.heatmap.iter().map(|r| r.k).collect();
+    let mut ks: Vec<usize> = t.heatmap.iter().map(|r| r.k).collect();
     ks.sort_unstable();
     ks.dedup();
-    let mut reps: Vec<u32> = t.heatmap.iter().map(|r| r.replicate).collect();
+    let mut reps: Vec<usize> = t.heatmap.iter().map(|r| r.replicate).collect();
     reps.sort_unstable();
     reps.dedup();
     // AH -> sum of true values over replicates and the replicates seen (from K's first row).
     let mut truth: BTreeMap<&str, (f64, u32)> = BTreeMap::new();
-    let mut counts: BTreeMap<(u32, &str), (u64, u64)> = BTreeMap::new();
+    let mut counts: BTreeMap<(usize, &str), (usize, usize)> = BTreeMap::new();
     for r in &t.heatmap {
         if r.k == ks[0] {
             let e = truth.entry(r.ah.as_str()).or_insert((0.0, 0));

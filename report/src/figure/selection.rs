@@ -133,7 +133,7 @@ pub(crate) fn section(t: &Tables) -> Result<Option<Section>, Error> {
             continue;
         };
         let replicates = {
-            let mut r: Vec<u32> = t
+            let mut r: Vec<usize> = t
                 .draws
                 .iter()
                 .filter(|d| d.selector == name)

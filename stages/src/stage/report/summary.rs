@@ -217,7 +217,10 @@ mod tests {
     #[test]
     fn pipes_newlines_and_backticks_cannot_break_the_table() {
         assert_eq!(code("cmd{sep=a|b}"), "`cmd{sep=a\\|b}`");
-        assert_eq!(code("cmd{s=line 1\nline 2\r\n}"), "`cmd{s=line 1 line 2  }`");
+        assert_eq!(
+            code("cmd{s=line 1\nline 2\r\n}"),
+            "`cmd{s=line 1 line 2  }`"
+        );
         assert_eq!(code("cmd{q=`x`}"), "`` cmd{q=`x`} ``");
         assert_eq!(code("cmd{q=a``b}"), "``` cmd{q=a``b} ```");
         // A row of such a cell still has its 11 cells.
