@@ -69,10 +69,24 @@ mod tests {
     #[test]
     fn registry_has_every_kind_defined_in_this_folder() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/stage");
+        // The files of this folder and of its subfolders (a kind split into a folder).
+        let mut files = Vec::new();
+        let mut dirs = vec![dir];
+        while let Some(d) = dirs.pop() {
+            for e in std::fs::read_dir(&d).unwrap() {
+                let path = e.unwrap().path();
+                if path.is_dir() {
+                    dirs.push(path);
+                } else {
+                    files.push(path);
+                }
+            }
+        }
         let mut defined = BTreeSet::new();
-        for e in std::fs::read_dir(&dir).unwrap() {
-            let text = std::fs::read_to_string(e.unwrap().path()).unwrap();
-            for imp in text.split("impl TaskKind for ").skip(1) {
+        for path in files {
+            let text = std::fs::read_to_string(path).unwrap();
+            // At the start of a line: not this test's own mentions of it.
+            for imp in text.split("\nimpl TaskKind for ").skip(1) {
                 let name = imp
                     .split("const NAME: &'static str = \"")
                     .nth(1)
