@@ -5,7 +5,8 @@ use std::fmt;
 use serde::de::{self, Deserialize, Deserializer, Visitor};
 
 /// The field names of `T`, a struct deriving `Deserialize`, in declaration order (as
-/// renamed by serde): the header of its file. Empty for a type that is not a struct.
+/// renamed by serde): the header of its file. Empty for a type that is not a struct, or
+/// whose fields serde reads as a map (`#[serde(flatten)]`); a test checks every row type.
 pub fn columns<'de, T: Deserialize<'de>>() -> &'static [&'static str] {
     let mut fields = None;
     let _ = T::deserialize(Fields(&mut fields));
@@ -73,5 +74,21 @@ mod tests {
     fn a_struct_gives_its_fields_in_order() {
         assert_eq!(columns::<Two>(), ["a", "b_renamed"]);
         assert!(columns::<u32>().is_empty());
+    }
+
+    #[test]
+    fn every_row_type_has_its_columns() {
+        use crate::*;
+        for (cols, first) in [
+            (columns::<ScoreRow>(), "ah"),
+            (columns::<MethodRow>(), "selector"),
+            (columns::<DrawRow>(), "replicate"),
+            (columns::<HeatRow>(), "replicate"),
+            (columns::<PairedRow>(), "method"),
+            (columns::<DeployedRow>(), "replicate"),
+            (columns::<AhRow>(), "ah"),
+        ] {
+            assert_eq!(cols.first(), Some(&first), "{cols:?}");
+        }
     }
 }
