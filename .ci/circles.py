@@ -9,7 +9,7 @@ import pathlib
 import re
 import sys
 
-CRATES = ["cache/src", "engine/src", "stages/src", "report/src", "src"]
+CRATES = ["cache/src", "engine/src", "stages/src", "report/src", "result-files/src", "src"]
 PATH = re.compile(r"\b(crate|super)((?:::\w+)+)")
 
 

@@ -31,17 +31,21 @@ fn s(x: &str) -> String {
     x.to_string()
 }
 
-fn cases() -> Vec<Case> {
-    // 11^4 = 14,641 points: over the limit, refused before any point is built.
+/// 11^4 = 14,641 points: over the limit, refused before any point is built.
+fn huge_grid() -> String {
     let eleven = |f: &dyn Fn(usize) -> String| (1..=11).map(f).collect::<Vec<_>>().join(", ");
-    let huge_grid = format!(
+    format!(
         "grid: {{epochs: [{}], batch: [{}], lr: [{}], safety: [{}]}}",
         eleven(&|i| i.to_string()),
         eleven(&|i| i.to_string()),
         eleven(&|i| format!("0.00{i}")),
         eleven(&|i| format!("0.0{}", i - 1)),
-    );
-    vec![
+    )
+}
+
+fn cases() -> Vec<Case> {
+    let huge_grid = huge_grid();
+    let mut cases = vec![
         // Sizes.
         (
             "trajectories: 40",
@@ -182,6 +186,15 @@ fn cases() -> Vec<Case> {
         ),
         ("truth: exact", s("truth: {rollouts: 0}"), 17, "positive"),
         ("truth: exact", s("truth: sometimes"), 17, "unknown truth"),
+    ];
+    cases.extend(named_cases());
+    cases
+}
+
+/// Bad names: of the pipeline (which becomes a folder), of algorithms, selectors and the
+/// like, and names that do not fit their domain.
+fn named_cases() -> Vec<Case> {
+    vec![
         // Names that would leave or break results/.
         ("name: base", s("name: \"a\\nb\""), 1, "not allowed"),
         ("name: base", s("name: \"a\\0b\""), 1, "not allowed"),

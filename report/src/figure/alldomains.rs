@@ -98,6 +98,27 @@ fn pm(mean: f64, spread: Option<f64>) -> String {
     }
 }
 
+/// The LaTeX table of the cells `tex_rows` (one row per pipeline) under columns `cols`.
+fn latex_table(cols: &[String], tex_rows: &[Vec<String>]) -> String {
+    let mut tex = String::from(
+        "% flow report: true value of the deployed policy (mean ± standard error over the\n\
+         % figure procedure's draws; \\dagger: no draws, the policy deployed on the default splits).\n",
+    );
+    tex += &format!(
+        "\\begin{{tabular}}{{lr{}}}\n\\toprule\n",
+        "c".repeat(cols.len())
+    );
+    let mut heads = vec!["Pipeline".to_string(), "$N$".to_string()];
+    heads.extend(cols.iter().map(|c| latex_heading(c)));
+    tex += &format!("{} \\\\\n\\midrule\n", heads.join(" & "));
+    for r in tex_rows {
+        tex += &format!("{} \\\\\n", r.join(" & "));
+    }
+    tex += "\\bottomrule\n\\end{tabular}\n";
+
+    tex
+}
+
 /// The table over `tables` (one row each).
 pub(crate) fn section(tables: &[&Tables]) -> Section {
     let cols = columns(tables);
@@ -194,21 +215,7 @@ pub(crate) fn section(tables: &[&Tables]) -> Section {
         md_table(&md_deployed)
     );
 
-    let mut tex = String::from(
-        "% flow report: true value of the deployed policy (mean ± standard error over the\n\
-         % figure procedure's draws; \\dagger: no draws, the policy deployed on the default splits).\n",
-    );
-    tex += &format!(
-        "\\begin{{tabular}}{{lr{}}}\n\\toprule\n",
-        "c".repeat(cols.len())
-    );
-    let mut heads = vec!["Pipeline".to_string(), "$N$".to_string()];
-    heads.extend(cols.iter().map(|c| latex_heading(c)));
-    tex += &format!("{} \\\\\n\\midrule\n", heads.join(" & "));
-    for r in &tex_rows {
-        tex += &format!("{} \\\\\n", r.join(" & "));
-    }
-    tex += "\\bottomrule\n\\end{tabular}\n";
+    let tex = latex_table(&cols, &tex_rows);
 
     let csv = csv_text(
         &[

@@ -123,7 +123,94 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
     let err = |field: &str, msg: String| map.error(field, msg);
     check_name(&f.name).map_err(|m| err("name", m))?;
 
-    // dataset
+    let (domain, source, n_trajectories) = check_dataset(path, &f, map)?;
+    let (rrs, cv) = check_splits(&f, map, n_trajectories)?;
+    let (ahs, user_files) = check_algorithms(path, &f, map, domain)?;
+    let truth = match f.truth {
+        Some(t) => t,
+        None => match source {
+            Source::Csv { .. } => Truth::None,
+            Source::Simulated {
+                domain: DomainKind::Tutorbot,
+                ..
+            } => Truth::Rollouts(1000),
+            Source::Simulated { .. } => Truth::Exact,
+        },
+    };
+    if truth == Truth::Exact && domain == DomainKind::Tutorbot {
+        return Err(err(
+            "truth",
+            "TutorBot has no exact model: use `truth: {rollouts: N}`".into(),
+        ));
+    }
+
+    let selectors = check_selectors(&f, map, rrs, &cv, truth)?;
+
+    if f.bca.resamples < 2 {
+        return Err(err("bca.resamples", "needs at least 2 resamples".into()));
+    }
+    limits::at_most("resamples", f.bca.resamples, limits::MAX_RESAMPLES)
+        .map_err(|m| err("bca.resamples", m))?;
+    if let Truth::Rollouts(r) = truth {
+        limits::at_most("rollouts", r, limits::MAX_ROLLOUTS).map_err(|m| err("truth", m))?;
+    }
+    if !(f.bca.alpha > 0.0 && f.bca.alpha < 0.5) {
+        return Err(err("bca.alpha", "must be in (0, 0.5)".into()));
+    }
+    super::executor::check(&f.executor, map)?;
+
+    let count = |field: &str, n: usize, max: usize, what: &str| -> Result<u32, SpecError> {
+        if n == 0 {
+            return Err(err(field, "must be at least 1".into()));
+        }
+        limits::at_most(what, n, max).map_err(|m| err(field, m))?;
+        Ok(n as u32)
+    };
+    let retrain_seeds = count(
+        "retrain.seeds",
+        f.retrain.seeds,
+        limits::MAX_RETRAIN_SEEDS,
+        "retrain seeds",
+    )?;
+    let replicates = count(
+        "replicates",
+        f.replicates,
+        limits::MAX_REPLICATES,
+        "replicates",
+    )?;
+    count("figure.draws", f.figure.draws, limits::MAX_DRAWS, "draws")?;
+    let pool = f.splits.rrs.as_ref().map(|r| r.pool).unwrap_or_default();
+
+    Ok(Pipeline {
+        name: f.name,
+        file: path.to_path_buf(),
+        seed: f.seed,
+        domain,
+        source,
+        rrs,
+        cv,
+        ahs,
+        ope: f.ope,
+        selectors,
+        truth,
+        bca: f.bca,
+        retrain_seeds,
+        replicates,
+        pool,
+        draws: f.figure.draws,
+        user_files,
+        executor: f.executor,
+    })
+}
+
+/// The `dataset:` section: its domain, where its data come from, and how many
+/// trajectories it holds (a CSV is read and parsed here, before the cache is opened).
+fn check_dataset(
+    path: &Path,
+    f: &PipelineFile,
+    map: &SourceMap,
+) -> Result<(DomainKind, Source, usize), SpecError> {
+    let err = |field: &str, msg: String| map.error(field, msg);
     let d = &f.dataset;
     let mut n_trajectories = d.trajectories.unwrap_or(0);
     let (domain, source) = match (&d.env, &d.csv) {
@@ -214,62 +301,83 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                 },
             )
         }
-        (None, Some(csv)) => {
-            for (field, set) in [
-                ("trajectories", d.trajectories.is_some()),
-                ("behavior", d.behavior.is_some()),
-                ("optimal_episodes", d.optimal_episodes.is_some()),
-            ] {
-                if set {
-                    return Err(err(
-                        &format!("dataset.{field}"),
-                        format!("`{field}` goes with `env`, not `csv`"),
-                    ));
-                }
-            }
-            let format = d
-                .format
-                .ok_or_else(|| err("dataset", "a csv dataset needs `format`".into()))?;
-            let domain = format.domain();
-            let resolved = if csv.is_absolute() {
-                csv.clone()
-            } else {
-                path.parent().unwrap_or(Path::new(".")).join(csv)
-            };
-            // Parsed now, as it is read, so a malformed row or too few trajectories stop
-            // the run before the cache is touched, and a bad file is read no further than
-            // its first bad line.
-            let (data, bytes) =
-                crate::data::csv::read_keeping_bytes(&resolved, format).map_err(|e| match e {
-                    crate::error::Error::Io { source, .. } => err(
-                        "dataset.csv",
-                        format!("cannot read {}: {source}", resolved.display()),
-                    ),
-                    e => err("dataset.csv", e.to_string()),
-                })?;
-            n_trajectories = data.trajectories.len();
-            if n_trajectories < 2 {
-                return Err(err(
-                    "dataset.csv",
-                    format!(
-                        "{} holds {} trajectory; a split needs at least 2",
-                        resolved.display(),
-                        data.trajectories.len()
-                    ),
-                ));
-            }
-            (
-                domain,
-                Source::Csv {
-                    path: resolved,
-                    format,
-                    bytes,
-                },
-            )
-        }
+        (None, Some(csv)) => csv_source(path, d, map, csv, &mut n_trajectories)?,
     };
 
-    // splits
+    Ok((domain, source, n_trajectories))
+}
+
+/// A `dataset: {csv, format}` source: the file read, parsed (so a malformed row stops the
+/// run before the cache is touched) and counted.
+fn csv_source(
+    path: &Path,
+    d: &super::spec::DatasetSpec,
+    map: &SourceMap,
+    csv: &Path,
+    n_trajectories: &mut usize,
+) -> Result<(DomainKind, Source), SpecError> {
+    let err = |field: &str, msg: String| map.error(field, msg);
+    for (field, set) in [
+        ("trajectories", d.trajectories.is_some()),
+        ("behavior", d.behavior.is_some()),
+        ("optimal_episodes", d.optimal_episodes.is_some()),
+    ] {
+        if set {
+            return Err(err(
+                &format!("dataset.{field}"),
+                format!("`{field}` goes with `env`, not `csv`"),
+            ));
+        }
+    }
+    let format = d
+        .format
+        .ok_or_else(|| err("dataset", "a csv dataset needs `format`".into()))?;
+    let domain = format.domain();
+    let resolved = if csv.is_absolute() {
+        csv.to_path_buf()
+    } else {
+        path.parent().unwrap_or(Path::new(".")).join(csv)
+    };
+    // Parsed now, as it is read, so a malformed row or too few trajectories stop
+    // the run before the cache is touched, and a bad file is read no further than
+    // its first bad line.
+    let (data, bytes) =
+        crate::data::csv::read_keeping_bytes(&resolved, format).map_err(|e| match e {
+            crate::error::Error::Io { source, .. } => err(
+                "dataset.csv",
+                format!("cannot read {}: {source}", resolved.display()),
+            ),
+            e => err("dataset.csv", e.to_string()),
+        })?;
+    *n_trajectories = data.trajectories.len();
+    if *n_trajectories < 2 {
+        return Err(err(
+            "dataset.csv",
+            format!(
+                "{} holds {} trajectory; a split needs at least 2",
+                resolved.display(),
+                data.trajectories.len()
+            ),
+        ));
+    }
+    Ok((
+        domain,
+        Source::Csv {
+            path: resolved,
+            format,
+            bytes,
+        },
+    ))
+}
+
+/// The `splits:` section: the RRS repeats and validation fraction, and the M-fold
+/// partitions (`cv-2` is the first RRS split and its swap, so it adds none).
+fn check_splits(
+    f: &PipelineFile,
+    map: &SourceMap,
+    n_trajectories: usize,
+) -> Result<(Option<(usize, f64)>, Vec<usize>), SpecError> {
+    let err = |field: &str, msg: String| map.error(field, msg);
     let rrs = match &f.splits.rrs {
         None => None,
         Some(r) => {
@@ -316,7 +424,19 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         }
     }
 
-    // algorithms
+    Ok((rrs, cv))
+}
+
+/// The `algorithms:` section: every AH pair of every grid, with the user files its
+/// training reads, sorted by id.
+#[allow(clippy::type_complexity)]
+fn check_algorithms(
+    path: &Path,
+    f: &PipelineFile,
+    map: &SourceMap,
+    domain: DomainKind,
+) -> Result<(Vec<Ah>, Vec<(FileRef, Vec<u8>)>), SpecError> {
+    let err = |field: &str, msg: String| map.error(field, msg);
     if f.algorithms.is_empty() {
         return Err(err("algorithms", "lists no algorithm".into()));
     }
@@ -442,24 +562,19 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
     // File order must not enter any key (the score table's layout lists AH pairs).
     ahs.sort_by(|a, b| a.id.cmp(&b.id));
 
-    let truth = match f.truth {
-        Some(t) => t,
-        None => match source {
-            Source::Csv { .. } => Truth::None,
-            Source::Simulated {
-                domain: DomainKind::Tutorbot,
-                ..
-            } => Truth::Rollouts(1000),
-            Source::Simulated { .. } => Truth::Exact,
-        },
-    };
-    if truth == Truth::Exact && domain == DomainKind::Tutorbot {
-        return Err(err(
-            "truth",
-            "TutorBot has no exact model: use `truth: {rollouts: N}`".into(),
-        ));
-    }
+    Ok((ahs, user_files))
+}
 
+/// The `selectors:` list: each one's splits, folds and true values exist, in file order
+/// without repeats.
+fn check_selectors(
+    f: &PipelineFile,
+    map: &SourceMap,
+    rrs: Option<(usize, f64)>,
+    cv: &[usize],
+    truth: Truth,
+) -> Result<Vec<Selector>, SpecError> {
+    let err = |field: &str, msg: String| map.error(field, msg);
     if f.selectors.is_empty() {
         return Err(err("selectors", "lists no selector".into()));
     }
@@ -495,61 +610,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         }
     }
 
-    if f.bca.resamples < 2 {
-        return Err(err("bca.resamples", "needs at least 2 resamples".into()));
-    }
-    limits::at_most("resamples", f.bca.resamples, limits::MAX_RESAMPLES)
-        .map_err(|m| err("bca.resamples", m))?;
-    if let Truth::Rollouts(r) = truth {
-        limits::at_most("rollouts", r, limits::MAX_ROLLOUTS).map_err(|m| err("truth", m))?;
-    }
-    if !(f.bca.alpha > 0.0 && f.bca.alpha < 0.5) {
-        return Err(err("bca.alpha", "must be in (0, 0.5)".into()));
-    }
-    super::executor::check(&f.executor, map)?;
-
-    let count = |field: &str, n: usize, max: usize, what: &str| -> Result<u32, SpecError> {
-        if n == 0 {
-            return Err(err(field, "must be at least 1".into()));
-        }
-        limits::at_most(what, n, max).map_err(|m| err(field, m))?;
-        Ok(n as u32)
-    };
-    let retrain_seeds = count(
-        "retrain.seeds",
-        f.retrain.seeds,
-        limits::MAX_RETRAIN_SEEDS,
-        "retrain seeds",
-    )?;
-    let replicates = count(
-        "replicates",
-        f.replicates,
-        limits::MAX_REPLICATES,
-        "replicates",
-    )?;
-    count("figure.draws", f.figure.draws, limits::MAX_DRAWS, "draws")?;
-    let pool = f.splits.rrs.as_ref().map(|r| r.pool).unwrap_or_default();
-
-    Ok(Pipeline {
-        name: f.name,
-        file: path.to_path_buf(),
-        seed: f.seed,
-        domain,
-        source,
-        rrs,
-        cv,
-        ahs,
-        ope: f.ope,
-        selectors,
-        truth,
-        bca: f.bca,
-        retrain_seeds,
-        replicates,
-        pool,
-        draws: f.figure.draws,
-        user_files,
-        executor: f.executor,
-    })
+    Ok(selectors)
 }
 
 /// A pipeline name becomes a folder under `results/`: letters, digits, `.`, `_` and `-`,
