@@ -39,8 +39,9 @@
 //!    these terminating domains (Sepsis ends at death or discharge) rewards *delaying* the
 //!    end and, in tests, turned the optimal action around.
 //!
-//! Measured on Sepsis-POMDP behaviour data (`sepsis_report`, exact values; behaviour
-//! -0.082): this MOPO is weak, -0.38 to -0.60 at N=1000 and 5000 for lambda 0-1. With
+//! Measured on Sepsis-POMDP behaviour data (`cargo bench -p flow-stages --bench
+//! algo_reports -- mopo`, exact values; behaviour -0.082; the greedy values below came from
+//! an earlier form of that report, which read the Q table inside this module): this MOPO is weak, -0.38 to -0.60 at N=1000 and 5000 for lambda 0-1. With
 //! lambda 0 it is the plain observation-level MLE planner (its greedy policy, -0.417 at
 //! N=1000, was exactly that of P-MDP version 1 with one model and beta 0 planned to the
 //! discounted fixed point; P-MDP's models are now bootstrap draws), which chases rarely logged actions that happened to end well: deaths
@@ -509,106 +510,5 @@ mod tests {
         let empty: [[f64; 2]; 0] = [];
         let v = variance(empty.iter().map(|r| r.as_slice()), 2, &[4.0, 1.0], 1.0);
         assert_eq!(v, vec![4.0, 1.0]);
-    }
-
-    /// Seconds per training at default parameters on a Sepsis-POMDP-shaped dataset. Run
-    /// with `cargo test --release -p flow-stages --lib timing -- --ignored --nocapture`.
-    #[test]
-    #[ignore = "timing report, not a check"]
-    fn timing_at_defaults() {
-        let data = sepsis_shaped(510, 11);
-        println!("transitions: {}", data.transitions());
-        let mut rng = ChaCha20Rng::seed_from_u64(1);
-        let t = std::time::Instant::now();
-        let pm = crate::algo::pmdp::train(
-            &crate::algo::PmdpParams {
-                iterations: 5000,
-                beta: 0.1,
-                ensembles: 5,
-                temperature: 0.1,
-            },
-            &data,
-            &mut rng,
-        )
-        .unwrap();
-        println!("pmdp: {:.3} s", t.elapsed().as_secs_f64());
-        pm.validate(8).unwrap();
-        let t = std::time::Instant::now();
-        let mo = train(&params(0.1, 2000), &data, &mut rng).unwrap();
-        println!("mopo: {:.3} s", t.elapsed().as_secs_f64());
-        mo.validate(8).unwrap();
-        let t = std::time::Instant::now();
-        crate::algo::horizon::train(&crate::algo::HorizonParams { h: 6 }, &data, &mut rng).unwrap();
-        println!("horizon (h 6): {:.3} s", t.elapsed().as_secs_f64());
-        let dir = std::env::temp_dir().join(format!("flow-timing-{}", std::process::id()));
-        let script = std::fs::read(
-            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-                .join("../examples/command/train.py"),
-        )
-        .unwrap();
-        let mut cp = crate::algo::CommandParams::new(
-            "python3 {script} --train {train} --policy {policy} --smoothing 1",
-        );
-        cp.script = Some("train.py".into());
-        let ctx = crate::algo::CommandContext {
-            workdir: dir.clone(),
-            ah_label: "timing".into(),
-            seed: 0,
-            deps: vec![("train.py".into(), script.as_slice())],
-            cancelled: &|| false,
-        };
-        let t = std::time::Instant::now();
-        match crate::algo::train_command(&cp, &data, &ctx) {
-            Ok(_) => println!("command (train.py): {:.3} s", t.elapsed().as_secs_f64()),
-            Err(e) => println!("command skipped: {e}"),
-        }
-        let _ = std::fs::remove_dir_all(dir);
-    }
-
-    /// Exact Sepsis-POMDP values and outcomes of MOPO policies (behaviour data, seed 5):
-    /// a report, not a check. Run with
-    /// `cargo test -p flow-stages --lib mopo::tests::sepsis_report -- --ignored --nocapture`.
-    #[test]
-    #[ignore = "report"]
-    fn sepsis_report() {
-        use crate::sim::sepsis::{HORIZON, SepsisModel, exact_outcomes, full_state_table};
-        let outcomes = |pol: &Policy| {
-            let table = full_state_table(pol).unwrap();
-            let (death, discharge, len) = exact_outcomes(SepsisModel::cached(), &table, HORIZON);
-            format!(
-                "{:.3} (death {death:.3}, discharge {discharge:.3}, length {len:.1})",
-                discharge - death
-            )
-        };
-        let behaviour = crate::sim::named_policy(
-            DomainKind::SepsisPomdp,
-            crate::sim::NamedPolicy::Behavior,
-            0.05,
-        )
-        .unwrap();
-        println!("behaviour {}", outcomes(&behaviour));
-        for n in [1000usize, 5000] {
-            let data = crate::sim::sample(
-                DomainKind::SepsisPomdp,
-                crate::sim::NamedPolicy::Behavior,
-                0.05,
-                n,
-                5,
-            )
-            .unwrap();
-            for lambda in [0.0, 0.1, 0.3, 1.0] {
-                let (q, n_obs, n_a) = q_values(
-                    &params(lambda, 2000),
-                    &data,
-                    &mut ChaCha20Rng::seed_from_u64(1),
-                )
-                .unwrap();
-                println!(
-                    "N={n} lambda {lambda}: alpha 0.1 {}; greedy {}",
-                    outcomes(&softmax_table(&q, n_obs, n_a, ALPHA)),
-                    outcomes(&softmax_table(&q, n_obs, n_a, 1e-9)),
-                );
-            }
-        }
     }
 }

@@ -69,7 +69,8 @@
 //!   text; all are the authors'.
 //!
 //! Measured on Sepsis-POMDP behaviour data (data seed 5, exact values, behaviour -0.082;
-//! `sepsis_report`; a report of what this implementation gives, not used to choose it):
+//! `cargo bench -p flow-stages --bench algo_reports -- pmdp`; a report of what this
+//! implementation gives, not used to choose it):
 //! at `beta = 0` every cell of the paper's grid scores -0.51 to -0.63 at N = 1000 and
 //! 5000, and the near-greedy plan (temperature 0.01, N = 5000, data seeds 1, 2, 5) -0.48
 //! to -0.65, consistent with never-logged actions being worth 0 there (item 3). At `beta = 0.1`
@@ -962,43 +963,5 @@ pub(crate) mod tests {
             (predicted - truth).abs() < 0.03,
             "model {predicted}, exact {truth}"
         );
-    }
-
-    /// Exact values of P-MDP policies on Sepsis-POMDP behaviour data (N = 1000 and 5000,
-    /// data seed 5) over the paper's 81 cells: a report of what the implementation gives,
-    /// not a check, and not used to choose it. Run with `cargo test -p flow-stages --lib
-    /// pmdp::tests::sepsis_report -- --ignored --nocapture`.
-    #[test]
-    #[ignore = "report"]
-    fn sepsis_report() {
-        let behaviour = crate::sim::named_policy(
-            DomainKind::SepsisPomdp,
-            crate::sim::NamedPolicy::Behavior,
-            0.05,
-        )
-        .unwrap();
-        println!("behaviour {:.3}", exact(&behaviour));
-        for n in [1000usize, 5000] {
-            let data = sepsis_data(n);
-            for iterations in [1000, 5000, 10000] {
-                for beta in [0.0, 0.1, 0.5] {
-                    let mut line = format!("N={n} iterations {iterations} beta {beta}:");
-                    for ensembles in [3, 5, 7] {
-                        for temperature in [0.05, 0.1, 0.2] {
-                            let p = PmdpParams {
-                                iterations,
-                                beta,
-                                ensembles,
-                                temperature,
-                            };
-                            let pol = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(1));
-                            line += &format!(" {:.3}", exact(&pol.unwrap()));
-                        }
-                        line += " |";
-                    }
-                    println!("{line}");
-                }
-            }
-        }
     }
 }

@@ -1,7 +1,7 @@
 //! Upper bounds on every size a pipeline file sets, checked when the file is loaded (exit
 //! 2, nothing written) so that a typo like `trajectories: 1000000000000` is refused instead
 //! of exhausting memory or running for ever. The README lists them; the algorithms' own
-//! bounds (epochs, iterations, ensembles, layers, batch) are in `algo::params`.
+//! bounds (epochs, iterations, ensembles, layers, batch) are in `algo::hyperparams`.
 
 /// Trajectories a simulated dataset may have.
 pub const MAX_TRAJECTORIES: usize = 200_000;

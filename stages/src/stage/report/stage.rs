@@ -14,11 +14,10 @@ use super::heatmap::heatmap_rows;
 use super::methods::methods_rows;
 use super::paired::{paired, paired_rows};
 use super::params::ReportParams;
-use super::replicate::{Replicate, stream, summaries};
+use super::replicate::{Replicate, method_draws, summaries};
 use super::scores::scores_rows;
 use super::selection::{deployed_rows, selection};
 use super::summary::summary_md;
-use crate::select::draws;
 use crate::stage::artifact::{ReportFiles, RetrainResult, ScoresArtifact};
 
 /// The files of `results/<name>/`: `scores.csv`, `selection.json`, `deployed.csv`,
@@ -64,24 +63,7 @@ impl TaskKind for ReportStage {
             // Without RRS there is no pool: the table's own key seeds the draws.
             let seed = scores.pool_seed.unwrap_or(r.scores.key().0);
             let oracle = scores.table.oracle_value();
-            let coverage = (!scores.coverage.is_empty()).then_some(scores.coverage.as_slice());
-            let methods = p
-                .selectors
-                .iter()
-                .map(|&s| {
-                    oracle.and_then(|_| {
-                        draws(
-                            &scores.table,
-                            s,
-                            p.pool,
-                            coverage,
-                            p.draws,
-                            &mut stream(&seed, &s.to_string()),
-                        )
-                        .ok()
-                    })
-                })
-                .collect();
+            let methods = method_draws(&scores, &p.selectors, p.pool, p.draws, &seed);
             reps.push((
                 seed,
                 Replicate {
