@@ -16,6 +16,7 @@ mod error;
 pub mod nn;
 pub mod ope;
 pub mod pipeline;
+pub mod python;
 pub mod select;
 pub mod sim;
 pub mod stage;

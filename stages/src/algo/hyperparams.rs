@@ -35,6 +35,9 @@ pub const MAX_BATCH: usize = 1_000_000;
 pub trait Hyperparams {
     /// Whether the algorithm needs discrete observations (a tabular domain).
     const TABULAR_ONLY: bool = false;
+    /// Whether the algorithm trains on continuous-control episodes (a gymnasium dataset)
+    /// instead of a tabular or discrete-action dataset.
+    const CONTINUOUS: bool = false;
     /// Parameters left out of the readable id ([`AlgoConfig::id`](super::AlgoConfig::id)).
     const ID_OMITS: &'static [&'static str] = &[];
     /// `Err(Error::Param)` naming the field that is out of range.

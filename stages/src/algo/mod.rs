@@ -22,7 +22,8 @@
 
 mod bc;
 mod bcq;
-mod command;
+pub(crate) mod command;
+pub mod d3rlpy;
 #[cfg(test)]
 mod dummy;
 mod horizon;
@@ -103,6 +104,14 @@ macro_rules! algorithms {
                 match self {
                     $( $(#[cfg($cfg)])? AlgoConfig::$variant(_) =>
                         <$params as Hyperparams>::TABULAR_ONLY, )*
+                }
+            }
+
+            /// Whether the algorithm trains on continuous-control episodes.
+            pub fn continuous(&self) -> bool {
+                match self {
+                    $( $(#[cfg($cfg)])? AlgoConfig::$variant(_) =>
+                        <$params as Hyperparams>::CONTINUOUS, )*
                 }
             }
 
@@ -226,6 +235,15 @@ algorithms! {
     Horizon(HorizonParams) = "horizon", version "1", train |p, d, _, r| horizon::train(p, d, r);
     /// External program.
     Command(CommandParams) = "command", version "1", train |p, d, _, r| refuse_command(p, d, r);
+    /// d3rlpy's continuous BCQ (`d3rlpy.rs`), trained by the Python worker.
+    D3rlpyBcq(d3rlpy::D3rlpyParams) = "d3rlpy-bcq", version "1", defaults d3rlpy::bcq_defaults,
+        train d3rlpy::refuse;
+    /// d3rlpy's CQL.
+    D3rlpyCql(d3rlpy::D3rlpyParams) = "d3rlpy-cql", version "1", defaults d3rlpy::cql_defaults,
+        train d3rlpy::refuse;
+    /// d3rlpy's AWAC.
+    D3rlpyAwac(d3rlpy::D3rlpyParams) = "d3rlpy-awac", version "1", defaults d3rlpy::awac_defaults,
+        train d3rlpy::refuse;
     /// A test-only algorithm (`dummy.rs`): this line and its file are all it takes.
     Dummy(dummy::DummyParams) = "dummy", cfg(test), version "1", train dummy::train;
 }

@@ -6,9 +6,11 @@
 pub mod categorical;
 pub mod csv;
 mod dataset;
+pub mod episodes;
 mod policy;
 mod stats;
 
 pub use dataset::{Dataset, DomainKind, Step, Trajectory};
+pub use episodes::Episodes;
 pub use policy::{Activation, DenseLayer, NetworkPolicy, Policy, PolicyError};
 pub use stats::DatasetStats;

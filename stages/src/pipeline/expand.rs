@@ -46,11 +46,12 @@ pub struct Expanded {
     pub report: TaskKey,
 }
 
-/// A named data subset in the graph.
-#[derive(Debug, Clone)]
-struct Subset {
-    data: Dep<Dataset>,
-    label: String,
+/// A named data subset in the graph: a tabular [`Dataset`] or continuous-control
+/// episodes.
+#[derive(Debug)]
+pub(super) struct Subset<D = Dataset> {
+    pub(super) data: Dep<D>,
+    pub(super) label: String,
 }
 
 /// The imported CSV every replicate reads: its `file` task, file name and format.
@@ -60,19 +61,22 @@ struct CsvFile {
     format: crate::data::csv::Format,
 }
 
+/// `(train, valid)` of one split or fold.
+pub(super) type Sides<D> = (Subset<D>, Subset<D>);
+
 /// A replicate's training and evaluation subsets, and its RRS splits' coverage.
-struct Partitions {
+pub(super) struct Partitions<D = Dataset> {
     /// `(train, valid)` of each RRS split.
-    rrs: Vec<(Subset, Subset)>,
+    pub(super) rrs: Vec<Sides<D>>,
     /// `(train, valid)` of each fold, per M.
-    folds: BTreeMap<usize, Vec<(Subset, Subset)>>,
-    /// Theorem 1's success of each RRS split.
-    coverage: Vec<Dep<Coverage>>,
+    pub(super) folds: BTreeMap<usize, Vec<Sides<D>>>,
+    /// Theorem 1's success of each RRS split (tabular data only).
+    pub(super) coverage: Vec<Dep<Coverage>>,
 }
 
 /// One training every AH pair needs: the subset it trains on, the one it is scored on
 /// (none on all data), and what it is for in the score table.
-type Job<'a> = (&'a Subset, Option<&'a Subset>, Role);
+pub(super) type Job<'a, D = Dataset> = (&'a Subset<D>, Option<&'a Subset<D>>, Role);
 
 impl Pipeline {
     /// Expands the checked pipeline into its task graph. Pure: reads nothing, runs nothing.
@@ -84,6 +88,9 @@ impl Pipeline {
     /// exist, one score table, and a choice and retraining per selector. One report reads
     /// every replicate. Replicate 0's keys are those of a pipeline without replicates.
     pub fn expand(&self) -> flow_engine::Result<Expanded> {
+        if let Source::Gym(g) = &self.source {
+            return self.expand_gym(g);
+        }
         let mut dag = Dag::new();
         let mut external = Vec::new();
 
@@ -109,7 +116,7 @@ impl Pipeline {
                     format: *format,
                 })
             }
-            Source::Simulated { .. } => None,
+            Source::Simulated { .. } | Source::Gym(_) => None,
         };
 
         // User files (a command pair's script and deps), ingested like a CSV.
@@ -144,6 +151,13 @@ impl Pipeline {
             external,
             report: report.key(),
         })
+    }
+
+    /// The domain of a tabular pipeline (every pipeline but a gymnasium one, which
+    /// [`Pipeline::expand`] sends to `expand_gym` first).
+    fn tabular_domain(&self) -> crate::data::DomainKind {
+        self.domain()
+            .expect("only a gymnasium pipeline has no domain, and it expands elsewhere")
     }
 
     /// One replicate's tasks; returns its part of the report: the score table and one
@@ -186,7 +200,7 @@ impl Pipeline {
             let p = RetrainParams {
                 selector,
                 truth: self.truth,
-                domain: self.domain,
+                domain: self.tabular_domain(),
                 seeds: self.retrain_seeds,
             };
             let label = format!("{prefix}retrain {selector} choice on all");
@@ -239,6 +253,7 @@ impl Pipeline {
                 format!("import {} ({})", csv.name, csv.format),
             )?,
             (Source::Csv { .. }, None) => unreachable!("a CSV source is ingested first"),
+            (Source::Gym(_), _) => unreachable!("a gymnasium pipeline expands in expand_gym"),
         };
         dag.add_task(task)
     }
@@ -341,8 +356,12 @@ impl Pipeline {
     }
 
     /// Every (train subset, evaluation subset, role) an AH pair needs.
-    fn jobs<'a>(&self, parts: &'a Partitions, all: &'a Subset) -> Vec<Job<'a>> {
-        let mut jobs: Vec<Job<'a>> = Vec::new();
+    pub(super) fn jobs<'a, D>(
+        &self,
+        parts: &'a Partitions<D>,
+        all: &'a Subset<D>,
+    ) -> Vec<Job<'a, D>> {
+        let mut jobs: Vec<Job<'a, D>> = Vec::new();
         for (k, (tr, va)) in parts.rrs.iter().enumerate() {
             jobs.push((
                 tr,
@@ -394,7 +413,7 @@ impl Pipeline {
             bca: bca.then(|| BcaStage::template(&self.bca)).transpose()?,
             truth: match self.truth {
                 Truth::None => None,
-                truth => Some(truth_template(truth, self.domain)?),
+                truth => Some(truth_template(truth, self.tabular_domain())?),
             },
         };
         // Every pair's tasks are built on all threads (their keys and labels are most of an

@@ -4,11 +4,14 @@
 
 mod executor;
 mod expand;
+mod expand_gym;
+mod gym;
 pub mod limits;
 mod spec;
 mod validate;
 
 pub use executor::{ExecutorKind, ExecutorSpec, MAX_ARRAY_SIZE, MAX_JOBS, MAX_RETRIES};
 pub use expand::{Expanded, ExternalInput};
+pub use gym::{GymData, GymSource};
 pub use spec::{AlgoEntry, BehaviorSpec, DatasetSpec, PipelineFile, RrsSpec, SplitsSpec};
 pub use validate::{Ah, Pipeline, Source, load};

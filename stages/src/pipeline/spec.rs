@@ -5,6 +5,7 @@ use serde::Deserialize;
 
 use crate::data::DomainKind;
 use crate::data::csv::Format;
+use crate::data::episodes::GymFormat;
 use crate::ope::Estimator;
 use crate::select::Selector;
 use crate::sim::Truth;
@@ -51,6 +52,9 @@ pub struct PipelineFile {
     /// Where the tasks run; never part of a key.
     #[serde(default)]
     pub executor: ExecutorSpec,
+    /// FQE's settings on a gymnasium dataset (`ope: fqe`).
+    #[serde(default)]
+    pub fqe: Option<crate::stage::FqeSettings>,
 }
 
 fn one() -> usize {
@@ -98,12 +102,20 @@ fn default_ope() -> Estimator {
     Estimator::Wis
 }
 
-/// `dataset:`: a simulator (`env`, `trajectories`, `behavior`) or a file (`csv`, `format`).
+/// `dataset:`: a simulator (`env`, `trajectories`, `behavior`), a file (`csv`, `format`),
+/// or a gymnasium environment (`env: Hopper-v5`, `episodes`, `max_steps`, `behavior`; or
+/// `file`, `format: d4rl | minari | robomimic`).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DatasetSpec {
-    /// Simulator name.
-    pub env: Option<DomainKind>,
+    /// Simulator name, or a gymnasium id.
+    pub env: Option<EnvName>,
+    /// Gymnasium: episodes to generate.
+    pub episodes: Option<usize>,
+    /// Gymnasium: steps after which an episode (and a rollout) is cut.
+    pub max_steps: Option<usize>,
+    /// Gymnasium: a D4RL, Minari or robomimic file, relative to the pipeline file.
+    pub file: Option<PathBuf>,
     /// Number of trajectories to simulate.
     pub trajectories: Option<usize>,
     /// Behaviour policy of the simulated data.
@@ -112,8 +124,75 @@ pub struct DatasetSpec {
     pub optimal_episodes: Option<usize>,
     /// A logged-data file, relative to the pipeline file.
     pub csv: Option<PathBuf>,
-    /// The file's format.
-    pub format: Option<Format>,
+    /// The file's format (`csv`: ssr-sepsis, ...; `file`: d4rl, minari, robomimic).
+    pub format: Option<DataFormat>,
+}
+
+/// `dataset.format`: a CSV layout or a continuous-control file format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DataFormat {
+    /// One of the authors' CSV layouts (with `csv`).
+    Csv(Format),
+    /// D4RL, Minari or robomimic (with `file`).
+    Gym(GymFormat),
+}
+
+impl<'de> Deserialize<'de> for DataFormat {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<DataFormat, D::Error> {
+        let s = String::deserialize(d)?;
+        if let Some(f) = Format::from_name(&s) {
+            return Ok(DataFormat::Csv(f));
+        }
+        if let Some(f) = GymFormat::from_name(&s) {
+            return Ok(DataFormat::Gym(f));
+        }
+        Err(serde::de::Error::custom(format!(
+            "unknown format `{s}`, expected one of {} (with `csv`) or {} (with `file`)",
+            Format::NAMES.join(", "),
+            GymFormat::NAMES.join(", ")
+        )))
+    }
+}
+
+/// `dataset.env`: one of flow's simulators, or a gymnasium id (`Name-vN`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum EnvName {
+    /// A simulator of flow's own.
+    Domain(DomainKind),
+    /// A gymnasium environment with continuous observations and actions.
+    Gym(String),
+}
+
+impl<'de> Deserialize<'de> for EnvName {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<EnvName, D::Error> {
+        let s = String::deserialize(d)?;
+        if let Some(k) = DomainKind::from_name(&s) {
+            return Ok(EnvName::Domain(k));
+        }
+        if is_gym_id(&s) {
+            return Ok(EnvName::Gym(s));
+        }
+        Err(serde::de::Error::custom(format!(
+            "unknown env `{s}`, expected one of {} or a gymnasium id such as Hopper-v5",
+            DomainKind::NAMES.join(", ")
+        )))
+    }
+}
+
+/// A gymnasium id: `[namespace/]Name-vN`, ASCII letters, digits, `_` and `-` in the name.
+fn is_gym_id(s: &str) -> bool {
+    let name = s.rsplit('/').next().unwrap_or(s);
+    let Some((base, version)) = name.rsplit_once("-v") else {
+        return false;
+    };
+    !base.is_empty()
+        && base.starts_with(|c: char| c.is_ascii_alphabetic())
+        && base
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        && !version.is_empty()
+        && version.chars().all(|c| c.is_ascii_digit())
+        && s.len() <= 100
 }
 
 /// `behavior: {policy: behavior, epsilon: 0.05}`. The policy is named as in

@@ -3,8 +3,9 @@ use std::path::{Path, PathBuf};
 
 use flow_engine::spec::{SourceMap, SpecError, load_yaml};
 
+use super::gym::{GYM_ROLLOUTS, GymSource, check_gym};
 use super::limits;
-use super::spec::PipelineFile;
+use super::spec::{DataFormat, EnvName, PipelineFile};
 use crate::algo::{ALGORITHMS, AlgoConfig};
 use crate::data::DomainKind;
 use crate::data::csv::Format;
@@ -29,6 +30,9 @@ pub enum Source {
         /// Chain only: exactly this many optimal episodes.
         optimal_episodes: Option<usize>,
     },
+    /// Continuous-control episodes of a gymnasium environment, made or converted by the
+    /// Python worker.
+    Gym(GymSource),
     /// A logged-data file.
     Csv {
         /// Resolved path (relative paths are relative to the pipeline file).
@@ -71,8 +75,6 @@ pub struct Pipeline {
     pub file: PathBuf,
     /// Root seed.
     pub seed: u64,
-    /// Domain of the data.
-    pub domain: DomainKind,
     /// Data source.
     pub source: Source,
     /// RRS repeats and validation fraction.
@@ -105,6 +107,15 @@ pub struct Pipeline {
 }
 
 impl Pipeline {
+    /// The simulator or CSV domain of the data (`None` for a gymnasium dataset).
+    pub fn domain(&self) -> Option<DomainKind> {
+        match &self.source {
+            Source::Simulated { domain, .. } => Some(*domain),
+            Source::Csv { format, .. } => Some(format.domain()),
+            Source::Gym(_) => None,
+        }
+    }
+
     /// Whether swaps are built: for the figure pool of halves, whatever the selectors, or
     /// for a selector that reads them.
     pub fn needs_swaps(&self) -> bool {
@@ -135,9 +146,13 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                 ..
             } => Truth::Rollouts(1000),
             Source::Simulated { .. } => Truth::Exact,
+            Source::Gym(_) => Truth::Rollouts(GYM_ROLLOUTS),
         },
     };
-    if truth == Truth::Exact && domain == DomainKind::Tutorbot {
+    if let Source::Gym(g) = &source {
+        check_gym(&f, map, g, truth)?;
+    }
+    if truth == Truth::Exact && domain == Some(DomainKind::Tutorbot) {
         return Err(err(
             "truth",
             "TutorBot has no exact model: use `truth: {rollouts: N}`".into(),
@@ -185,7 +200,6 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         name: f.name,
         file: path.to_path_buf(),
         seed: f.seed,
-        domain,
         source,
         rrs,
         cv,
@@ -209,9 +223,25 @@ fn check_dataset(
     path: &Path,
     f: &PipelineFile,
     map: &SourceMap,
-) -> Result<(DomainKind, Source, usize), SpecError> {
+) -> Result<(Option<DomainKind>, Source, usize), SpecError> {
     let err = |field: &str, msg: String| map.error(field, msg);
     let d = &f.dataset;
+    if let Some(EnvName::Gym(env)) = &d.env {
+        let (source, n) = super::gym::gym_source(path, f, map, env)?;
+        return Ok((None, Source::Gym(source), n));
+    }
+    for (field, set) in [
+        ("episodes", d.episodes.is_some()),
+        ("max_steps", d.max_steps.is_some()),
+        ("file", d.file.is_some()),
+    ] {
+        if set {
+            return Err(err(
+                &format!("dataset.{field}"),
+                format!("`{field}` goes with a gymnasium `env` (such as Hopper-v5)"),
+            ));
+        }
+    }
     let mut n_trajectories = d.trajectories.unwrap_or(0);
     let (domain, source) = match (&d.env, &d.csv) {
         (Some(_), Some(_)) => {
@@ -227,7 +257,10 @@ fn check_dataset(
             ));
         }
         (Some(env), None) => {
-            let domain = *env;
+            let domain = match env {
+                EnvName::Domain(d) => *d,
+                EnvName::Gym(_) => unreachable!("a gymnasium env returned above"),
+            };
             if d.format.is_some() {
                 return Err(err(
                     "dataset.format",
@@ -304,7 +337,7 @@ fn check_dataset(
         (None, Some(csv)) => csv_source(path, d, map, csv, &mut n_trajectories)?,
     };
 
-    Ok((domain, source, n_trajectories))
+    Ok((Some(domain), source, n_trajectories))
 }
 
 /// A `dataset: {csv, format}` source: the file read, parsed (so a malformed row stops the
@@ -329,9 +362,16 @@ fn csv_source(
             ));
         }
     }
-    let format = d
-        .format
-        .ok_or_else(|| err("dataset", "a csv dataset needs `format`".into()))?;
+    let format = match d.format {
+        Some(DataFormat::Csv(f)) => f,
+        Some(DataFormat::Gym(g)) => {
+            return Err(err(
+                "dataset.format",
+                format!("`{g}` is the format of a gymnasium `file`, not of a `csv`"),
+            ));
+        }
+        None => return Err(err("dataset", "a csv dataset needs `format`".into())),
+    };
     let domain = format.domain();
     let resolved = if csv.is_absolute() {
         csv.to_path_buf()
@@ -370,13 +410,16 @@ fn csv_source(
     ))
 }
 
+/// RRS repeats and validation fraction, if the pipeline has RRS.
+type Rrs = Option<(usize, f64)>;
+
 /// The `splits:` section: the RRS repeats and validation fraction, and the M-fold
 /// partitions (`cv-2` is the first RRS split and its swap, so it adds none).
 fn check_splits(
     f: &PipelineFile,
     map: &SourceMap,
     n_trajectories: usize,
-) -> Result<(Option<(usize, f64)>, Vec<usize>), SpecError> {
+) -> Result<(Rrs, Vec<usize>), SpecError> {
     let err = |field: &str, msg: String| map.error(field, msg);
     let rrs = match &f.splits.rrs {
         None => None,
@@ -434,7 +477,7 @@ fn check_algorithms(
     path: &Path,
     f: &PipelineFile,
     map: &SourceMap,
-    domain: DomainKind,
+    domain: Option<DomainKind>,
 ) -> Result<(Vec<Ah>, Vec<(FileRef, Vec<u8>)>), SpecError> {
     let err = |field: &str, msg: String| map.error(field, msg);
     if f.algorithms.is_empty() {
@@ -518,7 +561,12 @@ fn check_algorithms(
                     err(&where_, format!("{}: {msg}", entry.algo))
                 }
             })?;
-            if config.tabular_only() && domain.n_obs().is_none() {
+            super::gym::check_algorithm_domain(&config, domain)
+                .map_err(|m| err(&format!("{at}.algo"), m))?;
+            if let Some(domain) = domain
+                && config.tabular_only()
+                && domain.n_obs().is_none()
+            {
                 return Err(err(
                     &format!("{at}.algo"),
                     format!(

@@ -56,16 +56,21 @@ impl TaskKind for CoverageStage {
 }
 
 fn coverage(data: &Dataset, train: &[u32], valid: &[u32]) -> Coverage {
-    let best = data
-        .trajectories
+    let returns: Vec<(u32, f64)> = data.trajectories.iter().map(|t| (t.id, t.ret())).collect();
+    coverage_of(&returns, train, valid)
+}
+
+/// The counts of best-return trajectories (by `(id, return)`) in `train` and `valid`.
+/// Shared with the continuous-control coverage (`gym-coverage`).
+pub(crate) fn coverage_of(returns: &[(u32, f64)], train: &[u32], valid: &[u32]) -> Coverage {
+    let best = returns
         .iter()
-        .map(|t| t.ret())
+        .map(|&(_, r)| r)
         .fold(f64::NEG_INFINITY, f64::max);
     let tol = 1e-9 * best.abs().max(1.0);
-    let is_best: std::collections::HashMap<u32, bool> = data
-        .trajectories
+    let is_best: std::collections::HashMap<u32, bool> = returns
         .iter()
-        .map(|t| (t.id, t.ret() >= best - tol))
+        .map(|&(id, r)| (id, r >= best - tol))
         .collect();
     let count = |ids: &[u32]| ids.iter().filter(|i| is_best.get(i) == Some(&true)).count();
     Coverage {

@@ -13,6 +13,7 @@ pub(crate) mod coverage;
 pub(crate) mod dataset;
 pub(crate) mod evaluate;
 pub(crate) mod file;
+pub(crate) mod gym;
 pub(crate) mod pretrain;
 pub(crate) mod report;
 pub(crate) mod retrain;
@@ -30,6 +31,7 @@ pub use bca::BcaParams;
 pub use bridge::read_csv_bytes;
 pub use dataset::{BehaviorPolicy, DatasetParams};
 pub use file::FileParams;
+pub use gym::fqe::FqeSettings;
 pub use train::{FileRef, TrainParams};
 pub(crate) use train::{TrainTemplate, file_task};
 pub(crate) use truth::{truth_of, truth_template};
@@ -50,7 +52,15 @@ pub fn registry() -> flow_engine::StageRegistry {
         .register(scores::ScoresStage)
         .register(select::SelectStage)
         .register(retrain::RetrainStage)
-        .register(report::ReportStage);
+        .register(report::ReportStage)
+        .register(gym::coverage::GymCoverageStage)
+        .register(gym::data::GymDataStage)
+        .register(gym::split::GymSplitStage)
+        .register(gym::subset::GymSubsetStage)
+        .register(gym::train::GymTrainStage)
+        .register(gym::fqe::GymFqeStage)
+        .register(gym::truth::GymTruthStage)
+        .register(gym::retrain::GymRetrainStage);
     r
 }
 
@@ -96,7 +106,7 @@ mod tests {
             }
         }
         let registered: BTreeSet<String> = super::registry().names().map(String::from).collect();
-        assert!(defined.len() >= 14, "{defined:?}");
+        assert!(defined.len() >= 22, "{defined:?}");
         assert_eq!(defined, registered);
     }
 }

@@ -57,36 +57,45 @@ impl TaskKind for SplitStage {
         ctx: &TaskContext<'_>,
     ) -> Result<SplitArtifact, StageError> {
         let data = ctx.get_shared(&data)?;
-        let mut ids: Vec<u32> = data.trajectories.iter().map(|t| t.id).collect();
-        let mut rng = ctx.rng();
-        ids.shuffle(&mut rng);
-        let n = ids.len();
-        let out = match p {
-            SplitParams::Rrs { valid_fraction, .. } => {
-                let n_valid = ((n as f64 * valid_fraction).round() as usize)
-                    .clamp(1, n.saturating_sub(1).max(1));
-                let mut valid = ids[..n_valid].to_vec();
-                let mut train = ids[n_valid..].to_vec();
-                valid.sort_unstable();
-                train.sort_unstable();
-                SplitArtifact::Rrs { train, valid }
-            }
-            SplitParams::Cv { folds, .. } => {
-                if folds > n {
-                    return Err(StageError::msg(format!(
-                        "{folds}-fold CV needs at least {folds} trajectories, have {n}"
-                    )));
-                }
-                let mut f: Vec<Vec<u32>> = vec![Vec::new(); folds];
-                for (i, id) in ids.into_iter().enumerate() {
-                    f[i % folds].push(id);
-                }
-                for x in &mut f {
-                    x.sort_unstable();
-                }
-                SplitArtifact::Cv { folds: f }
-            }
-        };
-        Ok(out)
+        let ids: Vec<u32> = data.trajectories.iter().map(|t| t.id).collect();
+        split_ids(ids, &p, &mut ctx.rng())
     }
+}
+
+/// Splits trajectory `ids` as `p` says: shuffled by `rng`, then cut (RRS) or dealt out
+/// (CV); each side sorted. Shared with the continuous-control split (`gym-split`).
+pub(crate) fn split_ids(
+    mut ids: Vec<u32>,
+    p: &SplitParams,
+    rng: &mut rand_chacha::ChaCha20Rng,
+) -> Result<SplitArtifact, StageError> {
+    ids.shuffle(rng);
+    let n = ids.len();
+    let out = match *p {
+        SplitParams::Rrs { valid_fraction, .. } => {
+            let n_valid =
+                ((n as f64 * valid_fraction).round() as usize).clamp(1, n.saturating_sub(1).max(1));
+            let mut valid = ids[..n_valid].to_vec();
+            let mut train = ids[n_valid..].to_vec();
+            valid.sort_unstable();
+            train.sort_unstable();
+            SplitArtifact::Rrs { train, valid }
+        }
+        SplitParams::Cv { folds, .. } => {
+            if folds > n {
+                return Err(StageError::msg(format!(
+                    "{folds}-fold CV needs at least {folds} trajectories, have {n}"
+                )));
+            }
+            let mut f: Vec<Vec<u32>> = vec![Vec::new(); folds];
+            for (i, id) in ids.into_iter().enumerate() {
+                f[i % folds].push(id);
+            }
+            for x in &mut f {
+                x.sort_unstable();
+            }
+            SplitArtifact::Cv { folds: f }
+        }
+    };
+    Ok(out)
 }

@@ -47,35 +47,42 @@ impl TaskKind for SubsetStage {
             return Ok(data);
         };
         let split = ctx.get(&split)?;
-        let ids: Vec<u32> = match (&split, p) {
-            (SplitArtifact::Rrs { train, .. }, SubsetParams::Train) => train.clone(),
-            (SplitArtifact::Rrs { valid, .. }, SubsetParams::Valid) => valid.clone(),
-            (SplitArtifact::Cv { folds }, SubsetParams::Fold { fold }) => {
-                folds.get(fold).cloned().ok_or_else(|| {
-                    StageError::msg(format!("fold {fold} of a {}-fold partition", folds.len()))
-                })?
-            }
-            (SplitArtifact::Cv { folds }, SubsetParams::Complement { fold }) => {
-                let mut v: Vec<u32> = folds
-                    .iter()
-                    .enumerate()
-                    .filter(|(j, _)| *j != fold)
-                    .flat_map(|(_, f)| f.iter().copied())
-                    .collect();
-                v.sort_unstable();
-                v
-            }
-            (_, side) => {
-                return Err(StageError::msg(format!(
-                    "side {side:?} does not fit this split"
-                )));
-            }
-        };
-        if ids.is_empty() {
-            return Err(StageError::msg("empty subset"));
-        }
+        let ids = side_ids(&split, p)?;
         Ok(data.subset(&ids))
     }
+}
+
+/// The trajectory ids of side `p` of `split`; an empty side is an error. Shared with the
+/// continuous-control subsets (`gym-subset`).
+pub(crate) fn side_ids(split: &SplitArtifact, p: SubsetParams) -> Result<Vec<u32>, StageError> {
+    let ids: Vec<u32> = match (split, p) {
+        (SplitArtifact::Rrs { train, .. }, SubsetParams::Train) => train.clone(),
+        (SplitArtifact::Rrs { valid, .. }, SubsetParams::Valid) => valid.clone(),
+        (SplitArtifact::Cv { folds }, SubsetParams::Fold { fold }) => {
+            folds.get(fold).cloned().ok_or_else(|| {
+                StageError::msg(format!("fold {fold} of a {}-fold partition", folds.len()))
+            })?
+        }
+        (SplitArtifact::Cv { folds }, SubsetParams::Complement { fold }) => {
+            let mut v: Vec<u32> = folds
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != fold)
+                .flat_map(|(_, f)| f.iter().copied())
+                .collect();
+            v.sort_unstable();
+            v
+        }
+        (_, side) => {
+            return Err(StageError::msg(format!(
+                "side {side:?} does not fit this split"
+            )));
+        }
+    };
+    if ids.is_empty() {
+        return Err(StageError::msg("empty subset"));
+    }
+    Ok(ids)
 }
 
 /// What a subset reads: the dataset, and the split it is a side of (none for `all`).

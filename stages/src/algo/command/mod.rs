@@ -63,7 +63,7 @@
 mod deps;
 mod params;
 mod policy;
-mod process;
+pub(crate) mod process;
 mod template;
 
 use std::path::{Path, PathBuf};

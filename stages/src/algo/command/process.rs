@@ -33,7 +33,7 @@ const KILL_WAIT: Duration = Duration::from_secs(1);
 
 /// How a command ended.
 #[derive(Debug)]
-pub(super) enum Ended {
+pub(crate) enum Ended {
     /// The direct child exited (the rest of its group has been killed).
     Exited(ExitStatus),
     /// The deadline passed; the group was killed.
@@ -43,7 +43,7 @@ pub(super) enum Ended {
 }
 
 /// Running process groups and their work directories.
-pub(super) struct Registry {
+pub(crate) struct Registry {
     state: Mutex<State>,
 }
 
@@ -56,7 +56,7 @@ struct State {
 }
 
 /// The registry of this process's commands.
-pub(super) static REGISTRY: Registry = Registry::new();
+pub(crate) static REGISTRY: Registry = Registry::new();
 
 impl Registry {
     pub(super) const fn new() -> Registry {
@@ -139,7 +139,7 @@ impl Drop for Group<'_> {
 /// Runs `sh -c cmdline` in `workdir` with stdin closed and stdout/stderr going to the
 /// files `stdout` and `stderr` (so output of any size costs no memory), until the direct
 /// child exits, `timeout` passes, `cancelled()` says so or the registry is closed.
-pub(super) fn run(
+pub(crate) fn run(
     registry: &Registry,
     cmdline: &str,
     workdir: &Path,
@@ -263,7 +263,7 @@ fn parse_stat(s: &str) -> Option<(char, i32)> {
 
 /// The most bytes flow reads of a file a command wrote (`{policy}`). The largest table a
 /// domain has (Sepsis-MDP's 1440 x 8) is under half a MiB as JSON.
-pub(super) const OUTPUT_MAX: u64 = 64 << 20;
+pub(crate) const OUTPUT_MAX: u64 = 64 << 20;
 
 /// Reads a file the command left at `path`, at most `max` bytes, refusing anything but a
 /// regular file: a FIFO would block the read for good, and a symbolic link (to
@@ -273,7 +273,7 @@ pub(super) const OUTPUT_MAX: u64 = 64 << 20;
 /// regular file of bounded size is read in bounded time, so this needs no deadline of its
 /// own.
 /// `what` names the file in messages (`the policy`).
-pub(super) fn read_output(what: &str, path: &Path, max: u64) -> Result<Vec<u8>, String> {
+pub(crate) fn read_output(what: &str, path: &Path, max: u64) -> Result<Vec<u8>, String> {
     use std::os::unix::fs::OpenOptionsExt;
     let shown = format!("{what} {}", path.display());
     let meta =
@@ -353,7 +353,7 @@ pub(super) fn neutralise(text: &str) -> String {
 
 /// The last `max` bytes of a file as text, marked when cut, read without loading the
 /// rest, and [`neutralise`]d: it is shown on the terminal.
-pub(super) fn tail(path: &Path, max: u64) -> String {
+pub(crate) fn tail(path: &Path, max: u64) -> String {
     let Ok(mut f) = File::open(path) else {
         return String::new();
     };

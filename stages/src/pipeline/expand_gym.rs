@@ -1,0 +1,323 @@
+//! The task graph of a pipeline on a gymnasium dataset: the same layout as a tabular
+//! pipeline's (RRS splits with their swaps, M-fold partitions, every AH pair trained on
+//! every subset and scored on its other side, all-data trainings for the true values, one
+//! score table, a choice and a retraining per selector, one report), built from the
+//! continuous-control kinds of `stage::gym`. The score table, the selectors, the BCa
+//! bounds and the report are the tabular ones.
+
+use flow_engine::{Bytes, Dag, Dep, TaskKind};
+
+use super::expand::{Expanded, ExternalInput, Job, Partitions, Subset};
+use super::gym::{GymData, GymSource};
+use super::validate::Pipeline;
+use crate::data::Episodes;
+use crate::sim::Truth;
+use crate::stage::bca::BcaStage;
+use crate::stage::coverage::{Coverage, CoverageParams};
+use crate::stage::file::{FileParams, FileStage};
+use crate::stage::gym::coverage::GymCoverageStage;
+use crate::stage::gym::data::{GymBehavior, GymDataInputs, GymDataParams, GymDataStage};
+use crate::stage::gym::fqe::{GymFqeParams, GymFqeStage};
+use crate::stage::gym::retrain::{GymRetrainParams, GymRetrainStage};
+use crate::stage::gym::split::GymSplitStage;
+use crate::stage::gym::subset::GymSubsetStage;
+use crate::stage::gym::train::gym_train_task;
+use crate::stage::gym::truth::{GymTruthParams, GymTruthStage};
+use crate::stage::report::{ReplicateInputs, ReportInputs, ReportParams, ReportStage};
+use crate::stage::scores::{Entry, EntryInputs, Role, ScoresParams, ScoresStage};
+use crate::stage::select::{SelectParams, SelectStage};
+use crate::stage::split::SplitParams;
+use crate::stage::subset::SubsetParams;
+
+impl Pipeline {
+    /// The graph of a gymnasium pipeline. Pure: reads nothing, runs nothing.
+    pub(super) fn expand_gym(&self, g: &GymSource) -> flow_engine::Result<Expanded> {
+        let mut dag = Dag::new();
+        let mut external = Vec::new();
+        // The file every replicate reads: the user's data, or the behaviour policy.
+        let file: Option<Dep<Bytes>> = match &g.data {
+            GymData::Import { path, bytes, .. }
+            | GymData::Generate {
+                policy: Some((path, bytes)),
+                ..
+            } => {
+                let name = path
+                    .file_name()
+                    .map(|n| n.to_string_lossy().to_string())
+                    .unwrap_or_default();
+                let task = FileStage::task(&FileParams::of(bytes), &(), format!("file {name}"))?;
+                external.push(ExternalInput {
+                    spec: task.spec().clone(),
+                    bytes: bytes.clone(),
+                });
+                Some(dag.add_task(task)?)
+            }
+            GymData::Generate { policy: None, .. } => None,
+        };
+        let truth = match self.truth {
+            Truth::Rollouts(n) => Some(GymTruthParams {
+                env: g.env.clone(),
+                episodes: n,
+                max_steps: g.max_steps,
+                // One set of start states for every policy of the pipeline.
+                seed: self.seed as u32,
+                library: g.library.clone(),
+            }),
+            _ => None,
+        };
+        let mut inputs = ReportInputs::default();
+        for r in 0..self.replicates {
+            let rep = self.gym_replicate(&mut dag, g, r, file, truth.as_ref())?;
+            inputs.replicates.push(rep);
+        }
+        let p = ReportParams {
+            selectors: self.selectors.clone(),
+            truth: self.truth,
+            estimator: self.ope,
+            replicates: self.replicates,
+            pool: self.pool,
+            draws: self.draws,
+        };
+        let report = dag.add_task(ReportStage::task(&p, &inputs, "report")?)?;
+        crate::stage::registry().check_dag(&dag)?;
+        Ok(Expanded {
+            dag,
+            external,
+            report: report.key(),
+        })
+    }
+
+    /// One replicate: its dataset, partitions, trainings, score table and retrainings.
+    fn gym_replicate(
+        &self,
+        dag: &mut Dag,
+        g: &GymSource,
+        r: u32,
+        file: Option<Dep<Bytes>>,
+        truth: Option<&GymTruthParams>,
+    ) -> flow_engine::Result<ReplicateInputs> {
+        let prefix = if r == 0 {
+            String::new()
+        } else {
+            format!("rep-{}/", r + 1)
+        };
+        let (params, label) = match &g.data {
+            GymData::Generate { episodes, policy } => (
+                GymDataParams::Generate {
+                    env: g.env.clone(),
+                    behavior: match policy {
+                        None => GymBehavior::Random,
+                        Some(_) => GymBehavior::Policy,
+                    },
+                    episodes: *episodes,
+                    max_steps: g.max_steps,
+                    seed: self.seed,
+                    replicate: r,
+                    library: g.library.clone(),
+                },
+                format!("{prefix}generate {} x{episodes}", g.env),
+            ),
+            GymData::Import { format, path, .. } => (
+                GymDataParams::Import {
+                    format: *format,
+                    env: g.env.clone(),
+                    library: g.library.clone(),
+                },
+                format!(
+                    "import {} ({format})",
+                    path.file_name().unwrap_or_default().to_string_lossy()
+                ),
+            ),
+        };
+        let dataset = dag.add_task(GymDataStage::task(&params, &GymDataInputs { file }, label)?)?;
+        let all = Subset {
+            data: dataset,
+            label: format!("{prefix}all"),
+        };
+        let parts = self.gym_partitions(dag, r, &prefix, dataset)?;
+        let jobs = self.jobs(&parts, &all);
+        let scores = self.gym_score_table(dag, g, &prefix, &jobs, parts.coverage.clone(), truth)?;
+        let mut retrains = Vec::with_capacity(self.selectors.len());
+        for &selector in &self.selectors {
+            let choice = dag.add_task(SelectStage::task(
+                &SelectParams { selector },
+                &scores,
+                format!("{prefix}select {selector}"),
+            )?)?;
+            let p = GymRetrainParams {
+                selector,
+                seeds: self.retrain_seeds,
+                library: g.library.clone(),
+                threads: g.threads,
+                truth: truth.cloned(),
+            };
+            let label = format!("{prefix}retrain {selector} choice on all");
+            retrains.push(dag.add_task(GymRetrainStage::task(&p, &(choice, dataset), label)?)?);
+        }
+        Ok(ReplicateInputs { scores, retrains })
+    }
+
+    /// The RRS splits (with swaps) and M-fold partitions of a replicate's episodes.
+    fn gym_partitions(
+        &self,
+        dag: &mut Dag,
+        r: u32,
+        prefix: &str,
+        dataset: Dep<Episodes>,
+    ) -> flow_engine::Result<Partitions<Episodes>> {
+        let side = |dag: &mut Dag,
+                    side: SubsetParams,
+                    split: Dep<crate::stage::SplitArtifact>,
+                    label: String|
+         -> flow_engine::Result<Subset<Episodes>> {
+            let data = dag.add_task(GymSubsetStage::task(
+                &side,
+                &(dataset, split),
+                label.clone(),
+            )?)?;
+            Ok(Subset { data, label })
+        };
+        let mut parts = Partitions {
+            rrs: Vec::new(),
+            folds: Default::default(),
+            coverage: Vec::new(),
+        };
+        if let Some((repeats, valid_fraction)) = self.rrs {
+            for k in 0..repeats {
+                let p = SplitParams::Rrs {
+                    index: k,
+                    valid_fraction,
+                    seed: self.seed,
+                    replicate: r,
+                };
+                let name = format!("rrs-{}", k + 1);
+                let split = dag.add_task(GymSplitStage::task(
+                    &p,
+                    &dataset,
+                    format!("{prefix}{name}"),
+                )?)?;
+                parts.coverage.push(dag.add_task(GymCoverageStage::task(
+                    &CoverageParams {},
+                    &(dataset, split),
+                    format!("{prefix}coverage of {name}"),
+                )?)?);
+                let tr = side(
+                    dag,
+                    SubsetParams::Train,
+                    split,
+                    format!("{prefix}{name}/train"),
+                )?;
+                let va = side(
+                    dag,
+                    SubsetParams::Valid,
+                    split,
+                    format!("{prefix}{name}/valid"),
+                )?;
+                parts.rrs.push((tr, va));
+            }
+        }
+        for &m in &self.cv {
+            let p = SplitParams::Cv {
+                folds: m,
+                seed: self.seed,
+                replicate: r,
+            };
+            let split = dag.add_task(GymSplitStage::task(
+                &p,
+                &dataset,
+                format!("{prefix}cv-{m}"),
+            )?)?;
+            let mut v = Vec::new();
+            for j in 0..m {
+                let fold = format!("{prefix}cv{m}-{}", j + 1);
+                let tr = side(
+                    dag,
+                    SubsetParams::Complement { fold: j },
+                    split,
+                    format!("{fold}/train"),
+                )?;
+                let va = side(
+                    dag,
+                    SubsetParams::Fold { fold: j },
+                    split,
+                    format!("{fold}/valid"),
+                )?;
+                v.push((tr, va));
+            }
+            parts.folds.insert(m, v);
+        }
+        Ok(parts)
+    }
+
+    /// Every pair trained for every job, scored by FQE on the job's other side (with its
+    /// BCa bound on RRS halves), valued by rollouts on all data; the score table over them.
+    fn gym_score_table(
+        &self,
+        dag: &mut Dag,
+        g: &GymSource,
+        prefix: &str,
+        jobs: &[Job<'_, Episodes>],
+        coverage: Vec<Dep<Coverage>>,
+        truth: Option<&GymTruthParams>,
+    ) -> flow_engine::Result<Dep<crate::stage::ScoresArtifact>> {
+        let bca = self.selectors.iter().any(|s| s.needs_bca());
+        let fqe = GymFqeStage::template(&GymFqeParams {
+            fqe: g.fqe.clone(),
+            library: g.library.clone(),
+            threads: g.threads,
+        })?;
+        let bca = bca.then(|| BcaStage::template(&self.bca)).transpose()?;
+        let truth = truth.map(GymTruthStage::template).transpose()?;
+        let mut trainings = Vec::new();
+        for ah in &self.ahs {
+            let base = ah.train_params();
+            for &(tr, va, role) in jobs {
+                let pair = match role {
+                    Role::All { seed } => base.with_seed(seed as u32),
+                    _ => base.clone(),
+                };
+                let train = dag.add_task(gym_train_task(
+                    &pair, &g.library, g.threads, tr.data, &tr.label,
+                )?)?;
+                let mut entry = Entry {
+                    ah: ah.id.clone(),
+                    algo: ah.config.name().to_string(),
+                    train: match role {
+                        Role::All { seed } if seed > 0 => format!("{} (seed {seed})", tr.label),
+                        _ => tr.label.clone(),
+                    },
+                    role,
+                    eval: None,
+                    score_input: None,
+                    bca_input: None,
+                    truth_input: None,
+                };
+                let mut inputs = EntryInputs::default();
+                if let Some(va) = va {
+                    let label = format!("{} on {} (fqe)", ah.id, va.label);
+                    let ev = dag.add_task(fqe.task(&(train, va.data), label).with_ah(&ah.id))?;
+                    entry.eval = Some(va.label.clone());
+                    if let Some(b) = &bca
+                        && matches!(role, Role::Rrs { .. })
+                    {
+                        let label = format!("bca {} on {}", ah.id, va.label);
+                        inputs.bca = Some(dag.add_task(b.task(&ev, label).with_ah(&ah.id))?);
+                    }
+                    inputs.score = Some(ev);
+                } else if let Some(t) = &truth {
+                    let label = format!("{} on {}", ah.id, entry.train);
+                    inputs.truth = Some(dag.add_task(t.task(&train, label).with_ah(&ah.id))?);
+                }
+                trainings.push((entry, inputs));
+            }
+        }
+        let configs = self
+            .ahs
+            .iter()
+            .map(|a| (a.id.clone(), a.train_params()))
+            .collect();
+        let (params, inputs) = ScoresParams::new(trainings, coverage, self.ope, configs);
+        let label = format!("{prefix}scores ({} AH pairs)", self.ahs.len());
+        dag.add_task(ScoresStage::task(&params, &inputs, label)?)
+    }
+}

@@ -1,0 +1,85 @@
+use flow_engine::{Dep, StageError, TaskContext, TaskKind};
+use serde::{Deserialize, Serialize};
+
+use super::train::gym_train_task;
+use super::truth::{GymTruthParams, GymTruthStage};
+use crate::data::Episodes;
+use crate::select::Selector;
+use crate::stage::artifact::{RetrainResult, SelectArtifact};
+
+/// The continuous-control twin of the `retrain` kind: links a selector's choice to the
+/// pair's all-data trainings (one per retrain seed) and their rollout values, asked for at
+/// run time and shared with the oracle's. Its own kind because its trainings read episodes,
+/// not a tabular dataset.
+pub(crate) struct GymRetrainStage;
+
+/// The selector, the retrain seeds, and how trainings and true values are made.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct GymRetrainParams {
+    /// The selector whose choice this retrains.
+    pub selector: Selector,
+    /// Number of all-data retrainings (`retrain.seeds`).
+    pub seeds: u32,
+    /// The libraries' versions.
+    pub library: String,
+    /// torch's threads of a training.
+    pub threads: usize,
+    /// The rollouts of the true value (none without truth).
+    pub truth: Option<GymTruthParams>,
+}
+
+impl TaskKind for GymRetrainStage {
+    const NAME: &'static str = "gym-retrain";
+    const VERSION: &'static str = "1";
+    type Params = GymRetrainParams;
+    /// The selector's choice, and all the data.
+    type Inputs = (Dep<SelectArtifact>, Dep<Episodes>);
+    type Output = RetrainResult;
+
+    fn run(
+        &self,
+        p: GymRetrainParams,
+        (choice, all): Self::Inputs,
+        ctx: &TaskContext<'_>,
+    ) -> Result<RetrainResult, StageError> {
+        let choice = ctx.get(&choice)?;
+        let mut deployed = None;
+        let mut true_values = Vec::new();
+        for seed in 0..p.seeds.max(1) {
+            let pair = choice.choice.with_seed(seed);
+            let train = gym_train_task(&pair, &p.library, p.threads, all, "all")?;
+            ctx.ensure(&train)?;
+            if let Some(t) = &p.truth {
+                let label = format!("{} on all{}", pair.algo.id(), train_suffix(seed));
+                let task = GymTruthStage::task(t, &train.dep(), label)?;
+                true_values.push(ctx.require(&task)?.0);
+            }
+            deployed.get_or_insert(train);
+        }
+        let train = deployed.expect("at least one retraining");
+        let true_value = true_values
+            .iter()
+            .copied()
+            .collect::<Option<Vec<f64>>>()
+            .filter(|v| !v.is_empty())
+            .map(|v| v.iter().sum::<f64>() / v.len() as f64);
+        Ok(RetrainResult {
+            selector: p.selector,
+            ah: choice.ah,
+            algo: choice.choice.algo,
+            score: choice.score,
+            tied: choice.tied,
+            true_value,
+            true_values,
+            policy_task: train.key(),
+        })
+    }
+}
+
+fn train_suffix(seed: u32) -> String {
+    match seed {
+        0 => String::new(),
+        s => format!(" (seed {s})"),
+    }
+}
