@@ -4,6 +4,7 @@ mod algorithms;
 mod bad_yaml;
 mod checks;
 mod command;
+mod continuous;
 mod env;
 mod figure;
 mod gc;

@@ -105,6 +105,16 @@ pub(crate) fn gym_source(
 ) -> Result<(GymSource, usize), SpecError> {
     let err = |field: &str, msg: String| map.error(field, msg);
     let d = &f.dataset;
+    if f.ope != Estimator::Fqe {
+        return Err(err(
+            "ope",
+            format!(
+                "`{}` needs the behaviour policy's action probabilities, which gymnasium \
+                 data do not have: use `ope: fqe`",
+                f.ope
+            ),
+        ));
+    }
     for (field, set) in [
         ("trajectories", d.trajectories.is_some()),
         ("optimal_episodes", d.optimal_episodes.is_some()),
@@ -282,16 +292,6 @@ pub(crate) fn check_gym(
     truth: Truth,
 ) -> Result<(), SpecError> {
     let err = |field: &str, msg: String| map.error(field, msg);
-    if f.ope != Estimator::Fqe {
-        return Err(err(
-            "ope",
-            format!(
-                "`{}` needs the behaviour policy's action probabilities, which gymnasium \
-                 data do not have: use `ope: fqe`",
-                f.ope
-            ),
-        ));
-    }
     if truth == Truth::Exact {
         return Err(err(
             "truth",
@@ -300,9 +300,6 @@ pub(crate) fn check_gym(
     }
     if let Truth::Rollouts(0) = truth {
         return Err(err("truth", "needs at least 1 rollout".into()));
-    }
-    if f.fqe.is_some() && f.ope != Estimator::Fqe {
-        return Err(err("fqe", "`fqe` settings go with `ope: fqe`".into()));
     }
     Ok(())
 }

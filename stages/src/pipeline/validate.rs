@@ -151,6 +151,12 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
     };
     if let Source::Gym(g) = &source {
         check_gym(&f, map, g, truth)?;
+    } else if f.fqe.is_some() {
+        return Err(err(
+            "fqe",
+            "`fqe` sets FQE on a gymnasium dataset; a tabular pipeline's FQE has no settings"
+                .into(),
+        ));
     }
     if truth == Truth::Exact && domain == Some(DomainKind::Tutorbot) {
         return Err(err(
