@@ -6,9 +6,12 @@
 //! fingerprint, so the explanation is a fingerprint diff against the computed task it
 //! most likely replaces:
 //! 1. a computed task with the same label (the same role in the pipeline), else
-//! 2. a computed task of the same kind, no longer planned, sharing the most input keys,
-//!    then differing in the fewest parameters (an edited AH pair keeps its data subset
-//!    but changes its label), else
+//! 2. a computed task of the same kind, no longer planned, sharing the most input keys
+//!    (an input that is itself pending counts as shared with the tasks that read the
+//!    computed task it replaces), then differing least, counting the differences into
+//!    changed inputs (an edited AH pair keeps its data subset but changes its label; its
+//!    evaluation is compared with the old evaluation of the same pair, not of a
+//!    neighbour on the same subset), else
 //! 3. nothing: the task is new.
 
 use std::collections::{HashMap, HashSet};
@@ -26,6 +29,9 @@ const MAX_PARAM_CHANGES: usize = 8;
 const MAX_INPUT_CHANGES: usize = 4;
 /// Input chains are followed at most this deep.
 const MAX_DEPTH: usize = 16;
+/// A task with at most this many distinct inputs is compared also with the siblings of
+/// the tasks its pending inputs replace (a score table's hundreds are not traced).
+const MAX_TRACED_INPUTS: usize = 8;
 
 /// One difference between a task and the computed task it is compared with.
 #[derive(Debug, Clone, PartialEq)]
@@ -328,6 +334,9 @@ pub struct History {
     by_input: HashMap<TaskKey, Vec<TaskKey>>,
     /// Stage -> computed tasks without inputs.
     roots: HashMap<String, Vec<TaskKey>>,
+    /// Planned key -> the computed task it replaces, once found (a chain of pending
+    /// inputs is traced once, not once per task reading it).
+    memo: std::sync::Mutex<HashMap<TaskKey, Option<TaskKey>>>,
 }
 
 impl History {
@@ -399,6 +408,23 @@ impl History {
 
     /// The computed task `task` most likely replaces (see the module doc).
     fn nearest(&self, task: &TaskSpec, dag: &Dag) -> Option<&TaskSpec> {
+        self.nearest_at(task, dag, 0)
+    }
+
+    fn nearest_at(&self, task: &TaskSpec, dag: &Dag, depth: usize) -> Option<&TaskSpec> {
+        let key = task.key();
+        let known = self.memo.lock().ok().and_then(|m| m.get(&key).copied());
+        if let Some(found) = known {
+            return found.and_then(|k| self.tasks.get(&k));
+        }
+        let found = self.nearest_uncached(task, dag, depth);
+        if let Ok(mut m) = self.memo.lock() {
+            m.insert(key, found.map(TaskSpec::key));
+        }
+        found
+    }
+
+    fn nearest_uncached(&self, task: &TaskSpec, dag: &Dag, depth: usize) -> Option<&TaskSpec> {
         let key = task.key();
         if let Some(keys) = self.by_label.get(&task.label) {
             let best = keys
@@ -409,11 +435,27 @@ impl History {
                 return self.tasks.get(k);
             }
         }
-        // Candidates: computed tasks of the same kind no longer planned, sharing inputs.
+        // Candidates: computed tasks of the same kind no longer planned that read one of
+        // this task's inputs, or the task that input replaces (a training's true value
+        // reads nothing the old one read; its training replaces the old one's).
         let mut shared: HashMap<TaskKey, usize> = HashMap::new();
         let distinct: HashSet<&TaskKey> = task.fingerprint.inputs.iter().collect();
+        let trace = depth < MAX_DEPTH && distinct.len() <= MAX_TRACED_INPUTS;
         for i in distinct {
-            for c in self.by_input.get(i).into_iter().flatten() {
+            let mut read = self
+                .by_input
+                .get(i)
+                .into_iter()
+                .flatten()
+                .collect::<Vec<_>>();
+            if trace
+                && !self.computed.contains_key(i)
+                && let Some(input) = dag.get(i)
+                && let Some(before) = self.nearest_at(input, dag, depth + 1)
+            {
+                read.extend(self.by_input.get(&before.key()).into_iter().flatten());
+            }
+            for c in read {
                 *shared.entry(*c).or_default() += 1;
             }
         }
@@ -422,6 +464,8 @@ impl History {
                 shared.insert(*c, 0);
             }
         }
+        let new_input = |k: &TaskKey| dag.get(k).or_else(|| self.task(k)).cloned();
+        let old_input = |k: &TaskKey| self.task(k).cloned();
         let mut best: Option<(&TaskSpec, (usize, usize, f64))> = None;
         for (k, n) in shared {
             if k == key || dag.get(&k).is_some() {
@@ -433,10 +477,11 @@ impl History {
             if c.stage() != task.stage() {
                 continue;
             }
-            let mut d = Vec::new();
-            param_changes(&c.fingerprint.params, &task.fingerprint.params, "", &mut d);
+            // The differences counted into the changed inputs, so that of two siblings
+            // reading the same data, the one whose own inputs match best is chosen.
+            let d = weight(&diff_at(task, c, &new_input, &old_input, MAX_DEPTH - 4));
             // More shared inputs, then fewer differences, then the latest.
-            let score = (n, usize::MAX - d.len(), self.finished(&k));
+            let score = (n, usize::MAX - d, self.finished(&k));
             let better = match &best {
                 None => true,
                 Some((_, s)) => {
@@ -450,6 +495,21 @@ impl History {
         }
         best.map(|(c, _)| c)
     }
+}
+
+/// The number of differences a diff lists, counting into changed inputs.
+fn weight(changes: &[Change]) -> usize {
+    changes
+        .iter()
+        .map(|c| match c {
+            Change::MoreParams(n) | Change::MoreInputs(n) => *n,
+            Change::InputCount { old, new } => old.abs_diff(*new).max(1) * 8,
+            Change::Input {
+                reason: Some(r), ..
+            } => weight(&r.changes).max(1),
+            _ => 1,
+        })
+        .sum()
 }
 
 #[cfg(test)]
@@ -582,6 +642,69 @@ mod tests {
         let d = diff(&table(&news), &table(&olds), &none, &none);
         assert_eq!(d.len(), MAX_INPUT_CHANGES + 1);
         assert_eq!(d.last(), Some(&Change::MoreInputs(10 - MAX_INPUT_CHANGES)));
+    }
+
+    /// A grid of two pairs on one subset, each with an evaluation and a true value; then
+    /// the grid's shared parameter is edited, so every pair changes at once.
+    fn grid(t: f64) -> (Vec<TaskSpec>, Dag) {
+        let data = spec("data", "1", json!({"seed": 1}), vec![], "data");
+        let mut all = vec![data.clone()];
+        for h in [8, 16] {
+            let id = format!("bcq{{h={h},t={t}}}");
+            let train = spec(
+                "train",
+                "1",
+                json!({"algo": {"h": h, "t": t}}),
+                vec![data.key()],
+                &format!("train {id}"),
+            );
+            let eval = spec(
+                "eval",
+                "1",
+                json!({}),
+                vec![train.key(), data.key()],
+                &format!("eval {id}"),
+            );
+            let truth = spec(
+                "truth",
+                "1",
+                json!({}),
+                vec![train.key()],
+                &format!("truth {id}"),
+            );
+            all.extend([train, eval, truth]);
+        }
+        let mut dag = Dag::new();
+        for t in &all {
+            dag.add(t.clone()).unwrap();
+        }
+        (all, dag)
+    }
+
+    #[test]
+    fn siblings_are_told_apart_by_their_inputs_and_an_only_input_is_traced() {
+        let (before, _) = grid(0.5);
+        let h = history(before);
+        let (_, dag) = grid(0.3);
+        for stage in ["eval", "truth"] {
+            let t = dag
+                .tasks()
+                .find(|t| t.label == format!("{stage} bcq{{h=16,t=0.3}}"))
+                .unwrap();
+            let r = h.explain(t, &dag);
+            assert_eq!(
+                r.against.as_ref().map(|a| a.1.as_str()),
+                Some(format!("{stage} bcq{{h=16,t=0.5}}").as_str()),
+                "{}",
+                r.render(0)
+            );
+            assert_eq!(
+                r.param_paths(),
+                vec!["algo.t".to_string()],
+                "{}",
+                r.render(0)
+            );
+        }
     }
 
     #[test]
