@@ -107,7 +107,7 @@ macro_rules! algorithms {
             }
 
             /// The parameters left out of the readable id ([`Hyperparams::ID_OMITS`]).
-            fn id_omits(&self) -> &'static [&'static str] {
+            pub(crate) fn id_omits(&self) -> &'static [&'static str] {
                 match self {
                     $( $(#[cfg($cfg)])? AlgoConfig::$variant(_) =>
                         <$params as Hyperparams>::ID_OMITS, )*
@@ -115,7 +115,7 @@ macro_rules! algorithms {
             }
 
             /// What the readable id ends with ([`Hyperparams::id_suffix`]).
-            fn id_suffix(&self) -> String {
+            pub(crate) fn id_suffix(&self) -> String {
                 match self {
                     $( $(#[cfg($cfg)])? AlgoConfig::$variant(p) => Hyperparams::id_suffix(p), )*
                 }

@@ -134,6 +134,12 @@ impl Pipeline {
             replicates: self.replicates,
             pool: self.pool,
             draws: self.draws,
+            labels: self
+                .ahs
+                .iter()
+                .filter(|a| a.label != a.id)
+                .map(|a| (a.id.clone(), a.label.clone()))
+                .collect(),
         };
         let report = dag.add_task(ReportStage::task(&p, &inputs, "report")?)?;
         // The planner and the stages share their parameter types; this catches any task
@@ -439,14 +445,14 @@ impl Pipeline {
         shared: &Shared,
     ) -> flow_engine::Result<Vec<PairTasks>> {
         let base = ah.train_params();
-        let base_id = base.algo.id();
-        // The seed is the training's, not the algorithm's: one id for all. Each all-data
-        // seed is one job, so only the split trainings share a template.
-        let trained = TrainTemplate::new(&base, &base_id)?;
+        // Tasks are named by the pair's label (what the file writes). The seed is the
+        // training's, not the algorithm's: one label for all. Each all-data seed is one
+        // job, so only the split trainings share a template.
+        let trained = TrainTemplate::new(&base, &ah.label)?;
         let mut out = Vec::with_capacity(jobs.len());
         for &(tr, va, role) in jobs {
             let tasks = match role {
-                Role::All { seed } => TrainTemplate::new(&base.with_seed(seed as u32), &base_id)?
+                Role::All { seed } => TrainTemplate::new(&base.with_seed(seed as u32), &ah.label)?
                     .tasks(tr.data, &tr.label),
                 _ => trained.tasks(tr.data, &tr.label),
             };
@@ -468,17 +474,17 @@ impl Pipeline {
             };
             let (mut evaluate, mut bound) = (None, None);
             if let Some(va) = va {
-                let label = format!("evaluate {} on {} ({})", ah.id, va.label, self.ope);
+                let label = format!("evaluate {} on {} ({})", ah.label, va.label, self.ope);
                 let ev = shared
                     .evaluate
                     .task(&(train.dep(), va.data), label)
-                    .with_ah(&ah.id);
+                    .with_ah(&ah.label);
                 entry.eval = Some(va.label.clone());
                 if let Some(b) = &shared.bca
                     && matches!(role, Role::Rrs { .. })
                 {
-                    let label = format!("bca {} on {}", ah.id, va.label);
-                    bound = Some(b.task(&ev.dep(), label).with_ah(&ah.id));
+                    let label = format!("bca {} on {}", ah.label, va.label);
+                    bound = Some(b.task(&ev.dep(), label).with_ah(&ah.label));
                 }
                 evaluate = Some(ev);
             }

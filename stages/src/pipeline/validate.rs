@@ -44,7 +44,12 @@ pub enum Source {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Ah {
     /// Readable id, unique in the pipeline: `algo{param=value,...}` over non-default params.
+    /// It identifies the pair in the score table (and so in keys); it is not what is shown.
     pub id: String,
+    /// What results, reports and task labels show: `algo{param=value,...}` over the
+    /// parameters the file writes for the pair, defaults included (`bcq{epochs=15,
+    /// threshold=0.3}`), unique in the pipeline. Never part of a key.
+    pub label: String,
     /// Complete configuration.
     pub config: AlgoConfig,
     /// User files its training reads (a `command` pair's `script` and `deps`), by content.
@@ -144,7 +149,12 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         ));
     }
 
-    let selectors = check_selectors(&f, map, rrs, &cv, truth)?;
+    // A CSV left without `truth` has none: its file comes with no simulator.
+    let csv_default = match source {
+        Source::Csv { format, .. } if f.truth.is_none() => Some(format.domain()),
+        _ => None,
+    };
+    let selectors = check_selectors(&f, map, rrs, &cv, truth, csv_default)?;
 
     if f.bca.resamples < 2 {
         return Err(err("bca.resamples", "needs at least 2 resamples".into()));
@@ -555,9 +565,16 @@ fn check_algorithms(
                     files.push(file);
                 }
             }
-            ahs.push(Ah { id, config, files });
+            let label = written_label(&config, &params);
+            ahs.push(Ah {
+                id,
+                label,
+                config,
+                files,
+            });
         }
     }
+    unique_labels(&mut ahs);
 
     // File order must not enter any key (the score table's layout lists AH pairs).
     ahs.sort_by(|a, b| a.id.cmp(&b.id));
@@ -573,6 +590,7 @@ fn check_selectors(
     rrs: Option<(usize, f64)>,
     cv: &[usize],
     truth: Truth,
+    csv_default: Option<DomainKind>,
 ) -> Result<Vec<Selector>, SpecError> {
     let err = |field: &str, msg: String| map.error(field, msg);
     if f.selectors.is_empty() {
@@ -600,10 +618,22 @@ fn check_selectors(
             ));
         }
         if sel.needs_truth() && truth == Truth::None {
-            return Err(err(
-                &at,
-                format!("`{sel}` needs true values, but `truth` is none"),
-            ));
+            let msg = match csv_default {
+                Some(domain) => {
+                    let set = if domain == DomainKind::Tutorbot {
+                        "`truth: {rollouts: N}`".to_string()
+                    } else {
+                        "`truth: exact` (or `{rollouts: N}`)".to_string()
+                    };
+                    format!(
+                        "`{sel}` needs true values, but a CSV dataset has no simulator of its own, so `truth` is none: drop `{sel}` from `selectors`, or set {set} if the file was logged in the {domain} simulator"
+                    )
+                }
+                None => format!(
+                    "`{sel}` needs true values, but `truth` is none: drop `{sel}` from `selectors`, or set `truth`"
+                ),
+            };
+            return Err(err(&at, msg));
         }
         if !selectors.contains(&sel) {
             selectors.push(sel);
@@ -613,8 +643,10 @@ fn check_selectors(
     Ok(selectors)
 }
 
-/// A pipeline name becomes a folder under `results/`: letters, digits, `.`, `_` and `-`,
-/// not starting with `.`, at most [`limits::MAX_NAME_LEN`] characters.
+/// A pipeline name becomes a folder under `results/`: ASCII letters, digits, `.`, `_` and
+/// `-`, not starting with `.`, at most [`limits::MAX_NAME_LEN`] characters. ASCII only:
+/// a folder named `é` is two different byte strings (NFC on Linux, NFD from macOS), so one
+/// name could mean two folders, and shells, Slurm log paths and LaTeX tables take it as is.
 fn check_name(name: &str) -> Result<(), String> {
     if name.is_empty() {
         return Err("must not be empty".into());
@@ -634,10 +666,55 @@ fn check_name(name: &str) -> Result<(), String> {
         .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-')))
     {
         return Err(format!(
-            "{c:?} is not allowed: use letters, digits, `.`, `_` and `-` (it names a folder under results/)"
+            "{c:?} is not allowed: use ASCII letters (a-z, A-Z), digits, `.`, `_` and `-` (it names a folder under results/)"
         ));
     }
     Ok(())
+}
+
+/// A pair's label: its algorithm and every parameter the file writes for it (grid point
+/// and `params`), sorted by name, defaults included, as written (`hidden=32`); an
+/// algorithm's [`AlgoConfig::id`] omissions and suffix apply (a `command` pair's hash).
+fn written_label(
+    config: &AlgoConfig,
+    written: &serde_json::Map<String, serde_json::Value>,
+) -> String {
+    let mut parts: Vec<(&String, String)> = written
+        .iter()
+        .filter(|(k, _)| !config.id_omits().contains(&k.as_str()))
+        .map(|(k, v)| {
+            let v = match v {
+                serde_json::Value::String(s) => s.clone(),
+                other => other.to_string(),
+            };
+            (k, v)
+        })
+        .collect();
+    parts.sort();
+    let mut label = config.name().to_string();
+    if !parts.is_empty() {
+        let inner: Vec<String> = parts.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        label.push_str(&format!("{{{}}}", inner.join(",")));
+    }
+    label.push_str(&config.id_suffix());
+    label
+}
+
+/// Two distinct pairs may read alike as written (a string `"1"` and a number `1`): those
+/// are shown by their ids instead, and if that is still ambiguous, every pair is.
+fn unique_labels(ahs: &mut [Ah]) {
+    let count = |ahs: &[Ah], l: &str| ahs.iter().filter(|a| a.label == l).count();
+    let clashing: Vec<usize> = (0..ahs.len())
+        .filter(|&i| count(ahs, &ahs[i].label) > 1)
+        .collect();
+    for i in clashing {
+        ahs[i].label = ahs[i].id.clone();
+    }
+    if (0..ahs.len()).any(|i| count(ahs, &ahs[i].label) > 1) {
+        for a in ahs.iter_mut() {
+            a.label = a.id.clone();
+        }
+    }
 }
 
 /// The field name inside serde's "unknown field `x`" message.

@@ -173,8 +173,9 @@ pub(crate) fn train_task(
 
 /// An AH pair's `train` (and `pretrain`) tasks on any subset, their parameters serialised
 /// and encoded once: the planner trains each pair on every subset. Given the pair's id,
-/// `p.algo.id()`, since working it out of the parameters each time was a tenth of
-/// planning the paper's grid; the id names the tasks, it is not part of their keys.
+/// `p.algo.id()` or the pipeline's label of it, since working it out of the parameters
+/// each time was a tenth of planning the paper's grid; it names the tasks, it is not part
+/// of their keys.
 #[derive(Debug, Clone)]
 pub(crate) struct TrainTemplate {
     id: String,
@@ -186,9 +187,9 @@ pub(crate) struct TrainTemplate {
 }
 
 impl TrainTemplate {
-    /// The templates of pair `p`, named `id`.
+    /// The templates of pair `p`, named `id` (its [`AlgoConfig::id`], or the label the
+    /// pipeline shows it by).
     pub(crate) fn new(p: &TrainParams, id: &str) -> flow_engine::Result<TrainTemplate> {
-        debug_assert_eq!(id, p.algo.id());
         let pretrain = match p.algo.pretraining(p.seed) {
             Some(fit) => Some((PretrainStage::template(&fit)?, fit.id())),
             None => None,

@@ -3,11 +3,12 @@
 use flow_engine::StageError;
 use flow_results::{AhRow, CvMeans};
 
+use super::params::ReportParams;
 use super::replicate::Replicate;
 use super::stats::finite_mean_sd;
 
 /// One row per AH pair of `rep`'s table, in table order.
-pub(super) fn ah_rows(rep: &Replicate) -> Result<Vec<AhRow>, StageError> {
+pub(super) fn ah_rows(p: &ReportParams, rep: &Replicate) -> Result<Vec<AhRow>, StageError> {
     rep.scores
         .table
         .rows
@@ -41,7 +42,7 @@ pub(super) fn ah_rows(rep: &Replicate) -> Result<Vec<AhRow>, StageError> {
             });
             let (_, seeds_sd) = finite_mean_sd(&row.true_values);
             Ok(AhRow {
-                ah: row.id.0.clone(),
+                ah: p.label(&row.id.0),
                 algo: algo.to_string(),
                 rrs_mean: rm,
                 rrs_sd: rsd,

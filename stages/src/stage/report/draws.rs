@@ -16,7 +16,7 @@ pub(super) fn draws_rows(p: &ReportParams, reps: &Reps) -> Vec<DrawRow> {
                     replicate: r + 1,
                     selector: s.to_string(),
                     draw: j + 1,
-                    ah: d.ah.0.clone(),
+                    ah: p.label(&d.ah.0),
                     true_value: d.true_value,
                     best: u8::from(d.best),
                 });

@@ -51,7 +51,7 @@ pub(super) fn heatmap_rows(p: &ReportParams, reps: &Reps) -> Vec<HeatRow> {
                 rows.push(HeatRow {
                     replicate: r + 1,
                     k,
-                    ah: row.id.0.clone(),
+                    ah: p.label(&row.id.0),
                     // A missing true value is an empty cell, as every number's.
                     true_value: row.true_value.unwrap_or(f64::NAN),
                     count: counts.get(row.id.0.as_str()).copied().unwrap_or(0),

@@ -80,7 +80,7 @@ pub(super) fn methods_rows(p: &ReportParams, reps: &Reps, summaries: &Summaries)
                 regret_mean: x.as_ref().map(|x| x.regret),
                 regret_se: x.as_ref().and_then(|x| x.regret_se),
                 split_failure: x.as_ref().and_then(|x| x.split_failure),
-                deployed_ah: deployed.map(|d| d.ah.0.clone()),
+                deployed_ah: deployed.map(|d| p.label(&d.ah.0)),
                 deployed_mean: dm.or(deployed.and_then(|d| d.true_value)),
                 deployed_sd: dsd,
             }

@@ -1,5 +1,7 @@
 //! The report's parameters.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 use crate::ope::Estimator;
@@ -22,4 +24,19 @@ pub(crate) struct ReportParams {
     pub pool: SplitPool,
     /// Draws per method and replicate.
     pub draws: usize,
+    /// AH id -> the label the result files show it by (what the pipeline file writes),
+    /// for the pairs whose label is not their id; empty (and left out of the key) when
+    /// every label is its id.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub labels: BTreeMap<String, String>,
+}
+
+impl ReportParams {
+    /// How the result files show the AH pair `id`.
+    pub fn label(&self, id: &str) -> String {
+        self.labels
+            .get(id)
+            .cloned()
+            .unwrap_or_else(|| id.to_string())
+    }
 }

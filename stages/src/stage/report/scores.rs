@@ -2,15 +2,16 @@
 
 use flow_results::ScoreRow;
 
+use super::params::ReportParams;
 use super::replicate::Reps;
 
 /// One row per AH pair x subset of every replicate, in plan order.
-pub(super) fn scores_rows(reps: &Reps) -> Vec<ScoreRow> {
+pub(super) fn scores_rows(p: &ReportParams, reps: &Reps) -> Vec<ScoreRow> {
     reps.iter()
         .enumerate()
         .flat_map(|(r, (_, rep))| {
             rep.scores.rows.iter().map(move |row| ScoreRow {
-                ah: row.ah.clone(),
+                ah: p.label(&row.ah),
                 algo: row.algo.clone(),
                 train: row.train.clone(),
                 eval: row.eval.clone(),

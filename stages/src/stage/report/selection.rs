@@ -3,18 +3,19 @@
 
 use flow_results::{Chosen, DeployedRow, NumList, Selection};
 
+use super::params::ReportParams;
 use super::replicate::{Replicate, Reps};
 use super::stats::seeds_mean_sd;
 
 /// Each selector's choice in `rep`, by selector name.
-pub(super) fn selection(rep: &Replicate) -> Selection {
+pub(super) fn selection(p: &ReportParams, rep: &Replicate) -> Selection {
     rep.retrains
         .iter()
         .map(|r| {
             (
                 r.selector.to_string(),
                 Chosen {
-                    ah: r.ah.0.clone(),
+                    ah: p.label(&r.ah.0),
                     algo: r.algo.name().to_string(),
                     params: r.algo.canonical_params(),
                     score: r.score,
@@ -27,7 +28,7 @@ pub(super) fn selection(rep: &Replicate) -> Selection {
 }
 
 /// One row per replicate x selector.
-pub(super) fn deployed_rows(reps: &Reps) -> Vec<DeployedRow> {
+pub(super) fn deployed_rows(p: &ReportParams, reps: &Reps) -> Vec<DeployedRow> {
     let mut rows = Vec::new();
     for (r, (_, rep)) in reps.iter().enumerate() {
         for x in &rep.retrains {
@@ -35,7 +36,7 @@ pub(super) fn deployed_rows(reps: &Reps) -> Vec<DeployedRow> {
             rows.push(DeployedRow {
                 replicate: r + 1,
                 selector: x.selector.to_string(),
-                ah: x.ah.0.clone(),
+                ah: p.label(&x.ah.0),
                 score: x.score,
                 true_value_mean: m,
                 true_value_sd: sd,

@@ -93,14 +93,14 @@ impl TaskKind for ReportStage {
             ));
         }
         let mut files = BTreeMap::new();
-        put::<ScoreRow>(&mut files, &scores_rows(&reps))?;
+        put::<ScoreRow>(&mut files, &scores_rows(&p, &reps))?;
         files.insert(
             "selection.json".into(),
-            selection_json(&selection(&reps[0].1))
+            selection_json(&selection(&p, &reps[0].1))
                 .map_err(|e| StageError::wrap("selection.json", e))?,
         );
-        put::<DeployedRow>(&mut files, &deployed_rows(&reps))?;
-        put::<AhRow>(&mut files, &ah_rows(&reps[0].1)?)?;
+        put::<DeployedRow>(&mut files, &deployed_rows(&p, &reps))?;
+        put::<AhRow>(&mut files, &ah_rows(&p, &reps[0].1)?)?;
         let summaries = summaries(&p, &reps);
         put::<MethodRow>(&mut files, &methods_rows(&p, &reps, &summaries))?;
         put::<DrawRow>(&mut files, &draws_rows(&p, &reps))?;

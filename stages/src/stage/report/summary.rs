@@ -92,7 +92,7 @@ fn choices(p: &ReportParams, first: &Replicate, summaries: &Summaries) -> String
         let _ = writeln!(
             md,
             "| {s} | {}{tie} | {:.4} | {tv} | {regret} | {res} | {range} | {pb} | {fail} | {kt} | {sr} |",
-            code(&r.ah.0),
+            code(&p.label(&r.ah.0)),
             r.score
         );
     }
