@@ -1,5 +1,6 @@
-//! Theorem 1 (chain MDP): how often one split, and K splits, fail to select the optimal AH
-//! pair, against the paper's 0.246 for one split.
+//! Theorem 1: how often one split, and K splits, fail to select the optimal AH pair. On the
+//! chain MDP (the theorem's example) the paper's 0.246 for one split is drawn beside them;
+//! on any other domain that number means nothing and is left out, and the caption says so.
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -13,6 +14,9 @@ use crate::stats::cell;
 /// The paper's failure probability of a single split on its chain example.
 pub(crate) const BOUND: f64 = 0.246;
 
+/// The domain the paper's [`BOUND`] is computed for (as `PipelineInput::domain` names it).
+const CHAIN: &str = "chain";
+
 /// One selector: its number of splits, failure rate and 1 - P(best) with its se.
 struct Row {
     k: u32,
@@ -24,6 +28,8 @@ struct Row {
 struct Failure {
     title: String,
     rows: Vec<Row>,
+    /// Whether the paper's one-split probability is drawn (the chain only).
+    bound: bool,
 }
 
 impl Chart for Failure {
@@ -37,17 +43,20 @@ impl Chart for Failure {
     ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
         let red = RGBColor(214, 39, 40);
         let (c1, c2) = (plot::colour(1), plot::colour(0));
-        let items = vec![
+        let mut items = vec![
             (Mark::Line(c1), "split failure rate".to_string()),
             (
                 Mark::Line(c2),
                 "1 − P(best AH chosen), ±1.96 se".to_string(),
             ),
-            (
+        ];
+        if self.bound {
+            items.push((
                 Mark::Dashed(red),
                 format!("Theorem 1: one split fails with {BOUND}"),
-            ),
-        ];
+            ));
+        }
+        let floor = if self.bound { BOUND } else { 0.0 };
         let area = plot::with_legend(root, &items)?;
         let kmax = self.rows.iter().map(|r| r.k).max().unwrap_or(1).max(2);
         let ymax = self
@@ -60,7 +69,8 @@ impl Chart for Failure {
                 ]
             })
             .flatten()
-            .fold(BOUND, f64::max)
+            .fold(floor, f64::max)
+            .max(0.01)
             * 1.15;
         let ks: Vec<u32> = self.rows.iter().map(|r| r.k).collect();
         let xfmt = |x: &f64| {
@@ -89,12 +99,14 @@ impl Chart for Failure {
             .label_style(text(plot::TICK))
             .axis_desc_style(text(plot::LABEL))
             .draw()?;
-        chart.draw_series(DashedLineSeries::new(
-            [(0.5, BOUND), (kmax as f64 + 0.5, BOUND)],
-            10,
-            6,
-            red.stroke_width(2),
-        ))?;
+        if self.bound {
+            chart.draw_series(DashedLineSeries::new(
+                [(0.5, BOUND), (kmax as f64 + 0.5, BOUND)],
+                10,
+                6,
+                red.stroke_width(2),
+            ))?;
+        }
         let sf: Vec<(f64, f64)> = self
             .rows
             .iter()
@@ -122,11 +134,13 @@ impl Chart for Failure {
     }
 }
 
-/// The figure, for a pipeline whose `methods.csv` reports split failure rates (the chain).
+/// The figure, for a pipeline whose `methods.csv` reports split failure rates; the paper's
+/// one-split probability only on the chain.
 pub(crate) fn section(t: &Tables) -> Result<Option<Section>, Error> {
     if t.methods.iter().all(|m| m.split_failure.is_none()) {
         return Ok(None);
     }
+    let bound = t.domain == CHAIN;
     let mut rows = Vec::new();
     let mut csv_rows = Vec::new();
     for m in &t.methods {
@@ -144,7 +158,7 @@ pub(crate) fn section(t: &Tables) -> Result<Option<Section>, Error> {
             cell(m.split_failure),
             cell(miss),
             cell(m.p_best_se),
-            cell(Some(BOUND)),
+            cell(bound.then_some(BOUND)),
         ]);
         rows.push(Row {
             k,
@@ -167,6 +181,7 @@ pub(crate) fn section(t: &Tables) -> Result<Option<Section>, Error> {
         &Failure {
             title: format!("Theorem 1: one split against K splits ({})", t.name),
             rows,
+            bound,
         },
         "theorem1",
     )?;
@@ -187,14 +202,50 @@ pub(crate) fn section(t: &Tables) -> Result<Option<Section>, Error> {
     ));
     Ok(Some(Section {
         title: "Theorem 1: failure rate of one split against K splits".to_string(),
-        caption: format!(
-            "On the chain MDP, how often selecting with one train/validation split (K = 1) or \
-             with K RRS splits misses the optimal AH pair: the split failure rate and \
-             1 − P(best) over the figure procedure's draws. The dashed line is the paper's \
-             failure probability {BOUND} of a single split."
-        ),
+        caption: caption(&t.domain, bound),
         image: Some("theorem1.png".to_string()),
         table: None,
         files,
     }))
+}
+
+/// What the figure shows on `domain`; the paper's number is named only where it is drawn.
+fn caption(domain: &str, bound: bool) -> String {
+    let on = if domain == CHAIN {
+        "the chain MDP"
+    } else {
+        domain
+    };
+    let what = format!(
+        "On {on}, how often selecting with one train/validation split (K = 1) or with K \
+         RRS splits misses the best AH pair: the split failure rate (no drawn split holds a \
+         best-return trajectory on both halves) and 1 − P(best) over the figure procedure's \
+         draws."
+    );
+    if bound {
+        format!(
+            "{what} The dashed line is the paper's failure probability {BOUND} of a single \
+             50/50 split of Theorem 1's dataset: 200 chain episodes of which exactly 3 are \
+             optimal."
+        )
+    } else {
+        format!(
+            "{what} The paper's {BOUND} of Theorem 1 holds for its chain MDP only and is not \
+             drawn here."
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::caption;
+
+    #[test]
+    fn the_papers_number_is_named_only_on_the_chain() {
+        assert!(caption("chain", true).contains("dashed line"));
+        let sepsis = caption("sepsis-pomdp", false);
+        assert!(sepsis.starts_with("On sepsis-pomdp,"), "{sepsis}");
+        assert!(!sepsis.contains("dashed"), "{sepsis}");
+        assert!(!sepsis.contains("On the chain"), "{sepsis}");
+    }
 }
