@@ -16,14 +16,19 @@
 //!    {"domain": "sepsis-pomdp", "n_obs": 144, "n_actions": 8,
 //!     "trajectories": [{"id": 0, "steps": [
 //!         {"obs": 17, "features": [1.0, 0.0, ...], "action": 3, "reward": 0.0,
-//!          "behavior": [0.01, ...], "full_state": 170}]}]}
+//!          "behavior": [0.01, ...], "full_state": 170}],
+//!       "terminated": false, "truncated": true}]}
 //!    ```
 //!
 //!    `domain` is `sepsis-pomdp`, `sepsis-mdp` or `chain`; `n_obs`/`n_actions` are the
 //!    domain's table size; each trajectory lists its steps in time order, the next
 //!    observation of a step is the following step's and the last step ends the episode.
 //!    `full_state` appears only when known. This is the serde form of [`Dataset`]'s
-//!    trajectories.
+//!    trajectories, plus how each ended: `terminated` (its last step reached a terminal
+//!    state: a Sepsis patient died or was discharged) or `truncated` (cut at the
+//!    domain's horizon: 20 Sepsis steps without either; every chain episode, 6
+//!    decisions), exactly one of them true (Gymnasium's names; d3rlpy's `terminals` and
+//!    `timeouts`).
 //! 2. flow runs `sh -c <command>` **in the work directory**, stdin closed, stdout and
 //!    stderr going to `<workdir>/stdout.log` and `<workdir>/stderr.log`. Before that,
 //!    every placeholder in the template is replaced: `{train}` and `{policy}` by the

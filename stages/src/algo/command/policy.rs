@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{Dataset, DomainKind, Policy, Trajectory};
 use crate::error::{Error, Result};
+use crate::sim::{chain, sepsis};
 
 /// The JSON written to `{train}`.
 #[derive(Serialize)]
@@ -14,7 +15,35 @@ struct TrainFile<'a> {
     domain: DomainKind,
     n_obs: Option<usize>,
     n_actions: usize,
-    trajectories: &'a [Trajectory],
+    trajectories: Vec<TrainTrajectory<'a>>,
+}
+
+/// A trajectory as written to `{train}`: its id and steps, and how it ended, as
+/// Gymnasium's `terminated`/`truncated` (d3rlpy's `terminals`/`timeouts`): exactly one
+/// of the two is true.
+#[derive(Serialize)]
+struct TrainTrajectory<'a> {
+    #[serde(flatten)]
+    trajectory: &'a Trajectory,
+    /// The last step reached a terminal state (a Sepsis patient died or was discharged).
+    terminated: bool,
+    /// The episode was cut at the domain's horizon (20 Sepsis steps; the chain's 6
+    /// decisions always are).
+    truncated: bool,
+}
+
+/// Whether `t` was cut at its domain's horizon rather than ended in a terminal state. A
+/// Sepsis episode ends at its first non-zero reward (death or discharge) or is cut after
+/// [`sepsis::HORIZON`] steps; a chain episode is always [`chain::HORIZON`] decisions long.
+fn truncated(domain: DomainKind, t: &Trajectory) -> bool {
+    match domain {
+        DomainKind::Chain => t.steps.len() >= chain::HORIZON,
+        DomainKind::SepsisPomdp | DomainKind::SepsisMdp => {
+            t.steps.len() >= sepsis::HORIZON && t.steps.last().is_some_and(|s| s.reward == 0.0)
+        }
+        // Not a command domain (continuous observations); an episode ends when done.
+        DomainKind::Tutorbot => false,
+    }
 }
 
 /// The JSON read back from `{policy}`.
@@ -43,7 +72,18 @@ pub(super) fn write_train(
         domain: data.domain,
         n_obs: Some(n_obs),
         n_actions,
-        trajectories: &data.trajectories,
+        trajectories: data
+            .trajectories
+            .iter()
+            .map(|t| {
+                let cut = truncated(data.domain, t);
+                TrainTrajectory {
+                    trajectory: t,
+                    terminated: !cut,
+                    truncated: cut,
+                }
+            })
+            .collect(),
     };
     serde_json::to_writer(&mut w, &body).map_err(|e| io(std::io::Error::other(e)))?;
     std::io::Write::flush(&mut w).map_err(io)
