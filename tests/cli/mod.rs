@@ -7,6 +7,7 @@ mod command;
 mod env;
 mod figure;
 mod gc;
+mod newuser;
 mod output;
 mod pipelines;
 mod readme;
