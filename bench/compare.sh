@@ -53,7 +53,13 @@ PY=$VENV/bin/python
 CSV=${SSR_DATA:-$ROOT/../shared/reference/ssr-data/marginalized_sepsis_1000_w_noise_05.csv}
 cd "$ROOT"
 
-echo "# bench/compare.sh $(date -u +%FT%TZ), commit $(git rev-parse --short HEAD), work $WORK"
+# The log is committed: it names the work folder relative to the repository, never by
+# this machine's absolute path.
+case "$WORK/" in
+  "$ROOT"/*) WORK_SHOWN=${WORK#"$ROOT"}; WORK_SHOWN=${WORK_SHOWN#/} ;;
+  *) WORK_SHOWN="a scratch folder outside the repository" ;;
+esac
+echo "# bench/compare.sh $(date -u +%FT%TZ), commit $(git rev-parse --short HEAD), work ${WORK_SHOWN:-.}"
 echo "# machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)"
 echo "# load average at start: $(cut -d' ' -f1-3 /proc/loadavg)"
 cargo build --release -q

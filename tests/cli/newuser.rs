@@ -267,3 +267,29 @@ selectors: [one-split]
     }
     assert!(ended > 0 && cut > 0, "{ended} ended, {cut} cut");
 }
+
+#[test]
+fn the_benchmark_logs_name_no_absolute_path_of_the_machine_they_ran_on() {
+    let bench = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench");
+    let roots = ["/tmp/", "/work/", "/home/", "/root/", "/Users/", "/mnt/", "/var/"];
+    let mut seen = 0;
+    for e in std::fs::read_dir(&bench).unwrap().flatten() {
+        let path = e.path();
+        if !matches!(path.extension().and_then(|x| x.to_str()), Some("txt" | "md")) {
+            continue;
+        }
+        seen += 1;
+        let text = std::fs::read_to_string(&path).unwrap();
+        for (n, line) in text.lines().enumerate() {
+            for r in roots {
+                assert!(
+                    !line.contains(r),
+                    "{}:{}: an absolute path: {line}",
+                    path.display(),
+                    n + 1
+                );
+            }
+        }
+    }
+    assert!(seen > 0, "no log under {}", bench.display());
+}
