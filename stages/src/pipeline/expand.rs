@@ -668,8 +668,9 @@ mod tests {
         let bc_e2 = on("bc{epochs=2}");
         assert_eq!(bc_e2.len(), 1);
         assert_eq!(on("bc_pois{epochs=2*"), bc_e2, "both ess_penalty values");
+        // Labelled as written: safety 0.01 is the default, and shares BC's fit.
         assert_eq!(
-            on("bc_mini_pois{epochs=2}"),
+            on("bc_mini_pois{epochs=2,safety=0.01}"),
             bc_e2,
             "safety 0.01 is the default"
         );
@@ -678,9 +679,9 @@ mod tests {
         assert_eq!(on("bc{epochs=1}"), on("bc_pois{epochs=1*"));
         let g = on("bcq*");
         assert_eq!(g.len(), 1, "both thresholds");
-        assert_eq!(on("mbsqi{beta=1.0*"), on("mbsqi{beta=4.0*"));
-        assert_eq!(on("mbsqi{beta=1.0*").len(), 2, "two widths");
-        assert_eq!(on("mbsqi{beta=1.0}"), g, "bcq and mbsqi at [64,64]");
+        assert_eq!(on("mbsqi{beta=1,*"), on("mbsqi{beta=4,*"));
+        assert_eq!(on("mbsqi{beta=1,*").len(), 2, "two widths");
+        assert_eq!(on("mbsqi{beta=1,hidden=64}"), g, "bcq and mbsqi at [64,64]");
         // Other subsets and the retrain seeds have fits of their own; pois and pmdp none.
         let all: Vec<_> = e
             .dag

@@ -380,13 +380,16 @@ fn csv_source(
     ))
 }
 
+/// The RRS repeats and validation fraction, if any, and the M-fold partitions.
+type Splits = (Option<(usize, f64)>, Vec<usize>);
+
 /// The `splits:` section: the RRS repeats and validation fraction, and the M-fold
 /// partitions (`cv-2` is the first RRS split and its swap, so it adds none).
 fn check_splits(
     f: &PipelineFile,
     map: &SourceMap,
     n_trajectories: usize,
-) -> Result<(Option<(usize, f64)>, Vec<usize>), SpecError> {
+) -> Result<Splits, SpecError> {
     let err = |field: &str, msg: String| map.error(field, msg);
     let rrs = match &f.splits.rrs {
         None => None,
@@ -853,5 +856,34 @@ truth: exact
         assert_eq!(epsilon, 0.05);
         let (_d, p) = write(&GOOD.replace("epsilon: 0.05}", "epsilon: 1.5}"));
         assert!(load(&p).unwrap_err().to_string().contains("[0, 1]"));
+    }
+
+    /// Labels show what the file writes, defaults included; two pairs that read alike as
+    /// written (a string and a number) are told apart by their ids.
+    #[test]
+    fn labels_are_as_written_and_unique() {
+        let cfg =
+            |m: serde_json::Value| AlgoConfig::from_params("bcq", m.as_object().unwrap()).unwrap();
+        let written = serde_json::json!({"threshold": 0.3, "epochs": 15, "hidden": 32});
+        let c = cfg(written.clone());
+        assert_eq!(
+            written_label(&c, written.as_object().unwrap()),
+            "bcq{epochs=15,hidden=32,threshold=0.3}"
+        );
+        assert_eq!(c.id(), "bcq{epochs=15,hidden=[32,32]}");
+        let ah = |id: &str, label: &str| Ah {
+            id: id.into(),
+            label: label.into(),
+            config: c.clone(),
+            files: Vec::new(),
+        };
+        let mut ahs = vec![
+            ah("x{a=1}", "x{a=1}"),
+            ah("x{a=\"1\"}", "x{a=1}"),
+            ah("y", "y{b=2}"),
+        ];
+        unique_labels(&mut ahs);
+        let labels: Vec<&str> = ahs.iter().map(|a| a.label.as_str()).collect();
+        assert_eq!(labels, ["x{a=1}", "x{a=\"1\"}", "y{b=2}"]);
     }
 }
