@@ -230,7 +230,7 @@ fn pmdp_beats_behaviour_on_5000_trajectories_with_its_penalty_and_not_without() 
     let rows = csv_rows(&scores);
     let at = |free: bool| {
         rows.iter()
-            .find(|r| r[2] == "all" && r[0].contains("beta=0.0") == free)
+            .find(|r| r[2] == "all" && r[0].contains("beta=0,") == free)
             .map(|r| r[6].parse::<f64>().unwrap())
             .unwrap_or_else(|| panic!("no all-data row in {rows:?}"))
     };

@@ -343,7 +343,8 @@ fn negative_zero_is_the_same_pair_as_zero() {
         .collect();
     ahs.sort();
     ahs.dedup();
-    assert_eq!(ahs, vec!["pmdp{beta=0.0}"]);
+    // One pair, labelled as the file first writes it.
+    assert_eq!(ahs, vec!["pmdp{beta=0}"]);
 }
 
 #[test]
