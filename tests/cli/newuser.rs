@@ -271,11 +271,16 @@ selectors: [one-split]
 #[test]
 fn the_benchmark_logs_name_no_absolute_path_of_the_machine_they_ran_on() {
     let bench = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench");
-    let roots = ["/tmp/", "/work/", "/home/", "/root/", "/Users/", "/mnt/", "/var/"];
+    let roots = [
+        "/tmp/", "/work/", "/home/", "/root/", "/Users/", "/mnt/", "/var/",
+    ];
     let mut seen = 0;
     for e in std::fs::read_dir(&bench).unwrap().flatten() {
         let path = e.path();
-        if !matches!(path.extension().and_then(|x| x.to_str()), Some("txt" | "md")) {
+        if !matches!(
+            path.extension().and_then(|x| x.to_str()),
+            Some("txt" | "md")
+        ) {
             continue;
         }
         seen += 1;
