@@ -8,6 +8,7 @@ mod continuous;
 mod env;
 mod figure;
 mod gc;
+mod newuser;
 mod output;
 mod pipelines;
 mod readme;

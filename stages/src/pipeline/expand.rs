@@ -134,14 +134,7 @@ impl Pipeline {
             let rep = self.expand_replicate(&mut dag, r, csv_file.as_ref())?;
             inputs.replicates.push(rep);
         }
-        let p = ReportParams {
-            selectors: self.selectors.clone(),
-            truth: self.truth,
-            estimator: self.ope,
-            replicates: self.replicates,
-            pool: self.pool,
-            draws: self.draws,
-        };
+        let p = self.report_params();
         let report = dag.add_task(ReportStage::task(&p, &inputs, "report")?)?;
         // The planner and the stages share their parameter types; this catches any task
         // built another way before it can reach the cache.
@@ -151,6 +144,25 @@ impl Pipeline {
             external,
             report: report.key(),
         })
+    }
+
+    /// The report's parameters: the selectors, the figure procedure's settings and the
+    /// labels of the pairs whose label is not their id.
+    pub(super) fn report_params(&self) -> ReportParams {
+        ReportParams {
+            selectors: self.selectors.clone(),
+            truth: self.truth,
+            estimator: self.ope,
+            replicates: self.replicates,
+            pool: self.pool,
+            draws: self.draws,
+            labels: self
+                .ahs
+                .iter()
+                .filter(|a| a.label != a.id)
+                .map(|a| (a.id.clone(), a.label.clone()))
+                .collect(),
+        }
     }
 
     /// The domain of a tabular pipeline (every pipeline but a gymnasium one, which
@@ -458,14 +470,14 @@ impl Pipeline {
         shared: &Shared,
     ) -> flow_engine::Result<Vec<PairTasks>> {
         let base = ah.train_params();
-        let base_id = base.algo.id();
-        // The seed is the training's, not the algorithm's: one id for all. Each all-data
-        // seed is one job, so only the split trainings share a template.
-        let trained = TrainTemplate::new(&base, &base_id)?;
+        // Tasks are named by the pair's label (what the file writes). The seed is the
+        // training's, not the algorithm's: one label for all. Each all-data seed is one
+        // job, so only the split trainings share a template.
+        let trained = TrainTemplate::new(&base, &ah.label)?;
         let mut out = Vec::with_capacity(jobs.len());
         for &(tr, va, role) in jobs {
             let tasks = match role {
-                Role::All { seed } => TrainTemplate::new(&base.with_seed(seed as u32), &base_id)?
+                Role::All { seed } => TrainTemplate::new(&base.with_seed(seed as u32), &ah.label)?
                     .tasks(tr.data, &tr.label),
                 _ => trained.tasks(tr.data, &tr.label),
             };
@@ -487,17 +499,17 @@ impl Pipeline {
             };
             let (mut evaluate, mut bound) = (None, None);
             if let Some(va) = va {
-                let label = format!("evaluate {} on {} ({})", ah.id, va.label, self.ope);
+                let label = format!("evaluate {} on {} ({})", ah.label, va.label, self.ope);
                 let ev = shared
                     .evaluate
                     .task(&(train.dep(), va.data), label)
-                    .with_ah(&ah.id);
+                    .with_ah(&ah.label);
                 entry.eval = Some(va.label.clone());
                 if let Some(b) = &shared.bca
                     && matches!(role, Role::Rrs { .. })
                 {
-                    let label = format!("bca {} on {}", ah.id, va.label);
-                    bound = Some(b.task(&ev.dep(), label).with_ah(&ah.id));
+                    let label = format!("bca {} on {}", ah.label, va.label);
+                    bound = Some(b.task(&ev.dep(), label).with_ah(&ah.label));
                 }
                 evaluate = Some(ev);
             }
@@ -681,8 +693,9 @@ mod tests {
         let bc_e2 = on("bc{epochs=2}");
         assert_eq!(bc_e2.len(), 1);
         assert_eq!(on("bc_pois{epochs=2*"), bc_e2, "both ess_penalty values");
+        // Labelled as written: safety 0.01 is the default, and shares BC's fit.
         assert_eq!(
-            on("bc_mini_pois{epochs=2}"),
+            on("bc_mini_pois{epochs=2,safety=0.01}"),
             bc_e2,
             "safety 0.01 is the default"
         );
@@ -691,9 +704,9 @@ mod tests {
         assert_eq!(on("bc{epochs=1}"), on("bc_pois{epochs=1*"));
         let g = on("bcq*");
         assert_eq!(g.len(), 1, "both thresholds");
-        assert_eq!(on("mbsqi{beta=1.0*"), on("mbsqi{beta=4.0*"));
-        assert_eq!(on("mbsqi{beta=1.0*").len(), 2, "two widths");
-        assert_eq!(on("mbsqi{beta=1.0}"), g, "bcq and mbsqi at [64,64]");
+        assert_eq!(on("mbsqi{beta=1,*"), on("mbsqi{beta=4,*"));
+        assert_eq!(on("mbsqi{beta=1,*").len(), 2, "two widths");
+        assert_eq!(on("mbsqi{beta=1,hidden=64}"), g, "bcq and mbsqi at [64,64]");
         // Other subsets and the retrain seeds have fits of their own; pois and pmdp none.
         let all: Vec<_> = e
             .dag

@@ -23,7 +23,7 @@ use crate::stage::gym::split::GymSplitStage;
 use crate::stage::gym::subset::GymSubsetStage;
 use crate::stage::gym::train::gym_train_task;
 use crate::stage::gym::truth::{GymTruthParams, GymTruthStage};
-use crate::stage::report::{ReplicateInputs, ReportInputs, ReportParams, ReportStage};
+use crate::stage::report::{ReplicateInputs, ReportInputs, ReportStage};
 use crate::stage::scores::{Entry, EntryInputs, Role, ScoresParams, ScoresStage};
 use crate::stage::select::{SelectParams, SelectStage};
 use crate::stage::split::SplitParams;
@@ -70,14 +70,7 @@ impl Pipeline {
             let rep = self.gym_replicate(&mut dag, g, r, file, truth.as_ref())?;
             inputs.replicates.push(rep);
         }
-        let p = ReportParams {
-            selectors: self.selectors.clone(),
-            truth: self.truth,
-            estimator: self.ope,
-            replicates: self.replicates,
-            pool: self.pool,
-            draws: self.draws,
-        };
+        let p = self.report_params();
         let report = dag.add_task(ReportStage::task(&p, &inputs, "report")?)?;
         crate::stage::registry().check_dag(&dag)?;
         Ok(Expanded {
@@ -294,18 +287,18 @@ impl Pipeline {
                 };
                 let mut inputs = EntryInputs::default();
                 if let Some(va) = va {
-                    let label = format!("{} on {} (fqe)", ah.id, va.label);
+                    let label = format!("{} on {} (fqe)", ah.label, va.label);
                     let ev = dag.add_task(fqe.task(&(train, va.data), label).with_ah(&ah.id))?;
                     entry.eval = Some(va.label.clone());
                     if let Some(b) = &bca
                         && matches!(role, Role::Rrs { .. })
                     {
-                        let label = format!("bca {} on {}", ah.id, va.label);
+                        let label = format!("bca {} on {}", ah.label, va.label);
                         inputs.bca = Some(dag.add_task(b.task(&ev, label).with_ah(&ah.id))?);
                     }
                     inputs.score = Some(ev);
                 } else if let Some(t) = &truth {
-                    let label = format!("{} on {}", ah.id, entry.train);
+                    let label = format!("{} on {}", ah.label, entry.train);
                     inputs.truth = Some(dag.add_task(t.task(&train, label).with_ah(&ah.id))?);
                 }
                 trainings.push((entry, inputs));

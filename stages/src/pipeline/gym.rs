@@ -286,7 +286,7 @@ fn import_now(path: &Path, format: GymFormat, env: &str) -> Result<Episodes, Str
 
 /// The estimator, truth and selectors' demands of a gymnasium pipeline.
 pub(crate) fn check_gym(
-    f: &PipelineFile,
+    _f: &PipelineFile,
     map: &SourceMap,
     _g: &GymSource,
     truth: Truth,

@@ -48,7 +48,7 @@ impl TaskKind for GymRetrainStage {
         let mut true_values = Vec::new();
         for seed in 0..p.seeds.max(1) {
             let pair = choice.choice.with_seed(seed);
-            let train = gym_train_task(&pair, &p.library, p.threads, all, "all")?;
+            let train = gym_train_task(&pair, &pair.algo.id(), &p.library, p.threads, all, "all")?;
             ctx.ensure(&train)?;
             if let Some(t) = &p.truth {
                 let label = format!("{} on all{}", pair.algo.id(), train_suffix(seed));

@@ -80,14 +80,15 @@ fn worker_algo(cfg: &AlgoConfig) -> Result<(&'static str, serde_json::Value), St
             )));
         }
     };
-    Ok((
-        name,
-        serde_json::json!({
-            "actor_hidden": p.hidden,
-            "actor_learning_rate": p.lr,
-            "batch_size": p.batch,
-        }),
-    ))
+    let mut params = serde_json::json!({
+        "actor_hidden": p.hidden,
+        "actor_learning_rate": p.lr,
+        "batch_size": p.batch,
+    });
+    if let Some(n) = p.action_samples {
+        params["n_action_samples"] = serde_json::json!(n);
+    }
+    Ok((name, params))
 }
 
 fn steps(cfg: &AlgoConfig) -> usize {
@@ -97,9 +98,10 @@ fn steps(cfg: &AlgoConfig) -> usize {
     }
 }
 
-/// The training of `pair` on `data`.
+/// The training of `pair` (shown as `shown`) on `data` (the subset `label`).
 pub(crate) fn gym_train_task(
     pair: &TrainParams,
+    shown: &str,
     library: &str,
     threads: usize,
     data: Dep<Episodes>,
