@@ -44,11 +44,8 @@ def log(msg: str) -> None:
 def set_threads(n: int) -> None:
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[var] = str(n)
-    # Same kernels and summation order on every x86 CPU (see bench/continuous-costs.md):
-    # MKL's conditional numerical reproducibility and torch's non-vectorised CPU kernels.
-    # A caller's own setting wins.
-    os.environ.setdefault("MKL_CBWR", "COMPATIBLE")
-    os.environ.setdefault("ATEN_CPU_CAPABILITY", "default")
+    # MKL_CBWR=COMPATIBLE and ATEN_CPU_CAPABILITY=default (the same kernels on every x86 CPU)
+    # are left to the caller's environment: they cost 2-3x (bench/continuous-costs.md).
 
 
 def init_torch(seed: int, threads: int):
@@ -437,7 +434,8 @@ class D3Policy:
         return self.algo
 
 
-def load_policy(path, req=None, field="policy"):
+def load_policy(path, req=None, field="policy", seed=0, threads=1):
+    """A JSON MLP (numpy only) or a d3rlpy learnable (imports torch, seeded and threaded)."""
     try:
         with open(path, "rb") as f:
             data = f.read()
@@ -451,8 +449,7 @@ def load_policy(path, req=None, field="policy"):
         return MlpPolicy(path, spec)
     import pickle
 
-    import d3rlpy
-
+    _, d3rlpy = init_torch(seed, threads)
     try:
         algo = d3rlpy.load_learnable(path, device="cpu:0")
     except (pickle.UnpicklingError, EOFError, KeyError, ValueError, TypeError) as e:
@@ -549,8 +546,7 @@ def verb_generate(req: Request) -> int:
         if noise:
             raise req.bad("noise", "applies to a policy file, not to random actions")
     elif isinstance(pol, dict) and set(pol) == {"file"} and isinstance(pol["file"], str) and os.path.isabs(pol["file"]):
-        init_torch(seed, 1)
-        policy = load_policy(pol["file"], req, "policy.file")
+        policy = load_policy(pol["file"], req, "policy.file", seed, 1)
     else:
         raise req.bad("policy", f'must be "random" or {{"file": ABSOLUTE_PATH}}, got {json.dumps(pol)}')
     env = make_env(env_id, max_steps, req.path)
@@ -576,8 +572,7 @@ def verb_rollout(req: Request) -> int:
     out = req.get("out", "path")
     req.finish()
     set_threads(threads)
-    init_torch(seed, threads)
-    policy = load_policy(pol, req)
+    policy = load_policy(pol, req, "policy", seed, threads)
     env = make_env(env_id, max_steps, req.path)
     check_policy_fits(policy, pol, env.observation_space.shape[0], env.action_space.shape[0], env_id)
     _, lens, _, returns = run_episodes(env, policy, episodes, seed, False)
@@ -1083,7 +1078,7 @@ def verb_fqe(req: Request) -> int:
 
     cfg = build_config("fqe", params, req, {"gamma": gamma})
     eps = read_episodes(dataset)
-    policy = load_policy(pol, req)
+    policy = load_policy(pol, req, "policy", seed, threads)
     check_policy_fits(policy, pol, eps.obs.shape[1], eps.act.shape[1], f"the dataset {dataset}")
     scaler = action_scaler_for(eps.env, dataset)
     if scaler:

@@ -8,6 +8,8 @@ code, the files and, for bad input, the FLOW-ERROR line.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import shutil
@@ -37,15 +39,25 @@ def path(name):
     return os.path.join(TMP, name)
 
 
-def run(verb, request=None, name=None):
-    """Runs the worker; returns (exit code, stderr, parsed FLOW-ERROR or None)."""
+def run(verb, request=None, name=None, inproc=False):
+    """Runs the worker as flow does, a subprocess (or, for the quick bad-input cases, its
+    main() in this process); returns (exit code, stderr, parsed FLOW-ERROR or None, stdout)."""
     args = [sys.executable, WORKER, verb]
     if request is not None:
         req = path(name or f"{verb}-request.json")
         with open(req, "w") as f:
             json.dump(request, f)
         args.append(req)
-    p = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    if inproc:
+        sys.path.insert(0, os.path.dirname(WORKER))
+        import flow_worker
+
+        buf = io.StringIO()
+        with contextlib.redirect_stderr(buf):
+            rc = flow_worker.main(args[1:])
+        p = subprocess.CompletedProcess(args, rc, "", buf.getvalue())
+    else:
+        p = subprocess.run(args, capture_output=True, text=True, timeout=300)
     err = None
     lines = p.stderr.strip().splitlines()
     if lines and lines[-1].startswith("FLOW-ERROR "):
@@ -138,10 +150,10 @@ class Generate(unittest.TestCase):
 
     def test_unknown_env_and_field(self):
         req = {"env": "NoSuchEnv-v0", "policy": "random", "episodes": 1, "max_steps": 5, "seed": 1, "out": path("x.eps")}
-        rc, _, err, _ = run("generate", req)
+        rc, _, err, _ = run("generate", req, inproc=True)
         self.assertEqual(rc, 2)
         self.assertEqual(err["field"], "env")
-        rc, _, err, _ = run("generate", dict(req, env="Hopper-v5", colour="red"))
+        rc, _, err, _ = run("generate", dict(req, env="Hopper-v5", colour="red"), inproc=True)
         self.assertEqual((rc, err["field"]), (2, "colour"))
         self.assertFalse(os.path.exists(path("x.eps")))
 
@@ -168,11 +180,11 @@ class Import(unittest.TestCase):
                     f[k] = v
         return p
 
-    def imp(self, file, fmt, env="Hopper-v5", **extra):
+    def imp(self, file, fmt, env="Hopper-v5", inproc=False, **extra):
         out = path(os.path.basename(file) + ".eps")
         req = {"file": file, "format": fmt, "env": env, "out": out}
         req.update(extra)
-        rc, stderr, err, _ = run("import", req, os.path.basename(file) + ".req.json")
+        rc, stderr, err, _ = run("import", req, os.path.basename(file) + ".req.json", inproc)
         return rc, err, out, stderr
 
     def test_d4rl_episodes(self):
@@ -202,13 +214,13 @@ class Import(unittest.TestCase):
         ]
         for p, field, text in cases:
             with self.subTest(file=os.path.basename(p)):
-                rc, err, out, _ = self.imp(p, "d4rl")
+                rc, err, out, _ = self.imp(p, "d4rl", inproc=True)
                 self.assertEqual(rc, 2)
                 self.assertEqual(err["file"], p)
                 self.assertEqual(err["field"], field)
                 self.assertIn(text, err["message"])
                 self.assertFalse(os.path.exists(out))
-        rc, err, _, _ = self.imp(path("nowhere.hdf5"), "d4rl")
+        rc, err, _, _ = self.imp(path("nowhere.hdf5"), "d4rl", inproc=True)
         self.assertEqual((rc, err["message"]), (2, "no such file"))
 
     def minari(self, name, bad=None):
@@ -262,7 +274,7 @@ class Import(unittest.TestCase):
         for bad, field, text in cases:
             with self.subTest(bad=bad):
                 d, p = self.minari(f"minari-{bad}", bad)
-                rc, err, _, _ = self.imp(p, "minari")
+                rc, err, _, _ = self.imp(p, "minari", inproc=True)
                 self.assertEqual(rc, 2)
                 self.assertEqual((err["file"], err["field"]), (p, field))
                 self.assertIn(text, err["message"])
@@ -313,7 +325,7 @@ class Import(unittest.TestCase):
         for bad, field, text in cases:
             with self.subTest(bad=bad):
                 p = self.robomimic(f"robo-{bad}.hdf5", bad)
-                rc, err, _, _ = self.imp(p, "robomimic", env=None)
+                rc, err, _, _ = self.imp(p, "robomimic", env=None, inproc=True)
                 self.assertEqual(rc, 2)
                 self.assertEqual((err["file"], err["field"]), (p, field))
                 self.assertIn(text, err["message"])
@@ -327,7 +339,7 @@ TRAIN_PARAMS = {
 
 
 class TrainFqeRollout(unittest.TestCase):
-    def train(self, algo, out, seed=1, **params):
+    def train(self, algo, out, seed=1, inproc=False, **params):
         req = {
             "algo": algo,
             "params": dict(TRAIN_PARAMS[algo], **params),
@@ -337,7 +349,7 @@ class TrainFqeRollout(unittest.TestCase):
             "threads": 1,
             "out": out,
         }
-        return run("train", req, f"train-{os.path.basename(out)}.json")
+        return run("train", req, f"train-{os.path.basename(out)}.json", inproc)
 
     def test_train_each_algo_deterministic_then_fqe_and_rollout(self):
         for algo in ("bcq", "cql", "awac"):
@@ -378,13 +390,13 @@ class TrainFqeRollout(unittest.TestCase):
 
     def test_bad_param_is_exit_2(self):
         out = path("bad.d3")
-        rc, _, err, _ = self.train("bcq", out, colour=3)
+        rc, _, err, _ = self.train("bcq", out, inproc=True, colour=3)
         self.assertEqual(rc, 2)
         self.assertEqual(err["field"], "params.colour")
         self.assertIn("unknown bcq parameter", err["message"])
-        rc, _, err, _ = self.train("cql", out, actor_learning_rate="fast")
+        rc, _, err, _ = self.train("cql", out, inproc=True, actor_learning_rate="fast")
         self.assertEqual((rc, err["field"]), (2, "params.actor_learning_rate"))
-        rc, _, err, _ = self.train("awac", out, actor_hidden=[])
+        rc, _, err, _ = self.train("awac", out, inproc=True, actor_hidden=[])
         self.assertEqual((rc, err["field"]), (2, "params.actor_hidden"))
         self.assertFalse(os.path.exists(out))
 
@@ -394,11 +406,11 @@ class TrainFqeRollout(unittest.TestCase):
         with open(bad, "wb") as f:
             f.write(data[:-4])
         req = {"algo": "bcq", "params": {}, "steps": 1, "dataset": bad, "seed": 1, "threads": 1, "out": path("x.d3")}
-        rc, _, err, _ = run("train", req, "bad-eps.json")
+        rc, _, err, _ = run("train", req, "bad-eps.json", inproc=True)
         self.assertEqual((rc, err["file"], err["field"]), (2, bad, "data"))
         pol = mlp_file("wide.json", obs_dim=5)
         ro = {"policy": pol, "env": "Hopper-v5", "episodes": 1, "max_steps": 5, "seed": 0, "out": path("y.json")}
-        rc, _, err, _ = run("rollout", ro, "bad-ro.json")
+        rc, _, err, _ = run("rollout", ro, "bad-ro.json", inproc=True)
         self.assertEqual((rc, err["file"]), (2, pol))
         self.assertIn("5 observations", err["message"])
 
