@@ -41,6 +41,7 @@ def main() -> int:
     p.add_argument("--episodes", type=int, default=500, help="random Hopper episodes to generate")
     p.add_argument("--rollout-steps", type=int, default=5000)
     p.add_argument("--only", help="comma-separated parts: generate,train,fqe,rollout")
+    p.add_argument("--algos", default="bcq,cql,awac")
     p.add_argument("--digest", action="store_true")
     args = p.parse_args()
     if args.kernels == "portable":
@@ -107,6 +108,8 @@ def main() -> int:
     if "train" in parts or "fqe" in parts or "rollout" in parts:
         out["train"] = {}
         for algo, sizes in PAPER.items():
+            if algo not in args.algos.split(",") and algo != "bcq":
+                continue
             for hidden in sizes if "train" in parts else sizes[1:] if algo == "bcq" else []:
                 d3rlpy.seed(0)
                 params = {"actor_hidden": hidden, "actor_learning_rate": 1e-3}

@@ -4,8 +4,11 @@
 The `medium` dataset of the continuous pipelines needs a behaviour policy at about one third
 of an expert's return (an expert SAC reaches about 3,300 on Hopper, so the target is about
 1,100). This script trains SAC online from a fixed seed, evaluates the exported actor every
-`--eval-every` steps over 10 seeded episodes, and stops at the first evaluation whose mean
-return reaches `--target` (or at `--max-steps`). The actor is written as the continuous
+`--eval-every` steps over 10 seeded episodes (seeds 10000..10009), and stops at the first
+evaluation whose mean return reaches `--target`, or past `--max-seconds` of wall time, or at
+`--max-steps`. The latest evaluated actor is written at every evaluation; at the end it is
+evaluated again over `--final-episodes` episodes (seeds 0..) and the summary appended to the
+curve. The actor is written as the continuous
 protocol's JSON MLP (docs/continuous-protocol.md, "Policy files"); the evaluation runs that
 very file through the same numpy forward pass the worker uses, so what is measured is what
 is shipped. The learning curve is written beside it as TSV.
@@ -37,6 +40,7 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--target", type=float, default=1100.0, help="stop at this eval mean return")
     p.add_argument("--actor", default="64,64", help="actor hidden units")
     p.add_argument("--critic", default="256,256", help="critic hidden units")
+    p.add_argument("--max-seconds", type=float, default=3300.0, help="stop at the first eval past this wall time")
     p.add_argument("--final-episodes", type=int, default=20)
     p.add_argument("--threads", type=int, default=1)
     return p.parse_args()
@@ -211,7 +215,8 @@ def main() -> int:
             if best is None or mean > best[0]:
                 best = (mean, step)
             spec_text = text
-            if mean >= args.target:
+            write_text(args.out, spec_text + "\n")  # the latest evaluated actor, kept if stopped
+            if mean >= args.target or time.time() - t0 >= args.max_seconds:
                 break
     wall = time.time() - t0
     rets, lens = evaluate(args.env, load_mlp(spec_text), args.final_episodes, 0)
@@ -226,12 +231,16 @@ def main() -> int:
     with open(curve_path + ".tmp", "w") as f:
         f.write("\n".join(curve) + "\n")
     os.replace(curve_path + ".tmp", curve_path)
-    with open(args.out + ".tmp", "w") as f:
-        f.write(spec_text + "\n")
+    write_text(args.out, spec_text + "\n")
+    return 0
+
+
+def write_text(path: str, text: str) -> None:
+    with open(path + ".tmp", "w") as f:
+        f.write(text)
         f.flush()
         os.fsync(f.fileno())
-    os.replace(args.out + ".tmp", args.out)
-    return 0
+    os.replace(path + ".tmp", path)
 
 
 if __name__ == "__main__":
