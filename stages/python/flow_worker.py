@@ -57,10 +57,21 @@ def init_torch(seed: int, threads: int):
     except RuntimeError:  # already set once in this process
         pass
     torch.use_deterministic_algorithms(True)
-    import d3rlpy
-
+    d3rlpy = import_d3rlpy()
     d3rlpy.seed(seed)
     return torch, d3rlpy
+
+
+def import_d3rlpy():
+    """d3rlpy imports the old gym, which prints a four-line deprecation notice to stderr on
+    import; it would fill the stderr tail flow shows for a failed task. Only that import's
+    prints are dropped; an exception still propagates."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stderr(io.StringIO()):
+        import d3rlpy
+    return d3rlpy
 
 
 # ----------------------------------------------------------------------------------------
@@ -478,7 +489,7 @@ def verb_probe() -> int:
     out = {"python": platform.python_version()}
     for mod in ("numpy", "gymnasium", "mujoco", "h5py", "torch", "d3rlpy"):
         try:
-            m = importlib.import_module(mod)
+            m = import_d3rlpy() if mod == "d3rlpy" else importlib.import_module(mod)
             out[mod] = str(getattr(m, "__version__", None))
         except Exception:  # a missing or broken package is reported as null
             out[mod] = None
