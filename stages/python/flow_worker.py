@@ -407,8 +407,9 @@ class MlpPolicy:
     def act(self, obs):
         return self.act_batch(obs[None])[0]
 
-    def fqe_target(self):
-        """An object FQE can call for the policy's actions on a torch batch."""
+    def fqe_target(self, bounds=None):
+        """An object FQE can call for the policy's actions on a torch batch; with `bounds`
+        (FQE's MinMaxActionScaler), the actions are mapped into its [-1, 1] as d3rlpy's are."""
         import numpy as np
         import torch
 
@@ -417,6 +418,8 @@ class MlpPolicy:
         class Impl:
             def predict_best_action(self, x):
                 a = mlp.act_batch(x.detach().cpu().numpy())
+                if bounds is not None:
+                    a = (a - bounds[0]) / (bounds[1] - bounds[0]) * 2.0 - 1.0
                 return torch.from_numpy(a.astype(np.float32)).to(x.device)
 
         class Algo:
@@ -441,8 +444,8 @@ class D3Policy:
     def act(self, obs):
         return self.act_batch(obs[None])[0]
 
-    def fqe_target(self):
-        return self.algo
+    def fqe_target(self, bounds=None):
+        return self.algo  # acts in its own scaled space, as FQE's batches are
 
 
 def load_policy(path, req=None, field="policy", seed=0, threads=1):
@@ -942,7 +945,7 @@ HIDDEN = {
     "awac": {"actor_hidden": "actor_encoder_factory", "critic_hidden": "critic_encoder_factory"},
     "fqe": {"hidden": "encoder_factory"},
 }
-NOT_PARAMS = {"gamma", "observation_scaler", "action_scaler", "reward_scaler", "compile_graph"}
+NOT_PARAMS = {"observation_scaler", "action_scaler", "reward_scaler", "compile_graph"}  # FQE: and gamma
 
 
 def config_class(algo):
@@ -967,7 +970,8 @@ def build_config(algo, params, req, extra):
     scalars = {}
     for f in dataclasses.fields(cls):
         v = getattr(defaults, f.name)
-        if f.name not in NOT_PARAMS and isinstance(v, (bool, int, float)):
+        skip = f.name in NOT_PARAMS or (algo == "fqe" and f.name == "gamma")
+        if not skip and isinstance(v, (bool, int, float)):
             scalars[f.name] = type(v)
     kwargs = dict(extra)
     for name in sorted(params):
@@ -1096,7 +1100,11 @@ def verb_fqe(req: Request) -> int:
         import dataclasses
 
         cfg = dataclasses.replace(cfg, **scaler)
-    fqe = d3rlpy.ope.FQE(algo=policy.fqe_target(), config=cfg, device=device_arg(device, req))
+    bounds = None
+    if scaler:
+        sc = scaler["action_scaler"]
+        bounds = (np.asarray(sc.minimum, dtype=np.float64), np.asarray(sc.maximum, dtype=np.float64))
+    fqe = d3rlpy.ope.FQE(algo=policy.fqe_target(bounds), config=cfg, device=device_arg(device, req))
     fqe.create_impl((eps.obs.shape[1],), eps.act.shape[1])
     batches = Batches(eps, seed)
     for _ in range(steps):
