@@ -49,6 +49,7 @@ def run(verb, request=None, name=None, inproc=False):
             json.dump(request, f)
         args.append(req)
     if inproc:
+        sys.dont_write_bytecode = True  # no __pycache__ in the checkout
         sys.path.insert(0, os.path.dirname(WORKER))
         import flow_worker
 
