@@ -44,11 +44,8 @@ def log(msg: str) -> None:
 def set_threads(n: int) -> None:
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[var] = str(n)
-    # Same kernels and summation order on every x86 CPU (see bench/continuous-costs.md):
-    # MKL's conditional numerical reproducibility and torch's non-vectorised CPU kernels.
-    # A caller's own setting wins.
-    os.environ.setdefault("MKL_CBWR", "COMPATIBLE")
-    os.environ.setdefault("ATEN_CPU_CAPABILITY", "default")
+    # MKL_CBWR=COMPATIBLE and ATEN_CPU_CAPABILITY=default (the same kernels on every x86 CPU)
+    # are left to the caller's environment: they cost 2-3x (bench/continuous-costs.md).
 
 
 def init_torch(seed: int, threads: int):
@@ -60,10 +57,21 @@ def init_torch(seed: int, threads: int):
     except RuntimeError:  # already set once in this process
         pass
     torch.use_deterministic_algorithms(True)
-    import d3rlpy
-
+    d3rlpy = import_d3rlpy()
     d3rlpy.seed(seed)
     return torch, d3rlpy
+
+
+def import_d3rlpy():
+    """d3rlpy imports the old gym, which prints a four-line deprecation notice to stderr on
+    import; it would fill the stderr tail flow shows for a failed task. Only that import's
+    prints are dropped; an exception still propagates."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stderr(io.StringIO()):
+        import d3rlpy
+    return d3rlpy
 
 
 # ----------------------------------------------------------------------------------------
@@ -399,8 +407,9 @@ class MlpPolicy:
     def act(self, obs):
         return self.act_batch(obs[None])[0]
 
-    def fqe_target(self):
-        """An object FQE can call for the policy's actions on a torch batch."""
+    def fqe_target(self, bounds=None):
+        """An object FQE can call for the policy's actions on a torch batch; with `bounds`
+        (FQE's MinMaxActionScaler), the actions are mapped into its [-1, 1] as d3rlpy's are."""
         import numpy as np
         import torch
 
@@ -409,6 +418,8 @@ class MlpPolicy:
         class Impl:
             def predict_best_action(self, x):
                 a = mlp.act_batch(x.detach().cpu().numpy())
+                if bounds is not None:
+                    a = (a - bounds[0]) / (bounds[1] - bounds[0]) * 2.0 - 1.0
                 return torch.from_numpy(a.astype(np.float32)).to(x.device)
 
         class Algo:
@@ -433,11 +444,12 @@ class D3Policy:
     def act(self, obs):
         return self.act_batch(obs[None])[0]
 
-    def fqe_target(self):
-        return self.algo
+    def fqe_target(self, bounds=None):
+        return self.algo  # acts in its own scaled space, as FQE's batches are
 
 
-def load_policy(path, req=None, field="policy"):
+def load_policy(path, req=None, field="policy", seed=0, threads=1):
+    """A JSON MLP (numpy only) or a d3rlpy learnable (imports torch, seeded and threaded)."""
     try:
         with open(path, "rb") as f:
             data = f.read()
@@ -451,8 +463,7 @@ def load_policy(path, req=None, field="policy"):
         return MlpPolicy(path, spec)
     import pickle
 
-    import d3rlpy
-
+    _, d3rlpy = init_torch(seed, threads)
     try:
         algo = d3rlpy.load_learnable(path, device="cpu:0")
     except (pickle.UnpicklingError, EOFError, KeyError, ValueError, TypeError) as e:
@@ -481,7 +492,7 @@ def verb_probe() -> int:
     out = {"python": platform.python_version()}
     for mod in ("numpy", "gymnasium", "mujoco", "h5py", "torch", "d3rlpy"):
         try:
-            m = importlib.import_module(mod)
+            m = import_d3rlpy() if mod == "d3rlpy" else importlib.import_module(mod)
             out[mod] = str(getattr(m, "__version__", None))
         except Exception:  # a missing or broken package is reported as null
             out[mod] = None
@@ -549,8 +560,7 @@ def verb_generate(req: Request) -> int:
         if noise:
             raise req.bad("noise", "applies to a policy file, not to random actions")
     elif isinstance(pol, dict) and set(pol) == {"file"} and isinstance(pol["file"], str) and os.path.isabs(pol["file"]):
-        init_torch(seed, 1)
-        policy = load_policy(pol["file"], req, "policy.file")
+        policy = load_policy(pol["file"], req, "policy.file", seed, 1)
     else:
         raise req.bad("policy", f'must be "random" or {{"file": ABSOLUTE_PATH}}, got {json.dumps(pol)}')
     env = make_env(env_id, max_steps, req.path)
@@ -576,8 +586,7 @@ def verb_rollout(req: Request) -> int:
     out = req.get("out", "path")
     req.finish()
     set_threads(threads)
-    init_torch(seed, threads)
-    policy = load_policy(pol, req)
+    policy = load_policy(pol, req, "policy", seed, threads)
     env = make_env(env_id, max_steps, req.path)
     check_policy_fits(policy, pol, env.observation_space.shape[0], env.action_space.shape[0], env_id)
     _, lens, _, returns = run_episodes(env, policy, episodes, seed, False)
@@ -936,7 +945,7 @@ HIDDEN = {
     "awac": {"actor_hidden": "actor_encoder_factory", "critic_hidden": "critic_encoder_factory"},
     "fqe": {"hidden": "encoder_factory"},
 }
-NOT_PARAMS = {"gamma", "observation_scaler", "action_scaler", "reward_scaler", "compile_graph"}
+NOT_PARAMS = {"observation_scaler", "action_scaler", "reward_scaler", "compile_graph"}  # FQE: and gamma
 
 
 def config_class(algo):
@@ -961,7 +970,8 @@ def build_config(algo, params, req, extra):
     scalars = {}
     for f in dataclasses.fields(cls):
         v = getattr(defaults, f.name)
-        if f.name not in NOT_PARAMS and isinstance(v, (bool, int, float)):
+        skip = f.name in NOT_PARAMS or (algo == "fqe" and f.name == "gamma")
+        if not skip and isinstance(v, (bool, int, float)):
             scalars[f.name] = type(v)
     kwargs = dict(extra)
     for name in sorted(params):
@@ -1083,14 +1093,18 @@ def verb_fqe(req: Request) -> int:
 
     cfg = build_config("fqe", params, req, {"gamma": gamma})
     eps = read_episodes(dataset)
-    policy = load_policy(pol, req)
+    policy = load_policy(pol, req, "policy", seed, threads)
     check_policy_fits(policy, pol, eps.obs.shape[1], eps.act.shape[1], f"the dataset {dataset}")
     scaler = action_scaler_for(eps.env, dataset)
     if scaler:
         import dataclasses
 
         cfg = dataclasses.replace(cfg, **scaler)
-    fqe = d3rlpy.ope.FQE(algo=policy.fqe_target(), config=cfg, device=device_arg(device, req))
+    bounds = None
+    if scaler:
+        sc = scaler["action_scaler"]
+        bounds = (np.asarray(sc.minimum, dtype=np.float64), np.asarray(sc.maximum, dtype=np.float64))
+    fqe = d3rlpy.ope.FQE(algo=policy.fqe_target(bounds), config=cfg, device=device_arg(device, req))
     fqe.create_impl((eps.obs.shape[1],), eps.act.shape[1])
     batches = Batches(eps, seed)
     for _ in range(steps):
