@@ -198,7 +198,10 @@ fn tabular_and_continuous_algorithms_stay_on_their_own_data() {
     let tabular = TINY
         .replace("d3rlpy-bcq", "bcq")
         .replace("    params: {steps: 20, batch: 32}\n", "")
-        .replace("grid: {hidden: [[16, 16], [8]]}", "grid: {hidden: [[16, 16]]}");
+        .replace(
+            "grid: {hidden: [[16, 16], [8]]}",
+            "grid: {hidden: [[16, 16]]}",
+        );
     sb.write("p.yaml", &tabular);
     let o = sb.run(&["plan", "p.yaml"]);
     let (_, err) = text(&o);
@@ -257,4 +260,17 @@ fn a_d4rl_file_is_imported_and_a_malformed_one_refused_naming_its_field() {
         err.contains("bad.yaml:") && err.contains("rewards"),
         "{err}"
     );
+}
+
+#[test]
+fn the_python_workers_own_tests_pass() {
+    let Some(py) = python() else { return };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let o = std::process::Command::new(&py)
+        .args(["-m", "unittest", "stages/python/test_flow_worker.py"])
+        .current_dir(root)
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
 }

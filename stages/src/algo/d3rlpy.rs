@@ -39,6 +39,11 @@ pub struct D3rlpyParams {
     pub steps: usize,
     /// Minibatch size in transitions.
     pub batch: usize,
+    /// Actions sampled per state (d3rlpy's `n_action_samples`: BCQ's candidates, CQL's
+    /// log-sum-exp samples, AWAC's advantage samples); left out, d3rlpy's default. BCQ's
+    /// cost grows with it (100 by default, 10 makes a step about 4-7 times cheaper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action_samples: Option<usize>,
 }
 
 impl D3rlpyParams {
@@ -64,7 +69,13 @@ impl Hyperparams for D3rlpyParams {
             (1..=MAX_STEPS).contains(&self.steps),
             &format!("must be in 1..={MAX_STEPS}"),
         )?;
-        hp::batch(self.batch, false)
+        hp::batch(self.batch, false)?;
+        hp::pos(
+            "action_samples",
+            self.action_samples
+                .is_none_or(|n| (1..=10_000).contains(&n)),
+            "must be in 1..=10000",
+        )
     }
 }
 

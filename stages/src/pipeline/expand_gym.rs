@@ -270,7 +270,7 @@ impl Pipeline {
                     _ => base.clone(),
                 };
                 let train = dag.add_task(gym_train_task(
-                    &pair, &g.library, g.threads, tr.data, &tr.label,
+                    &pair, &ah.label, &g.library, g.threads, tr.data, &tr.label,
                 )?)?;
                 let mut entry = Entry {
                     ah: ah.id.clone(),

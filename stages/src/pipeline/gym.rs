@@ -94,15 +94,12 @@ pub(crate) fn check_algorithm_domain(
     }
 }
 
-/// The `dataset:` section of a gymnasium pipeline, and its episodes when they are known
-/// now (a file is converted here, so a malformed file stops the run before anything is
-/// computed). The worker is probed first: without it nothing can run.
-pub(crate) fn gym_source(
-    path: &Path,
+/// What a gymnasium pipeline sets beside its data: FQE as the estimator and its settings,
+/// no tabular-only dataset field, the steps per episode.
+fn gym_settings(
     f: &PipelineFile,
     map: &SourceMap,
-    env: &str,
-) -> Result<(GymSource, usize), SpecError> {
+) -> Result<(usize, crate::stage::FqeSettings), SpecError> {
     let err = |field: &str, msg: String| map.error(field, msg);
     let d = &f.dataset;
     if f.ope != Estimator::Fqe {
@@ -143,6 +140,21 @@ pub(crate) fn gym_source(
         crate::Error::Param { field, msg } => err(&field, msg),
         other => err("fqe", other.to_string()),
     })?;
+    Ok((max_steps, fqe))
+}
+
+/// The `dataset:` section of a gymnasium pipeline, and its episodes when they are known
+/// now (a file is converted here, so a malformed file stops the run before anything is
+/// computed). The worker is probed first: without it nothing can run.
+pub(crate) fn gym_source(
+    path: &Path,
+    f: &PipelineFile,
+    map: &SourceMap,
+    env: &str,
+) -> Result<(GymSource, usize), SpecError> {
+    let err = |field: &str, msg: String| map.error(field, msg);
+    let d = &f.dataset;
+    let (max_steps, fqe) = gym_settings(f, map)?;
     let dir = path.parent().unwrap_or(Path::new("."));
     let resolve = |p: &Path| -> PathBuf {
         if p.is_absolute() {

@@ -116,5 +116,5 @@ pub(crate) fn gym_train_task(
         0 => String::new(),
         s => format!(" (seed {s})"),
     };
-    GymTrainStage::task(&p, &data, format!("{} on {label}{seed}", pair.algo.id()))
+    GymTrainStage::task(&p, &data, format!("{shown} on {label}{seed}"))
 }
