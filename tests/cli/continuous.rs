@@ -274,3 +274,52 @@ fn the_python_workers_own_tests_pass() {
     let (out, err) = text(&o);
     assert!(o.status.success(), "{out}\n{err}");
 }
+
+#[test]
+fn a_minari_dataset_is_imported_and_a_malformed_one_refused_naming_its_episode() {
+    let Some(py) = python() else { return };
+    let sb = Sandbox::new();
+    // Minari's HDF5 backend: one group per episode, observations one row longer.
+    let write = |name: &str, edit: &str| {
+        let path = sb.path().join(name);
+        let script = format!(
+            "import h5py, numpy as np
+rng = np.random.default_rng(1)
+f = h5py.File({path:?}, 'w')
+for i in range(5):
+    L = 7 + i
+    g = f.create_group(f'episode_{{i}}')
+    g['observations'] = rng.normal(size=(L + 1, 11)).astype('float32')
+    g['actions'] = rng.uniform(-1, 1, size=(L, 3)).astype('float32')
+    g['rewards'] = rng.uniform(0, 1, size=L).astype('float32')
+    t = np.zeros(L, bool); t[-1] = i % 2 == 0
+    g['terminations'] = t; g['truncations'] = ~t & (np.arange(L) == L - 1)
+{edit}
+f.close()
+"
+        );
+        let o = std::process::Command::new(&py)
+            .args(["-c", &script])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    write("good.hdf5", "");
+    write("bad.hdf5", "del f['episode_3/actions']");
+    let pipeline = |file: &str| {
+        TINY.replace(
+            "dataset: {env: Hopper-v5, episodes: 8, max_steps: 30}",
+            &format!("dataset: {{env: Hopper-v5, file: {file}, format: minari}}"),
+        )
+    };
+    sb.write("good.yaml", &pipeline("good.hdf5"));
+    let o = run(&sb, &py, &["plan", "good.yaml"]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(out.contains("import good.hdf5 (minari)"), "{out}");
+    sb.write("bad.yaml", &pipeline("bad.hdf5"));
+    let o = run(&sb, &py, &["plan", "bad.yaml"]);
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("episode_3"), "{err}");
+}
