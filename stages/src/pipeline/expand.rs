@@ -23,7 +23,7 @@ use crate::stage::split::{SplitParams, SplitStage};
 use crate::stage::subset::{SubsetInputs, SubsetParams, SubsetStage};
 use crate::stage::train::TrainStage;
 use crate::stage::truth::TruthStage;
-use crate::stage::{TrainTemplate, truth_of, truth_template};
+use crate::stage::{SplitArtifact, TrainTemplate, truth_of, truth_template};
 
 /// Bytes that enter the cache from outside (a CSV file): `flow run` records them as the
 /// artifact of `spec` before executing, so no stage ever reads a path.
@@ -72,6 +72,75 @@ pub(super) struct Partitions<D = Dataset> {
     pub(super) folds: BTreeMap<usize, Vec<Sides<D>>>,
     /// Theorem 1's success of each RRS split (tabular data only).
     pub(super) coverage: Vec<Dep<Coverage>>,
+}
+
+/// The kinds that split a replicate's data, count each RRS split's coverage and take a
+/// split's sides: the tabular ones, or the gymnasium ones (`expand_gym`).
+pub(super) trait SplitKinds {
+    /// What a subset is.
+    type Data;
+    /// Adds the split task of `p`.
+    fn split(
+        &self,
+        dag: &mut Dag,
+        p: &SplitParams,
+        label: String,
+    ) -> flow_engine::Result<Dep<SplitArtifact>>;
+    /// Adds the coverage task of an RRS split.
+    fn coverage(
+        &self,
+        dag: &mut Dag,
+        split: Dep<SplitArtifact>,
+        label: String,
+    ) -> flow_engine::Result<Dep<Coverage>>;
+    /// Adds the task of one side of a split.
+    fn side(
+        &self,
+        dag: &mut Dag,
+        side: SubsetParams,
+        split: Dep<SplitArtifact>,
+        label: String,
+    ) -> flow_engine::Result<Dep<Self::Data>>;
+}
+
+/// The tabular kinds on one dataset.
+struct TabularKinds(Dep<Dataset>);
+
+impl SplitKinds for TabularKinds {
+    type Data = Dataset;
+    fn split(
+        &self,
+        dag: &mut Dag,
+        p: &SplitParams,
+        label: String,
+    ) -> flow_engine::Result<Dep<SplitArtifact>> {
+        dag.add_task(SplitStage::task(p, &self.0, label)?)
+    }
+    fn coverage(
+        &self,
+        dag: &mut Dag,
+        split: Dep<SplitArtifact>,
+        label: String,
+    ) -> flow_engine::Result<Dep<Coverage>> {
+        dag.add_task(CoverageStage::task(
+            &CoverageParams {},
+            &(self.0, split),
+            label,
+        )?)
+    }
+    fn side(
+        &self,
+        dag: &mut Dag,
+        side: SubsetParams,
+        split: Dep<SplitArtifact>,
+        label: String,
+    ) -> flow_engine::Result<Dep<Dataset>> {
+        let inputs = SubsetInputs {
+            data: self.0,
+            split: Some(split),
+        };
+        dag.add_task(SubsetStage::task(&side, &inputs, label)?)
+    }
 }
 
 /// One training every AH pair needs: the subset it trains on, the one it is scored on
@@ -271,7 +340,7 @@ impl Pipeline {
     }
 
     /// The RRS splits and M-fold partitions of a replicate's dataset, their sides as
-    /// subsets, and each RRS split's coverage.
+    /// subsets, and each RRS split's coverage, through the tabular kinds.
     fn partitions(
         &self,
         dag: &mut Dag,
@@ -279,21 +348,21 @@ impl Pipeline {
         prefix: &str,
         dataset: Dep<Dataset>,
     ) -> flow_engine::Result<Partitions> {
-        let side = |dag: &mut Dag,
-                    side: SubsetParams,
-                    split: Dep<crate::stage::SplitArtifact>,
-                    label: String|
-         -> flow_engine::Result<Subset> {
-            let inputs = SubsetInputs {
-                data: dataset,
-                split: Some(split),
-            };
-            let data = dag.add_task(SubsetStage::task(
-                &side,
-                &inputs,
-                format!("subset {label}"),
-            )?)?;
-            Ok(Subset { data, label })
+        self.partitions_with(dag, r, prefix, &TabularKinds(dataset))
+    }
+
+    /// The RRS splits and M-fold partitions of a replicate's data, built by `kinds`: one
+    /// layout and one set of labels for the tabular and the gymnasium kinds.
+    pub(super) fn partitions_with<K: SplitKinds>(
+        &self,
+        dag: &mut Dag,
+        r: u32,
+        prefix: &str,
+        kinds: &K,
+    ) -> flow_engine::Result<Partitions<K::Data>> {
+        let side = |dag: &mut Dag, side: SubsetParams, split, label: String| {
+            let data = kinds.side(dag, side, split, format!("subset {label}"))?;
+            Ok::<_, flow_engine::Error>(Subset { data, label })
         };
         let mut parts = Partitions {
             rrs: Vec::new(),
@@ -309,16 +378,12 @@ impl Pipeline {
                     replicate: r,
                 };
                 let name = format!("rrs-{}", k + 1);
-                let split = dag.add_task(SplitStage::task(
-                    &p,
-                    &dataset,
-                    format!("{prefix}split {name}"),
-                )?)?;
-                parts.coverage.push(dag.add_task(CoverageStage::task(
-                    &CoverageParams {},
-                    &(dataset, split),
+                let split = kinds.split(dag, &p, format!("{prefix}split {name}"))?;
+                parts.coverage.push(kinds.coverage(
+                    dag,
+                    split,
                     format!("{prefix}coverage of {name}"),
-                )?)?);
+                )?);
                 let tr = side(
                     dag,
                     SubsetParams::Train,
@@ -340,11 +405,7 @@ impl Pipeline {
                 seed: self.seed,
                 replicate: r,
             };
-            let split = dag.add_task(SplitStage::task(
-                &p,
-                &dataset,
-                format!("{prefix}split cv-{m}"),
-            )?)?;
+            let split = kinds.split(dag, &p, format!("{prefix}split cv-{m}"))?;
             let mut v = Vec::new();
             for j in 0..m {
                 let fold = format!("{prefix}cv{m}-{}", j + 1);

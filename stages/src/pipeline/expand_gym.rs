@@ -7,11 +7,12 @@
 
 use flow_engine::{Bytes, Dag, Dep, TaskKind};
 
-use super::expand::{Expanded, ExternalInput, Job, Partitions, Subset};
+use super::expand::{Expanded, ExternalInput, Job, SplitKinds, Subset};
 use super::gym::{GymData, GymSource};
 use super::validate::Pipeline;
 use crate::data::Episodes;
 use crate::sim::Truth;
+use crate::stage::SplitArtifact;
 use crate::stage::bca::BcaStage;
 use crate::stage::coverage::{Coverage, CoverageParams};
 use crate::stage::file::{FileParams, FileStage};
@@ -28,6 +29,42 @@ use crate::stage::scores::{Entry, EntryInputs, Role, ScoresParams, ScoresStage};
 use crate::stage::select::{SelectParams, SelectStage};
 use crate::stage::split::SplitParams;
 use crate::stage::subset::SubsetParams;
+
+/// The gymnasium kinds on one dataset's episodes.
+struct GymKinds(Dep<Episodes>);
+
+impl SplitKinds for GymKinds {
+    type Data = Episodes;
+    fn split(
+        &self,
+        dag: &mut Dag,
+        p: &SplitParams,
+        label: String,
+    ) -> flow_engine::Result<Dep<SplitArtifact>> {
+        dag.add_task(GymSplitStage::task(p, &self.0, label)?)
+    }
+    fn coverage(
+        &self,
+        dag: &mut Dag,
+        split: Dep<SplitArtifact>,
+        label: String,
+    ) -> flow_engine::Result<Dep<Coverage>> {
+        dag.add_task(GymCoverageStage::task(
+            &CoverageParams {},
+            &(self.0, split),
+            label,
+        )?)
+    }
+    fn side(
+        &self,
+        dag: &mut Dag,
+        side: SubsetParams,
+        split: Dep<SplitArtifact>,
+        label: String,
+    ) -> flow_engine::Result<Dep<Episodes>> {
+        dag.add_task(GymSubsetStage::task(&side, &(self.0, split), label)?)
+    }
+}
 
 impl Pipeline {
     /// The graph of a gymnasium pipeline. Pure: reads nothing, runs nothing.
@@ -127,7 +164,7 @@ impl Pipeline {
             data: dataset,
             label: format!("{prefix}all"),
         };
-        let parts = self.gym_partitions(dag, r, &prefix, dataset)?;
+        let parts = self.partitions_with(dag, r, &prefix, &GymKinds(dataset))?;
         let jobs = self.jobs(&parts, &all);
         let scores = self.gym_score_table(dag, g, &prefix, &jobs, parts.coverage.clone(), truth)?;
         let mut retrains = Vec::with_capacity(self.selectors.len());
@@ -148,98 +185,6 @@ impl Pipeline {
             retrains.push(dag.add_task(GymRetrainStage::task(&p, &(choice, dataset), label)?)?);
         }
         Ok(ReplicateInputs { scores, retrains })
-    }
-
-    /// The RRS splits (with swaps) and M-fold partitions of a replicate's episodes.
-    fn gym_partitions(
-        &self,
-        dag: &mut Dag,
-        r: u32,
-        prefix: &str,
-        dataset: Dep<Episodes>,
-    ) -> flow_engine::Result<Partitions<Episodes>> {
-        let side = |dag: &mut Dag,
-                    side: SubsetParams,
-                    split: Dep<crate::stage::SplitArtifact>,
-                    label: String|
-         -> flow_engine::Result<Subset<Episodes>> {
-            let data = dag.add_task(GymSubsetStage::task(
-                &side,
-                &(dataset, split),
-                label.clone(),
-            )?)?;
-            Ok(Subset { data, label })
-        };
-        let mut parts = Partitions {
-            rrs: Vec::new(),
-            folds: Default::default(),
-            coverage: Vec::new(),
-        };
-        if let Some((repeats, valid_fraction)) = self.rrs {
-            for k in 0..repeats {
-                let p = SplitParams::Rrs {
-                    index: k,
-                    valid_fraction,
-                    seed: self.seed,
-                    replicate: r,
-                };
-                let name = format!("rrs-{}", k + 1);
-                let split = dag.add_task(GymSplitStage::task(
-                    &p,
-                    &dataset,
-                    format!("{prefix}{name}"),
-                )?)?;
-                parts.coverage.push(dag.add_task(GymCoverageStage::task(
-                    &CoverageParams {},
-                    &(dataset, split),
-                    format!("{prefix}coverage of {name}"),
-                )?)?);
-                let tr = side(
-                    dag,
-                    SubsetParams::Train,
-                    split,
-                    format!("{prefix}{name}/train"),
-                )?;
-                let va = side(
-                    dag,
-                    SubsetParams::Valid,
-                    split,
-                    format!("{prefix}{name}/valid"),
-                )?;
-                parts.rrs.push((tr, va));
-            }
-        }
-        for &m in &self.cv {
-            let p = SplitParams::Cv {
-                folds: m,
-                seed: self.seed,
-                replicate: r,
-            };
-            let split = dag.add_task(GymSplitStage::task(
-                &p,
-                &dataset,
-                format!("{prefix}cv-{m}"),
-            )?)?;
-            let mut v = Vec::new();
-            for j in 0..m {
-                let fold = format!("{prefix}cv{m}-{}", j + 1);
-                let tr = side(
-                    dag,
-                    SubsetParams::Complement { fold: j },
-                    split,
-                    format!("{fold}/train"),
-                )?;
-                let va = side(
-                    dag,
-                    SubsetParams::Fold { fold: j },
-                    split,
-                    format!("{fold}/valid"),
-                )?;
-                v.push((tr, va));
-            }
-            parts.folds.insert(m, v);
-        }
-        Ok(parts)
     }
 
     /// Every pair trained for every job, scored by FQE on the job's other side (with its

@@ -58,19 +58,13 @@ impl TaskKind for GymRetrainStage {
             deployed.get_or_insert(train);
         }
         let train = deployed.expect("at least one retraining");
-        let true_value = true_values
-            .iter()
-            .copied()
-            .collect::<Option<Vec<f64>>>()
-            .filter(|v| !v.is_empty())
-            .map(|v| v.iter().sum::<f64>() / v.len() as f64);
         Ok(RetrainResult {
             selector: p.selector,
             ah: choice.ah,
             algo: choice.choice.algo,
             score: choice.score,
             tied: choice.tied,
-            true_value,
+            true_value: crate::stage::retrain::mean_value(&true_values),
             true_values,
             policy_task: train.key(),
         })
