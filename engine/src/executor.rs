@@ -126,6 +126,11 @@ struct State {
     finished: KeySet<TaskKey>,
     /// How long the last task of each stage computed here ran, in seconds.
     last_seconds: HashMap<String, f64>,
+    /// `--jobs` slots taken by running tasks: a task takes [`State::weight`] of them.
+    slots: usize,
+    /// The tasks that take more than one slot ([`crate::TaskKind::threads`]), clamped to
+    /// `--jobs`.
+    heavy: KeyMap<TaskKey, usize>,
 }
 
 impl State {
@@ -136,6 +141,19 @@ impl State {
             self.ready.push(Reverse((pos, key)))
         }
     }
+    /// The next task [`State::pop`] would give.
+    fn peek(&self) -> Option<TaskKey> {
+        self.ready
+            .peek()
+            .map(|Reverse((_, k))| *k)
+            .or_else(|| self.ready_rev.peek().map(|(_, k)| *k))
+    }
+
+    /// How many `--jobs` slots the task takes while it runs.
+    fn weight(&self, key: &TaskKey) -> usize {
+        self.heavy.get(key).copied().unwrap_or(1)
+    }
+
     fn pop(&mut self) -> Option<TaskKey> {
         self.ready
             .pop()
@@ -149,9 +167,11 @@ impl State {
     /// a worker's run while another worker could start it.
     fn pop_run(&mut self, dag: &Dag, reverse: bool, n: usize) -> Vec<TaskKey> {
         let cheap = |st: &State, key: &TaskKey| {
-            dag.get(key)
-                .and_then(|t| st.last_seconds.get(t.stage()))
-                .is_some_and(|&s| s < CHEAP.as_secs_f64())
+            st.weight(key) == 1
+                && dag
+                    .get(key)
+                    .and_then(|t| st.last_seconds.get(t.stage()))
+                    .is_some_and(|&s| s < CHEAP.as_secs_f64())
         };
         let mut run: Vec<TaskKey> = self.pop().into_iter().collect();
         while run.len() < n && run.first().is_some_and(|k| cheap(self, k)) {
@@ -239,6 +259,8 @@ impl Executor for LocalExecutor {
             failures: Vec::new(),
             finished: KeySet::default(),
             last_seconds: HashMap::new(),
+            slots: 0,
+            heavy: self.heavy(dag, runner, &pending),
         };
         for t in dag.tasks().filter(|t| pending.contains(&t.key())) {
             // Distinct inputs: the graph has one edge per input task, however often it is read.
@@ -297,6 +319,29 @@ impl Executor for LocalExecutor {
 }
 
 impl LocalExecutor {
+    /// The pending tasks that take more than one slot, clamped to `--jobs` (so a task
+    /// wanting more cores than there are still runs, alone). Tasks of one template share
+    /// their parameters, which are decoded once.
+    fn heavy(
+        &self,
+        dag: &Dag,
+        runner: &Runner,
+        pending: &KeySet<TaskKey>,
+    ) -> KeyMap<TaskKey, usize> {
+        let mut seen: HashMap<(*const serde_json::Value, &str), usize> = HashMap::new();
+        let mut heavy = KeyMap::default();
+        for t in dag.tasks().filter(|t| pending.contains(&t.key())) {
+            let shared = (std::sync::Arc::as_ptr(&t.fingerprint.params), t.stage());
+            let w = *seen
+                .entry(shared)
+                .or_insert_with(|| runner.registry().threads(t));
+            if w > 1 {
+                heavy.insert(t.key(), w.min(self.jobs));
+            }
+        }
+        heavy
+    }
+
     /// Takes ready tasks until none are left. Tasks of cheap stages it takes in runs (at
     /// most [`MAX_RUN`], and no more than its share of what is ready) and batches their
     /// claims and records (`runner/batch.rs`); any other task alone, recorded as soon as
@@ -304,25 +349,45 @@ impl LocalExecutor {
     fn worker(&self, dag: &Dag, runner: &Runner, state: &Mutex<State>, wake: &Condvar) {
         let lock = || state.lock().unwrap_or_else(|p| p.into_inner());
         let mut staged = StagedRun::default();
+        // The slots this worker's tasks take: a run of cheap tasks takes one.
+        let mut mine = 0;
         loop {
             let keys = {
                 let mut st = lock();
+                if mine > 0 {
+                    st.slots -= mine;
+                    if mine > 1 {
+                        wake.notify_all();
+                    }
+                    mine = 0;
+                }
                 loop {
                     if st.stop || runner.cancelled() {
                         st.stop = true;
                         wake.notify_all();
                         break Vec::new();
                     }
-                    let n = (st.ready_len() / self.jobs).clamp(1, MAX_RUN);
-                    let keys = st.pop_run(dag, self.reverse_ready, n);
+                    // The next task waits (and so does every later one: plan order is
+                    // kept) until enough slots are free.
+                    let fits = st
+                        .peek()
+                        .is_none_or(|k| st.slots + st.weight(&k) <= self.jobs);
+                    let keys = if fits {
+                        let n = (st.ready_len() / self.jobs).clamp(1, MAX_RUN);
+                        st.pop_run(dag, self.reverse_ready, n)
+                    } else {
+                        Vec::new()
+                    };
                     if !keys.is_empty() {
+                        mine = keys.iter().map(|k| st.weight(k)).max().unwrap_or(1);
+                        st.slots += mine;
                         st.running += keys.len();
                         break keys;
                     }
                     if !staged.is_empty() {
                         break keys; // nothing ready: record what is staged first
                     }
-                    if st.running == 0 {
+                    if st.running == 0 && st.slots == 0 {
                         wake.notify_all();
                         return;
                     }

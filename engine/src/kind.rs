@@ -54,6 +54,15 @@ pub trait TaskKind: Send + Sync + Sized + 'static {
         Cow::Borrowed(Self::VERSION)
     }
 
+    /// How many cores one task of these parameters occupies while it runs: the local
+    /// executor counts a running task as this many of its `--jobs` slots (clamped to
+    /// `--jobs`, so a task never waits for more slots than there are). Never part of the
+    /// key by itself: a kind whose output depends on it must also keep it in its
+    /// parameters.
+    fn threads(_p: &Self::Params) -> usize {
+        1
+    }
+
     /// Computes the output.
     fn run(
         &self,

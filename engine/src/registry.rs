@@ -20,6 +20,8 @@ trait ErasedKind: Send + Sync {
     /// the task's inputs decode.
     fn check(&self, spec: &TaskSpec) -> Result<String, String>;
     fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError>;
+    /// [`TaskKind::threads`] of the task's parameters (1 if they do not decode).
+    fn threads(&self, spec: &TaskSpec) -> usize;
 }
 
 struct Erased<K>(K);
@@ -50,6 +52,10 @@ impl<K: TaskKind> ErasedKind for Erased<K> {
         }
         let inputs = read_inputs::<K>(&params, &f.inputs).map_err(StageError::msg)?;
         self.0.run(params, inputs, ctx)?.encode()
+    }
+
+    fn threads(&self, spec: &TaskSpec) -> usize {
+        decode::<K>(&spec.fingerprint.params).map_or(1, |p| K::threads(&p).max(1))
     }
 }
 
@@ -153,6 +159,12 @@ impl StageRegistry {
                 .collect::<Result<Vec<()>, Error>>()
                 .map(drop)
         })
+    }
+
+    /// How many cores a task occupies while it runs ([`TaskKind::threads`]); 1 for a kind
+    /// this registry does not know.
+    pub fn threads(&self, spec: &TaskSpec) -> usize {
+        self.get(spec.stage()).map_or(1, |s| s.threads(spec))
     }
 
     /// Decodes the task's parameters and inputs once, checks its version, runs it and

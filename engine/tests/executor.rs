@@ -527,3 +527,69 @@ fn cheap_run_time_tasks_from_batched_runs_are_computed_once() {
     assert!(counts.iter().all(|(_, n)| *n == 1), "{counts:?}");
     assert_eq!(counts.len(), 4 + 64 + 4);
 }
+
+/// Sleeps `ms` and records how many `--jobs` slots the tasks running at once took in all,
+/// counting each as its `threads` parameter.
+struct Busy;
+static BUSY: Mutex<(usize, usize)> = Mutex::new((0, 0)); // (now, most)
+impl TaskKind for Busy {
+    const NAME: &'static str = "busy";
+    const VERSION: &'static str = "1";
+    type Params = Value;
+    type Inputs = ();
+    type Output = Value;
+    fn threads(p: &Value) -> usize {
+        p["threads"].as_u64().unwrap_or(1) as usize
+    }
+    fn run(&self, p: Value, _: (), _: &TaskContext<'_>) -> Result<Value, StageError> {
+        let w = Self::threads(&p).min(p["jobs"].as_u64().unwrap() as usize);
+        {
+            let mut b = BUSY.lock().unwrap();
+            b.0 += w;
+            b.1 = b.1.max(b.0);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        BUSY.lock().unwrap().0 -= w;
+        Ok(p)
+    }
+}
+
+/// A task of `threads: 2` takes two of the `--jobs` slots: with `-j 3`, two such tasks
+/// never run together, and a one-thread task runs beside one of them; with `-j 1` a
+/// two-thread task still runs.
+#[test]
+fn a_task_of_several_threads_takes_as_many_slots() {
+    let mut r = StageRegistry::new();
+    r.register(Busy);
+    let r = Arc::new(r);
+    for (jobs, threads, most) in [
+        (3, [2, 2, 2, 1, 1, 1], 3),
+        (1, [2, 2, 1, 1, 1, 1], 1),
+        (3, [1; 6], 3),
+    ] {
+        *BUSY.lock().unwrap() = (0, 0);
+        let mut dag = Dag::new();
+        for (i, t) in threads.iter().enumerate() {
+            let p = json!({"i": i, "threads": t, "jobs": jobs});
+            dag.add(TaskSpec::new(
+                Fingerprint::new("busy", "1", p, vec![]),
+                format!("b{i}"),
+            ))
+            .unwrap();
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Arc::new(Cache::open(dir.path()).unwrap());
+        let runner = Runner::new(cache, r.clone(), Arc::new(Recorder::default()));
+        let s = LocalExecutor::builder()
+            .jobs(jobs)
+            .build()
+            .execute(&dag, &runner)
+            .unwrap();
+        assert_eq!(s.total().executed, 6);
+        let seen = BUSY.lock().unwrap().1;
+        assert!(
+            seen <= most,
+            "-j {jobs}, threads {threads:?}: {seen} slots at once"
+        );
+    }
+}
