@@ -5,6 +5,7 @@ mod bad_yaml;
 mod checks;
 mod command;
 mod env;
+mod everyday;
 mod figure;
 mod gc;
 mod output;

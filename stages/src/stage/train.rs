@@ -75,6 +75,14 @@ impl TaskKind for TrainStage {
         ))
     }
 
+    /// A `command` pair's `threads` setting; flow's own algorithms use one thread.
+    fn threads(p: &TrainParams) -> usize {
+        match &p.algo {
+            AlgoConfig::Command(c) => c.threads,
+            _ => 1,
+        }
+    }
+
     fn run(
         &self,
         p: TrainParams,

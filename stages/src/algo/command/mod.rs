@@ -37,6 +37,9 @@
 //!    at load time, an unknown placeholder, a parameter named `train`, `policy` or
 //!    `seed`, an array, object or null parameter used as a placeholder, and `{timeout}`
 //!    or `{deps}` (settings, not placeholders).
+//!    `{threads}` is the pair's `threads` setting ([`CommandParams::threads`], 1 unless
+//!    set), which the command also gets as `OMP_NUM_THREADS`, `MKL_NUM_THREADS` and
+//!    `OPENBLAS_NUM_THREADS`; the scheduler counts the task as that many of `--jobs`.
 //! 3. The command may run for `timeout` seconds ([`CommandParams::TIMEOUT_DEFAULT`] =
 //!    3600 unless set; more than 0 and at most [`CommandParams::TIMEOUT_MAX`] = one
 //!    week). It is the leader of its own process group. flow waits for it alone, not for
@@ -149,6 +152,17 @@ pub fn check(p: &CommandParams) -> Result<()> {
         )
         .into());
     }
+    if !(1..=CommandParams::THREADS_MAX).contains(&p.threads) {
+        return Err(Invalid::new(
+            "threads",
+            format!(
+                "must be between 1 and {}, got {}",
+                CommandParams::THREADS_MAX,
+                p.threads
+            ),
+        )
+        .into());
+    }
     deps::check_paths(p)?;
     template::check(p)?;
     Ok(())
@@ -209,6 +223,7 @@ pub fn train_command(
         work.path(),
         &work.path().join(STDOUT_FILE),
         &stderr_path,
+        &thread_env(p.threads),
         Duration::from_secs_f64(p.timeout),
         ctx.cancelled,
     )
@@ -244,6 +259,14 @@ pub fn train_command(
         Ok(policy) => Ok(CommandOutcome::Trained(policy)),
         Err(msg) => Err(fail(msg, stderr)),
     }
+}
+
+/// The variables that tell the common numeric libraries how many threads to use.
+fn thread_env(threads: usize) -> Vec<(&'static str, String)> {
+    ["OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"]
+        .into_iter()
+        .map(|v| (v, threads.to_string()))
+        .collect()
 }
 
 /// The task's work directory, created empty and removed on drop, however the task ends.

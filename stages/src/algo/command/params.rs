@@ -26,6 +26,22 @@ pub struct CommandParams {
         skip_serializing_if = "CommandParams::is_default_timeout"
     )]
     pub timeout: f64,
+    /// How many cores the command may use: passed to it as `OMP_NUM_THREADS`,
+    /// `MKL_NUM_THREADS` and `OPENBLAS_NUM_THREADS` and as `{threads}`, and counted by
+    /// the scheduler, which runs a training of `threads: 4` as four of `--jobs` (clamped
+    /// to `--jobs`). 1 by default, so a torch or BLAS trainer does not take every core
+    /// under `--jobs 2`.
+    ///
+    /// Part of the task key when it is not 1 (the default is left out, so pairs that do
+    /// not set it keep their keys): unlike flow's own algorithms, a user's program may
+    /// give other bits with another thread count (a multi-threaded BLAS or torch reduction
+    /// sums in another order), so a cached policy is only reused for the setting it was
+    /// trained with.
+    #[serde(
+        default = "CommandParams::threads_default",
+        skip_serializing_if = "CommandParams::is_default_threads"
+    )]
+    pub threads: usize,
     /// The remaining parameters, substituted into the template by name.
     #[serde(flatten)]
     pub vars: std::collections::BTreeMap<String, serde_json::Value>,
@@ -37,6 +53,8 @@ impl CommandParams {
     /// The largest `timeout` accepted: one week. A longer run is better split or given
     /// its own tool than left to a pipeline nobody watches.
     pub const TIMEOUT_MAX: f64 = 7.0 * 24.0 * 3600.0;
+    /// The largest `threads` accepted.
+    pub const THREADS_MAX: usize = 1024;
 
     /// A pair running `command` with no script, no dependencies, no parameters and the
     /// default timeout.
@@ -46,6 +64,7 @@ impl CommandParams {
             script: None,
             deps: Vec::new(),
             timeout: Self::TIMEOUT_DEFAULT,
+            threads: 1,
             vars: Default::default(),
         }
     }
@@ -56,6 +75,14 @@ impl CommandParams {
 
     fn is_default_timeout(t: &f64) -> bool {
         *t == Self::TIMEOUT_DEFAULT
+    }
+
+    fn threads_default() -> usize {
+        1
+    }
+
+    fn is_default_threads(t: &usize) -> bool {
+        *t == 1
     }
 }
 

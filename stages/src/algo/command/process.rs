@@ -145,6 +145,7 @@ pub(super) fn run(
     workdir: &Path,
     stdout: &Path,
     stderr: &Path,
+    env: &[(&str, String)],
     timeout: Duration,
     cancelled: &dyn Fn() -> bool,
 ) -> std::io::Result<Ended> {
@@ -161,6 +162,7 @@ pub(super) fn run(
             .arg("-c")
             .arg(cmdline)
             .current_dir(workdir)
+            .envs(env.iter().map(|(k, v)| (k, v)))
             .stdin(Stdio::null())
             .stdout(out)
             .stderr(err)
@@ -408,6 +410,7 @@ mod tests {
                 &w,
                 &w.join("stdout.log"),
                 &w.join("stderr.log"),
+                &[],
                 timeout,
                 cancel,
             )

@@ -14,6 +14,9 @@ use super::params::{CommandParams, Invalid};
 /// 32 bits (the first 4 bytes), a number in `0..=4294967295` for the many libraries whose
 /// seeds must fit in 32 bits (`np.random.seed`, `d3rlpy.seed`, `torch.manual_seed` takes
 /// either). Both are deterministic: the same task gets the same seeds on every machine.
+/// `{threads}` is the pair's `threads` setting (1 unless set), the number of cores the
+/// command may use; the same number is in its `OMP_NUM_THREADS`, `MKL_NUM_THREADS` and
+/// `OPENBLAS_NUM_THREADS` (pass it to `torch.set_num_threads` too).
 pub(super) const RESERVED: &[&str] = &["train", "policy", "seed", "seed32"];
 
 /// Settings of the pair that are not substituted, so `{name}` of them is an error rather
@@ -127,6 +130,7 @@ fn resolve(
         "policy" => Ok(shell_word(&policy.to_string_lossy())),
         "seed" => Ok(seed.to_string()),
         "seed32" => Ok(seed32(seed).to_string()),
+        "threads" => Ok(p.threads.to_string()),
         "script" if p.script.is_some() => {
             let script = p.script.as_deref().unwrap_or_default();
             // The script appears at its normalised relative path in the work directory,
@@ -148,6 +152,7 @@ fn resolve(
                 if p.script.is_some() {
                     known.push("script");
                 }
+                known.push("threads");
                 known.extend(p.vars.keys().map(String::as_str));
                 known.sort_unstable();
                 let hint = if name == "script" {
@@ -257,6 +262,20 @@ mod tests {
     }
 
     #[test]
+    fn threads_is_the_setting() {
+        let mut p = params("train -j {threads}", &[]);
+        assert_eq!(
+            expand(&p, Path::new("/t"), Path::new("/p"), 0).unwrap(),
+            "train -j 1"
+        );
+        p.threads = 4;
+        assert_eq!(
+            expand(&p, Path::new("/t"), Path::new("/p"), 0).unwrap(),
+            "train -j 4"
+        );
+    }
+
+    #[test]
     fn script_is_its_normalised_relative_path() {
         let mut p = params("python3 {script} --x {x}", &[("x", serde_json::json!(0.5))]);
         p.script = Some("./bin//train me.py".into());
@@ -270,7 +289,9 @@ mod tests {
         let e = check(&p).unwrap_err();
         assert_eq!(e.field, "command");
         assert!(
-            e.msg.contains("`{lr}`") && e.msg.contains("policy, seed, seed32, smoothing, train"),
+            e.msg.contains("`{lr}`")
+                && e.msg
+                    .contains("policy, seed, seed32, smoothing, threads, train"),
             "{}",
             e.msg
         );

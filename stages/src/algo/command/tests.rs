@@ -606,3 +606,46 @@ fn escape_sequences_in_stderr_are_neutralised() {
             .any(|c| c.is_control() && c != '\n' && c != '\t')
     );
 }
+
+/// `threads` reaches the command as `{threads}` and in the variables the numeric
+/// libraries read; it is refused outside 1..=THREADS_MAX, and it enters the canonical
+/// form (hence the key) only when it is not 1.
+#[test]
+fn threads_reach_the_command_and_the_key_only_when_set() {
+    let t = Task::new();
+    let seen = t.outside("seen");
+    let mut p = writes(
+        r#"{"n_obs": 6, "n_actions": 2, "probs": [[0.5,0.5],[0.5,0.5],[0.5,0.5],[0.5,0.5],[0.5,0.5],[0.5,0.5]]}"#,
+    );
+    p.command = format!(
+        "echo \"$OMP_NUM_THREADS $MKL_NUM_THREADS $OPENBLAS_NUM_THREADS {{threads}}\" > {seen} && {}",
+        p.command
+    );
+    for (threads, want) in [(1, "1 1 1 1"), (3, "3 3 3 3")] {
+        p.threads = threads;
+        trained(t.train(&p));
+        assert_eq!(std::fs::read_to_string(&seen).unwrap().trim(), want);
+    }
+    for bad in [0, CommandParams::THREADS_MAX + 1] {
+        p.threads = bad;
+        let e = check(&p).unwrap_err();
+        assert!(
+            matches!(&e, Error::Param { field, .. } if field == "threads"),
+            "{e}"
+        );
+    }
+    use super::super::AlgoConfig;
+    let canon = |v: serde_json::Value| {
+        AlgoConfig::from_params("command", v.as_object().unwrap())
+            .unwrap()
+            .canonical_params()
+    };
+    assert_eq!(
+        canon(serde_json::json!({"command": "true", "threads": 1})),
+        serde_json::json!({"command": "true"})
+    );
+    assert_eq!(
+        canon(serde_json::json!({"command": "true", "threads": 2})),
+        serde_json::json!({"command": "true", "threads": 2})
+    );
+}

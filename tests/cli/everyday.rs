@@ -1,0 +1,60 @@
+//! Everyday use of the binary (issue 26): the scheduler counting a command's threads, the
+//! final line's counts, the progress line off a terminal, exporting an artifact, the
+//! stage-level graph and what gc leaves behind.
+
+use super::util::{Sandbox, text};
+
+/// A one-split Sepsis pipeline of `command` pairs with the given `params:` lines (YAML,
+/// indented by six spaces) and a grid over `n`.
+fn command_pipeline(params: &str) -> String {
+    format!(
+        "name: cmd
+seed: 3
+dataset: {{env: sepsis-pomdp, trajectories: 40}}
+splits: {{rrs: {{repeats: 1, valid_fraction: 0.5}}}}
+algorithms:
+  - algo: command
+    grid: {{n: [1, 2]}}
+    params:
+{params}
+ope: wis
+selectors: [one-split]
+"
+    )
+}
+
+/// A uniform Sepsis-POMDP policy file in the sandbox, for commands to copy.
+fn uniform_policy(sb: &Sandbox) -> String {
+    let probs = vec![vec![0.125; 8]; 144];
+    let json = serde_json::json!({"n_obs": 144, "n_actions": 8, "probs": probs});
+    let p = sb.write("uniform.json", &json.to_string());
+    p.to_string_lossy().into_owned()
+}
+
+/// `threads: 2` under `-j 2`: no two trainings run at once (each takes both slots), and
+/// each sees its thread count; under `-j 1` they still run.
+#[test]
+fn a_command_of_two_threads_takes_two_jobs() {
+    let sb = Sandbox::new();
+    let policy = uniform_policy(&sb);
+    let lock = sb.path().join("lock").to_string_lossy().into_owned();
+    let log = sb.path().join("log").to_string_lossy().into_owned();
+    sb.write(
+        "p.yaml",
+        &command_pipeline(&format!(
+            "      threads: 2
+      command: 'mkdir {lock} || echo overlap >> {log}; echo \"$OMP_NUM_THREADS {{threads}}\" >> {log}; sleep 0.3; rmdir {lock}; cp {policy} {{policy}}'"
+        )),
+    );
+    let out = sb.run(&["run", "p.yaml", "-j", "2"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out).1);
+    let seen = std::fs::read_to_string(&log).unwrap();
+    assert!(
+        !seen.contains("overlap"),
+        "two trainings ran at once:\n{seen}"
+    );
+    assert!(seen.lines().count() >= 4, "{seen}");
+    assert!(seen.lines().all(|l| l == "2 2"), "{seen}");
+    let out = sb.run(&["run", "p.yaml", "-j", "1", "--cache", "c1"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out).1);
+}
