@@ -63,6 +63,20 @@ pub trait TaskKind: Send + Sync + Sized + 'static {
         1
     }
 
+    /// Whether a task of these parameters is cheap enough (milliseconds) to run in the
+    /// process that coordinates a cluster run rather than as a job of its own, as
+    /// Snakemake's `localrules` do. Only the Slurm executor asks.
+    fn local(_p: &Self::Params) -> bool {
+        false
+    }
+
+    /// A finer name for the cluster resources of a task of these parameters, below its
+    /// kind: the Slurm executor looks up `<kind>.<variant>` (`train.bcq`) before
+    /// `<kind>` and `default`. `None`: the kind's resources.
+    fn variant(_p: &Self::Params) -> Option<String> {
+        None
+    }
+
     /// Computes the output.
     fn run(
         &self,

@@ -22,6 +22,10 @@ trait ErasedKind: Send + Sync {
     fn run(&self, ctx: &TaskContext<'_>) -> Result<Vec<u8>, StageError>;
     /// [`TaskKind::threads`] of the task's parameters (1 if they do not decode).
     fn threads(&self, spec: &TaskSpec) -> usize;
+    /// [`TaskKind::local`] (false if they do not decode).
+    fn local(&self, spec: &TaskSpec) -> bool;
+    /// [`TaskKind::variant`] (none if they do not decode).
+    fn variant(&self, spec: &TaskSpec) -> Option<String>;
 }
 
 struct Erased<K>(K);
@@ -56,6 +60,16 @@ impl<K: TaskKind> ErasedKind for Erased<K> {
 
     fn threads(&self, spec: &TaskSpec) -> usize {
         decode::<K>(&spec.fingerprint.params).map_or(1, |p| K::threads(&p).max(1))
+    }
+
+    fn local(&self, spec: &TaskSpec) -> bool {
+        decode::<K>(&spec.fingerprint.params).is_ok_and(|p| K::local(&p))
+    }
+
+    fn variant(&self, spec: &TaskSpec) -> Option<String> {
+        decode::<K>(&spec.fingerprint.params)
+            .ok()
+            .and_then(|p| K::variant(&p))
     }
 }
 
@@ -165,6 +179,17 @@ impl StageRegistry {
     /// this registry does not know.
     pub fn threads(&self, spec: &TaskSpec) -> usize {
         self.get(spec.stage()).map_or(1, |s| s.threads(spec))
+    }
+
+    /// Whether a cluster run computes the task in its coordinating process
+    /// ([`TaskKind::local`]).
+    pub fn local(&self, spec: &TaskSpec) -> bool {
+        self.get(spec.stage()).is_ok_and(|s| s.local(spec))
+    }
+
+    /// The task's resource variant ([`TaskKind::variant`]).
+    pub fn variant(&self, spec: &TaskSpec) -> Option<String> {
+        self.get(spec.stage()).ok().and_then(|s| s.variant(spec))
     }
 
     /// Decodes the task's parameters and inputs once, checks its version, runs it and

@@ -132,18 +132,55 @@ fn slurm_results_are_byte_identical_to_local_ones() {
             .unwrap();
     assert_eq!(run["complete"], true, "{run}");
 
-    // Each task ran in exactly one job, and the coordinator recorded each once.
+    // Each task ran once, in one job or (the cheap kinds) in the coordinator, and the
+    // coordinator recorded each once.
     let ran = executions(&sb.path().join("sc"));
     assert!(ran.values().all(|&n| n == 1), "{ran:?}");
-    let line = o.lines().last().unwrap();
-    assert!(
-        line.ends_with(&format!("{} run, 0 failed", ran.len())),
-        "{line}"
-    );
     let cache = flow_cache::Cache::open(&sb.path().join("sc")).unwrap();
     let counts = cache.index().execution_counts().unwrap();
-    assert_eq!(counts.len(), ran.len());
+    let line = o.lines().last().unwrap();
+    assert!(
+        line.ends_with(&format!("{} run, 0 failed", counts.len())),
+        "{line}"
+    );
     assert!(counts.iter().all(|(_, n)| *n == 1), "{counts:?}");
+    let recorded: BTreeSet<String> = counts.iter().map(|(k, _)| k.to_hex()).collect();
+    assert!(ran.keys().all(|k| recorded.contains(k)), "{ran:?}");
+    // Only the trainings (and the dataset) are jobs: one array element each, plus the
+    // retrains' second submissions after they asked for their all-data trainings; the
+    // millisecond kinds (split, subset, evaluate, truth, select, ...) ran in the
+    // coordinator.
+    let plan = sb.run(&["plan", "p.yaml", "--cache", "sc", "--json"]);
+    let plan: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    let stage_of: BTreeMap<String, String> = plan["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| {
+            (
+                t["key"].as_str().unwrap().to_string(),
+                t["stage"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    for key in ran.keys() {
+        let stage = stage_of.get(key).map_or("train", String::as_str);
+        assert!(
+            ["dataset", "pretrain", "train", "retrain"].contains(&stage),
+            "a `{stage}` task was a job"
+        );
+    }
+    let heavy = stage_of
+        .values()
+        .filter(|s| ["dataset", "pretrain", "train", "retrain"].contains(&s.as_str()))
+        .count();
+    let elements = std::fs::read_dir(sb.path().join("sc/slurm/logs"))
+        .unwrap()
+        .count();
+    assert!(
+        elements <= heavy + 5,
+        "{elements} array elements for {heavy} training-stage tasks"
+    );
     assert!(cache.index().journaled_jobs().unwrap().is_empty());
     drop(cache);
 

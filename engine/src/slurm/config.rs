@@ -7,7 +7,8 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 /// What one job asks for, per stage (`resources: {train: {cpus: 1, memory: 4G, time:
-/// "2:00:00"}}`). Unset fields are left to the cluster's defaults.
+/// "2:00:00"}}`) or per variant of a stage (`train.bcq: {gres: "gpu:1"}`, see
+/// [`crate::TaskKind::variant`]). Unset fields are left to the cluster's defaults.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Resources {
@@ -20,6 +21,9 @@ pub struct Resources {
     /// `--time`: `MM`, `MM:SS`, `HH:MM:SS`, `D-HH`, `D-HH:MM` or `D-HH:MM:SS`.
     #[serde(default)]
     pub time: Option<String>,
+    /// `--gres`: generic resources, e.g. `gpu:1`.
+    #[serde(default)]
+    pub gres: Option<String>,
 }
 
 /// Most CPUs one task may request.
@@ -59,6 +63,14 @@ impl Resources {
                 ),
             ));
         }
+        if let Some(g) = &self.gres
+            && (g.is_empty() || g.chars().any(|c| c.is_whitespace() || c.is_control()))
+        {
+            return Err((
+                "gres",
+                format!("`{g}` is not a Slurm generic resource (`gpu:1`)"),
+            ));
+        }
         Ok(())
     }
 
@@ -68,6 +80,7 @@ impl Resources {
             cpus: self.cpus.or(fallback.cpus),
             memory: self.memory.clone().or_else(|| fallback.memory.clone()),
             time: self.time.clone().or_else(|| fallback.time.clone()),
+            gres: self.gres.clone().or_else(|| fallback.gres.clone()),
         }
     }
 }
@@ -110,7 +123,8 @@ pub struct SlurmConfig {
     pub retries: u32,
     /// Further `sbatch` arguments, verbatim.
     pub sbatch_args: Vec<String>,
-    /// Requests by stage name, and [`DEFAULT_RESOURCES`] for every stage.
+    /// Requests by stage name, by `<stage>.<variant>`, and [`DEFAULT_RESOURCES`] for
+    /// every stage.
     pub resources: BTreeMap<String, Resources>,
     /// Keep running independent tasks after a failure.
     pub keep_going: bool,
@@ -140,9 +154,19 @@ impl SlurmConfig {
 
     /// The requests of a stage: its own, then the defaults.
     pub fn resources_of(&self, stage: &str) -> Resources {
+        self.resources_of_variant(stage, None)
+    }
+
+    /// The requests of a task of `stage` and `variant`: the variant's
+    /// (`<stage>.<variant>`), then the stage's, then the defaults.
+    pub fn resources_of_variant(&self, stage: &str, variant: Option<&str>) -> Resources {
         let none = Resources::default();
         let default = self.resources.get(DEFAULT_RESOURCES).unwrap_or(&none);
-        self.resources.get(stage).unwrap_or(&none).or(default)
+        let of_stage = self.resources.get(stage).unwrap_or(&none).or(default);
+        match variant.and_then(|v| self.resources.get(&format!("{stage}.{v}"))) {
+            Some(r) => r.or(&of_stage),
+            None => of_stage,
+        }
     }
 }
 
@@ -156,6 +180,7 @@ mod tests {
             cpus,
             memory: Some(memory.into()),
             time: Some(time.into()),
+            gres: None,
         };
         for ok in [
             r(Some(1), "4G", "30"),
@@ -184,6 +209,7 @@ mod tests {
                 cpus: Some(1),
                 memory: Some("1G".into()),
                 time: None,
+                gres: None,
             },
         );
         c.resources.insert(
@@ -192,6 +218,15 @@ mod tests {
                 cpus: None,
                 memory: Some("4G".into()),
                 time: Some("60".into()),
+                gres: None,
+            },
+        );
+        c.resources.insert(
+            "train.bcq".into(),
+            Resources {
+                gres: Some("gpu:1".into()),
+                time: Some("90".into()),
+                ..Resources::default()
             },
         );
         assert_eq!(
@@ -199,9 +234,26 @@ mod tests {
             Resources {
                 cpus: Some(1),
                 memory: Some("4G".into()),
-                time: Some("60".into())
+                time: Some("60".into()),
+                gres: None,
             }
         );
         assert_eq!(c.resources_of("split"), c.resources["default"]);
+        assert_eq!(
+            c.resources_of_variant("train", Some("bcq")),
+            Resources {
+                cpus: Some(1),
+                memory: Some("4G".into()),
+                time: Some("90".into()),
+                gres: Some("gpu:1".into()),
+            }
+        );
+        assert_eq!(
+            c.resources_of_variant("train", Some("bc")),
+            c.resources_of("train")
+        );
+        let mut bad = Resources::default();
+        bad.gres = Some("gpu 1".into());
+        assert_eq!(bad.check().unwrap_err().0, "gres");
     }
 }

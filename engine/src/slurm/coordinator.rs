@@ -655,9 +655,14 @@ impl<'a> Coordinator<'a> {
             .filter(|k| self.ready(k))
             .copied()
             .collect();
-        let mut by_stage: BTreeMap<String, Vec<TaskKey>> = BTreeMap::new();
+        let mut by_stage: BTreeMap<Group, Vec<TaskKey>> = BTreeMap::new();
         let mut taken = 0;
+        let mut local = Vec::new();
         for key in ready {
+            if self.runner.registry().local(&self.specs[&key]) {
+                local.push(key);
+                continue;
+            }
             if taken == room {
                 break;
             }
@@ -684,13 +689,24 @@ impl<'a> Coordinator<'a> {
             if !self.claim(&key)? {
                 continue;
             }
-            by_stage
-                .entry(self.specs[&key].stage().to_string())
-                .or_default()
-                .push(key);
+            let spec = &self.specs[&key];
+            let registry = self.runner.registry();
+            let group = Group {
+                stage: spec.stage().to_string(),
+                variant: registry.variant(spec),
+                threads: registry.threads(spec),
+            };
+            by_stage.entry(group).or_default().push(key);
             taken += 1;
         }
         let mut submitted = 0;
+        for key in local {
+            if self.stop || self.runner.cancelled() {
+                break;
+            }
+            self.run_local(&key)?;
+            submitted += 1;
+        }
         for (stage, keys) in by_stage {
             for chunk in keys.chunks(self.cfg.array_size.max(1)) {
                 if self.stop {
@@ -706,6 +722,22 @@ impl<'a> Coordinator<'a> {
             }
         }
         Ok(submitted)
+    }
+
+    /// Computes a cheap task ([`crate::TaskKind::local`]) in this process, as Snakemake
+    /// runs its `localrules`: a job of its own would cost more than the task.
+    fn run_local(&mut self, key: &TaskKey) -> Result<()> {
+        let spec = self.specs[key].clone();
+        match self.runner.ensure(&spec) {
+            Ok(_) => {
+                self.pending.remove(key);
+                self.done.insert(*key);
+                Ok(())
+            }
+            Err(Error::Interrupted) => Ok(()),
+            Err(Error::Stage { source, .. }) => self.fail(key, source.chain()),
+            Err(e) => self.fail(key, e.to_string()),
+        }
     }
 
     fn description(&self, key: &TaskKey) -> Result<TaskDescription> {
@@ -738,8 +770,13 @@ impl<'a> Coordinator<'a> {
         })
     }
 
-    /// One job array for `keys` (all of one stage).
-    fn submit(&mut self, stage: &str, keys: &[TaskKey]) -> Result<usize> {
+    /// One job array for `keys` (all of one stage, variant and thread count).
+    fn submit(&mut self, group: &Group, keys: &[TaskKey]) -> Result<usize> {
+        let stage = match &group.variant {
+            Some(v) => format!("{}.{v}", group.stage),
+            None => group.stage.clone(),
+        };
+        let stage = stage.as_str();
         for k in keys {
             let d = self.description(k)?;
             self.dir.write_description(&d)?;
@@ -767,7 +804,13 @@ impl<'a> Coordinator<'a> {
             std::thread::sleep(wait);
         }
         self.last_submit = Some(Instant::now());
-        let resources = self.cfg.resources_of(stage);
+        let mut resources = self
+            .cfg
+            .resources_of_variant(&group.stage, group.variant.as_deref());
+        if resources.cpus.is_none() && group.threads > 1 {
+            // A task of several threads ([`crate::TaskKind::threads`]) gets its cores.
+            resources.cpus = u32::try_from(group.threads).ok();
+        }
         let output = self.dir.log_pattern();
         let name = format!("flow-{stage}");
         let submitted = self.queue.submit(&Submission {
@@ -856,6 +899,14 @@ impl<'a> Coordinator<'a> {
                 .count(),
         }
     }
+}
+
+/// Tasks submitted in one job array: one stage, one resource variant, one thread count.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+struct Group {
+    stage: String,
+    variant: Option<String>,
+    threads: usize,
 }
 
 fn exit_text(exit: Option<&str>) -> String {

@@ -175,6 +175,9 @@ impl Queue {
         if let Some(t) = &s.resources.time {
             a.push(format!("--time={t}"));
         }
+        if let Some(g) = &s.resources.gres {
+            a.push(format!("--gres={g}"));
+        }
         a.extend(s.extra.iter().cloned());
         a.push(s.script.display().to_string());
         a
@@ -362,6 +365,7 @@ mod tests {
             cpus: Some(2),
             memory: Some("4G".into()),
             time: Some("1:00:00".into()),
+            gres: Some("gpu:1".into()),
         };
         let a = Queue::sbatch_args(&Submission {
             name: "flow-train",
@@ -384,6 +388,7 @@ mod tests {
                 "--cpus-per-task=2",
                 "--mem=4G",
                 "--time=1:00:00",
+                "--gres=gpu:1",
                 "--qos=low",
                 "/c/s.sh"
             ]

@@ -50,7 +50,8 @@ pub struct ExecutorSpec {
     /// Further `sbatch` arguments.
     #[serde(default)]
     pub sbatch_args: Vec<String>,
-    /// Requests per stage name, or `default` for every stage.
+    /// Requests per stage name, `train.<algorithm>` for the trainings of one algorithm,
+    /// or `default` for every stage.
     #[serde(default)]
     pub resources: BTreeMap<String, Resources>,
 }
@@ -83,11 +84,22 @@ pub(crate) fn check(e: &ExecutorSpec, map: &SourceMap) -> Result<(), SpecError> 
     let stages: Vec<&str> = crate::stage::registry().names().collect();
     for (stage, r) in &e.resources {
         let path = at(&format!("resources.{stage}"));
-        if stage != DEFAULT_RESOURCES && !stages.contains(&stage.as_str()) {
+        if let Some(algo) = stage.strip_prefix("train.") {
+            if !crate::algo::ALGORITHMS.contains(&algo) {
+                return Err(map.key_error(
+                    &path,
+                    format!(
+                        "unknown algorithm `{algo}` in `{stage}`, expected one of {}",
+                        crate::algo::ALGORITHMS.join(", ")
+                    ),
+                ));
+            }
+        } else if stage != DEFAULT_RESOURCES && !stages.contains(&stage.as_str()) {
             return Err(map.key_error(
                 &path,
                 format!(
-                    "unknown stage `{stage}`, expected `{DEFAULT_RESOURCES}` or one of {}",
+                    "unknown stage `{stage}`, expected `{DEFAULT_RESOURCES}`, \
+                     `train.<algorithm>` or one of {}",
                     stages.join(", ")
                 ),
             ));
@@ -118,12 +130,13 @@ selectors: [one-split]
     #[test]
     fn the_section_loads_and_never_changes_a_key() {
         let e = load(
-            "  kind: slurm\n  partition: short\n  array_size: 50\n  sbatch_args: [--qos=low]\n  resources:\n    default: {cpus: 1}\n    train: {memory: 4G, time: '2:00:00'}\n",
+            "  kind: slurm\n  partition: short\n  array_size: 50\n  sbatch_args: [--qos=low]\n  resources:\n    default: {cpus: 1}\n    train: {memory: 4G, time: '2:00:00'}\n    train.bcq: {gres: 'gpu:1'}\n",
         )
         .unwrap();
         assert_eq!(e.kind, Some(super::ExecutorKind::Slurm));
         assert_eq!(e.array_size, Some(50));
         assert_eq!(e.resources["train"].memory.as_deref(), Some("4G"));
+        assert_eq!(e.resources["train.bcq"].gres.as_deref(), Some("gpu:1"));
         let dir = tempfile::tempdir().unwrap();
         let (a, b) = (dir.path().join("a.yaml"), dir.path().join("b.yaml"));
         std::fs::write(&a, BASE).unwrap();
@@ -166,6 +179,16 @@ selectors: [one-split]
                 "not a Slurm time limit",
             ),
             ("  resources:\n    train: {gpus: 1}\n", 9, "gpus"),
+            (
+                "  resources:\n    train.bqc: {gres: 'gpu:1'}\n",
+                9,
+                "unknown algorithm `bqc` in `train.bqc`",
+            ),
+            (
+                "  resources:\n    train: {gres: 'gpu 1'}\n",
+                9,
+                "`executor.resources.train.gres`",
+            ),
         ];
         for (text, line, needle) in cases {
             let e = load(text).unwrap_err();

@@ -46,6 +46,11 @@ impl TaskKind for BcaStage {
     type Inputs = Dep<EvalArtifact>;
     type Output = Bound;
 
+    /// Milliseconds: a cluster run computes it in its coordinating process.
+    fn local(_: &BcaParams) -> bool {
+        true
+    }
+
     fn run(
         &self,
         p: BcaParams,

@@ -40,6 +40,11 @@ impl TaskKind for CoverageStage {
     type Inputs = (Dep<Dataset>, Dep<SplitArtifact>);
     type Output = Coverage;
 
+    /// Milliseconds: a cluster run computes it in its coordinating process.
+    fn local(_: &CoverageParams) -> bool {
+        true
+    }
+
     fn run(
         &self,
         _p: CoverageParams,

@@ -38,6 +38,11 @@ impl TaskKind for EvaluateStage {
     type Inputs = (Dep<Policy>, Dep<Dataset>);
     type Output = EvalArtifact;
 
+    /// Milliseconds: a cluster run computes it in its coordinating process.
+    fn local(_: &EvaluateParams) -> bool {
+        true
+    }
+
     fn version(p: &EvaluateParams) -> Cow<'static, str> {
         Cow::Owned(format!(
             "{}+{}.{}",

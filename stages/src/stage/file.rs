@@ -32,6 +32,11 @@ impl TaskKind for FileStage {
     type Inputs = ();
     type Output = Bytes;
 
+    /// Milliseconds: a cluster run computes it in its coordinating process.
+    fn local(_: &FileParams) -> bool {
+        true
+    }
+
     fn run(&self, _: FileParams, _: (), _ctx: &TaskContext<'_>) -> Result<Bytes, StageError> {
         Err(StageError::msg(
             "file content is ingested by `flow run`; it cannot be recomputed here",

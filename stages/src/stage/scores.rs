@@ -197,6 +197,11 @@ impl TaskKind for ScoresStage {
     type Inputs = ScoresInputs;
     type Output = ScoresArtifact;
 
+    /// Milliseconds: a cluster run computes it in its coordinating process.
+    fn local(_: &ScoresParams) -> bool {
+        true
+    }
+
     fn run(
         &self,
         p: ScoresParams,

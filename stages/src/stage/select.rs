@@ -24,6 +24,11 @@ impl TaskKind for SelectStage {
     type Inputs = Dep<ScoresArtifact>;
     type Output = SelectArtifact;
 
+    /// Milliseconds: a cluster run computes it in its coordinating process.
+    fn local(_: &SelectParams) -> bool {
+        true
+    }
+
     fn run(
         &self,
         p: SelectParams,

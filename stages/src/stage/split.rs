@@ -50,6 +50,11 @@ impl TaskKind for SplitStage {
     type Inputs = Dep<Dataset>;
     type Output = SplitArtifact;
 
+    /// Milliseconds: a cluster run computes it in its coordinating process.
+    fn local(_: &SplitParams) -> bool {
+        true
+    }
+
     fn run(
         &self,
         p: SplitParams,

@@ -36,6 +36,11 @@ impl TaskKind for SubsetStage {
     type Inputs = SubsetInputs;
     type Output = Dataset;
 
+    /// Milliseconds: a cluster run computes it in its coordinating process.
+    fn local(_: &SubsetParams) -> bool {
+        true
+    }
+
     fn run(
         &self,
         p: SubsetParams,

@@ -75,6 +75,11 @@ impl TaskKind for TrainStage {
         ))
     }
 
+    /// The algorithm's name: cluster resources may be set per algorithm (`train.bcq`).
+    fn variant(p: &TrainParams) -> Option<String> {
+        Some(p.algo.name().to_string())
+    }
+
     /// A `command` pair's `threads` setting; flow's own algorithms use one thread.
     fn threads(p: &TrainParams) -> usize {
         match &p.algo {

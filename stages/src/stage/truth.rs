@@ -29,6 +29,12 @@ impl TaskKind for TruthStage {
     type Inputs = Dep<Policy>;
     type Output = TrueValue;
 
+    /// Exact values are milliseconds (a cluster run computes them in its coordinating
+    /// process); rollouts are a job of their own.
+    fn local(p: &TruthParams) -> bool {
+        !matches!(p.truth, Truth::Rollouts(_))
+    }
+
     fn run(
         &self,
         p: TruthParams,

@@ -47,6 +47,12 @@ impl TaskKind for ReportStage {
     type Inputs = ReportInputs;
     type Output = ReportFiles;
 
+    /// Reads result files and writes tables: a cluster run computes it in its
+    /// coordinating process.
+    fn local(_: &ReportParams) -> bool {
+        true
+    }
+
     fn run(
         &self,
         p: ReportParams,
