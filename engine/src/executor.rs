@@ -40,6 +40,23 @@ impl RunSummary {
             })
     }
 
+    /// What `runner` did so far on the tasks of `dag`: for a run that ended in an error
+    /// (a disk full) after tasks had run, whose counts are still true.
+    pub fn so_far(dag: &Dag, runner: &Runner) -> RunSummary {
+        let stages = runner.counts();
+        let touched: usize = stages
+            .values()
+            .map(|c| c.cached + c.executed + c.failed)
+            .sum();
+        RunSummary {
+            tasks: touched.max(dag.len()),
+            stages,
+            failures: Vec::new(),
+            interrupted: runner.cancelled(),
+            not_run: dag.len() - runner.seen_among(dag),
+        }
+    }
+
     /// `N tasks: X cached, Y run, Z failed`.
     pub fn line(&self) -> String {
         let t = self.total();

@@ -182,6 +182,12 @@ impl Runner {
         }
     }
 
+    /// How many tasks of `dag` were counted (cached, run or failed).
+    pub(crate) fn seen_among(&self, dag: &crate::Dag) -> usize {
+        let c = self.counts.lock().unwrap_or_else(|p| p.into_inner());
+        dag.tasks().filter(|t| c.seen.contains(&t.key())).count()
+    }
+
     pub(crate) fn counts(&self) -> BTreeMap<String, StageCounts> {
         self.counts
             .lock()

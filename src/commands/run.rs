@@ -52,8 +52,9 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
         Ok(s) => s,
         Err(e) => {
             let e = anyhow::Error::from(e);
+            // The counts of what ran before the error, not zeros.
             let _ = results.write_run_json(
-                &RunSummary::default(),
+                &RunSummary::so_far(&expanded.dag, &runner),
                 Status::Failed,
                 Some(&format!("{e:#}")),
             );

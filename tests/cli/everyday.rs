@@ -58,3 +58,71 @@ fn a_command_of_two_threads_takes_two_jobs() {
     let out = sb.run(&["run", "p.yaml", "-j", "1", "--cache", "c1"]);
     assert_eq!(out.status.code(), Some(0), "{}", text(&out).1);
 }
+
+/// A small tmpfs, unmounted on drop; `None` where this process may not mount one.
+struct Tmpfs(std::path::PathBuf);
+
+impl Tmpfs {
+    fn mount(at: &std::path::Path, size: &str) -> Option<Tmpfs> {
+        std::fs::create_dir_all(at).unwrap();
+        let ok = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(at)
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            eprintln!("skipped: cannot mount a tmpfs here");
+        }
+        ok.then(|| Tmpfs(at.to_path_buf()))
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg(&self.0).status();
+    }
+}
+
+/// A cache on a full disk: the run fails, and `run.json` (written elsewhere) counts the
+/// tasks that ran before it, as the cache recorded them, instead of `"tasks": 0`.
+#[test]
+fn after_a_disk_full_failure_run_json_counts_what_ran() {
+    let sb = Sandbox::new();
+    let Some(_disk) = Tmpfs::mount(&sb.path().join("small"), "3m") else {
+        return;
+    };
+    sb.write(
+        "p.yaml",
+        "name: full
+seed: 5
+dataset: {env: sepsis-pomdp, trajectories: 400}
+splits: {rrs: {repeats: 2}}
+algorithms:
+  - algo: pmdp
+    grid: {beta: [0, 0.5]}
+    params: {iterations: 50}
+  - algo: bc
+    params: {hidden: [8], epochs: 1}
+ope: wis
+selectors: [one-split, rrs-2]
+truth: exact
+",
+    );
+    let out = sb.run(&["run", "p.yaml", "--cache", "small/c", "-j", "2"]);
+    let (_, err) = text(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("full"), "{err}");
+    let run: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(sb.path().join("results/full/run.json")).unwrap())
+            .unwrap();
+    assert_eq!(run["status"], "failed", "{run}");
+    let executed: u64 = run["executed"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    assert!(executed > 0, "{run}");
+    assert!(run["tasks"].as_u64().unwrap() >= executed, "{run}");
+}
