@@ -367,3 +367,73 @@ fn a_cancelled_job_is_reported_and_retried() {
     );
     assert!(o.contains("0 failed"), "{o}");
 }
+
+/// An input's artifact deleted from the store while its consumer's jobs wait in the
+/// queue: the job fails once, saying which input is gone, and is not submitted again
+/// (the next attempt would read the same missing file).
+#[test]
+fn a_deleted_input_fails_its_job_once_with_a_clear_message() {
+    if !slurm() {
+        return;
+    }
+    let sb = Sandbox::new();
+    sb.write(
+        "p.yaml",
+        &TINY
+            .replace("name: tiny", "name: deleted")
+            .replace("trajectories: 60", "trajectories: 400"),
+    );
+    let plan = sb.run(&["plan", "p.yaml", "--json"]);
+    let plan: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    let trains: BTreeSet<flow_cache::TaskKey> = plan["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| t["stage"] == "train")
+        .map(|t| t["key"].as_str().unwrap().parse().unwrap())
+        .collect();
+    let child = flow(
+        &sb,
+        &[
+            "run",
+            "p.yaml",
+            "--executor",
+            "slurm",
+            "--sbatch-arg=--begin=now+4",
+        ],
+    )
+    .stdout(std::process::Stdio::piped())
+    .stderr(std::process::Stdio::piped())
+    .spawn()
+    .unwrap();
+    let cache_dir = sb.path().join(".flow");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        assert!(Instant::now() < deadline, "no training was ever submitted");
+        if cache_dir.join("index.sqlite").is_file() {
+            let cache = flow_cache::Cache::open(&cache_dir).unwrap();
+            let jobs = cache.index().journaled_jobs().unwrap();
+            if jobs.iter().any(|j| trains.contains(&j.key)) {
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // The trainings wait for `--begin`: delete every stored artifact under them.
+    for shard in std::fs::read_dir(cache_dir.join("objects"))
+        .unwrap()
+        .flatten()
+    {
+        for f in std::fs::read_dir(shard.path()).unwrap().flatten() {
+            std::fs::remove_file(f.path()).unwrap();
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    let (o, e) = text(&out);
+    assert_eq!(out.status.code(), Some(1), "{o}\n{e}");
+    assert!(
+        e.contains("is no longer in the cache's store") && e.contains("not submitted again"),
+        "{e}"
+    );
+    assert!(!e.contains("submitting it again"), "{e}");
+}

@@ -571,6 +571,24 @@ impl<'a> Coordinator<'a> {
         index.unjournal_jobs(&[*key])?;
         self.dir.clear_marker(key);
         let label = self.specs[key].label.clone();
+        if let Some(gone) = self.missing_input(key)? {
+            // Another attempt would read the same missing bytes: fail once, and forget
+            // the input's result so the next run computes it again.
+            index.forget(&gone)?;
+            let what = self
+                .specs
+                .get(&gone)
+                .map_or_else(|| gone.short(), |s| format!("`{}`", s.label));
+            return self.fail(
+                key,
+                format!(
+                    "{msg}; its input {what} ({}) is no longer in the cache's store (deleted, \
+                     or corrupt), so the job was not submitted again; run again to compute \
+                     the input anew",
+                    gone.short()
+                ),
+            );
+        }
         let tries = self.cfg.retries + 1;
         if job.attempt < tries {
             tracing::warn!(
@@ -593,6 +611,30 @@ impl<'a> Coordinator<'a> {
             format!("; it left no log at {}", log.display())
         };
         self.fail(key, format!("{msg}{attempts}{log}"))
+    }
+
+    /// The first input of `key` (planned or asked for) whose recorded artifact is not in
+    /// the store, or no longer hashes right.
+    fn missing_input(&self, key: &TaskKey) -> Result<Option<TaskKey>> {
+        let index = self.runner.cache().index();
+        for i in self.specs[key]
+            .fingerprint
+            .inputs
+            .iter()
+            .chain(self.needs.get(key).into_iter().flatten())
+        {
+            let Some(row) = index.result(i)? else {
+                return Ok(Some(*i));
+            };
+            match self.runner.cache().get(&row.artifact) {
+                Ok(_) => {}
+                Err(flow_cache::Error::Missing(_) | flow_cache::Error::Corrupt { .. }) => {
+                    return Ok(Some(*i));
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+        Ok(None)
     }
 
     /// Fails a task for good, and everything that needs it.
