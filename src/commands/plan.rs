@@ -9,10 +9,18 @@ pub fn plan(a: PlanArgs) -> Outcome {
     let pipeline = load_pipeline(&a.pipeline)?;
     let expanded = pipeline.expand().map_err(|e| Failure::Other(e.into()))?;
     let cache = open_existing_cache(&a.cache.cache)?;
-    let plan = match &cache {
-        Some(cache) => Plan::new(&expanded.dag, cache).map_err(|e| Failure::Other(e.into()))?,
-        None => Plan::with_done(&expanded.dag, &Default::default()),
+    let keys: Vec<flow_engine::TaskKey> = expanded.dag.tasks().map(|t| t.key()).collect();
+    let mut done = match &cache {
+        Some(cache) => cache
+            .index()
+            .done_among(&keys)
+            .map_err(|e| Failure::Other(e.into()))?,
+        None => Default::default(),
     };
+    // A data file's (or a script's) bytes are in hand: `flow run` records them before
+    // anything runs, and its count of cached tasks includes them; so does this one.
+    done.extend(expanded.external.iter().map(|x| x.spec.key()));
+    let plan = Plan::with_done(&expanded.dag, &done);
     let history = match (&cache, a.why) {
         (Some(cache), true) => {
             Some(History::from_index(cache.index()).map_err(|e| Failure::Other(e.into()))?)

@@ -126,3 +126,41 @@ truth: exact
     assert!(executed > 0, "{run}");
     assert!(run["tasks"].as_u64().unwrap() >= executed, "{run}");
 }
+
+/// The number after `flow: N tasks,` on a run's opening line.
+fn opening_cached(err: &str) -> u64 {
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("flow: ") && l.contains(" to run"))
+        .unwrap_or_else(|| panic!("no opening line in\n{err}"));
+    line.split(", ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
+/// On a fresh cache, `flow plan` and the run's opening line agree on what is cached: the
+/// pair's script, recorded from its file before anything runs, counts in both.
+#[test]
+fn plan_and_run_agree_on_what_a_fresh_cache_holds() {
+    let sb = Sandbox::new();
+    let policy = uniform_policy(&sb);
+    sb.write("train.sh", &format!("cp {policy} \"$1\"\n"));
+    sb.write(
+        "p.yaml",
+        &command_pipeline("      script: train.sh\n      command: 'sh {script} {policy}'"),
+    );
+    let plan = sb.run(&["plan", "p.yaml", "--json"]);
+    assert_eq!(plan.status.code(), Some(0), "{}", text(&plan).1);
+    let plan: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    let cached = plan["counts"]["cached"].as_u64().unwrap();
+    let out = sb.run(&["run", "p.yaml"]);
+    let (_, err) = text(&out);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert_eq!(opening_cached(&err), cached, "{err}");
+    assert_eq!(cached, 1, "the script's file task");
+}
