@@ -26,6 +26,9 @@ pub struct RunSummary {
     pub interrupted: bool,
     /// Tasks that neither ran nor were cached (stopped early, or `--keep-going` off).
     pub not_run: usize,
+    /// Planned tasks never started, nor counted failed or cached: those a failure (without
+    /// `--keep-going`) or an interruption left.
+    pub skipped: usize,
 }
 
 impl RunSummary {
@@ -54,14 +57,21 @@ impl RunSummary {
             failures: Vec::new(),
             interrupted: runner.cancelled(),
             not_run: dag.len() - runner.seen_among(dag),
+            skipped: dag.len() - runner.seen_among(dag),
         }
     }
 
-    /// `N tasks: X cached, Y run, Z failed`.
+    /// `N tasks: X cached, Y run, Z failed`, then `, S skipped` when tasks neither ran
+    /// nor were cached (the run stopped at a failure or an interruption first).
     pub fn line(&self) -> String {
         let t = self.total();
+        let skipped = if self.skipped > 0 {
+            format!(", {} skipped", self.skipped)
+        } else {
+            String::new()
+        };
         format!(
-            "{} tasks: {} cached, {} run, {} failed",
+            "{} tasks: {} cached, {} run, {} failed{skipped}",
             self.tasks, t.cached, t.executed, t.failed
         )
     }
@@ -331,6 +341,7 @@ impl Executor for LocalExecutor {
             failures: state.failures,
             interrupted: runner.cancelled(),
             not_run: pending.len() - planned_done,
+            skipped: dag.len() - runner.seen_among(dag),
         })
     }
 }

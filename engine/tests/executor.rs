@@ -241,6 +241,20 @@ fn failure_skips_dependents_and_keep_going_runs_the_rest() {
         "without keep-going the run stops early: {s:?}"
     );
     assert!(s.not_run > 0);
+    // The final line counts them: every task is cached, run, failed or skipped.
+    let t = s.total();
+    assert!(s.skipped > 0, "{s:?}");
+    assert_eq!(
+        t.cached + t.executed + t.failed + s.skipped,
+        dag.len(),
+        "{s:?}"
+    );
+    assert!(
+        s.line()
+            .ends_with(&format!("{} failed, {} skipped", t.failed, s.skipped)),
+        "{}",
+        s.line()
+    );
 }
 
 #[test]

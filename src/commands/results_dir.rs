@@ -139,6 +139,7 @@ impl ResultsDir {
             "cached": pick(|c| c.cached),
             "executed": pick(|c| c.executed),
             "failed": pick(|c| c.failed),
+            "skipped": s.skipped,
             "interrupted": s.interrupted,
         });
         if let Some(p) = &self.previous {
@@ -147,7 +148,14 @@ impl ResultsDir {
         if self.by_report
             && let Some(m) = v.as_object_mut()
         {
-            for k in ["tasks", "cached", "executed", "failed", "interrupted"] {
+            for k in [
+                "tasks",
+                "cached",
+                "executed",
+                "failed",
+                "skipped",
+                "interrupted",
+            ] {
                 m.remove(k);
             }
             m.insert("written_by".into(), "flow report".into());

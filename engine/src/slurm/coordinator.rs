@@ -939,6 +939,7 @@ impl<'a> Coordinator<'a> {
                 .iter()
                 .filter(|k| !self.done.contains(k) && !self.failed.contains(k))
                 .count(),
+            skipped: dag.len() - self.runner.seen_among(dag),
         }
     }
 }
