@@ -12,8 +12,13 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use crate::clock::duration;
 
-/// Off a terminal, a progress line at least this often while nothing else is printed.
+/// Off a terminal, a progress line at most this often when something changed (a task
+/// started, finished or failed) since the last line...
 const LINE_EVERY: Duration = Duration::from_secs(10);
+/// ...and at least this often while nothing changed, so the log is never silent for long.
+const QUIET_LINE_EVERY: Duration = Duration::from_secs(30);
+/// How many running tasks a line off a terminal names.
+const NAMED_RUNNING: usize = 4;
 /// On a terminal without colour, the redrawn line is updated at most this often.
 const REDRAW_EVERY: Duration = Duration::from_millis(100);
 /// Longer lines would wrap, and a carriage return cannot go back up a line.
@@ -29,8 +34,10 @@ enum Display {
     /// carriage return, so the output holds no escape codes at all. Holds the last draw
     /// time and width.
     Redraw(Mutex<(Option<Instant>, usize)>),
-    /// Not a terminal (a CI log, a file): a line per finished stage kind and one every
-    /// [`LINE_EVERY`], so the log stays short but never silent for long.
+    /// Not a terminal (a CI log, a file): a line per finished stage kind, and one naming
+    /// the running tasks every [`LINE_EVERY`] when something changed or every
+    /// [`QUIET_LINE_EVERY`] when nothing did, so the log stays short but never silent
+    /// for long.
     Lines,
 }
 
@@ -186,6 +193,16 @@ impl Reporter for Progress {
     }
 }
 
+/// A task started and not yet finished.
+#[derive(Debug)]
+struct Running {
+    /// The thread computing it.
+    thread: ThreadId,
+    /// Its kind and label (`train bcq{epochs=15} on rrs-1/train`).
+    name: String,
+    since: Instant,
+}
+
 /// Per-stage mean of computed (not cached) task durations.
 #[derive(Debug, Default, Clone, Copy)]
 struct Mean {
@@ -228,7 +245,11 @@ struct Tally {
     /// Started and not yet finished (planned or not), and the thread computing each. A
     /// stage that asks for a task computes it on its own thread while it waits, so a
     /// thread may hold two; "running" counts threads, never more than the jobs.
-    running: KeyMap<TaskKey, ThreadId>,
+    running: KeyMap<TaskKey, Running>,
+    /// Whether a task started, finished or failed since the last line.
+    changed: bool,
+    /// When the last computed task finished, for the ETA's aging.
+    last_finish: Option<Instant>,
     /// Tasks a stage asked for at run time that are not in the plan.
     extra: KeySet<TaskKey>,
     extra_done: KeySet<TaskKey>,
@@ -257,6 +278,8 @@ impl Tally {
             stage_cached: BTreeMap::new(),
             failed: 0,
             running: KeyMap::default(),
+            changed: false,
+            last_finish: None,
             extra: KeySet::default(),
             extra_done: KeySet::default(),
             means: BTreeMap::new(),
@@ -272,6 +295,12 @@ impl Tally {
     }
 
     fn event_on(&mut self, e: &Event, now: Instant, thread: ThreadId) -> Option<String> {
+        if !matches!(
+            e,
+            Event::Planned { .. } | Event::Discovered { .. } | Event::Corrupt { .. }
+        ) {
+            self.changed = true;
+        }
         let line = match e {
             Event::Planned { cached, .. } => {
                 self.to_run = self.planned.len().saturating_sub(*cached);
@@ -289,8 +318,20 @@ impl Tally {
                 }
                 None
             }
-            Event::Started { key, .. } => {
-                self.running.insert(*key, thread);
+            Event::Started { key, stage, label } => {
+                let name = if label.starts_with(stage.as_str()) {
+                    label.clone()
+                } else {
+                    format!("{stage} {label}")
+                };
+                self.running.insert(
+                    *key,
+                    Running {
+                        thread,
+                        name,
+                        since: now,
+                    },
+                );
                 None
             }
             Event::Cached { key, .. } => {
@@ -313,6 +354,7 @@ impl Tally {
                 let m = self.means.entry(stage.clone()).or_default();
                 m.sum += seconds;
                 m.n += 1;
+                self.last_finish = Some(now);
                 self.complete(key)
             }
             Event::Failed { key, .. } => {
@@ -320,7 +362,7 @@ impl Tally {
                 // whatever that thread started is over, a run-time task that failed inside
                 // it included (it sends no event of its own).
                 self.running.remove(key);
-                self.running.retain(|_, t| *t != thread);
+                self.running.retain(|_, r| r.thread != thread);
                 if self.planned.contains_key(key) && !self.done.contains(key) {
                     self.failed += 1;
                 }
@@ -330,6 +372,7 @@ impl Tally {
         };
         if line.is_some() {
             self.last_line = now;
+            self.changed = false;
         }
         line
     }
@@ -351,28 +394,68 @@ impl Tally {
         (n == total && !all_cached).then(|| format!("flow: {stage} done; {}", self.counts_text()))
     }
 
-    /// A line if none was printed for [`LINE_EVERY`].
+    /// A line naming the running tasks, if something changed and none was printed for
+    /// [`LINE_EVERY`], or none was for [`QUIET_LINE_EVERY`].
     fn tick(&mut self, now: Instant) -> Option<String> {
-        if now.duration_since(self.last_line) < LINE_EVERY {
+        let since = now.duration_since(self.last_line);
+        if since < LINE_EVERY || (!self.changed && since < QUIET_LINE_EVERY) {
             return None;
         }
         self.last_line = now;
-        Some(format!("flow: {}", self.counts_text()))
+        self.changed = false;
+        let mut line = format!("flow: {}", self.counts_text_at(now));
+        let mut running: Vec<&Running> = self.running.values().collect();
+        running.sort_by_key(|r| r.since);
+        if !running.is_empty() {
+            let named: Vec<String> = running
+                .iter()
+                .take(NAMED_RUNNING)
+                .map(|r| {
+                    format!(
+                        "{} ({})",
+                        r.name,
+                        duration(now.duration_since(r.since).as_secs_f64())
+                    )
+                })
+                .collect();
+            line.push_str("; running ");
+            line.push_str(&named.join(", "));
+            if running.len() > NAMED_RUNNING {
+                line.push_str(&format!(", +{} more", running.len() - NAMED_RUNNING));
+            }
+        }
+        Some(line)
     }
 
     /// `288/478 tasks, ` and [`Tally::status_text`].
     fn counts_text(&self) -> String {
+        self.counts_text_at_opt(None)
+    }
+
+    /// [`Tally::counts_text`] with the ETA as of `now`.
+    fn counts_text_at(&self, now: Instant) -> String {
+        self.counts_text_at_opt(Some(now))
+    }
+
+    fn counts_text_at_opt(&self, now: Option<Instant>) -> String {
         format!(
             "{}/{} tasks, {}",
             self.done.len(),
             self.planned.len(),
-            self.status_text()
+            self.status_text_at(now)
         )
     }
 
     /// `cached 0, running 2, failed 0[, +3 found at run time (1 done)][, ETA 4 s]`.
     fn status_text(&self) -> String {
-        let threads: HashSet<&ThreadId> = self.running.values().collect();
+        self.status_text_at(None)
+    }
+
+    /// [`Tally::status_text`]; given `now`, the ETA is aged by the time since the last
+    /// task finished, and left out once that time has passed it (the estimate is then
+    /// worth nothing: a task runs longer than the means said).
+    fn status_text_at(&self, now: Option<Instant>) -> String {
+        let threads: HashSet<&ThreadId> = self.running.values().map(|r| &r.thread).collect();
         let mut s = format!(
             "cached {}, running {}, failed {}",
             self.cached.len(),
@@ -386,7 +469,11 @@ impl Tally {
                 self.extra_done.len()
             ));
         }
-        if let Some(eta) = self.eta() {
+        let aged = match (now, self.last_finish) {
+            (Some(now), Some(at)) => now.duration_since(at).as_secs_f64(),
+            _ => 0.0,
+        };
+        if let Some(eta) = self.eta().map(|e| e - aged).filter(|e| *e > 0.0) {
             s.push_str(&format!(", ETA {}", duration(eta)));
         }
         s
@@ -548,9 +635,11 @@ mod tests {
             Some("flow: split done; 4/20 tasks, cached 2, running 0, failed 0")
         );
         assert_eq!(t.tick(at + Duration::from_secs(9)), None);
-        let line = t.tick(at + Duration::from_secs(10));
+        // Nothing changed since the split line: no line until 30 s have passed.
+        assert_eq!(t.tick(at + Duration::from_secs(10)), None);
+        let line = t.tick(at + Duration::from_secs(30));
         assert!(line.is_some_and(|l| l.starts_with("flow: 4/20 tasks")));
-        assert_eq!(t.tick(at + Duration::from_secs(15)), None);
+        assert_eq!(t.tick(at + Duration::from_secs(45)), None);
     }
 
     #[test]
@@ -627,6 +716,71 @@ mod tests {
         assert!(
             text.starts_with("4/20 tasks, cached 0, running 0, failed 4"),
             "{text}"
+        );
+    }
+}
+
+#[cfg(test)]
+mod lines {
+    use super::*;
+
+    fn key(n: u8) -> TaskKey {
+        TaskKey([n; 32])
+    }
+
+    /// Off a terminal, a line names what runs and for how long, comes 10 s after a change
+    /// or 30 s after the last line, and drops an ETA the running tasks have outlived.
+    #[test]
+    fn lines_name_the_running_tasks_and_drop_a_stale_eta() {
+        let t0 = Instant::now();
+        let mut t = Tally::new((0..20u8).map(|n| (key(n), "train".to_string())), 1, t0);
+        t.event(
+            &Event::Planned {
+                total: 20,
+                cached: 0,
+            },
+            t0,
+        );
+        for n in 0..5 {
+            t.event(
+                &Event::Finished {
+                    key: key(n),
+                    stage: "train".into(),
+                    label: format!("bc on {n}"),
+                    seconds: 0.2,
+                },
+                t0,
+            );
+        }
+        t.event(
+            &Event::Started {
+                key: key(5),
+                stage: "train".into(),
+                label: "bcq{epochs=15} on rrs-1/train".into(),
+            },
+            t0,
+        );
+        // 15 tasks left at 0.2 s: an ETA of 3 s, aged by the 10 s since: none.
+        let line = t
+            .tick(t0 + Duration::from_secs(10))
+            .expect("a change, 10 s on");
+        assert!(
+            line.ends_with("; running train bcq{epochs=15} on rrs-1/train (10 s)"),
+            "{line}"
+        );
+        assert!(!line.contains("ETA"), "{line}");
+        assert_eq!(
+            t.tick(t0 + Duration::from_secs(25)),
+            None,
+            "nothing changed"
+        );
+        let line = t.tick(t0 + Duration::from_secs(40)).expect("30 s on");
+        assert!(line.contains("(40 s)"), "{line}");
+        // Fresh estimates are still shown.
+        assert!(
+            t.status_text_at(Some(t0)).contains("ETA 3.0 s"),
+            "{}",
+            t.status_text()
         );
     }
 }
