@@ -531,7 +531,7 @@ impl LocalExecutor {
             Error::Stage { source, .. } => source.chain(),
             other => other.to_string(),
         };
-        tracing::error!(task = %key.short(), label = %label, "{msg}");
+        tracing::error!(task = %key.short(), label = %label, "{}", headline(&msg));
         runner.count(key, &stage, |c| c.failed += 1);
         runner.reporter().event(&Event::Failed {
             key,
@@ -544,6 +544,19 @@ impl LocalExecutor {
         if !self.keep_going {
             st.stop = true;
         }
+    }
+}
+
+/// The first line of a failure's message, for the log line written when it happens: the
+/// whole message (a command's standard error, say) is in [`RunSummary::failures`], which
+/// the binary prints once at the end.
+pub(crate) fn headline(msg: &str) -> String {
+    let mut lines = msg.lines();
+    let first = lines.next().unwrap_or_default();
+    if lines.next().is_some() {
+        format!("{first} (the whole message follows at the end of the run)")
+    } else {
+        first.to_string()
     }
 }
 

@@ -164,3 +164,19 @@ fn plan_and_run_agree_on_what_a_fresh_cache_holds() {
     assert_eq!(opening_cached(&err), cached, "{err}");
     assert_eq!(cached, 1, "the script's file task");
 }
+
+/// A failing command's standard error reaches the terminal once, in the failure printed
+/// at the end; the log line at the moment of failure gives only the first line.
+#[test]
+fn a_failing_commands_stderr_is_printed_once() {
+    let sb = Sandbox::new();
+    sb.write(
+        "p.yaml",
+        &command_pipeline("      command: 'printf \"UNIQUE-%s\\\\n\" STDERR >&2; exit 3'"),
+    );
+    let out = sb.run(&["run", "p.yaml", "-j", "1"]);
+    let (_, err) = text(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(err.matches("UNIQUE-STDERR").count(), 1, "{err}");
+    assert!(err.contains("ended with exit status 3"), "{err}");
+}

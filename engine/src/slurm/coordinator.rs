@@ -642,7 +642,7 @@ impl<'a> Coordinator<'a> {
         let spec = self.specs[key].clone();
         let index = self.runner.cache().index();
         index.release(key, self.runner.owner())?;
-        tracing::error!(task = %key.short(), label = %spec.label, "{msg}");
+        tracing::error!(task = %key.short(), label = %spec.label, "{}", crate::executor::headline(&msg));
         self.runner.count(*key, spec.stage(), |c| c.failed += 1);
         self.runner.reporter().event(&Event::Failed {
             key: *key,
