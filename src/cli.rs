@@ -65,6 +65,8 @@ pub enum Command {
     Dag(DagArgs),
     /// Show a task's provenance: parameters, inputs, artifact, timings.
     Show(ShowArgs),
+    /// Write a task's artifact (a trained policy, a dataset, a score table) to a file.
+    Export(ExportArgs),
     /// Cache size and entries per stage.
     Status(CacheOnly),
     /// Rehash every artifact; corrupt ones are forgotten so the next run recomputes them.
@@ -182,6 +184,18 @@ pub struct ShowArgs {
     /// differences between the two tasks' fingerprints.
     #[arg(num_args = 1..=2, required = true)]
     pub keys: Vec<String>,
+    #[command(flatten)]
+    pub cache: CacheArgs,
+}
+
+/// `flow export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// A task key or a unique prefix of at least 6 hex digits.
+    pub key: String,
+    /// The file to write (replaced whole: written to a temporary name, synced, renamed).
+    #[arg(long)]
+    pub out: PathBuf,
     #[command(flatten)]
     pub cache: CacheArgs,
 }

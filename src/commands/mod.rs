@@ -3,6 +3,7 @@
 mod dag;
 mod env;
 mod executor;
+mod export;
 mod gc;
 mod plan;
 mod report;
@@ -153,6 +154,7 @@ pub fn main() -> i32 {
         Command::Plan(a) => plan::plan(a),
         Command::Dag(a) => dag::dag(a),
         Command::Show(a) => show::show(a),
+        Command::Export(a) => export::export(a),
         Command::Status(a) => status::status(a),
         Command::Verify(a) => verify::verify(a),
         Command::Gc(a) => gc::gc(a),

@@ -21,7 +21,7 @@ pub fn show(a: ShowArgs) -> Outcome {
     }
 }
 
-fn lookup(cache: &Cache, prefix: &str) -> Result<TaskSpec, Failure> {
+pub(super) fn lookup(cache: &Cache, prefix: &str) -> Result<TaskSpec, Failure> {
     let key = cache.index().resolve_prefix(prefix).map_err(|_| {
         Failure::BadInput(format!(
             "error: `{prefix}` is not the key (or a unique prefix of 6+ digits) of a task in this cache"

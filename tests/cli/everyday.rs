@@ -180,3 +180,42 @@ fn a_failing_commands_stderr_is_printed_once() {
     assert_eq!(err.matches("UNIQUE-STDERR").count(), 1, "{err}");
     assert!(err.contains("ended with exit status 3"), "{err}");
 }
+
+/// `flow export KEY --out FILE` writes a trained policy's bytes as the cache holds them;
+/// an unknown key exits 2 and writes nothing.
+#[test]
+fn export_writes_an_artifact_and_refuses_an_unknown_key() {
+    let sb = Sandbox::new();
+    let policy = uniform_policy(&sb);
+    sb.write(
+        "p.yaml",
+        &command_pipeline(&format!("      command: 'cp {policy} {{policy}}'")),
+    );
+    let out = sb.run(&["run", "p.yaml"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out).1);
+    let plan = sb.run(&["plan", "p.yaml", "--json"]);
+    let plan: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    let train = plan["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["stage"] == "train")
+        .unwrap()["key"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let out = sb.run(&["export", &train[..12], "--out", "policy.json"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out).1);
+    let bytes = std::fs::read(sb.path().join("policy.json")).unwrap();
+    serde_json::from_slice::<serde_json::Value>(&bytes).expect("the policy's JSON");
+    let show = sb.run(&["show", &train]);
+    let (show, _) = text(&show);
+    assert!(
+        show.contains(&format!("({} bytes)", bytes.len())),
+        "{} bytes exported; {show}",
+        bytes.len()
+    );
+    let out = sb.run(&["export", "abcdef123456", "--out", "x.json"]);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out).1);
+    assert!(!sb.path().join("x.json").exists());
+}
