@@ -175,6 +175,10 @@ pub struct DagArgs {
     /// Output format.
     #[arg(long, value_enum, default_value = "dot")]
     pub format: DagFormat,
+    /// One node per task kind (with its number of tasks) instead of one per task, and an
+    /// edge wherever a kind reads another: the stage-level view.
+    #[arg(long)]
+    pub stages: bool,
 }
 
 /// `flow show`.

@@ -219,3 +219,36 @@ fn export_writes_an_artifact_and_refuses_an_unknown_key() {
     assert_eq!(out.status.code(), Some(2), "{}", text(&out).1);
     assert!(!sb.path().join("x.json").exists());
 }
+
+/// `flow dag --stages`: the default pipeline's graph of kinds, a node per kind with its
+/// task count and an edge per pair of kinds, a few dozen lines instead of thousands.
+#[test]
+fn dag_stages_is_the_graph_of_kinds() {
+    let sb = Sandbox::new();
+    let p = concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/sepsis.yaml");
+    let out = sb.run(&["dag", p, "--format", "mermaid", "--stages"]);
+    let (o, e) = text(&out);
+    assert_eq!(out.status.code(), Some(0), "{e}");
+    assert!(o.starts_with("flowchart TD\n"), "{o}");
+    assert!(o.lines().count() < 60, "{o}");
+    let node = |kind: &str| {
+        o.lines()
+            .find(|l| l.contains(&format!("[\"{kind} (")))
+            .unwrap_or_else(|| panic!("no {kind} node in\n{o}"))
+            .trim()
+            .split('[')
+            .next()
+            .unwrap()
+            .to_string()
+    };
+    assert!(o.contains("[\"train (576)\"]"), "{o}");
+    let (train, evaluate, dataset) = (node("train"), node("evaluate"), node("dataset"));
+    assert!(o.contains(&format!("{train} --> {evaluate}\n")), "{o}");
+    assert!(!o.contains(&format!("{dataset} --> {evaluate}\n")), "{o}");
+    let dot = sb.run(&["dag", p, "--stages"]);
+    assert!(
+        text(&dot).0.starts_with("digraph stages {"),
+        "{:?}",
+        text(&dot)
+    );
+}
