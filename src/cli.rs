@@ -220,6 +220,10 @@ pub struct GcArgs {
     /// Print what would be dropped, and change nothing.
     #[arg(long)]
     pub dry_run: bool,
+    /// The results folder `flow run --out` wrote to: gc names (and never deletes) the
+    /// folders in it whose plan it drops.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
     #[command(flatten)]
     pub cache: CacheArgs,
 }

@@ -31,11 +31,45 @@ pub fn gc(a: GcArgs) -> Outcome {
         )));
     }
     let (keep, inputs) = kept_tasks(&cache, &a)?;
-    if a.dry_run {
+    let code = if a.dry_run {
         dry_run(&cache, &keep, &inputs, since)
     } else {
         collect(&cache, &keep, &inputs, since)
+    }?;
+    for dir in stale_results(&a.out, &keep) {
+        let verb = if a.dry_run {
+            "would no longer be"
+        } else {
+            "is no longer"
+        };
+        outln!(
+            "{}/ may now be stale: the plan its run.json names {verb} cached (gc never \
+             deletes a results folder; remove it yourself if you no longer need it)",
+            dir.display()
+        );
     }
+    Ok(code)
+}
+
+/// The folders under `out` that `flow run` wrote (a `run.json` naming a report key) for
+/// a plan that is not among the kept tasks, in name order.
+fn stale_results(out: &std::path::Path, keep: &HashSet<TaskKey>) -> Vec<std::path::PathBuf> {
+    let Ok(entries) = std::fs::read_dir(out) else {
+        return Vec::new();
+    };
+    let mut stale: Vec<std::path::PathBuf> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|dir| {
+            let report = std::fs::read(dir.join("run.json"))
+                .ok()
+                .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+                .and_then(|v| v["report"].as_str()?.parse::<TaskKey>().ok());
+            report.is_some_and(|k| !keep.contains(&k))
+        })
+        .collect();
+    stale.sort();
+    stale
 }
 
 /// Every registered task's input keys.

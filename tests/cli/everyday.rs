@@ -252,3 +252,50 @@ fn dag_stages_is_the_graph_of_kinds() {
         text(&dot)
     );
 }
+
+/// A small P-MDP pipeline called `name`.
+fn small(name: &str, seed: u32) -> String {
+    format!(
+        "name: {name}
+seed: {seed}
+dataset: {{env: sepsis-pomdp, trajectories: 40}}
+splits: {{rrs: {{repeats: 1, valid_fraction: 0.5}}}}
+algorithms:
+  - algo: pmdp
+ope: wis
+selectors: [one-split]
+"
+    )
+}
+
+/// gc of one pipeline names the results folder of the other, whose plan it drops, as
+/// possibly stale, and leaves it (and a folder flow never wrote) where they are.
+#[test]
+fn gc_names_the_results_folders_whose_plan_it_drops_and_deletes_none() {
+    let sb = Sandbox::new();
+    sb.write("a.yaml", &small("a", 1));
+    sb.write("b.yaml", &small("b", 2));
+    for p in ["a.yaml", "b.yaml"] {
+        let out = sb.run(&["run", p]);
+        assert_eq!(out.status.code(), Some(0), "{}", text(&out).1);
+    }
+    std::fs::create_dir_all(sb.path().join("results/mine")).unwrap();
+    sb.write("results/mine/notes.txt", "precious");
+    let dry = sb.run(&["gc", "a.yaml", "--dry-run"]);
+    let (o, e) = text(&dry);
+    assert_eq!(dry.status.code(), Some(0), "{e}");
+    assert!(
+        o.contains("results/b/ may now be stale") && o.contains("would no longer be"),
+        "{o}"
+    );
+    let out = sb.run(&["gc", "a.yaml"]);
+    let (o, e) = text(&out);
+    assert_eq!(out.status.code(), Some(0), "{e}");
+    assert!(o.contains("results/b/ may now be stale"), "{o}");
+    assert!(
+        !o.contains("results/a/") && !o.contains("results/mine"),
+        "{o}"
+    );
+    assert!(sb.path().join("results/b/run.json").is_file());
+    assert!(sb.path().join("results/mine/notes.txt").is_file());
+}
