@@ -113,7 +113,7 @@ mod tests {
     /// pairs like `["n", "st"]` and `["ns", "t"]`, which only the length prefixes tell
     /// apart.
     fn short_strings() -> impl Strategy<Value = Value> {
-        prop::collection::vec("[snt]{0,2}", 0..3).prop_map(|v| Value::from(v))
+        prop::collection::vec("[snt]{0,2}", 0..3).prop_map(Value::from)
     }
 
     /// A map's keys written in the given order, as text (what a YAML file or a struct's

@@ -252,8 +252,10 @@ mod tests {
             c.resources_of_variant("train", Some("bc")),
             c.resources_of("train")
         );
-        let mut bad = Resources::default();
-        bad.gres = Some("gpu 1".into());
+        let bad = Resources {
+            gres: Some("gpu 1".into()),
+            ..Resources::default()
+        };
         assert_eq!(bad.check().unwrap_err().0, "gres");
     }
 }

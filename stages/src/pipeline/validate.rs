@@ -372,6 +372,7 @@ fn csv_source(
 
 /// The `splits:` section: the RRS repeats and validation fraction, and the M-fold
 /// partitions (`cv-2` is the first RRS split and its swap, so it adds none).
+#[allow(clippy::type_complexity)]
 fn check_splits(
     f: &PipelineFile,
     map: &SourceMap,
