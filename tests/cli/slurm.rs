@@ -437,3 +437,62 @@ fn a_deleted_input_fails_its_job_once_with_a_clear_message() {
     );
     assert!(!e.contains("submitting it again"), "{e}");
 }
+
+/// The default pipeline under Slurm: one array element per training-stage task plus a
+/// handful (the retrains' resubmissions), and results byte-identical to a local run's.
+/// About a quarter of an hour on the two-core machine of `.ci/slurm-up.sh`, so run on
+/// request: `cargo test --test tests the_default_pipeline -- --ignored`. Measured once:
+/// 737 elements for 713 training-stage tasks (2,231 tasks in all), identical results.
+#[test]
+#[ignore]
+fn the_default_pipeline_submits_a_job_per_training_and_matches_a_local_run() {
+    if !slurm() {
+        return;
+    }
+    let sb = Sandbox::new();
+    let p = concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/sepsis.yaml");
+    let local = flow(&sb, &["run", p, "--cache", "lc", "--out", "lr"])
+        .output()
+        .unwrap();
+    assert!(local.status.success(), "{:?}", text(&local));
+    let out = flow(
+        &sb,
+        &[
+            "run",
+            p,
+            "--executor",
+            "slurm",
+            "--cache",
+            "sc",
+            "--out",
+            "sr",
+        ],
+    )
+    .output()
+    .unwrap();
+    assert!(out.status.success(), "{:?}", text(&out));
+    let name = "sepsis-pomdp-1000";
+    let a = results(&sb.path().join("lr").join(name));
+    let b = results(&sb.path().join("sr").join(name));
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    for (file, bytes) in &a {
+        assert!(bytes == &b[file], "{file} differs between local and slurm");
+    }
+    let plan = sb.run(&["plan", p, "--cache", "sc", "--json"]);
+    let plan: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    let heavy = plan["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| {
+            ["dataset", "pretrain", "train", "retrain"].contains(&t["stage"].as_str().unwrap())
+        })
+        .count();
+    let elements = std::fs::read_dir(sb.path().join("sc/slurm/logs"))
+        .unwrap()
+        .count();
+    assert!(
+        elements <= heavy + 30,
+        "{elements} array elements for {heavy} training-stage tasks"
+    );
+}
