@@ -299,3 +299,38 @@ fn gc_names_the_results_folders_whose_plan_it_drops_and_deletes_none() {
     assert!(sb.path().join("results/b/run.json").is_file());
     assert!(sb.path().join("results/mine/notes.txt").is_file());
 }
+
+/// The new settings' bad values exit 2 before a cache exists, naming the field.
+#[test]
+fn bad_threads_and_per_algorithm_resources_exit_2() {
+    let cases = [
+        (
+            command_pipeline("      threads: 0\n      command: 'true'"),
+            "threads",
+        ),
+        (
+            command_pipeline("      threads: 2000\n      command: 'true'"),
+            "threads",
+        ),
+        (
+            small("r", 1) + "executor:\n  resources:\n    train.bqc: {gres: 'gpu:1'}\n",
+            "unknown algorithm `bqc`",
+        ),
+        (
+            small("r", 1) + "executor:\n  resources:\n    train: {gres: 'gpu 1'}\n",
+            "executor.resources.train.gres",
+        ),
+    ];
+    for (yaml, want) in cases {
+        let sb = Sandbox::new();
+        sb.write("p.yaml", &yaml);
+        let out = sb.run(&["run", "p.yaml"]);
+        let (_, err) = text(&out);
+        assert_eq!(out.status.code(), Some(2), "{yaml}: {err}");
+        assert!(err.contains(want), "{yaml}: expected {want:?} in\n{err}");
+        assert!(
+            !sb.path().join(".flow").exists(),
+            "{yaml}: a cache was created"
+        );
+    }
+}

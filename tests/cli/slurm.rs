@@ -252,11 +252,21 @@ fn a_killed_coordinator_reattaches_to_its_jobs_and_no_task_runs_twice() {
     let counts = cache.index().execution_counts().unwrap();
     assert!(counts.iter().all(|(_, n)| *n == 1), "{counts:?}");
     let recorded: BTreeSet<String> = counts.iter().map(|(k, _)| k.to_hex()).collect();
-    assert_eq!(
-        recorded,
-        ran.keys().cloned().collect(),
-        "every job's work recorded"
+    assert!(
+        ran.keys().all(|k| recorded.contains(k)),
+        "every job's work recorded: {ran:?} {recorded:?}"
     );
+    // The rest ran in the coordinators: the cheap kinds only.
+    for (key, _) in counts
+        .iter()
+        .filter(|(k, _)| !ran.contains_key(&k.to_hex()))
+    {
+        let stage = cache.index().task(key).unwrap().unwrap().stage;
+        assert!(
+            !["dataset", "pretrain", "train", "retrain"].contains(&stage.as_str()),
+            "a `{stage}` task ran outside a job"
+        );
+    }
     assert!(cache.index().journaled_jobs().unwrap().is_empty());
 }
 
