@@ -65,6 +65,8 @@ pub enum Command {
     Dag(DagArgs),
     /// Show a task's provenance: parameters, inputs, artifact, timings.
     Show(ShowArgs),
+    /// Write a task's artifact (a trained policy, a dataset, a score table) to a file.
+    Export(ExportArgs),
     /// Cache size and entries per stage.
     Status(CacheOnly),
     /// Rehash every artifact; corrupt ones are forgotten so the next run recomputes them.
@@ -173,6 +175,10 @@ pub struct DagArgs {
     /// Output format.
     #[arg(long, value_enum, default_value = "dot")]
     pub format: DagFormat,
+    /// One node per task kind (with its number of tasks) instead of one per task, and an
+    /// edge wherever a kind reads another: the stage-level view.
+    #[arg(long)]
+    pub stages: bool,
 }
 
 /// `flow show`.
@@ -182,6 +188,18 @@ pub struct ShowArgs {
     /// differences between the two tasks' fingerprints.
     #[arg(num_args = 1..=2, required = true)]
     pub keys: Vec<String>,
+    #[command(flatten)]
+    pub cache: CacheArgs,
+}
+
+/// `flow export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// A task key or a unique prefix of at least 6 hex digits.
+    pub key: String,
+    /// The file to write (replaced whole: written to a temporary name, synced, renamed).
+    #[arg(long)]
+    pub out: PathBuf,
     #[command(flatten)]
     pub cache: CacheArgs,
 }
@@ -202,6 +220,10 @@ pub struct GcArgs {
     /// Print what would be dropped, and change nothing.
     #[arg(long)]
     pub dry_run: bool,
+    /// The results folder `flow run --out` wrote to: gc names (and never deletes) the
+    /// folders in it whose plan it drops.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
     #[command(flatten)]
     pub cache: CacheArgs,
 }

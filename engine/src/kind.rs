@@ -54,6 +54,29 @@ pub trait TaskKind: Send + Sync + Sized + 'static {
         Cow::Borrowed(Self::VERSION)
     }
 
+    /// How many cores one task of these parameters occupies while it runs: the local
+    /// executor counts a running task as this many of its `--jobs` slots (clamped to
+    /// `--jobs`, so a task never waits for more slots than there are). Never part of the
+    /// key by itself: a kind whose output depends on it must also keep it in its
+    /// parameters.
+    fn threads(_p: &Self::Params) -> usize {
+        1
+    }
+
+    /// Whether a task of these parameters is cheap enough (milliseconds) to run in the
+    /// process that coordinates a cluster run rather than as a job of its own, as
+    /// Snakemake's `localrules` do. Only the Slurm executor asks.
+    fn local(_p: &Self::Params) -> bool {
+        false
+    }
+
+    /// A finer name for the cluster resources of a task of these parameters, below its
+    /// kind: the Slurm executor looks up `<kind>.<variant>` (`train.bcq`) before
+    /// `<kind>` and `default`. `None`: the kind's resources.
+    fn variant(_p: &Self::Params) -> Option<String> {
+        None
+    }
+
     /// Computes the output.
     fn run(
         &self,

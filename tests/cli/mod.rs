@@ -6,6 +6,7 @@ mod checks;
 mod command;
 mod continuous;
 mod env;
+mod everyday;
 mod figure;
 mod gc;
 mod newuser;

@@ -132,18 +132,55 @@ fn slurm_results_are_byte_identical_to_local_ones() {
             .unwrap();
     assert_eq!(run["complete"], true, "{run}");
 
-    // Each task ran in exactly one job, and the coordinator recorded each once.
+    // Each task ran once, in one job or (the cheap kinds) in the coordinator, and the
+    // coordinator recorded each once.
     let ran = executions(&sb.path().join("sc"));
     assert!(ran.values().all(|&n| n == 1), "{ran:?}");
-    let line = o.lines().last().unwrap();
-    assert!(
-        line.ends_with(&format!("{} run, 0 failed", ran.len())),
-        "{line}"
-    );
     let cache = flow_cache::Cache::open(&sb.path().join("sc")).unwrap();
     let counts = cache.index().execution_counts().unwrap();
-    assert_eq!(counts.len(), ran.len());
+    let line = o.lines().last().unwrap();
+    assert!(
+        line.ends_with(&format!("{} run, 0 failed", counts.len())),
+        "{line}"
+    );
     assert!(counts.iter().all(|(_, n)| *n == 1), "{counts:?}");
+    let recorded: BTreeSet<String> = counts.iter().map(|(k, _)| k.to_hex()).collect();
+    assert!(ran.keys().all(|k| recorded.contains(k)), "{ran:?}");
+    // Only the trainings (and the dataset) are jobs: one array element each, plus the
+    // retrains' second submissions after they asked for their all-data trainings; the
+    // millisecond kinds (split, subset, evaluate, truth, select, ...) ran in the
+    // coordinator.
+    let plan = sb.run(&["plan", "p.yaml", "--cache", "sc", "--json"]);
+    let plan: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    let stage_of: BTreeMap<String, String> = plan["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| {
+            (
+                t["key"].as_str().unwrap().to_string(),
+                t["stage"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    for key in ran.keys() {
+        let stage = stage_of.get(key).map_or("train", String::as_str);
+        assert!(
+            ["dataset", "pretrain", "train", "retrain"].contains(&stage),
+            "a `{stage}` task was a job"
+        );
+    }
+    let heavy = stage_of
+        .values()
+        .filter(|s| ["dataset", "pretrain", "train", "retrain"].contains(&s.as_str()))
+        .count();
+    let elements = std::fs::read_dir(sb.path().join("sc/slurm/logs"))
+        .unwrap()
+        .count();
+    assert!(
+        elements <= heavy + 5,
+        "{elements} array elements for {heavy} training-stage tasks"
+    );
     assert!(cache.index().journaled_jobs().unwrap().is_empty());
     drop(cache);
 
@@ -215,11 +252,21 @@ fn a_killed_coordinator_reattaches_to_its_jobs_and_no_task_runs_twice() {
     let counts = cache.index().execution_counts().unwrap();
     assert!(counts.iter().all(|(_, n)| *n == 1), "{counts:?}");
     let recorded: BTreeSet<String> = counts.iter().map(|(k, _)| k.to_hex()).collect();
-    assert_eq!(
-        recorded,
-        ran.keys().cloned().collect(),
-        "every job's work recorded"
+    assert!(
+        ran.keys().all(|k| recorded.contains(k)),
+        "every job's work recorded: {ran:?} {recorded:?}"
     );
+    // The rest ran in the coordinators: the cheap kinds only.
+    for (key, _) in counts
+        .iter()
+        .filter(|(k, _)| !ran.contains_key(&k.to_hex()))
+    {
+        let stage = cache.index().task(key).unwrap().unwrap().stage;
+        assert!(
+            !["dataset", "pretrain", "train", "retrain"].contains(&stage.as_str()),
+            "a `{stage}` task ran outside a job"
+        );
+    }
     assert!(cache.index().journaled_jobs().unwrap().is_empty());
 }
 
@@ -329,4 +376,133 @@ fn a_cancelled_job_is_reported_and_retried() {
         "{e}"
     );
     assert!(o.contains("0 failed"), "{o}");
+}
+
+/// An input's artifact deleted from the store while its consumer's jobs wait in the
+/// queue: the job fails once, saying which input is gone, and is not submitted again
+/// (the next attempt would read the same missing file).
+#[test]
+fn a_deleted_input_fails_its_job_once_with_a_clear_message() {
+    if !slurm() {
+        return;
+    }
+    let sb = Sandbox::new();
+    sb.write(
+        "p.yaml",
+        &TINY
+            .replace("name: tiny", "name: deleted")
+            .replace("trajectories: 60", "trajectories: 400"),
+    );
+    let plan = sb.run(&["plan", "p.yaml", "--json"]);
+    let plan: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    let trains: BTreeSet<flow_cache::TaskKey> = plan["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| t["stage"] == "train")
+        .map(|t| t["key"].as_str().unwrap().parse().unwrap())
+        .collect();
+    let child = flow(
+        &sb,
+        &[
+            "run",
+            "p.yaml",
+            "--executor",
+            "slurm",
+            "--sbatch-arg=--begin=now+4",
+        ],
+    )
+    .stdout(std::process::Stdio::piped())
+    .stderr(std::process::Stdio::piped())
+    .spawn()
+    .unwrap();
+    let cache_dir = sb.path().join(".flow");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        assert!(Instant::now() < deadline, "no training was ever submitted");
+        if cache_dir.join("index.sqlite").is_file() {
+            let cache = flow_cache::Cache::open(&cache_dir).unwrap();
+            let jobs = cache.index().journaled_jobs().unwrap();
+            if jobs.iter().any(|j| trains.contains(&j.key)) {
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // The trainings wait for `--begin`: delete every stored artifact under them.
+    for shard in std::fs::read_dir(cache_dir.join("objects"))
+        .unwrap()
+        .flatten()
+    {
+        for f in std::fs::read_dir(shard.path()).unwrap().flatten() {
+            std::fs::remove_file(f.path()).unwrap();
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    let (o, e) = text(&out);
+    assert_eq!(out.status.code(), Some(1), "{o}\n{e}");
+    assert!(
+        e.contains("is no longer in the cache's store") && e.contains("not submitted again"),
+        "{e}"
+    );
+    assert!(!e.contains("submitting it again"), "{e}");
+}
+
+/// The default pipeline under Slurm: one array element per training-stage task plus a
+/// handful (the retrains' resubmissions), and results byte-identical to a local run's.
+/// About a quarter of an hour on the two-core machine of `.ci/slurm-up.sh`, so run on
+/// request: `cargo test --test tests the_default_pipeline -- --ignored`. Measured once:
+/// 737 elements for 713 training-stage tasks (2,231 tasks in all), identical results.
+#[test]
+#[ignore]
+fn the_default_pipeline_submits_a_job_per_training_and_matches_a_local_run() {
+    if !slurm() {
+        return;
+    }
+    let sb = Sandbox::new();
+    let p = concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/sepsis.yaml");
+    let local = flow(&sb, &["run", p, "--cache", "lc", "--out", "lr"])
+        .output()
+        .unwrap();
+    assert!(local.status.success(), "{:?}", text(&local));
+    let out = flow(
+        &sb,
+        &[
+            "run",
+            p,
+            "--executor",
+            "slurm",
+            "--cache",
+            "sc",
+            "--out",
+            "sr",
+        ],
+    )
+    .output()
+    .unwrap();
+    assert!(out.status.success(), "{:?}", text(&out));
+    let name = "sepsis-pomdp-1000";
+    let a = results(&sb.path().join("lr").join(name));
+    let b = results(&sb.path().join("sr").join(name));
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    for (file, bytes) in &a {
+        assert!(bytes == &b[file], "{file} differs between local and slurm");
+    }
+    let plan = sb.run(&["plan", p, "--cache", "sc", "--json"]);
+    let plan: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    let heavy = plan["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| {
+            ["dataset", "pretrain", "train", "retrain"].contains(&t["stage"].as_str().unwrap())
+        })
+        .count();
+    let elements = std::fs::read_dir(sb.path().join("sc/slurm/logs"))
+        .unwrap()
+        .count();
+    assert!(
+        elements <= heavy + 30,
+        "{elements} array elements for {heavy} training-stage tasks"
+    );
 }

@@ -571,6 +571,24 @@ impl<'a> Coordinator<'a> {
         index.unjournal_jobs(&[*key])?;
         self.dir.clear_marker(key);
         let label = self.specs[key].label.clone();
+        if let Some(gone) = self.missing_input(key)? {
+            // Another attempt would read the same missing bytes: fail once, and forget
+            // the input's result so the next run computes it again.
+            index.forget(&gone)?;
+            let what = self
+                .specs
+                .get(&gone)
+                .map_or_else(|| gone.short(), |s| format!("`{}`", s.label));
+            return self.fail(
+                key,
+                format!(
+                    "{msg}; its input {what} ({}) is no longer in the cache's store (deleted, \
+                     or corrupt), so the job was not submitted again; run again to compute \
+                     the input anew",
+                    gone.short()
+                ),
+            );
+        }
         let tries = self.cfg.retries + 1;
         if job.attempt < tries {
             tracing::warn!(
@@ -595,12 +613,36 @@ impl<'a> Coordinator<'a> {
         self.fail(key, format!("{msg}{attempts}{log}"))
     }
 
+    /// The first input of `key` (planned or asked for) whose recorded artifact is not in
+    /// the store, or no longer hashes right.
+    fn missing_input(&self, key: &TaskKey) -> Result<Option<TaskKey>> {
+        let index = self.runner.cache().index();
+        for i in self.specs[key]
+            .fingerprint
+            .inputs
+            .iter()
+            .chain(self.needs.get(key).into_iter().flatten())
+        {
+            let Some(row) = index.result(i)? else {
+                return Ok(Some(*i));
+            };
+            match self.runner.cache().get(&row.artifact) {
+                Ok(_) => {}
+                Err(flow_cache::Error::Missing(_) | flow_cache::Error::Corrupt { .. }) => {
+                    return Ok(Some(*i));
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+        Ok(None)
+    }
+
     /// Fails a task for good, and everything that needs it.
     fn fail(&mut self, key: &TaskKey, msg: String) -> Result<()> {
         let spec = self.specs[key].clone();
         let index = self.runner.cache().index();
         index.release(key, self.runner.owner())?;
-        tracing::error!(task = %key.short(), label = %spec.label, "{msg}");
+        tracing::error!(task = %key.short(), label = %spec.label, "{}", crate::executor::headline(&msg));
         self.runner.count(*key, spec.stage(), |c| c.failed += 1);
         self.runner.reporter().event(&Event::Failed {
             key: *key,
@@ -655,9 +697,14 @@ impl<'a> Coordinator<'a> {
             .filter(|k| self.ready(k))
             .copied()
             .collect();
-        let mut by_stage: BTreeMap<String, Vec<TaskKey>> = BTreeMap::new();
+        let mut by_stage: BTreeMap<Group, Vec<TaskKey>> = BTreeMap::new();
         let mut taken = 0;
+        let mut local = Vec::new();
         for key in ready {
+            if self.runner.registry().local(&self.specs[&key]) {
+                local.push(key);
+                continue;
+            }
             if taken == room {
                 break;
             }
@@ -684,13 +731,24 @@ impl<'a> Coordinator<'a> {
             if !self.claim(&key)? {
                 continue;
             }
-            by_stage
-                .entry(self.specs[&key].stage().to_string())
-                .or_default()
-                .push(key);
+            let spec = &self.specs[&key];
+            let registry = self.runner.registry();
+            let group = Group {
+                stage: spec.stage().to_string(),
+                variant: registry.variant(spec),
+                threads: registry.threads(spec),
+            };
+            by_stage.entry(group).or_default().push(key);
             taken += 1;
         }
         let mut submitted = 0;
+        for key in local {
+            if self.stop || self.runner.cancelled() {
+                break;
+            }
+            self.run_local(&key)?;
+            submitted += 1;
+        }
         for (stage, keys) in by_stage {
             for chunk in keys.chunks(self.cfg.array_size.max(1)) {
                 if self.stop {
@@ -706,6 +764,22 @@ impl<'a> Coordinator<'a> {
             }
         }
         Ok(submitted)
+    }
+
+    /// Computes a cheap task ([`crate::TaskKind::local`]) in this process, as Snakemake
+    /// runs its `localrules`: a job of its own would cost more than the task.
+    fn run_local(&mut self, key: &TaskKey) -> Result<()> {
+        let spec = self.specs[key].clone();
+        match self.runner.ensure(&spec) {
+            Ok(_) => {
+                self.pending.remove(key);
+                self.done.insert(*key);
+                Ok(())
+            }
+            Err(Error::Interrupted) => Ok(()),
+            Err(Error::Stage { source, .. }) => self.fail(key, source.chain()),
+            Err(e) => self.fail(key, e.to_string()),
+        }
     }
 
     fn description(&self, key: &TaskKey) -> Result<TaskDescription> {
@@ -738,8 +812,13 @@ impl<'a> Coordinator<'a> {
         })
     }
 
-    /// One job array for `keys` (all of one stage).
-    fn submit(&mut self, stage: &str, keys: &[TaskKey]) -> Result<usize> {
+    /// One job array for `keys` (all of one stage, variant and thread count).
+    fn submit(&mut self, group: &Group, keys: &[TaskKey]) -> Result<usize> {
+        let stage = match &group.variant {
+            Some(v) => format!("{}.{v}", group.stage),
+            None => group.stage.clone(),
+        };
+        let stage = stage.as_str();
         for k in keys {
             let d = self.description(k)?;
             self.dir.write_description(&d)?;
@@ -767,7 +846,13 @@ impl<'a> Coordinator<'a> {
             std::thread::sleep(wait);
         }
         self.last_submit = Some(Instant::now());
-        let resources = self.cfg.resources_of(stage);
+        let mut resources = self
+            .cfg
+            .resources_of_variant(&group.stage, group.variant.as_deref());
+        if resources.cpus.is_none() && group.threads > 1 {
+            // A task of several threads ([`crate::TaskKind::threads`]) gets its cores.
+            resources.cpus = u32::try_from(group.threads).ok();
+        }
         let output = self.dir.log_pattern();
         let name = format!("flow-{stage}");
         let submitted = self.queue.submit(&Submission {
@@ -854,8 +939,17 @@ impl<'a> Coordinator<'a> {
                 .iter()
                 .filter(|k| !self.done.contains(k) && !self.failed.contains(k))
                 .count(),
+            skipped: dag.len() - self.runner.seen_among(dag),
         }
     }
+}
+
+/// Tasks submitted in one job array: one stage, one resource variant, one thread count.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+struct Group {
+    stage: String,
+    variant: Option<String>,
+    threads: usize,
 }
 
 fn exit_text(exit: Option<&str>) -> String {

@@ -143,8 +143,8 @@ pub(crate) fn run(
     registry: &Registry,
     cmdline: &str,
     workdir: &Path,
-    stdout: &Path,
-    stderr: &Path,
+    (stdout, stderr): (&Path, &Path),
+    env: &[(&str, String)],
     timeout: Duration,
     cancelled: &dyn Fn() -> bool,
 ) -> std::io::Result<Ended> {
@@ -161,6 +161,7 @@ pub(crate) fn run(
             .arg("-c")
             .arg(cmdline)
             .current_dir(workdir)
+            .envs(env.iter().map(|(k, v)| (k, v)))
             .stdin(Stdio::null())
             .stdout(out)
             .stderr(err)
@@ -406,8 +407,8 @@ mod tests {
                 reg,
                 cmd,
                 &w,
-                &w.join("stdout.log"),
-                &w.join("stderr.log"),
+                (&w.join("stdout.log"), &w.join("stderr.log")),
+                &[],
                 timeout,
                 cancel,
             )
