@@ -265,8 +265,8 @@ fn run_raw(
         &process::REGISTRY,
         &cmdline,
         workdir,
-        &stdout,
-        &stderr,
+        (&stdout, &stderr),
+        &[],
         timeout,
         cancelled,
     )

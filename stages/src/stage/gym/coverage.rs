@@ -18,6 +18,11 @@ impl TaskKind for GymCoverageStage {
     type Inputs = (Dep<Episodes>, Dep<SplitArtifact>);
     type Output = Coverage;
 
+    /// Milliseconds: run in the coordinator of a cluster run.
+    fn local(_: &Self::Params) -> bool {
+        true
+    }
+
     fn run(
         &self,
         _p: CoverageParams,

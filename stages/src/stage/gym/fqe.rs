@@ -120,6 +120,11 @@ impl TaskKind for GymFqeStage {
     type Inputs = (Dep<PolicyFile>, Dep<Episodes>);
     type Output = EvalArtifact;
 
+    /// torch's threads, as many `--jobs` slots.
+    fn threads(p: &GymFqeParams) -> usize {
+        p.threads
+    }
+
     fn version(_: &GymFqeParams) -> Cow<'static, str> {
         super::versioned(Self::VERSION)
     }

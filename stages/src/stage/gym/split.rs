@@ -16,6 +16,11 @@ impl TaskKind for GymSplitStage {
     type Inputs = Dep<Episodes>;
     type Output = SplitArtifact;
 
+    /// Milliseconds: run in the coordinator of a cluster run.
+    fn local(_: &Self::Params) -> bool {
+        true
+    }
+
     fn run(
         &self,
         p: SplitParams,

@@ -17,6 +17,11 @@ impl TaskKind for GymSubsetStage {
     type Inputs = (Dep<Episodes>, Dep<SplitArtifact>);
     type Output = Episodes;
 
+    /// Milliseconds: run in the coordinator of a cluster run.
+    fn local(_: &Self::Params) -> bool {
+        true
+    }
+
     fn run(
         &self,
         p: SubsetParams,

@@ -34,6 +34,16 @@ impl TaskKind for GymTrainStage {
     type Inputs = Dep<Episodes>;
     type Output = PolicyFile;
 
+    /// torch's threads, as many `--jobs` slots.
+    fn threads(p: &GymTrainParams) -> usize {
+        p.threads
+    }
+
+    /// The algorithm, for resources per algorithm (`gym-train.d3rlpy-bcq`).
+    fn variant(p: &GymTrainParams) -> Option<String> {
+        Some(p.pair.algo.name().to_string())
+    }
+
     fn version(p: &GymTrainParams) -> Cow<'static, str> {
         Cow::Owned(format!(
             "{}+{}.{}{}",
