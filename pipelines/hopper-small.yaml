@@ -1,6 +1,7 @@
 # Hopper-v5 on 2 cores: 100 episodes of uniform random actions (D4RL's `random` kind),
 # the paper's four BCQ pairs (policy sizes [512,512] and [64,64], learning rates 1e-3 and
-# 1e-4) with few gradient steps, FQE scores, 10 rollouts a true value. It needs the Python
+# 1e-4) with few gradient steps, FQE scores, 10 rollouts a true value (9 min 35 s cold on 2
+# cores, docs/reproduction.md). It needs the Python
 # of scripts/python-env.sh. A small stand-in for the paper's D4RL rows, not them: the paper
 # trains 500 episodes for far longer (see docs/reproduction.md).
 name: hopper-small
