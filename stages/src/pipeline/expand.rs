@@ -74,6 +74,27 @@ pub(super) struct Partitions<D = Dataset> {
     pub(super) coverage: Vec<Dep<Coverage>>,
 }
 
+/// A file read at load time (a dataset, a behaviour policy) as a `file` task, its bytes
+/// recorded by `flow run` before anything executes, so no stage reads a path; its `file`
+/// handle and its name.
+pub(super) fn ingest(
+    dag: &mut Dag,
+    external: &mut Vec<ExternalInput>,
+    path: &std::path::Path,
+    bytes: &[u8],
+) -> flow_engine::Result<(Dep<Bytes>, String)> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let task = FileStage::task(&FileParams::of(bytes), &(), format!("file {name}"))?;
+    external.push(ExternalInput {
+        spec: task.spec().clone(),
+        bytes: bytes.to_vec(),
+    });
+    Ok((dag.add_task(task)?, name))
+}
+
 /// The kinds that split a replicate's data, count each RRS split's coverage and take a
 /// split's sides: the tabular ones, or the gymnasium ones (`expand_gym`).
 pub(super) trait SplitKinds {
@@ -170,17 +191,9 @@ impl Pipeline {
                 format,
                 bytes,
             } => {
-                let name = path
-                    .file_name()
-                    .map(|n| n.to_string_lossy().to_string())
-                    .unwrap_or_default();
-                let file = FileStage::task(&FileParams::of(bytes), &(), format!("file {name}"))?;
-                external.push(ExternalInput {
-                    spec: file.spec().clone(),
-                    bytes: bytes.clone(),
-                });
+                let (file, name) = ingest(&mut dag, &mut external, path, bytes)?;
                 Some(CsvFile {
-                    file: dag.add_task(file)?,
+                    file,
                     name,
                     format: *format,
                 })

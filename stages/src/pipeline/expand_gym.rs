@@ -7,7 +7,7 @@
 
 use flow_engine::{Bytes, Dag, Dep, TaskKind};
 
-use super::expand::{Expanded, ExternalInput, Job, SplitKinds, Subset};
+use super::expand::{Expanded, Job, SplitKinds, Subset, ingest};
 use super::gym::{GymData, GymSource};
 use super::validate::Pipeline;
 use crate::data::Episodes;
@@ -15,7 +15,6 @@ use crate::sim::Truth;
 use crate::stage::SplitArtifact;
 use crate::stage::bca::BcaStage;
 use crate::stage::coverage::{Coverage, CoverageParams};
-use crate::stage::file::{FileParams, FileStage};
 use crate::stage::gym::coverage::GymCoverageStage;
 use crate::stage::gym::data::{GymBehavior, GymDataInputs, GymDataParams, GymDataStage};
 use crate::stage::gym::fqe::{GymFqeParams, GymFqeStage};
@@ -77,18 +76,7 @@ impl Pipeline {
             | GymData::Generate {
                 policy: Some((path, bytes)),
                 ..
-            } => {
-                let name = path
-                    .file_name()
-                    .map(|n| n.to_string_lossy().to_string())
-                    .unwrap_or_default();
-                let task = FileStage::task(&FileParams::of(bytes), &(), format!("file {name}"))?;
-                external.push(ExternalInput {
-                    spec: task.spec().clone(),
-                    bytes: bytes.clone(),
-                });
-                Some(dag.add_task(task)?)
-            }
+            } => Some(ingest(&mut dag, &mut external, path, bytes)?.0),
             GymData::Generate { policy: None, .. } => None,
         };
         let truth = match self.truth {
