@@ -11,7 +11,7 @@ use flow_cache::{ContentHash, KeyMap, Owner, TaskKey};
 use rand::SeedableRng;
 use rand_chacha::ChaCha20Rng;
 
-use crate::artifact::{Artifact, Bytes};
+use crate::artifact::Artifact;
 use crate::decoded::Decoded;
 use crate::dep::Dep;
 use crate::error::{Error, StageError};
@@ -130,8 +130,9 @@ impl<'a> TaskContext<'a> {
             .get_or_decode(self.input_hashes[i], bytes.len(), || T::decode(bytes))
     }
 
-    /// A raw input's bytes, without a copy.
-    pub fn bytes(&self, dep: &Dep<Bytes>) -> Result<&[u8], StageError> {
+    /// An input's stored bytes, undecoded and without a copy: a raw file (`Dep<Bytes>`), or
+    /// an artifact handed as it is to an external program.
+    pub fn bytes<T>(&self, dep: &Dep<T>) -> Result<&[u8], StageError> {
         self.input_bytes(dep).map(|(_, b)| b)
     }
 

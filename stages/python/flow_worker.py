@@ -486,15 +486,17 @@ def check_policy_fits(policy, path, obs_dim, act_dim, what):
 
 
 def verb_probe() -> int:
-    import importlib
+    # Versions from the installed packages' metadata, without importing them: flow probes at
+    # every load of a continuous pipeline, and importing torch costs seconds.
+    # scripts/python-env.sh checks that they import.
+    import importlib.metadata
     import platform
 
     out = {"python": platform.python_version()}
     for mod in ("numpy", "gymnasium", "mujoco", "h5py", "torch", "d3rlpy"):
         try:
-            m = import_d3rlpy() if mod == "d3rlpy" else importlib.import_module(mod)
-            out[mod] = str(getattr(m, "__version__", None))
-        except Exception:  # a missing or broken package is reported as null
+            out[mod] = importlib.metadata.version(mod)
+        except importlib.metadata.PackageNotFoundError:  # missing: reported as null
             out[mod] = None
     print(json.dumps(out), flush=True)
     return 0

@@ -27,7 +27,7 @@ pub mod d3rlpy;
 #[cfg(test)]
 mod dummy;
 mod horizon;
-mod hyperparams;
+pub(crate) mod hyperparams;
 mod mbsqi;
 mod mopo;
 mod params;

@@ -137,7 +137,7 @@ fn gym_settings(
         .map_err(|m| err("dataset.max_steps", m))?;
     let fqe = f.fqe.clone().unwrap_or_default();
     fqe.check().map_err(|e| match e {
-        crate::Error::Param { field, msg } => err(&field, msg),
+        crate::Error::Param { field, msg } => err(&format!("fqe.{field}"), msg),
         other => err("fqe", other.to_string()),
     })?;
     Ok((max_steps, fqe))
@@ -296,13 +296,9 @@ fn import_now(path: &Path, format: GymFormat, env: &str) -> Result<Episodes, Str
     result
 }
 
-/// The estimator, truth and selectors' demands of a gymnasium pipeline.
-pub(crate) fn check_gym(
-    _f: &PipelineFile,
-    map: &SourceMap,
-    _g: &GymSource,
-    truth: Truth,
-) -> Result<(), SpecError> {
+/// The truth of a gymnasium pipeline: rollouts (or none), never an exact model. (Its
+/// estimator, FQE, is checked with its dataset, before the worker is probed.)
+pub(crate) fn check_gym_truth(map: &SourceMap, truth: Truth) -> Result<(), SpecError> {
     let err = |field: &str, msg: String| map.error(field, msg);
     if truth == Truth::Exact {
         return Err(err(

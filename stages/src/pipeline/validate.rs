@@ -3,7 +3,7 @@ use std::path::{Path, PathBuf};
 
 use flow_engine::spec::{SourceMap, SpecError, load_yaml};
 
-use super::gym::{GYM_ROLLOUTS, GymSource, check_gym};
+use super::gym::{GYM_ROLLOUTS, GymSource, check_gym_truth};
 use super::limits;
 use super::spec::{DataFormat, EnvName, PipelineFile};
 use crate::algo::{ALGORITHMS, AlgoConfig};
@@ -154,8 +154,8 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
             Source::Gym(_) => Truth::Rollouts(GYM_ROLLOUTS),
         },
     };
-    if let Source::Gym(g) = &source {
-        check_gym(&f, map, g, truth)?;
+    if let Source::Gym(_) = &source {
+        check_gym_truth(map, truth)?;
     } else if f.fqe.is_some() {
         return Err(err(
             "fqe",

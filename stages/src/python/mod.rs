@@ -24,7 +24,7 @@ const WORKER_FILE: &str = "flow_worker.py";
 /// How much of the worker's stderr a failure shows.
 const STDERR_TAIL: u64 = 4096;
 
-/// How long the probe may take (it imports torch).
+/// How long the probe may take (it reads package metadata; a cold disk can be slow).
 const PROBE_TIMEOUT: Duration = Duration::from_secs(120);
 
 /// The worker's version: the first 16 hex digits of the blake3 hash of its source.

@@ -223,6 +223,39 @@ pub struct RetrainResult {
     pub policy_task: TaskKey,
 }
 
+impl RetrainResult {
+    /// `selector`'s retrained `choice`: the deployed policy is the training `policy_task`
+    /// (retrain seed 0), its true value the mean over the seeds' (see [`mean_value`]).
+    pub(crate) fn of(
+        selector: Selector,
+        choice: SelectArtifact,
+        policy_task: TaskKey,
+        true_values: Vec<Option<f64>>,
+    ) -> RetrainResult {
+        RetrainResult {
+            selector,
+            ah: choice.ah,
+            algo: choice.choice.algo,
+            score: choice.score,
+            tied: choice.tied,
+            true_value: mean_value(&true_values),
+            true_values,
+            policy_task,
+        }
+    }
+}
+
+/// The mean true value over the retrain seeds: `None` without any, or when one has no
+/// number (NaN, sent as null), which leaves the mean undefined.
+fn mean_value(true_values: &[Option<f64>]) -> Option<f64> {
+    true_values
+        .iter()
+        .copied()
+        .collect::<Option<Vec<f64>>>()
+        .filter(|v| !v.is_empty())
+        .map(|v| v.iter().sum::<f64>() / v.len() as f64)
+}
+
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RetrainWire {

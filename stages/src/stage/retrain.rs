@@ -59,26 +59,11 @@ impl TaskKind for RetrainStage {
             deployed.get_or_insert(train);
         }
         let train = deployed.expect("at least one retraining");
-        Ok(RetrainResult {
-            selector: p.selector,
-            ah: choice.ah,
-            algo: choice.choice.algo,
-            score: choice.score,
-            tied: choice.tied,
-            true_value: mean_value(&true_values),
+        Ok(RetrainResult::of(
+            p.selector,
+            choice,
+            train.key(),
             true_values,
-            policy_task: train.key(),
-        })
+        ))
     }
-}
-
-/// The mean true value over the retrain seeds: `None` without any, or when one has no
-/// number (NaN, sent as null), which leaves the mean undefined.
-pub(crate) fn mean_value(true_values: &[Option<f64>]) -> Option<f64> {
-    true_values
-        .iter()
-        .copied()
-        .collect::<Option<Vec<f64>>>()
-        .filter(|v| !v.is_empty())
-        .map(|v| v.iter().sum::<f64>() / v.len() as f64)
 }

@@ -65,30 +65,27 @@ impl FqeSettings {
         0.99
     }
 
-    /// Range checks, at load time.
+    /// Range checks, at load time, with the algorithms' own limits; a field is named as
+    /// the algorithms' are (`hidden`), and the pipeline check puts it under `fqe.`.
     pub fn check(&self) -> crate::Result<()> {
-        let bad = |field: &str, msg: &str| {
-            Err(crate::Error::Param {
-                field: format!("fqe.{field}"),
-                msg: msg.into(),
-            })
-        };
-        if !(1..=crate::algo::d3rlpy::MAX_STEPS).contains(&self.steps) {
-            return bad("steps", "must be at least 1 and at most 10,000,000");
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0 && self.lr <= 1.0) {
-            return bad("lr", "must be in (0, 1]");
-        }
-        if self.hidden.is_empty() || self.hidden.iter().any(|&w| w == 0 || w > 4096) {
-            return bad("hidden", "needs 1 or more widths in 1..=4096");
-        }
-        if self.batch == 0 || self.batch > crate::algo::MAX_BATCH {
-            return bad("batch", "must be at least 1");
-        }
-        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
-            return bad("gamma", "must be in (0, 1]");
-        }
-        Ok(())
+        use crate::algo::hyperparams as hp;
+        hp::pos(
+            "steps",
+            (1..=crate::algo::d3rlpy::MAX_STEPS).contains(&self.steps),
+            &format!("must be in 1..={}", crate::algo::d3rlpy::MAX_STEPS),
+        )?;
+        hp::pos(
+            "lr",
+            self.lr.is_finite() && self.lr > 0.0 && self.lr <= 1.0,
+            "must be in (0, 1]",
+        )?;
+        hp::hidden(&self.hidden)?;
+        hp::batch(self.batch, false)?;
+        hp::pos(
+            "gamma",
+            self.gamma > 0.0 && self.gamma <= 1.0,
+            "must be in (0, 1]",
+        )
     }
 }
 
@@ -135,8 +132,8 @@ impl TaskKind for GymFqeStage {
         (policy, data): Self::Inputs,
         ctx: &TaskContext<'_>,
     ) -> Result<EvalArtifact, StageError> {
-        let policy = super::put(ctx, "policy.d3", &ctx.get(&policy)?.0)?;
-        let dataset = super::put(ctx, "valid.episodes", &ctx.get(&data)?.to_bytes())?;
+        let policy = super::put(ctx, "policy.d3", ctx.bytes(&policy)?)?;
+        let dataset = super::put(ctx, "valid.episodes", ctx.bytes(&data)?)?;
         let out = super::out_path(ctx, "estimate.json")?;
         let request = serde_json::json!({
             "policy": policy,

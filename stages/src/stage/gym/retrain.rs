@@ -58,16 +58,12 @@ impl TaskKind for GymRetrainStage {
             deployed.get_or_insert(train);
         }
         let train = deployed.expect("at least one retraining");
-        Ok(RetrainResult {
-            selector: p.selector,
-            ah: choice.ah,
-            algo: choice.choice.algo,
-            score: choice.score,
-            tied: choice.tied,
-            true_value: crate::stage::retrain::mean_value(&true_values),
+        Ok(RetrainResult::of(
+            p.selector,
+            choice,
+            train.key(),
             true_values,
-            policy_task: train.key(),
-        })
+        ))
     }
 }
 

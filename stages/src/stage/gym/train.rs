@@ -61,7 +61,7 @@ impl TaskKind for GymTrainStage {
         ctx: &TaskContext<'_>,
     ) -> Result<PolicyFile, StageError> {
         let (algo, params) = worker_algo(&p.pair.algo)?;
-        let dataset = super::put(ctx, "train.episodes", &ctx.get(&data)?.to_bytes())?;
+        let dataset = super::put(ctx, "train.episodes", ctx.bytes(&data)?)?;
         let out = super::out_path(ctx, "policy.d3")?;
         let request = serde_json::json!({
             "algo": algo,

@@ -33,8 +33,7 @@ pub(crate) struct GymTruthParams {
 #[serde(deny_unknown_fields)]
 struct Returns {
     returns: Vec<f64>,
-    #[allow(dead_code)] // part of the file; flow reports the mean return only
-    lengths: Vec<u64>,
+    lengths: Vec<usize>,
 }
 
 impl TaskKind for GymTruthStage {
@@ -55,7 +54,7 @@ impl TaskKind for GymTruthStage {
         policy: Dep<PolicyFile>,
         ctx: &TaskContext<'_>,
     ) -> Result<TrueValue, StageError> {
-        let policy = super::put(ctx, "policy.d3", &ctx.get(&policy)?.0)?;
+        let policy = super::put(ctx, "policy.d3", ctx.bytes(&policy)?)?;
         let out = super::out_path(ctx, "returns.json")?;
         let request = serde_json::json!({
             "policy": policy,
@@ -68,11 +67,18 @@ impl TaskKind for GymTruthStage {
         super::run(ctx, "rollout", &request)?;
         let r: Returns = serde_json::from_slice(&super::get("the returns", &out)?)
             .map_err(|e| StageError::wrap("the worker's returns file", e))?;
-        if r.returns.len() != p.episodes {
+        if r.returns.len() != p.episodes || r.lengths.len() != p.episodes {
             return Err(StageError::msg(format!(
-                "the worker returned {} rollouts, {} were asked for",
+                "the worker returned {} returns and {} lengths, {} rollouts were asked for",
                 r.returns.len(),
+                r.lengths.len(),
                 p.episodes
+            )));
+        }
+        if let Some(l) = r.lengths.iter().find(|&&l| l == 0 || l > p.max_steps) {
+            return Err(StageError::msg(format!(
+                "the worker returned a rollout of {l} steps; they last 1 to {}",
+                p.max_steps
             )));
         }
         Ok(TrueValue(Some(
