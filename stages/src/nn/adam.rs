@@ -2,6 +2,7 @@
 
 use ndarray::Zip;
 
+use super::count;
 use super::mlp::Mlp;
 
 /// Adam state for one network: first and second moments with the network's shapes.
@@ -45,11 +46,10 @@ impl Adam {
         let c1 = 1.0 - b1.powi(self.t);
         let c2 = 1.0 - b2.powi(self.t);
         let lr = self.lr;
-        let update = move |p: &mut f64, g: &f64, m: &mut f64, v: &mut f64| {
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
-            *p -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
-        };
+        let params: usize = net.layers.iter().map(|d| d.w.len() + d.b.len()).sum();
+        // Per parameter: 3 flops for m, 4 for v, 7 for the update (two divisions, a square
+        // root, an add, a multiply, a subtraction); reads p, g, m, v and writes p, m, v.
+        count::add(14 * params, 8 * 7 * params);
         for (((p, g), m), v) in net
             .layers
             .iter_mut()
@@ -57,18 +57,80 @@ impl Adam {
             .zip(&mut self.m.layers)
             .zip(&mut self.v.layers)
         {
-            Zip::from(&mut p.w)
-                .and(&g.w)
-                .and(&mut m.w)
-                .and(&mut v.w)
-                .for_each(update);
-            Zip::from(&mut p.b)
-                .and(&g.b)
-                .and(&mut m.b)
-                .and(&mut v.b)
-                .for_each(update);
+            let k = Coeffs {
+                b1,
+                b2,
+                c1,
+                c2,
+                lr,
+                eps,
+            };
+            update_all(&mut p.w, &g.w, &mut m.w, &mut v.w, k);
+            update_all(&mut p.b, &g.b, &mut m.b, &mut v.b, k);
         }
     }
+}
+
+/// The scalars of one Adam step.
+#[derive(Debug, Clone, Copy)]
+struct Coeffs {
+    b1: f64,
+    b2: f64,
+    c1: f64,
+    c2: f64,
+    lr: f64,
+    eps: f64,
+}
+
+/// One parameter's update. Every operation is an IEEE-754 correctly rounded `+ - * / sqrt`
+/// (Rust never fuses them), so the vectorised loop of [`update_slices`] gives exactly the
+/// bits of this scalar form.
+#[inline(always)]
+fn update(p: &mut f64, g: f64, m: &mut f64, v: &mut f64, k: Coeffs) {
+    *m = k.b1 * *m + (1.0 - k.b1) * g;
+    *v = k.b2 * *v + (1.0 - k.b2) * g * g;
+    *p -= k.lr * (*m / k.c1) / ((*v / k.c2).sqrt() + k.eps);
+}
+
+/// The update over four equally shaped arrays: flat slices when they are contiguous (the
+/// loop the compiler vectorises, division and square root included; the Zip form it did
+/// not, and Adam was a third of a mini-POIS training), else element by element.
+fn update_all<D: ndarray::Dimension>(
+    p: &mut ndarray::Array<f64, D>,
+    g: &ndarray::Array<f64, D>,
+    m: &mut ndarray::Array<f64, D>,
+    v: &mut ndarray::Array<f64, D>,
+    k: Coeffs,
+) {
+    match (
+        p.as_slice_mut(),
+        g.as_slice(),
+        m.as_slice_mut(),
+        v.as_slice_mut(),
+    ) {
+        (Some(p), Some(g), Some(m), Some(v)) => update_slices(p, g, m, v, k),
+        _ => Zip::from(p)
+            .and(g)
+            .and(m)
+            .and(v)
+            .for_each(|p, &g, m, v| update(p, g, m, v, k)),
+    }
+}
+
+/// The plain loop, compiled by `pulp` for the widest vector unit the CPU has (AVX2 where
+/// present, SSE2 otherwise): the same IEEE operations on every lane, so the same bits on
+/// every machine.
+fn update_slices(p: &mut [f64], g: &[f64], m: &mut [f64], v: &mut [f64], k: Coeffs) {
+    pulp::Arch::new().dispatch(
+        #[inline(always)]
+        || {
+            let n = p.len();
+            let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
+            for i in 0..n {
+                update(&mut p[i], g[i], &mut m[i], &mut v[i], k);
+            }
+        },
+    );
 }
 
 #[cfg(test)]
@@ -99,6 +161,63 @@ mod tests {
         assert!((net.layers[0].w[[0, 0]] - 0.9).abs() < 1e-6);
         assert!((net.layers[0].w[[0, 1]] - 2.1).abs() < 1e-4);
         assert_eq!(net.layers[0].b[0], 0.5);
+    }
+
+    /// The slice loop against the element-wise Zip form it replaced: bit for bit over 50
+    /// steps of random gradients on a network with every layer shape of a small MLP.
+    #[test]
+    fn slice_loop_is_bit_identical_to_the_elementwise_form() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha20Rng::seed_from_u64(3);
+        let mut net = Mlp::new(6, &[17, 9], 8, Activation::Relu, &mut rng);
+        let mut reference = net.clone();
+        let (mut m, mut v) = (net.zeros_like(), net.zeros_like());
+        let mut adam = Adam::new(&net, 1e-3);
+        let mut g = net.zeros_like();
+        for t in 1..=50 {
+            for layer in &mut g.layers {
+                layer.w.mapv_inplace(|_| rng.random::<f64>() - 0.5);
+                layer.b.mapv_inplace(|_| 1e-3 * (rng.random::<f64>() - 0.5));
+            }
+            adam.step(&mut net, &g);
+            let (b1, b2, eps, lr) = (0.9f64, 0.999f64, 1e-8, 1e-3);
+            let (c1, c2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
+            let old = |p: &mut f64, g: &f64, m: &mut f64, v: &mut f64| {
+                *m = b1 * *m + (1.0 - b1) * g;
+                *v = b2 * *v + (1.0 - b2) * g * g;
+                *p -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
+            };
+            for (((p, g), m), v) in reference
+                .layers
+                .iter_mut()
+                .zip(&g.layers)
+                .zip(&mut m.layers)
+                .zip(&mut v.layers)
+            {
+                Zip::from(&mut p.w)
+                    .and(&g.w)
+                    .and(&mut m.w)
+                    .and(&mut v.w)
+                    .for_each(old);
+                Zip::from(&mut p.b)
+                    .and(&g.b)
+                    .and(&mut m.b)
+                    .and(&mut v.b)
+                    .for_each(old);
+            }
+        }
+        for (a, b) in net.layers.iter().zip(&reference.layers) {
+            assert!(
+                a.w.iter()
+                    .zip(&b.w)
+                    .all(|(x, y)| x.to_bits() == y.to_bits())
+            );
+            assert!(
+                a.b.iter()
+                    .zip(&b.b)
+                    .all(|(x, y)| x.to_bits() == y.to_bits())
+            );
+        }
     }
 
     #[test]

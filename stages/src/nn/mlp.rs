@@ -9,6 +9,7 @@ use ndarray::linalg::general_mat_mul;
 use ndarray::{Array1, Array2, ArrayView2, ArrayViewMut2, Axis, Slice, Zip};
 use rand::Rng;
 
+use super::count;
 use crate::data::Activation;
 use crate::error::{Error, Result};
 
@@ -167,6 +168,13 @@ impl Mlp {
             };
             let mut z = sc.z[l].slice_axis_mut(Axis(0), Slice::from(..n));
             general_mat_mul(1.0, &input, &layer.w.t(), 0.0, &mut z);
+            let (i, o) = (layer.inp(), layer.out());
+            let acts = if l < last { n * o } else { 0 };
+            // z = x w^T + b, then the activation: reads x, w, b; writes z (and h).
+            count::add(
+                2 * n * i * o + n * o + acts,
+                8 * (n * i + i * o + o + n * o + acts),
+            );
             for mut row in z.rows_mut() {
                 row += &layer.b;
             }
@@ -193,6 +201,14 @@ impl Mlp {
                     sc.h[l - 1].slice_axis(Axis(0), Slice::from(..n))
                 };
                 let g = &mut sc.grads.layers[l];
+                let (i, o) = (g.w.ncols(), g.w.nrows());
+                let dprev = if l > 0 { n * i } else { 0 };
+                // g_w = dz^T x, g_b = sum dz; then dprev = (dz w) * act'(z_prev): reads dz,
+                // x, w and z_prev; writes g_w, g_b and dprev.
+                count::add(
+                    2 * n * i * o + n * o + 2 * dprev * o + dprev,
+                    8 * (n * o + n * i + 2 * i * o + o + 2 * dprev),
+                );
                 general_mat_mul(1.0, &dz.t(), &input, 0.0, &mut g.w);
                 g.b.fill(0.0);
                 for row in dz.rows() {

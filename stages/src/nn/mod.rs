@@ -13,6 +13,7 @@
 //!   [`crate::data::Policy::Table`], [`Mlp::to_network_policy`] into plain data.
 
 mod adam;
+pub mod count;
 mod distinct;
 mod export;
 mod features;
