@@ -241,10 +241,13 @@ fn q_values(
 
     let mut v = vec![0.0; n_obs];
     let mut pi = vec![0.0; n_actions];
+    // Work for issue 25's accounting (`nn::count`): rollout steps and sweep terms.
+    let (mut steps, mut terms) = (0usize, 0usize);
     for _ in 0..p.iterations {
         for _ in 0..p.batch {
             let mut s = data_obs(&trans, rng, n_actions);
             for _ in 0..ROLLOUT_LEN {
+                steps += 1;
                 policy_row(&q[s * n_actions..(s + 1) * n_actions], &mut pi);
                 let a = crate::data::categorical::draw(&pi, rng);
                 let pair = s * n_actions + a;
@@ -269,6 +272,7 @@ fn q_values(
             *vs = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         }
         for &pair in &logged {
+            terms += buf.next[pair].len();
             let w = buf.weight[pair];
             let future: f64 = buf.next[pair]
                 .iter()
@@ -278,6 +282,15 @@ fn q_values(
             q[pair] = (buf.reward_sum[pair] + GAMMA * future) / w;
         }
     }
+    // A rollout step: the softmax row (max, subtract, divide, exp, sum, normalise: 6 per
+    // action, an exp counted as one) and the categorical draw (one per action); it reads
+    // the Q row and writes the probabilities. A sweep term is a multiply-add over a
+    // (next observation, count) entry of 12 bytes; each sweep also takes every row's max.
+    let sweeps = p.iterations * (n_obs * n_actions + 3 * logged.len());
+    crate::nn::count::add(
+        7 * n_actions * steps + 2 * terms + sweeps,
+        16 * n_actions * steps + 12 * terms + 8 * sweeps,
+    );
     Ok((q, n_obs, n_actions))
 }
 
