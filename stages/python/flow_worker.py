@@ -2,7 +2,7 @@
 """flow's continuous-control worker: one process per task, one verb per process.
 
     python flow_worker.py probe
-    python flow_worker.py <generate|import|train|fqe|rollout> <request.json>
+    python flow_worker.py <generate|import|train|fqe|rollout|check> <request.json>
 
 The contract (request fields, file formats, exit codes) is docs/continuous-protocol.md. This
 file is self-contained: flow compiles it into its binary and writes it beside each task's
@@ -1124,12 +1124,35 @@ def verb_fqe(req: Request) -> int:
 
 
 # ----------------------------------------------------------------------------------------
+# check: a policy file a user's program (a `command` pair) wrote.
 
-VERBS = {"generate": verb_generate, "import": verb_import, "train": verb_train, "fqe": verb_fqe, "rollout": verb_rollout}
+
+def verb_check(req: Request) -> int:
+    pol = req.get("policy", "path")
+    dataset = req.get("dataset", "path")
+    seed = req.seed()
+    threads = req.threads()
+    req.finish()
+    set_threads(threads)
+    import numpy as np
+
+    eps = read_episodes(dataset)
+    policy = load_policy(pol, None, "policy", seed, threads)
+    check_policy_fits(policy, pol, eps.obs.shape[1], eps.act.shape[1], "the training data")
+    acts = np.asarray(policy.act_batch(eps.obs[eps.starts()]))
+    if acts.shape != (len(eps.lens), eps.act.shape[1]) or not np.isfinite(acts).all():
+        raise BadInput(pol, None, f"its actions on the episodes' first observations are not finite {eps.act.shape[1]}-vectors")
+    log(f"check: a policy of {policy.obs_dim} observations to {policy.act_dim} actions")
+    return 0
+
+
+# ----------------------------------------------------------------------------------------
+
+VERBS = {"generate": verb_generate, "import": verb_import, "train": verb_train, "fqe": verb_fqe, "rollout": verb_rollout, "check": verb_check}
 
 
 def main(argv) -> int:
-    usage = "usage: flow_worker.py probe | flow_worker.py <generate|import|train|fqe|rollout> <request.json>"
+    usage = "usage: flow_worker.py probe | flow_worker.py <generate|import|train|fqe|rollout|check> <request.json>"
     try:
         if len(argv) == 2 and argv[1] == "probe":
             return verb_probe()

@@ -416,5 +416,29 @@ class TrainFqeRollout(unittest.TestCase):
         self.assertIn("5 observations", err["message"])
 
 
+class Check(unittest.TestCase):
+    def test_a_fitting_policy_passes_and_a_bad_one_is_located(self):
+        req = {"policy": mlp_file("ok.json"), "dataset": random_episodes(), "seed": 0, "threads": 1}
+        rc, stderr, _, _ = run("check", req, "check-ok.json", inproc=True)
+        self.assertEqual(rc, 0, stderr)
+        wide = mlp_file("wide-check.json", obs_dim=5)
+        rc, _, err, _ = run("check", dict(req, policy=wide), "check-wide.json", inproc=True)
+        self.assertEqual((rc, err["file"]), (2, wide))
+        self.assertIn("5 observations", err["message"])
+        spec = json.loads(read_bytes(mlp_file("bias.json")))
+        spec["layers"][0]["bias"] = spec["layers"][0]["bias"][:-1]
+        bias = path("bias-bad.json")
+        with open(bias, "w") as f:
+            json.dump(spec, f)
+        rc, _, err, _ = run("check", dict(req, policy=bias), "check-bias.json", inproc=True)
+        self.assertEqual((rc, err["file"], err["field"]), (2, bias, "layers[0].bias"))
+        junk = path("junk.out")
+        with open(junk, "wb") as f:
+            f.write(b"not a policy")
+        rc, _, err, _ = run("check", dict(req, policy=junk), "check-junk.json", inproc=True)
+        self.assertEqual((rc, err["file"]), (2, junk))
+        self.assertIn("neither a JSON MLP nor a d3rlpy learnable", err["message"])
+
+
 if __name__ == "__main__":
     unittest.main()

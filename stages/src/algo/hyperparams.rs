@@ -38,6 +38,9 @@ pub trait Hyperparams {
     /// Whether the algorithm trains on continuous-control episodes (a gymnasium dataset)
     /// instead of a tabular or discrete-action dataset.
     const CONTINUOUS: bool = false;
+    /// Whether the algorithm trains on a gymnasium dataset's episodes: the continuous
+    /// algorithms, and `command`, whose program trains on either kind of data.
+    const GYMNASIUM: bool = Self::CONTINUOUS;
     /// Parameters left out of the readable id ([`AlgoConfig::id`](super::AlgoConfig::id)).
     const ID_OMITS: &'static [&'static str] = &[];
     /// `Err(Error::Param)` naming the field that is out of range.

@@ -43,7 +43,8 @@ pub use bc::BcParams;
 pub use bcq::BcqParams;
 pub use command::{
     CommandContext, CommandOutcome, CommandParams, DepFile, MAX_DEP_BYTES, MAX_DEP_FILES,
-    check as check_command, dependency_files, kill_running_commands, train_command,
+    WrittenPolicy, check as check_command, dependency_files, kill_running_commands, train_command,
+    train_command_episodes,
 };
 pub use horizon::HorizonParams;
 pub use hyperparams::{
@@ -112,6 +113,14 @@ macro_rules! algorithms {
                 match self {
                     $( $(#[cfg($cfg)])? AlgoConfig::$variant(_) =>
                         <$params as Hyperparams>::CONTINUOUS, )*
+                }
+            }
+
+            /// Whether the algorithm trains on a gymnasium dataset ([`Hyperparams::GYMNASIUM`]).
+            pub fn gymnasium(&self) -> bool {
+                match self {
+                    $( $(#[cfg($cfg)])? AlgoConfig::$variant(_) =>
+                        <$params as Hyperparams>::GYMNASIUM, )*
                 }
             }
 

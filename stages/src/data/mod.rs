@@ -7,6 +7,7 @@ pub mod categorical;
 pub mod csv;
 mod dataset;
 pub mod episodes;
+pub mod npz;
 mod policy;
 mod stats;
 

@@ -7,7 +7,7 @@
 
 use flow_engine::{Bytes, Dag, Dep, TaskKind};
 
-use super::expand::{Expanded, Job, SplitKinds, Subset, ingest};
+use super::expand::{Expanded, ExternalInput, Job, SplitKinds, Subset, ingest};
 use super::gym::{GymData, GymSource};
 use super::validate::Pipeline;
 use crate::data::Episodes;
@@ -79,6 +79,15 @@ impl Pipeline {
             } => Some(ingest(&mut dag, &mut external, path, bytes)?.0),
             GymData::Generate { policy: None, .. } => None,
         };
+        // User files (a command pair's script and deps), ingested like the data file.
+        for (f, bytes) in &self.user_files {
+            let task = crate::stage::file_task(f)?;
+            external.push(ExternalInput {
+                spec: task.spec().clone(),
+                bytes: bytes.clone(),
+            });
+            dag.add_task(task)?;
+        }
         let truth = match self.truth {
             Truth::Rollouts(n) => Some(GymTruthParams {
                 env: g.env.clone(),
@@ -245,5 +254,127 @@ impl Pipeline {
         let (params, inputs) = ScoresParams::new(trainings, coverage, self.ope, configs);
         let label = format!("{prefix}scores ({} AH pairs)", self.ahs.len());
         dag.add_task(ScoresStage::task(&params, &inputs, label)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+
+    use super::*;
+    use crate::algo::AlgoConfig;
+    use crate::ope::Estimator;
+    use crate::pipeline::validate::{Ah, Source};
+    use crate::stage::{FileParams, FileRef};
+
+    /// A gymnasium pipeline of `ahs` (no Python needed: the source is built, not probed).
+    fn pipeline(threads: usize, ahs: Vec<Ah>, user_files: Vec<(FileRef, Vec<u8>)>) -> Pipeline {
+        Pipeline {
+            name: "g".into(),
+            file: "g.yaml".into(),
+            seed: 3,
+            source: Source::Gym(GymSource {
+                env: "Hopper-v5".into(),
+                data: GymData::Generate {
+                    episodes: 8,
+                    policy: None,
+                },
+                max_steps: 30,
+                library: "test".into(),
+                fqe: Default::default(),
+                threads,
+            }),
+            rrs: Some((2, 0.5)),
+            cv: Vec::new(),
+            ahs,
+            ope: Estimator::Fqe,
+            selectors: vec!["one-split".parse().unwrap()],
+            truth: Truth::Rollouts(2),
+            bca: Default::default(),
+            retrain_seeds: 1,
+            replicates: 1,
+            pool: Default::default(),
+            draws: 10,
+            user_files,
+            executor: Default::default(),
+        }
+    }
+
+    fn ah(algo: &str, params: serde_json::Value, files: Vec<FileRef>) -> Ah {
+        let config = AlgoConfig::from_params(algo, params.as_object().unwrap()).unwrap();
+        Ah {
+            id: config.id(),
+            label: config.id(),
+            config,
+            files,
+        }
+    }
+
+    /// (stage, label) -> key of every planned task.
+    fn keys(p: &Pipeline) -> BTreeMap<(String, String), flow_engine::TaskKey> {
+        let Source::Gym(g) = &p.source else {
+            unreachable!()
+        };
+        let e = p.expand_gym(g).unwrap();
+        e.dag
+            .tasks()
+            .map(|t| ((t.fingerprint.stage.clone(), t.label.clone()), t.key()))
+            .collect()
+    }
+
+    #[test]
+    fn torch_threads_are_in_the_training_and_fqe_keys_only() {
+        let bcq = || {
+            vec![ah(
+                "d3rlpy-bcq",
+                serde_json::json!({"steps": 5}),
+                Vec::new(),
+            )]
+        };
+        let one = keys(&pipeline(1, bcq(), Vec::new()));
+        let two = keys(&pipeline(2, bcq(), Vec::new()));
+        assert_eq!(one.len(), two.len());
+        let mut changed = std::collections::BTreeSet::new();
+        for (task, key) in &one {
+            if two[task] != *key {
+                changed.insert(task.0.as_str());
+            }
+        }
+        // The trainings and fits, and everything that reads them; never the data.
+        for stage in ["gym-train", "gym-fqe", "gym-truth", "scores", "gym-retrain"] {
+            assert!(changed.contains(stage), "{stage}: {changed:?}");
+        }
+        for stage in ["gym-data", "gym-split", "gym-subset"] {
+            assert!(!changed.contains(stage), "{stage}: {changed:?}");
+        }
+    }
+
+    #[test]
+    fn a_command_pair_trains_on_episodes_reading_its_script_by_content() {
+        let plan = |script: &[u8]| {
+            let file = FileRef {
+                path: "train.py".into(),
+                file: FileParams::of(script),
+            };
+            let params = serde_json::json!({
+                "command": "{python} {script} {train} {policy}",
+                "script": "train.py",
+            });
+            let cmd = ah("command", params, vec![file.clone()]);
+            keys(&pipeline(1, vec![cmd], vec![(file, script.to_vec())]))
+        };
+        let a = plan(b"print(1)\n");
+        let b = plan(b"print(2)\n");
+        let trains: Vec<_> = a.keys().filter(|(s, _)| s == "gym-train").collect();
+        assert!(!trains.is_empty());
+        for t in trains {
+            assert!(t.1.starts_with("command{"), "{t:?}");
+            assert_ne!(a[t], b[t], "an edited script retrains {t:?}");
+        }
+        let fqe = a.keys().find(|(s, _)| s == "gym-fqe").unwrap();
+        assert_ne!(a[fqe], b[fqe], "and rescores");
+        let data = a.keys().find(|(s, _)| s == "gym-data").unwrap();
+        assert_eq!(a[data], b[data]);
+        assert!(a.keys().any(|(s, l)| s == "file" && l == "file train.py"));
     }
 }

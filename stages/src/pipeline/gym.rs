@@ -63,11 +63,14 @@ const DEFAULT_MAX_STEPS: usize = 1000;
 /// Most steps of one episode.
 const MAX_STEPS: usize = 100_000;
 
-/// The continuous-control algorithms, for messages.
+/// Most torch threads per task (`threads:`), as many as `--jobs` may be.
+const MAX_THREADS: usize = 256;
+
+/// The algorithms that train on gymnasium data, for messages.
 fn continuous_names() -> String {
     ALGORITHMS
         .iter()
-        .filter(|n| n.starts_with("d3rlpy-"))
+        .filter(|n| n.starts_with("d3rlpy-") || **n == "command")
         .copied()
         .collect::<Vec<_>>()
         .join(", ")
@@ -79,9 +82,9 @@ pub(crate) fn check_algorithm_domain(
     domain: Option<DomainKind>,
 ) -> Result<(), String> {
     match (domain, config.continuous()) {
-        (None, false) => Err(format!(
+        (None, false) if !config.gymnasium() => Err(format!(
             "`{}` trains on flow's own simulators and CSV data; a gymnasium dataset needs \
-             a continuous-control algorithm: {}",
+             a continuous-control algorithm or your own `command`: {}",
             config.name(),
             continuous_names()
         )),
@@ -128,6 +131,14 @@ fn gym_settings(
                 format!("`{field}` does not go with a gymnasium `env`{hint}"),
             ));
         }
+    }
+    if let Some(t) = f.threads
+        && !(1..=MAX_THREADS).contains(&t)
+    {
+        return Err(err(
+            "threads",
+            format!("torch's threads per task must be in 1..={MAX_THREADS}, got {t}"),
+        ));
     }
     let max_steps = d.max_steps.unwrap_or(DEFAULT_MAX_STEPS);
     if max_steps == 0 {
@@ -263,7 +274,7 @@ pub(crate) fn gym_source(
             max_steps,
             library: libs.key(),
             fqe,
-            threads: 1,
+            threads: f.threads.unwrap_or(1),
         },
         n,
     ))

@@ -55,6 +55,10 @@ pub struct PipelineFile {
     /// FQE's settings on a gymnasium dataset (`ope: fqe`).
     #[serde(default)]
     pub fqe: Option<crate::stage::FqeSettings>,
+    /// torch's threads per d3rlpy training and FQE fit on a gymnasium dataset (1 unless
+    /// set); part of their keys, and counted in `--jobs`.
+    #[serde(default)]
+    pub threads: Option<usize>,
 }
 
 fn one() -> usize {

@@ -162,6 +162,13 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
             "`fqe` sets FQE on a gymnasium dataset; a tabular pipeline's FQE has no settings"
                 .into(),
         ));
+    } else if f.threads.is_some() {
+        return Err(err(
+            "threads",
+            "`threads` sets torch's threads on a gymnasium dataset; flow's own algorithms \
+             use one thread each (a `command` pair has its own `threads` parameter)"
+                .into(),
+        ));
     }
     if truth == Truth::Exact && domain == Some(DomainKind::Tutorbot) {
         return Err(err(

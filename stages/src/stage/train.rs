@@ -113,6 +113,7 @@ impl TaskKind for TrainStage {
                     workdir: ctx.scratch_dir()?,
                     ah_label: cfg.id(),
                     seed: ctx.seed(),
+                    python: crate::python::interpreter(),
                     deps,
                     cancelled: &|| ctx.cancelled(),
                 };

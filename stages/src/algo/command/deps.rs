@@ -11,7 +11,14 @@ use super::params::{CommandParams, Invalid};
 use crate::error::Result;
 
 /// Names flow writes at the top of the work directory; a dependency may not take them.
-pub(super) const FLOW_FILES: &[&str] = &["train.json", "policy.json", "stdout.log", "stderr.log"];
+pub(super) const FLOW_FILES: &[&str] = &[
+    "train.json",
+    "policy.json",
+    "train.npz",
+    "policy.out",
+    "stdout.log",
+    "stderr.log",
+];
 
 /// Most files one pair's dependencies may hold, so `deps: [data]` on a huge folder is
 /// refused at load time instead of being read into memory.

@@ -82,7 +82,7 @@ pub use params::CommandParams;
 pub use process::kill_running_commands;
 
 use super::hyperparams::Hyperparams;
-use crate::data::{Dataset, Policy};
+use crate::data::{Dataset, Episodes, Policy};
 use crate::error::{Error, Result};
 use params::Invalid;
 
@@ -95,6 +95,8 @@ pub struct CommandContext<'a> {
     pub ah_label: String,
     /// Seed derived from the task key, offered to the command as `{seed}`.
     pub seed: u64,
+    /// The interpreter of flow's Python worker, offered as `{python}`.
+    pub python: PathBuf,
     /// The recorded dependency files as (path relative to the pipeline folder, bytes):
     /// the `rel` of each [`DepFile`] the planner listed, with the bytes of the matching
     /// `file` input of the task. Written at those paths in the work directory.
@@ -106,9 +108,10 @@ pub struct CommandContext<'a> {
 
 /// How a command task ended without failing.
 #[derive(Debug)]
-pub enum CommandOutcome {
-    /// The command wrote a valid policy: a [`Policy::Table`] of the domain's size.
-    Trained(Policy),
+pub enum CommandOutcome<T = Policy> {
+    /// The command wrote a policy: on a tabular domain a valid [`Policy::Table`] of the
+    /// domain's size, on continuous-control episodes its file ([`WrittenPolicy`]).
+    Trained(T),
     /// The run was interrupted; the command's group was killed and nothing is to be
     /// stored. The stage should report an interruption, not a failure.
     Cancelled,
@@ -117,6 +120,9 @@ pub enum CommandOutcome {
 /// The file names of the protocol inside the work directory (see [`deps::FLOW_FILES`]).
 const TRAIN_FILE: &str = "train.json";
 const POLICY_FILE: &str = "policy.json";
+/// On continuous-control episodes: the training subset and the policy file.
+const NPZ_FILE: &str = "train.npz";
+const CONTINUOUS_POLICY_FILE: &str = "policy.out";
 const STDOUT_FILE: &str = "stdout.log";
 const STDERR_FILE: &str = "stderr.log";
 /// How much of the command's stderr is kept in an error.
@@ -124,6 +130,8 @@ const STDERR_TAIL: u64 = 8 * 1024;
 
 impl Hyperparams for CommandParams {
     const TABULAR_ONLY: bool = true;
+    /// On a gymnasium dataset the command gets the episodes instead of a table.
+    const GYMNASIUM: bool = true;
     /// The command line is long; the id carries a hash of it instead ([`Self::id_suffix`]).
     const ID_OMITS: &'static [&'static str] = &["command"];
     fn check(&self) -> Result<()> {
@@ -180,13 +188,8 @@ pub fn train_command(
     data: &Dataset,
     ctx: &CommandContext<'_>,
 ) -> Result<CommandOutcome> {
-    let fail = |msg: String, stderr: String| Error::Command {
-        ah: ctx.ah_label.clone(),
-        msg,
-        stderr,
-    };
     let Some(n_obs) = data.n_obs() else {
-        return Err(fail(
+        return Err(ctx.fail(
             format!(
                 "domain {} has continuous observations; commands can only return tables",
                 data.domain.name()
@@ -195,6 +198,89 @@ pub fn train_command(
         ));
     };
     let n_actions = data.n_actions();
+    let write = |path: &Path| policy::write_train(path, data, n_obs, n_actions);
+    let Some(ran) = run_program(p, ctx, (TRAIN_FILE, POLICY_FILE), &write)? else {
+        return Ok(CommandOutcome::Cancelled);
+    };
+    match policy::read_policy(&ran.policy, n_obs, n_actions) {
+        Ok(policy) => Ok(CommandOutcome::Trained(policy)),
+        Err(msg) => Err(ctx.fail(msg, ran.stderr)),
+    }
+}
+
+/// What a command on continuous-control episodes wrote: the bytes of its policy file (not
+/// checked here: the Python worker, which reads policies, checks them) and the tail of its
+/// stderr, to show beside a refusal of that file.
+#[derive(Debug)]
+pub struct WrittenPolicy {
+    /// The file at `{policy}`, as written.
+    pub bytes: Vec<u8>,
+    /// The last [`STDERR_TAIL`] bytes of the command's stderr.
+    pub stderr: String,
+}
+
+/// Runs the user's command on continuous-control episodes: `{train}` is
+/// `<workdir>/train.npz` ([`crate::data::npz`]), `{policy}` is `<workdir>/policy.out`, which
+/// the command fills with a policy file of `docs/continuous-protocol.md` (a JSON network
+/// or a d3rlpy learnable), read back as it is, at most [`CONTINUOUS_POLICY_MAX`] bytes.
+pub fn train_command_episodes(
+    p: &CommandParams,
+    data: &Episodes,
+    ctx: &CommandContext<'_>,
+) -> Result<CommandOutcome<WrittenPolicy>> {
+    let write = |path: &Path| {
+        let bytes = crate::data::npz::to_npz(data)?;
+        std::fs::write(path, bytes).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })
+    };
+    let Some(ran) = run_program(p, ctx, (NPZ_FILE, CONTINUOUS_POLICY_FILE), &write)? else {
+        return Ok(CommandOutcome::Cancelled);
+    };
+    match process::read_output("the policy", &ran.policy, CONTINUOUS_POLICY_MAX) {
+        Ok(bytes) => Ok(CommandOutcome::Trained(WrittenPolicy {
+            bytes,
+            stderr: ran.stderr,
+        })),
+        Err(msg) => Err(ctx.fail(msg, ran.stderr)),
+    }
+}
+
+/// The most bytes of a continuous-control command's policy file (a d3rlpy learnable holds
+/// its networks and their optimisers: a few MiB for the paper's sizes).
+pub const CONTINUOUS_POLICY_MAX: u64 = 1 << 30;
+
+impl CommandContext<'_> {
+    /// An [`Error::Command`] of this pair.
+    fn fail(&self, msg: String, stderr: String) -> Error {
+        Error::Command {
+            ah: self.ah_label.clone(),
+            msg,
+            stderr,
+        }
+    }
+}
+
+/// A command that exited 0: where its policy is (inside `work`, removed on drop) and the
+/// tail of its stderr.
+struct Ran {
+    /// Kept alive until the policy is read.
+    _work: WorkDir,
+    policy: PathBuf,
+    stderr: String,
+}
+
+/// The protocol's steps 0-3 and 5 (module docs): the recorded files laid out in a fresh
+/// work directory, the training file written there by `write` at `names.0`, the template
+/// filled (`{policy}` is `names.1`), the command run; `None` when the run was cancelled.
+fn run_program(
+    p: &CommandParams,
+    ctx: &CommandContext<'_>,
+    (train_name, policy_name): (&str, &str),
+    write: &dyn Fn(&Path) -> Result<()>,
+) -> Result<Option<Ran>> {
+    let fail = |msg: String, stderr: String| ctx.fail(msg, stderr);
     check(p).map_err(|e| fail(e.to_string(), String::new()))?;
     if let Some(script) = &p.script {
         let rel = deps::rel_path(script).unwrap_or_default();
@@ -215,11 +301,11 @@ pub fn train_command(
 
     let work = WorkDir::fresh(&ctx.workdir)?;
     deps::materialise(work.path(), &ctx.deps).map_err(|m| fail(m, String::new()))?;
-    let train_path = work.path().join(TRAIN_FILE);
-    let policy_path = work.path().join(POLICY_FILE);
+    let train_path = work.path().join(train_name);
+    let policy_path = work.path().join(policy_name);
     let stderr_path = work.path().join(STDERR_FILE);
-    policy::write_train(&train_path, data, n_obs, n_actions)?;
-    let cmdline = template::expand(p, &train_path, &policy_path, ctx.seed)
+    write(&train_path)?;
+    let cmdline = template::expand(p, &train_path, &policy_path, &ctx.python, ctx.seed)
         .map_err(|e| fail(Error::from(e).to_string(), String::new()))?;
 
     let ended = process::run(
@@ -239,29 +325,27 @@ pub fn train_command(
     })?;
     let stderr = process::tail(&stderr_path, STDERR_TAIL);
     match ended {
-        process::Ended::Cancelled => return Ok(CommandOutcome::Cancelled),
-        process::Ended::TimedOut => {
-            return Err(fail(
-                format!(
-                    "`{cmdline}` was still running after {} s (`timeout`); its process \
-                     group was killed",
-                    p.timeout
-                ),
-                stderr,
-            ));
-        }
+        process::Ended::Cancelled => Ok(None),
+        process::Ended::TimedOut => Err(fail(
+            format!(
+                "`{cmdline}` was still running after {} s (`timeout`); its process \
+                 group was killed",
+                p.timeout
+            ),
+            stderr,
+        )),
         process::Ended::Exited(status) if !status.success() => {
             let status = match status.code() {
                 Some(c) => format!("exit status {c}"),
                 None => "a signal".to_string(),
             };
-            return Err(fail(format!("`{cmdline}` ended with {status}"), stderr));
+            Err(fail(format!("`{cmdline}` ended with {status}"), stderr))
         }
-        process::Ended::Exited(_) => {}
-    }
-    match policy::read_policy(&policy_path, n_obs, n_actions) {
-        Ok(policy) => Ok(CommandOutcome::Trained(policy)),
-        Err(msg) => Err(fail(msg, stderr)),
+        process::Ended::Exited(_) => Ok(Some(Ran {
+            _work: work,
+            policy: policy_path,
+            stderr,
+        })),
     }
 }
 

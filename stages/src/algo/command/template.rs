@@ -17,7 +17,10 @@ use super::params::{CommandParams, Invalid};
 /// `{threads}` is the pair's `threads` setting (1 unless set), the number of cores the
 /// command may use; the same number is in its `OMP_NUM_THREADS`, `MKL_NUM_THREADS` and
 /// `OPENBLAS_NUM_THREADS` (pass it to `torch.set_num_threads` too).
-pub(super) const RESERVED: &[&str] = &["train", "policy", "seed", "seed32"];
+/// `{python}` is the interpreter flow runs its Python worker with (`$FLOW_PYTHON`, else
+/// the environment of `scripts/python-env.sh`): on a gymnasium pipeline, the one whose
+/// libraries' versions are in the task's key.
+pub(super) const RESERVED: &[&str] = &["train", "policy", "seed", "seed32", "python"];
 
 /// Settings of the pair that are not substituted, so `{name}` of them is an error rather
 /// than, say, a JSON array pasted into a shell line.
@@ -93,43 +96,67 @@ pub(super) fn check(p: &CommandParams) -> Result<(), Invalid> {
     }
     for piece in parse(&p.command) {
         if let Piece::Name(name) = piece {
-            resolve(p, &name, Path::new(""), Path::new(""), 0)?;
+            resolve(p, &name, &Fill::none())?;
         }
     }
     Ok(())
 }
 
-/// Fills the template. `train` and `policy` are absolute paths in the work directory.
+/// What flow fills in: `train` and `policy` are absolute paths in the work directory,
+/// `python` the worker's interpreter.
+struct Fill<'a> {
+    train: &'a Path,
+    policy: &'a Path,
+    python: &'a Path,
+    seed: u64,
+}
+
+impl Fill<'static> {
+    /// For the load-time check, which fills nothing.
+    fn none() -> Fill<'static> {
+        let empty = Path::new("");
+        Fill {
+            train: empty,
+            policy: empty,
+            python: empty,
+            seed: 0,
+        }
+    }
+}
+
+/// Fills the template.
 pub(super) fn expand(
     p: &CommandParams,
     train: &Path,
     policy: &Path,
+    python: &Path,
     seed: u64,
 ) -> Result<String, Invalid> {
     check(p)?;
+    let fill = Fill {
+        train,
+        policy,
+        python,
+        seed,
+    };
     let mut out = String::with_capacity(p.command.len() + 64);
     for piece in parse(&p.command) {
         match piece {
             Piece::Text(t) => out.push_str(&t),
-            Piece::Name(name) => out.push_str(&resolve(p, &name, train, policy, seed)?),
+            Piece::Name(name) => out.push_str(&resolve(p, &name, &fill)?),
         }
     }
     Ok(out)
 }
 
 /// The text of one placeholder.
-fn resolve(
-    p: &CommandParams,
-    name: &str,
-    train: &Path,
-    policy: &Path,
-    seed: u64,
-) -> Result<String, Invalid> {
+fn resolve(p: &CommandParams, name: &str, fill: &Fill<'_>) -> Result<String, Invalid> {
     match name {
-        "train" => Ok(shell_word(&train.to_string_lossy())),
-        "policy" => Ok(shell_word(&policy.to_string_lossy())),
-        "seed" => Ok(seed.to_string()),
-        "seed32" => Ok(seed32(seed).to_string()),
+        "train" => Ok(shell_word(&fill.train.to_string_lossy())),
+        "policy" => Ok(shell_word(&fill.policy.to_string_lossy())),
+        "python" => Ok(shell_word(&fill.python.to_string_lossy())),
+        "seed" => Ok(fill.seed.to_string()),
+        "seed32" => Ok(seed32(fill.seed).to_string()),
         "threads" => Ok(p.threads.to_string()),
         "script" if p.script.is_some() => {
             let script = p.script.as_deref().unwrap_or_default();
@@ -235,13 +262,20 @@ mod tests {
                 ("flag", serde_json::json!(true)),
             ],
         );
-        let s = expand(&p, Path::new("/t"), Path::new("/p q"), 9).unwrap();
+        let s = expand(&p, Path::new("/t"), Path::new("/p q"), Path::new("/py"), 9).unwrap();
         assert_eq!(
             s,
             "run 3 two words true 9 {x} ${HOME} awk '{ print $1 }' {}"
         );
         let p = params("cat {train} > {policy}", &[]);
-        let s = expand(&p, Path::new("/a/t.json"), Path::new("/p q/x"), 0).unwrap();
+        let s = expand(
+            &p,
+            Path::new("/a/t.json"),
+            Path::new("/p q/x"),
+            Path::new("/py"),
+            0,
+        )
+        .unwrap();
         assert_eq!(s, "cat /a/t.json > '/p q/x'");
         assert_eq!(shell_word("it's"), r"'it'\''s'");
     }
@@ -251,7 +285,7 @@ mod tests {
         // The 64-bit seed the issue's `np.random.seed` refused.
         let seed = 15_736_031_204_415_197_444_u64;
         let p = params("train --seed {seed32} --long-seed {seed}", &[]);
-        let s = expand(&p, Path::new("/t"), Path::new("/p"), seed).unwrap();
+        let s = expand(&p, Path::new("/t"), Path::new("/p"), Path::new("/py"), seed).unwrap();
         assert_eq!(
             s,
             format!("train --seed {} --long-seed {seed}", seed % (1 << 32))
@@ -262,15 +296,25 @@ mod tests {
     }
 
     #[test]
+    fn python_is_the_workers_interpreter() {
+        let p = params("{python} train.py", &[]);
+        let py = Path::new("/env 1/bin/python");
+        assert_eq!(
+            expand(&p, Path::new("/t"), Path::new("/p"), py, 0).unwrap(),
+            "'/env 1/bin/python' train.py"
+        );
+    }
+
+    #[test]
     fn threads_is_the_setting() {
         let mut p = params("train -j {threads}", &[]);
         assert_eq!(
-            expand(&p, Path::new("/t"), Path::new("/p"), 0).unwrap(),
+            expand(&p, Path::new("/t"), Path::new("/p"), Path::new("/py"), 0).unwrap(),
             "train -j 1"
         );
         p.threads = 4;
         assert_eq!(
-            expand(&p, Path::new("/t"), Path::new("/p"), 0).unwrap(),
+            expand(&p, Path::new("/t"), Path::new("/p"), Path::new("/py"), 0).unwrap(),
             "train -j 4"
         );
     }
@@ -279,7 +323,7 @@ mod tests {
     fn script_is_its_normalised_relative_path() {
         let mut p = params("python3 {script} --x {x}", &[("x", serde_json::json!(0.5))]);
         p.script = Some("./bin//train me.py".into());
-        let s = expand(&p, Path::new("/t"), Path::new("/p"), 0).unwrap();
+        let s = expand(&p, Path::new("/t"), Path::new("/p"), Path::new("/py"), 0).unwrap();
         assert_eq!(s, "python3 'bin/train me.py' --x 0.5");
     }
 
@@ -291,7 +335,7 @@ mod tests {
         assert!(
             e.msg.contains("`{lr}`")
                 && e.msg
-                    .contains("policy, seed, seed32, smoothing, threads, train"),
+                    .contains("policy, python, seed, seed32, smoothing, threads, train"),
             "{}",
             e.msg
         );

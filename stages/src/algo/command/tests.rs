@@ -76,6 +76,7 @@ impl Task {
             workdir: self.work(),
             ah_label: "command#7".into(),
             seed: 42,
+            python: PathBuf::from("python3"),
             deps,
             cancelled,
         }

@@ -1,16 +1,20 @@
 use std::borrow::Cow;
 
-use flow_engine::{Dep, StageError, Task, TaskContext, TaskKind};
+use flow_engine::{
+    Bytes, Dep, Inputs, KeyReader, StageError, Task, TaskContext, TaskKey, TaskKind,
+};
 use serde::{Deserialize, Serialize};
 
 use super::PolicyFile;
-use crate::algo::AlgoConfig;
+use crate::algo::{self, AlgoConfig, CommandContext, CommandOutcome, CommandParams};
 use crate::data::Episodes;
-use crate::stage::train::TrainParams;
+use crate::python::WorkerError;
+use crate::stage::train::{TrainParams, file_task};
 
-/// Trains one continuous-control AH pair (a d3rlpy algorithm) on one episodes subset in
-/// the Python worker; the output is the worker's policy file. Versioned per algorithm and
-/// worker: `<kind version>+<algo>.<algo version>+worker.<hash>`.
+/// Trains one continuous-control AH pair on one episodes subset: a d3rlpy algorithm in the
+/// Python worker, or a user's `command` (its policy file then checked by the worker's
+/// `check`); the output is the policy file. Versioned per algorithm and worker:
+/// `<kind version>+<algo>.<algo version>+worker.<hash>`.
 pub(crate) struct GymTrainStage;
 
 /// The pair, the libraries it is trained with and the threads it may use.
@@ -21,17 +25,40 @@ pub(crate) struct GymTrainParams {
     pub pair: TrainParams,
     /// The libraries' versions (`python::Libraries::key`).
     pub library: String,
-    /// torch's threads. Part of the key: a reduction split over more threads may round
-    /// differently.
+    /// torch's threads (a `command` pair's own `threads`). Part of the key: a reduction
+    /// split over more threads may round differently.
     pub threads: usize,
+}
+
+/// What a training reads: the subset, and one `file` task per entry of
+/// [`TrainParams::files`] (a `command` pair's `script` and `deps`), in order.
+#[derive(Debug, Clone)]
+pub(crate) struct GymTrainInputs {
+    /// The training subset.
+    pub data: Dep<Episodes>,
+    /// The user files' bytes.
+    pub files: Vec<Dep<Bytes>>,
+}
+
+impl Inputs<GymTrainParams> for GymTrainInputs {
+    fn keys(&self, out: &mut Vec<TaskKey>) {
+        out.push(self.data.key());
+        out.extend(self.files.iter().map(|f| f.key()));
+    }
+    fn read(p: &GymTrainParams, r: &mut KeyReader<'_>) -> Result<Self, String> {
+        Ok(GymTrainInputs {
+            data: r.dep()?,
+            files: r.deps(p.pair.files.len())?,
+        })
+    }
 }
 
 impl TaskKind for GymTrainStage {
     const NAME: &'static str = "gym-train";
     const VERSION: &'static str = "1";
     type Params = GymTrainParams;
-    /// The training subset.
-    type Inputs = Dep<Episodes>;
+    /// The training subset and the user files.
+    type Inputs = GymTrainInputs;
     type Output = PolicyFile;
 
     /// torch's threads, as many `--jobs` slots.
@@ -57,9 +84,13 @@ impl TaskKind for GymTrainStage {
     fn run(
         &self,
         p: GymTrainParams,
-        data: Dep<Episodes>,
+        inputs: GymTrainInputs,
         ctx: &TaskContext<'_>,
     ) -> Result<PolicyFile, StageError> {
+        if let AlgoConfig::Command(c) = &p.pair.algo {
+            return train_command(&p, c, &inputs, ctx);
+        }
+        let data = inputs.data;
         let (algo, params) = worker_algo(&p.pair.algo)?;
         let dataset = super::put(ctx, "train.episodes", ctx.bytes(&data)?)?;
         let out = super::out_path(ctx, "policy.d3")?;
@@ -74,6 +105,70 @@ impl TaskKind for GymTrainStage {
         });
         super::run(ctx, "train", &request)?;
         Ok(PolicyFile(super::get("the policy", &out)?))
+    }
+}
+
+/// A `command` pair: the user's program on the subset as `.npz`, then the policy file it
+/// wrote checked by the worker (it must load, fit the data's widths and act finitely). A
+/// refused file fails the task naming the file's field, with the command's stderr tail.
+fn train_command(
+    p: &GymTrainParams,
+    c: &CommandParams,
+    inputs: &GymTrainInputs,
+    ctx: &TaskContext<'_>,
+) -> Result<PolicyFile, StageError> {
+    let data = ctx.get_shared(&inputs.data)?;
+    let deps = p
+        .pair
+        .files
+        .iter()
+        .zip(&inputs.files)
+        .map(|(f, bytes)| Ok((f.path.clone(), ctx.bytes(bytes)?)))
+        .collect::<Result<Vec<_>, StageError>>()?;
+    let ah = p.pair.algo.id();
+    let cctx = CommandContext {
+        workdir: ctx.scratch_dir()?.join("command"),
+        ah_label: ah.clone(),
+        seed: ctx.seed(),
+        python: crate::python::interpreter(),
+        deps,
+        cancelled: &|| ctx.cancelled(),
+    };
+    let written = match algo::train_command_episodes(c, &data, &cctx) {
+        Ok(CommandOutcome::Trained(w)) => w,
+        Ok(CommandOutcome::Cancelled) => return Err(flow_engine::Error::Interrupted.into()),
+        Err(e) => return Err(crate::stage::fail(e)),
+    };
+    let policy = super::put(ctx, "policy.out", &written.bytes)?;
+    let dataset = super::put(ctx, "train.episodes", ctx.bytes(&inputs.data)?)?;
+    let request = serde_json::json!({
+        "policy": policy,
+        "dataset": dataset,
+        "seed": super::seed32(ctx),
+        "threads": p.threads,
+    });
+    let dir = ctx.scratch_dir()?;
+    let timeout = std::time::Duration::from_secs(3600);
+    match crate::python::run_verb("check", &request, &dir, timeout, &|| ctx.cancelled()) {
+        Ok(()) => Ok(PolicyFile(written.bytes)),
+        Err(WorkerError::Cancelled) => Err(flow_engine::Error::Interrupted.into()),
+        Err(e) => {
+            let at = match &e {
+                WorkerError::Input {
+                    field: Some(field), ..
+                } => format!(" at `{field}`"),
+                _ => String::new(),
+            };
+            let msg = match e {
+                WorkerError::Input { message, .. } => message,
+                other => other.to_string(),
+            };
+            Err(crate::stage::fail(crate::Error::Command {
+                ah,
+                msg: format!("the policy file it wrote (`{{policy}}`) is refused{at}: {msg}"),
+                stderr: written.stderr,
+            }))
+        }
     }
 }
 
@@ -108,7 +203,8 @@ fn steps(cfg: &AlgoConfig) -> usize {
     }
 }
 
-/// The training of `pair` (shown as `shown`) on `data` (the subset `label`).
+/// The training of `pair` (shown as `shown`) on `data` (the subset `label`), with torch's
+/// `threads` (a `command` pair runs with its own `threads` setting).
 pub(crate) fn gym_train_task(
     pair: &TrainParams,
     shown: &str,
@@ -117,14 +213,24 @@ pub(crate) fn gym_train_task(
     data: Dep<Episodes>,
     label: &str,
 ) -> flow_engine::Result<Task<GymTrainStage>> {
+    let threads = match &pair.algo {
+        AlgoConfig::Command(c) => c.threads,
+        _ => threads,
+    };
     let p = GymTrainParams {
         pair: pair.clone(),
         library: library.to_string(),
         threads,
     };
+    let files = pair
+        .files
+        .iter()
+        .map(|f| file_task(f).map(|t| t.dep()))
+        .collect::<flow_engine::Result<_>>()?;
+    let inputs = GymTrainInputs { data, files };
     let seed = match pair.seed {
         0 => String::new(),
         s => format!(" (seed {s})"),
     };
-    GymTrainStage::task(&p, &data, format!("{shown} on {label}{seed}"))
+    GymTrainStage::task(&p, &inputs, format!("{shown} on {label}{seed}"))
 }
