@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use super::util::{Sandbox, text};
 
 /// The interpreter flow would use (as `stages/src/python`), or `None` with a message.
-fn python() -> Option<PathBuf> {
+pub(super) fn python() -> Option<PathBuf> {
     let p = match std::env::var_os("FLOW_PYTHON").filter(|p| !p.is_empty()) {
         Some(p) => PathBuf::from(p),
         None => {
@@ -48,7 +48,7 @@ fn python() -> Option<PathBuf> {
 }
 
 /// `flow ARGS` with the interpreter given explicitly.
-fn run(sb: &Sandbox, python: &Path, args: &[&str]) -> std::process::Output {
+pub(super) fn run(sb: &Sandbox, python: &Path, args: &[&str]) -> std::process::Output {
     sb.cmd(args).env("FLOW_PYTHON", python).output().unwrap()
 }
 

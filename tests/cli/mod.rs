@@ -5,6 +5,7 @@ mod bad_yaml;
 mod checks;
 mod command;
 mod continuous;
+mod continuous_command;
 mod env;
 mod everyday;
 mod figure;
