@@ -63,10 +63,19 @@
 //! 5. The work directory is removed when the task ends, however it ends.
 //!
 //! Every failure is an [`Error::Command`] with the AH label and the tail (last 8 KiB) of
-//! the command's standard error; only that tail is ever read into memory. Continuous
-//! domains (TutorBot) are not supported: a command would have to return a network, which
-//! this protocol does not describe. `examples/command/` holds a reference script and the
-//! same description.
+//! the command's standard error; only that tail is ever read into memory. TutorBot (flow's
+//! simulator with continuous observations) is not supported. `examples/command/` holds a
+//! reference script and the same description.
+//!
+//! # On a gymnasium dataset
+//!
+//! [`train_command_episodes`] runs the same steps 0-3 and 5 with other files: `{train}` is
+//! `<workdir>/train.npz`, the subset as NumPy arrays ([`crate::data::npz`]), and
+//! `{policy}` is `<workdir>/policy.out`, where the command writes a policy file of
+//! `docs/continuous-protocol.md` (a JSON network or a d3rlpy learnable). Its bytes come
+//! back unread; the `gym-train` kind has the Python worker check them (`check` verb)
+//! before they are stored. `{python}` is the worker's interpreter on either kind of data.
+//! `examples/d3rlpy/` trains d3rlpy's BCQ this way.
 
 mod deps;
 mod params;
