@@ -85,6 +85,26 @@ fn the_d3rlpy_example_trains_bcq_through_command_scored_by_fqe_and_selected() {
         "{}",
         last_line(&again)
     );
+
+    // The script seeds everything from {seed32}: a fresh cache at one job, the same bytes.
+    let args = [
+        "run",
+        "pipeline.yaml",
+        "-j",
+        "1",
+        "-q",
+        "--cache",
+        "c1",
+        "--out",
+        "one",
+    ];
+    let one = run(&sb, &py, &args);
+    assert!(one.status.success(), "{}", text(&one).1);
+    for f in ["scores.csv", "summary.md"] {
+        let a = std::fs::read(results.join(f)).unwrap();
+        let b = std::fs::read(sb.path().join("one/d3rlpy-command").join(f)).unwrap();
+        assert!(a == b, "{f} differs between two caches");
+    }
 }
 
 /// The example with its command replaced by `command`, one pair on one split.
