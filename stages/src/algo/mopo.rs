@@ -384,12 +384,22 @@ fn data_obs(trans: &[Transition], rng: &mut ChaCha20Rng, n_actions: usize) -> us
     trans[rng.random_range(0..trans.len())].pair / n_actions
 }
 
+/// Below this, `exp` is exactly `+0.0` (the smallest subnormal is `exp(-744.44)`, and
+/// everything under `-745.14` rounds to zero); glibc reaches that answer through a slow
+/// underflow path, which the halting value of never-logged actions hit at every step.
+const EXP_ZERO_BELOW: f64 = -746.0;
+
+/// `exp(x)`, skipping the library call where the answer is `+0.0` anyway.
+fn exp_or_zero(x: f64) -> f64 {
+    if x < EXP_ZERO_BELOW { 0.0 } else { x.exp() }
+}
+
 /// `softmax(q / ALPHA)` into `out`; `q` and `out` have length `n_actions`.
 fn policy_row(q: &[f64], out: &mut [f64]) {
     let max = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let mut sum = 0.0;
     for (o, x) in out.iter_mut().zip(q) {
-        *o = ((x - max) / ALPHA).exp();
+        *o = exp_or_zero((x - max) / ALPHA);
         sum += *o;
     }
     for o in out.iter_mut() {
@@ -509,6 +519,15 @@ mod tests {
             bare < 0.6 && penalised > 0.8,
             "good-action rate: lambda 0 {bare}, lambda 0.1 {penalised}"
         );
+    }
+
+    #[test]
+    fn exp_or_zero_has_the_bits_of_exp() {
+        for i in 0..20_000 {
+            let x = -800.0 + i as f64 * 0.005;
+            assert_eq!(exp_or_zero(x).to_bits(), x.exp().to_bits(), "x = {x}");
+        }
+        assert_eq!(exp_or_zero(-1e300).to_bits(), 0.0f64.to_bits());
     }
 
     #[test]
