@@ -3,7 +3,6 @@
 use std::path::PathBuf;
 
 use flow_stages::data::DomainKind;
-use flow_stages::pipeline::ExecutorKind;
 use flow_stages::sim::NamedPolicy;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -97,36 +96,10 @@ pub struct RunArgs {
     /// Keep running independent tasks after a failure.
     #[arg(long)]
     pub keep_going: bool,
+    // Where the tasks are computed: each flag overrides the pipeline's `executor:` field of
+    // the same name (one definition for both, in the engine).
     #[command(flatten)]
-    pub executor: ExecutorArgs,
-}
-
-/// Where `flow run` computes the tasks; each flag overrides the pipeline's `executor:`.
-#[derive(Debug, Clone, Args)]
-#[command(next_help_heading = "Executor")]
-pub struct ExecutorArgs {
-    /// `local` (threads of this process) or `slurm` (sbatch job arrays on a cluster that
-    /// shares the cache directory). Default: the pipeline's `executor.kind`, else local.
-    #[arg(long, value_parser = NamedParser::<ExecutorKind>::new())]
-    pub executor: Option<ExecutorKind>,
-    /// Slurm partition.
-    #[arg(long)]
-    pub partition: Option<String>,
-    /// Slurm account.
-    #[arg(long)]
-    pub account: Option<String>,
-    /// Most tasks queued or running at once (default 100).
-    #[arg(long, value_parser = max_jobs)]
-    pub max_jobs: Option<usize>,
-    /// Most tasks per job array (default 100).
-    #[arg(long, value_parser = array_size)]
-    pub array_size: Option<usize>,
-    /// How often a failed job is submitted again before its task fails (default 1).
-    #[arg(long, value_parser = retries)]
-    pub retries: Option<u32>,
-    /// A further `sbatch` argument, verbatim (repeatable): `--sbatch-arg=--qos=low`.
-    #[arg(long = "sbatch-arg", value_name = "ARG", allow_hyphen_values = true)]
-    pub sbatch_args: Vec<String>,
+    pub executor: flow_engine::slurm::ExecutorSettings,
 }
 
 /// `flow report`.
@@ -305,18 +278,6 @@ fn bounded(s: &str, min: usize, max: usize) -> Result<usize, String> {
 
 fn jobs(s: &str) -> Result<usize, String> {
     bounded(s, 1, MAX_JOBS)
-}
-
-fn max_jobs(s: &str) -> Result<usize, String> {
-    bounded(s, 1, flow_stages::pipeline::MAX_JOBS)
-}
-
-fn array_size(s: &str) -> Result<usize, String> {
-    bounded(s, 1, flow_stages::pipeline::MAX_ARRAY_SIZE)
-}
-
-fn retries(s: &str) -> Result<u32, String> {
-    bounded(s, 0, flow_stages::pipeline::MAX_RETRIES as usize).map(|n| n as u32)
 }
 
 fn trajectories(s: &str) -> Result<usize, String> {

@@ -2,19 +2,18 @@
 
 use std::path::Path;
 
-use flow_engine::slurm::{SlurmConfig, SlurmExecutor};
+use flow_engine::slurm::{ExecutorKind, Overlay, SlurmConfig, SlurmExecutor};
 use flow_engine::{Executor, LocalExecutor};
-use flow_stages::pipeline::{ExecutorKind, Pipeline};
+use flow_stages::pipeline::Pipeline;
 
 use super::Failure;
 use crate::cli::RunArgs;
 
-/// The executor of a run.
+/// The executor of a run: the flags over the pipeline's `executor:` section over the
+/// defaults.
 pub fn executor(a: &RunArgs, pipeline: &Pipeline) -> Result<Box<dyn Executor>, Failure> {
-    let spec = &pipeline.executor;
-    let e = &a.executor;
-    let kind = e.executor.or(spec.kind).unwrap_or(ExecutorKind::Local);
-    if kind == ExecutorKind::Local {
+    let settings = a.executor.clone().over(pipeline.executor.clone());
+    if settings.kind.unwrap_or(ExecutorKind::Local) == ExecutorKind::Local {
         let mut builder = LocalExecutor::builder().keep_going(a.keep_going);
         if let Some(j) = a.jobs {
             builder = builder.jobs(j);
@@ -24,21 +23,7 @@ pub fn executor(a: &RunArgs, pipeline: &Pipeline) -> Result<Box<dyn Executor>, F
         }
         return Ok(Box::new(builder.build()));
     }
-    let mut cfg = SlurmConfig::new(worker_command(&a.cache.cache)?);
-    cfg.partition = e.partition.clone().or_else(|| spec.partition.clone());
-    cfg.account = e.account.clone().or_else(|| spec.account.clone());
-    if let Some(n) = e.max_jobs.or(spec.max_jobs) {
-        cfg.max_jobs = n;
-    }
-    if let Some(n) = e.array_size.or(spec.array_size) {
-        cfg.array_size = n;
-    }
-    if let Some(n) = e.retries.or(spec.retries) {
-        cfg.retries = n;
-    }
-    cfg.sbatch_args = spec.sbatch_args.clone();
-    cfg.sbatch_args.extend(e.sbatch_args.iter().cloned());
-    cfg.resources = spec.resources.clone();
+    let mut cfg = SlurmConfig::from_settings(worker_command(&a.cache.cache)?, settings);
     cfg.keep_going = a.keep_going;
     if let Some(ms) = std::env::var("FLOW_SLURM_POLL_MS")
         .ok()

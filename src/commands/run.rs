@@ -35,7 +35,7 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     phase.done("open cache and begin run");
     let results = ResultsDir::prepare(&out_dir, &expanded.report)?;
     let cancel = Arc::new(AtomicBool::new(false));
-    let slurm = a.executor.executor.or(pipeline.executor.kind)
+    let slurm = a.executor.kind.or(pipeline.executor.kind)
         == Some(flow_stages::pipeline::ExecutorKind::Slurm);
     install_ctrlc(cancel.clone(), slurm);
     let progress = Arc::new(Progress::new(quiet, color, &expanded.dag, a.jobs));

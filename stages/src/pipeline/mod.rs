@@ -10,7 +10,7 @@ pub mod limits;
 mod spec;
 mod validate;
 
-pub use executor::{ExecutorKind, ExecutorSpec, MAX_ARRAY_SIZE, MAX_JOBS, MAX_RETRIES};
+pub use executor::{ExecutorKind, ExecutorSpec};
 pub use expand::{Expanded, ExternalInput};
 pub use gym::{GymData, GymSource};
 pub use spec::{AlgoEntry, BehaviorSpec, DatasetSpec, PipelineFile, RrsSpec, SplitsSpec};
