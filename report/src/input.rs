@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 
 pub(crate) use flow_results::{DrawRow, HeatRow, MethodRow, PairedRow, ScoreRow};
-use flow_results::{ResultFile, from_csv};
+use flow_results::{ResultFile, TableColumn, from_csv};
 
 use crate::Error;
 
@@ -19,6 +19,10 @@ pub struct PipelineInput {
     pub trajectories: Option<usize>,
     /// File name -> content: the pipeline's report artifact.
     pub files: BTreeMap<String, String>,
+    /// The columns of Table *alldomains* that every selector flow knows declares, in the
+    /// selectors' order (`flow_stages::select::table_columns()`): the table shows each, then
+    /// a column for any other selector a pipeline lists.
+    pub columns: Vec<TableColumn>,
 }
 
 /// A pipeline's parsed files.
@@ -27,6 +31,7 @@ pub(crate) struct Tables {
     pub name: String,
     pub domain: String,
     pub trajectories: Option<usize>,
+    pub columns: Vec<TableColumn>,
     pub scores: Vec<ScoreRow>,
     pub methods: Vec<MethodRow>,
     pub draws: Vec<DrawRow>,
@@ -42,6 +47,7 @@ impl Tables {
             name: p.name.clone(),
             domain: p.domain.clone(),
             trajectories: p.trajectories,
+            columns: p.columns.clone(),
             scores: rows(p, true)?,
             methods: rows(p, false)?,
             draws: rows(p, false)?,

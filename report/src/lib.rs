@@ -28,6 +28,7 @@
 //! ]);
 //! let p = flow_report::PipelineInput {
 //!     name: "demo".into(), domain: "chain".into(), trajectories: Some(200), files,
+//!     columns: Vec::new(), // `flow report` passes `flow_stages::select::table_columns()`
 //! };
 //! let report = flow_report::pipeline_report(&p).unwrap();
 //! assert!(report.files.contains_key("index.html"));

@@ -9,7 +9,8 @@
 //! the rows the way `flow run` always has: numbers as Rust's `{}` formats them (shortest
 //! round trip, `1` not `1.0`), non-finite and missing numbers as empty cells, and the header
 //! even when there are no rows. [`from_csv`] reads them back. `selection.json` is a
-//! [`Selection`].
+//! [`Selection`]. [`TableColumn`] is a column of the paper's Table *alldomains*, which the
+//! selectors declare and the report draws.
 //!
 //! The report stage (`flow-stages`) writes these files, `flow-report` reads them, and the
 //! report's tests build their fixtures from the same types. This crate depends on nothing of
@@ -39,6 +40,7 @@ mod file;
 mod format;
 mod rows;
 mod selection;
+mod table;
 
 pub use columns::columns;
 pub use error::Error;
@@ -46,3 +48,4 @@ pub use file::{ResultFile, from_csv, to_csv};
 pub use format::{CvMeans, NumList};
 pub use rows::{AhRow, DeployedRow, DrawRow, HeatRow, MethodRow, PairedRow, ScoreRow};
 pub use selection::{Chosen, Selection, selection_json};
+pub use table::TableColumn;

@@ -144,6 +144,7 @@ pub fn input(p: &Pipeline, files: ReportFiles) -> flow_report::PipelineInput {
         },
         trajectories,
         files: files.files,
+        columns: flow_stages::select::table_columns(),
     }
 }
 

@@ -7,53 +7,30 @@
 //! deploys on its default splits (`deployed_mean`), marked `†`. A second table gives the
 //! deployed values with their sd over retrain seeds.
 
+use flow_results::TableColumn;
+
 use crate::input::{MethodRow, Tables};
 use crate::section::{Section, csv_text, esc, html_table};
 use crate::stats::{cell, show};
 
-/// The paper's columns, in its order; `nested-cv` stands for any `nested-cv-K`.
-const COLUMNS: [&str; 8] = [
-    "one-split",
-    "bca",
-    "cv-2",
-    "cv-5",
-    "nested-cv",
-    "rrs-2",
-    "rrs-5",
-    "oracle",
-];
-
-/// Whether `selector` fills column `col`.
-fn fills(col: &str, selector: &str) -> bool {
-    if col == "nested-cv" {
-        selector.starts_with("nested-cv-")
-    } else {
-        col == selector
+/// The columns the selectors declare (the paper's, in its order: each selector declares
+/// its own beside its definition), then one for any other selector a pipeline has, in
+/// first-seen order.
+fn columns(tables: &[&Tables]) -> Vec<TableColumn> {
+    let mut cols: Vec<TableColumn> = Vec::new();
+    for c in tables.iter().flat_map(|t| &t.columns) {
+        if !cols.iter().any(|d| d.name == c.name) {
+            cols.push(c.clone());
+        }
     }
-}
-
-/// The paper's columns, then any other selector a pipeline has, in first-seen order.
-fn columns(tables: &[&Tables]) -> Vec<String> {
-    let mut cols: Vec<String> = COLUMNS.iter().map(|c| c.to_string()).collect();
     for t in tables {
         for s in t.selectors() {
-            if !cols.iter().any(|c| fills(c, s)) {
-                cols.push(s.to_string());
+            if !cols.iter().any(|c| c.holds(s)) {
+                cols.push(TableColumn::of_selector(s));
             }
         }
     }
     cols
-}
-
-/// A column's heading in LaTeX.
-fn latex_heading(col: &str) -> String {
-    match col {
-        "one-split" => "One-split".to_string(),
-        "bca" => "BCa (LB)".to_string(),
-        "nested-cv" => "Nested CV".to_string(),
-        "oracle" => "Oracle".to_string(),
-        c => c.to_uppercase(),
-    }
 }
 
 fn latex_escape(s: &str) -> String {
@@ -99,7 +76,7 @@ fn pm(mean: f64, spread: Option<f64>) -> String {
 }
 
 /// The LaTeX table of the cells `tex_rows` (one row per pipeline) under columns `cols`.
-fn latex_table(cols: &[String], tex_rows: &[Vec<String>]) -> String {
+fn latex_table(cols: &[TableColumn], tex_rows: &[Vec<String>]) -> String {
     let mut tex = String::from(
         "% flow report: true value of the deployed policy (mean ± standard error over the\n\
          % figure procedure's draws; \\dagger: no draws, the policy deployed on the default splits).\n",
@@ -109,7 +86,7 @@ fn latex_table(cols: &[String], tex_rows: &[Vec<String>]) -> String {
         "c".repeat(cols.len())
     );
     let mut heads = vec!["Pipeline".to_string(), "$N$".to_string()];
-    heads.extend(cols.iter().map(|c| latex_heading(c)));
+    heads.extend(cols.iter().map(|c| c.latex.clone()));
     tex += &format!("{} \\\\\n\\midrule\n", heads.join(" & "));
     for r in tex_rows {
         tex += &format!("{} \\\\\n", r.join(" & "));
@@ -122,8 +99,8 @@ fn latex_table(cols: &[String], tex_rows: &[Vec<String>]) -> String {
 /// The table over `tables` (one row each).
 pub(crate) fn section(tables: &[&Tables]) -> Section {
     let cols = columns(tables);
-    let pick = |t: &Tables, col: &str| -> Option<MethodRow> {
-        t.methods.iter().find(|m| fills(col, &m.selector)).cloned()
+    let pick = |t: &Tables, col: &TableColumn| -> Option<MethodRow> {
+        t.methods.iter().find(|m| col.holds(&m.selector)).cloned()
     };
 
     let mut csv_rows = Vec::new();
@@ -138,7 +115,7 @@ pub(crate) fn section(tables: &[&Tables]) -> Section {
         let best = cols
             .iter()
             .zip(&values)
-            .filter(|(c, _)| c.as_str() != "oracle")
+            .filter(|(c, _)| c.contends)
             .filter_map(|(_, v)| v.as_ref().map(|v| v.mean))
             .fold(f64::NEG_INFINITY, f64::max);
         let mut md = vec![t.name.clone(), n.clone()];
@@ -155,7 +132,7 @@ pub(crate) fn section(tables: &[&Tables]) -> Section {
                 t.name.clone(),
                 t.domain.clone(),
                 n.clone(),
-                col.clone(),
+                col.name.clone(),
                 m.selector.clone(),
                 cell(Some(v.mean)),
                 cell(v.se),
@@ -167,7 +144,7 @@ pub(crate) fn section(tables: &[&Tables]) -> Section {
                 m.replicates.to_string(),
                 m.draws.map(|x| x.to_string()).unwrap_or_default(),
             ]);
-            let bold = col != "oracle" && v.mean == best;
+            let bold = col.contends && v.mean == best;
             let mark = if v.source == "deployed" { "†" } else { "" };
             let text = format!("{}{mark}", pm(v.mean, v.se));
             md.push(if bold { format!("**{text}**") } else { text });
@@ -194,7 +171,7 @@ pub(crate) fn section(tables: &[&Tables]) -> Section {
     }
 
     let mut header = vec!["pipeline".to_string(), "N".to_string()];
-    header.extend(cols.iter().cloned());
+    header.extend(cols.iter().map(|c| c.name.clone()));
     let md_table = |rows: &[Vec<String>]| -> String {
         let mut s = format!("| {} |\n", header.join(" | "));
         s += &format!("|{}\n", "---|".repeat(header.len()));

@@ -40,6 +40,46 @@ pub(crate) trait Method: Sync + 'static {
     fn is_ssr(&self) -> bool {
         false
     }
+    /// Its columns in the paper's Table *alldomains* (`flow report`), shown for every
+    /// pipeline, in [`METHODS`]' order. None by default: a pipeline that lists the
+    /// selector then gets a column of its own for it, after the declared ones.
+    fn table_columns(&self) -> &'static [Column] {
+        &[]
+    }
+}
+
+/// A column a [`Method`] declares in Table *alldomains*, with its LaTeX heading.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Column {
+    /// The selector itself (one without a count): `oracle`.
+    Own(&'static str),
+    /// The family with this count: `cv-5`.
+    Count(usize, &'static str),
+    /// The family with any count, headed by its stem: `nested-cv`.
+    AnyCount(&'static str),
+}
+
+/// The columns of Table *alldomains* that the selectors declare, in [`METHODS`]' order:
+/// what `flow report` hands the report (`flow_report::PipelineInput::columns`).
+pub fn table_columns() -> Vec<flow_results::TableColumn> {
+    let mut cols = Vec::new();
+    for m in METHODS {
+        for c in m.table_columns() {
+            let (name, n, any_count, latex) = match *c {
+                Column::Own(latex) => (m.stem().to_string(), 0, false, latex),
+                Column::Count(n, latex) => (format!("{}-{n}", m.stem()), n, false, latex),
+                Column::AnyCount(latex) => (m.stem().to_string(), 0, true, latex),
+            };
+            cols.push(flow_results::TableColumn {
+                name,
+                any_count,
+                latex: latex.to_string(),
+                // The oracle selects on the true values: it is the bar, not a contender.
+                contends: !m.needs(n).truth,
+            });
+        }
+    }
+    cols
 }
 
 /// A counted family's count: its letter in the docs and its least value.

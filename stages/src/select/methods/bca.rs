@@ -1,5 +1,5 @@
 use super::mean;
-use crate::select::selector::{Count, Method, Needs};
+use crate::select::selector::{Column, Count, Method, Needs};
 use crate::select::{AhScores, Evaluation, SplitSet};
 
 /// `bca`: the BCa bootstrap lower bound of the score on split 0 (in the figure
@@ -29,6 +29,9 @@ impl Method for Bca {
                 _ => f64::NAN,
             })),
         }
+    }
+    fn table_columns(&self) -> &'static [Column] {
+        &[Column::Own("BCa (LB)")]
     }
 }
 

@@ -1,4 +1,4 @@
-use crate::select::selector::{Count, Method, Needs};
+use crate::select::selector::{Column, Count, Method, Needs};
 use crate::select::{AhScores, SplitSet};
 
 /// `cv-2`: the mean of split 0's score and its swap's (2-fold CV on the first RRS split).
@@ -19,6 +19,9 @@ impl Method for Cv2 {
     }
     fn score(&self, _: usize, row: &AhScores, set: &SplitSet) -> f64 {
         super::nested_cv::pair_mean(row, set)
+    }
+    fn table_columns(&self) -> &'static [Column] {
+        &[Column::Own("CV-2")]
     }
 }
 

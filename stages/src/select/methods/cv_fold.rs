@@ -1,5 +1,5 @@
 use super::mean;
-use crate::select::selector::{Count, Method, Needs};
+use crate::select::selector::{Column, Count, Method, Needs};
 use crate::select::{AhScores, Evaluation, SplitSet};
 
 /// `cv-M`, `M >= 3`: the mean score over the folds of the `M`-fold partition (`cv-2` is
@@ -24,6 +24,9 @@ impl Method for CvFold {
     }
     fn score(&self, m: usize, row: &AhScores, _: &SplitSet) -> f64 {
         mean((0..m).map(|j| row.get(Evaluation::Fold { m, j }).unwrap_or(f64::NAN)))
+    }
+    fn table_columns(&self) -> &'static [Column] {
+        &[Column::Count(5, "CV-5")]
     }
 }
 

@@ -1,10 +1,11 @@
 //! A selector that exists only in test builds: `min-K`, the worst of the first `K` RRS
 //! scores. It is this file and one line in [`super::METHODS`], and the test below runs it
 //! through everything a shipped selector goes through: the pipeline check and its error
-//! messages, planning, the select stage, the figure procedure and the report. If adding
-//! a selector needed an edit anywhere else, this test would fail.
+//! messages, planning, the select stage, the figure procedure, the report and the columns
+//! of Table *alldomains*. If adding a selector needed an edit anywhere else, this test
+//! would fail.
 
-use crate::select::selector::{Count, Method, Needs};
+use crate::select::selector::{Column, Count, Method, Needs};
 use crate::select::{AhScores, Evaluation, SplitSet};
 
 /// `min-K`: the minimum score over the first `K` RRS splits (or `K` drawn halves).
@@ -33,6 +34,9 @@ impl Method for Dummy {
             return f64::NAN;
         }
         scores.into_iter().fold(f64::INFINITY, f64::min)
+    }
+    fn table_columns(&self) -> &'static [Column] {
+        &[Column::Count(2, "MIN-2")]
     }
 }
 
@@ -103,5 +107,25 @@ mod tests {
         assert!(summary_md.contains("| min-2 | `pmdp"), "{summary_md}");
         let selection = &files.files["selection.json"];
         assert!(selection.contains("\"min-2\""), "{selection}");
+        // Table alldomains: its declared column follows the shipped ones, in `METHODS`'
+        // order (what `flow report` hands the report), and holds its rows.
+        let cols = crate::select::table_columns();
+        let names: Vec<&str> = cols.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "one-split",
+                "bca",
+                "cv-2",
+                "cv-5",
+                "nested-cv",
+                "rrs-2",
+                "rrs-5",
+                "oracle",
+                "min-2"
+            ]
+        );
+        let min = cols.iter().find(|c| c.name == "min-2").unwrap();
+        assert!(min.holds(&s.to_string()) && min.contends && min.latex == "MIN-2");
     }
 }

@@ -1,5 +1,5 @@
 use super::mean;
-use crate::select::selector::{Count, Method, Needs};
+use crate::select::selector::{Column, Count, Method, Needs};
 use crate::select::{AhScores, Evaluation, SplitSet};
 
 /// `nested-cv-K`: the mean over the first `K` RRS splits of
@@ -38,6 +38,9 @@ impl Method for NestedCv {
     }
     fn score(&self, _: usize, row: &AhScores, set: &SplitSet) -> f64 {
         pair_mean(row, set)
+    }
+    fn table_columns(&self) -> &'static [Column] {
+        &[Column::AnyCount("Nested CV")]
     }
 }
 

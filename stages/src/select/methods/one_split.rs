@@ -1,4 +1,4 @@
-use crate::select::selector::{Count, Method, Needs};
+use crate::select::selector::{Column, Count, Method, Needs};
 use crate::select::{AhScores, SplitSet};
 
 /// `one-split`: the OPE score on RRS split 0 (in the figure procedure, on one drawn
@@ -17,6 +17,9 @@ impl Method for OneSplit {
     }
     fn score(&self, _: usize, row: &AhScores, set: &SplitSet) -> f64 {
         super::rrs::mean_score(row, set)
+    }
+    fn table_columns(&self) -> &'static [Column] {
+        &[Column::Own("One-split")]
     }
 }
 

@@ -1,4 +1,4 @@
-use crate::select::selector::{Count, Method, Needs};
+use crate::select::selector::{Column, Count, Method, Needs};
 use crate::select::{AhScores, Evaluation, SplitSet};
 
 /// `oracle`: the best true value (of each pair retrained on all data).
@@ -19,6 +19,9 @@ impl Method for Oracle {
     }
     fn score(&self, _: usize, row: &AhScores, _: &SplitSet) -> f64 {
         row.get(Evaluation::TrueValue).unwrap_or(f64::NAN)
+    }
+    fn table_columns(&self) -> &'static [Column] {
+        &[Column::Own("Oracle")]
     }
 }
 

@@ -1,5 +1,5 @@
 use super::mean;
-use crate::select::selector::{Count, Method, Needs};
+use crate::select::selector::{Column, Count, Method, Needs};
 use crate::select::{AhScores, Evaluation, SplitSet};
 
 /// `rrs-K` (SSR): the mean OPE score over the first `K` RRS splits (in the figure
@@ -33,6 +33,9 @@ impl Method for Rrs {
     }
     fn is_ssr(&self) -> bool {
         true
+    }
+    fn table_columns(&self) -> &'static [Column] {
+        &[Column::Count(2, "RRS-2"), Column::Count(5, "RRS-5")]
     }
 }
 
