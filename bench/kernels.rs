@@ -290,7 +290,6 @@ fn main() -> Res<()> {
 fn adam_table(runs: usize) {
     use flow_stages::data::Activation;
     use flow_stages::nn::{Adam, Mlp};
-    use ndarray::Zip;
     println!();
     println!("| Adam, 5,000 steps | params | zip form CPU s | slice + pulp CPU s | ratio |");
     println!("|---|---:|---:|---:|---:|");
@@ -304,34 +303,11 @@ fn adam_table(runs: usize) {
         }
         let params: usize = net.layers.iter().map(|d| d.w.len() + d.b.len()).sum();
         let zip_form = || {
-            let (mut p, mut m, mut v) = (net.clone(), net.zeros_like(), net.zeros_like());
+            let mut p = net.clone();
+            let mut adam = Adam::new(&p, 1e-3);
             let t0 = cpu_seconds();
-            for t in 1..=5000 {
-                let (b1, b2, eps, lr) = (0.9f64, 0.999f64, 1e-8, 1e-3);
-                let (c1, c2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
-                let up = |p: &mut f64, g: &f64, m: &mut f64, v: &mut f64| {
-                    *m = b1 * *m + (1.0 - b1) * g;
-                    *v = b2 * *v + (1.0 - b2) * g * g;
-                    *p -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
-                };
-                for (((p, g), m), v) in p
-                    .layers
-                    .iter_mut()
-                    .zip(&g.layers)
-                    .zip(&mut m.layers)
-                    .zip(&mut v.layers)
-                {
-                    Zip::from(&mut p.w)
-                        .and(&g.w)
-                        .and(&mut m.w)
-                        .and(&mut v.w)
-                        .for_each(up);
-                    Zip::from(&mut p.b)
-                        .and(&g.b)
-                        .and(&mut m.b)
-                        .and(&mut v.b)
-                        .for_each(up);
-                }
+            for _ in 0..5000 {
+                adam.step_elementwise(&mut p, &g);
             }
             std::hint::black_box(p);
             cpu_seconds() - t0

@@ -69,6 +69,41 @@ impl Adam {
             update_all(&mut p.b, &g.b, &mut m.b, &mut v.b, k);
         }
     }
+
+    /// [`Adam::step`] element by element through `ndarray::Zip`, the form it had before
+    /// issue 25: the reference its test checks bit for bit and `bench/kernels.rs` times.
+    pub fn step_elementwise(&mut self, net: &mut Mlp, grads: &Mlp) {
+        self.t += 1;
+        let (b1, b2, eps, lr) = (self.beta1, self.beta2, self.eps, self.lr);
+        let (c1, c2) = (1.0 - b1.powi(self.t), 1.0 - b2.powi(self.t));
+        let k = Coeffs {
+            b1,
+            b2,
+            c1,
+            c2,
+            lr,
+            eps,
+        };
+        let up = |p: &mut f64, g: &f64, m: &mut f64, v: &mut f64| update(p, *g, m, v, k);
+        for (((p, g), m), v) in net
+            .layers
+            .iter_mut()
+            .zip(&grads.layers)
+            .zip(&mut self.m.layers)
+            .zip(&mut self.v.layers)
+        {
+            Zip::from(&mut p.w)
+                .and(&g.w)
+                .and(&mut m.w)
+                .and(&mut v.w)
+                .for_each(up);
+            Zip::from(&mut p.b)
+                .and(&g.b)
+                .and(&mut m.b)
+                .and(&mut v.b)
+                .for_each(up);
+        }
+    }
 }
 
 /// The scalars of one Adam step.
@@ -164,47 +199,24 @@ mod tests {
     }
 
     /// The slice loop against the element-wise Zip form it replaced: bit for bit over 50
-    /// steps of random gradients on a network with every layer shape of a small MLP.
+    /// steps of random gradients on a network with every layer shape of a small MLP
+    /// (widths that are not multiples of the vector width included).
     #[test]
     fn slice_loop_is_bit_identical_to_the_elementwise_form() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha20Rng::seed_from_u64(3);
         let mut net = Mlp::new(6, &[17, 9], 8, Activation::Relu, &mut rng);
         let mut reference = net.clone();
-        let (mut m, mut v) = (net.zeros_like(), net.zeros_like());
         let mut adam = Adam::new(&net, 1e-3);
+        let mut adam_ref = Adam::new(&net, 1e-3);
         let mut g = net.zeros_like();
-        for t in 1..=50 {
+        for _ in 0..50 {
             for layer in &mut g.layers {
                 layer.w.mapv_inplace(|_| rng.random::<f64>() - 0.5);
                 layer.b.mapv_inplace(|_| 1e-3 * (rng.random::<f64>() - 0.5));
             }
             adam.step(&mut net, &g);
-            let (b1, b2, eps, lr) = (0.9f64, 0.999f64, 1e-8, 1e-3);
-            let (c1, c2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
-            let old = |p: &mut f64, g: &f64, m: &mut f64, v: &mut f64| {
-                *m = b1 * *m + (1.0 - b1) * g;
-                *v = b2 * *v + (1.0 - b2) * g * g;
-                *p -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
-            };
-            for (((p, g), m), v) in reference
-                .layers
-                .iter_mut()
-                .zip(&g.layers)
-                .zip(&mut m.layers)
-                .zip(&mut v.layers)
-            {
-                Zip::from(&mut p.w)
-                    .and(&g.w)
-                    .and(&mut m.w)
-                    .and(&mut v.w)
-                    .for_each(old);
-                Zip::from(&mut p.b)
-                    .and(&g.b)
-                    .and(&mut m.b)
-                    .and(&mut v.b)
-                    .for_each(old);
-            }
+            adam_ref.step_elementwise(&mut reference, &g);
         }
         for (a, b) in net.layers.iter().zip(&reference.layers) {
             assert!(

@@ -95,6 +95,24 @@ pub(super) fn ingest(
     Ok((dag.add_task(task)?, name))
 }
 
+/// A command pair's script and dependency files, each a `file` task whose bytes `flow run`
+/// records before anything executes (as [`ingest`] does for a dataset).
+pub(super) fn ingest_user_files(
+    dag: &mut Dag,
+    external: &mut Vec<ExternalInput>,
+    files: &[(crate::stage::FileRef, Vec<u8>)],
+) -> flow_engine::Result<()> {
+    for (f, bytes) in files {
+        let task = crate::stage::file_task(f)?;
+        external.push(ExternalInput {
+            spec: task.spec().clone(),
+            bytes: bytes.clone(),
+        });
+        dag.add_task(task)?;
+    }
+    Ok(())
+}
+
 /// The kinds that split a replicate's data, count each RRS split's coverage and take a
 /// split's sides: the tabular ones, or the gymnasium ones (`expand_gym`).
 pub(super) trait SplitKinds {
@@ -202,14 +220,7 @@ impl Pipeline {
         };
 
         // User files (a command pair's script and deps), ingested like a CSV.
-        for (f, bytes) in &self.user_files {
-            let task = crate::stage::file_task(f)?;
-            external.push(ExternalInput {
-                spec: task.spec().clone(),
-                bytes: bytes.clone(),
-            });
-            dag.add_task(task)?;
-        }
+        ingest_user_files(&mut dag, &mut external, &self.user_files)?;
 
         let mut inputs = ReportInputs::default();
         for r in 0..self.replicates {

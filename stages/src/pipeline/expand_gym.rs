@@ -7,7 +7,7 @@
 
 use flow_engine::{Bytes, Dag, Dep, TaskKind};
 
-use super::expand::{Expanded, ExternalInput, Job, SplitKinds, Subset, ingest};
+use super::expand::{Expanded, Job, SplitKinds, Subset, ingest};
 use super::gym::{GymData, GymSource};
 use super::validate::Pipeline;
 use crate::data::Episodes;
@@ -80,14 +80,7 @@ impl Pipeline {
             GymData::Generate { policy: None, .. } => None,
         };
         // User files (a command pair's script and deps), ingested like the data file.
-        for (f, bytes) in &self.user_files {
-            let task = crate::stage::file_task(f)?;
-            external.push(ExternalInput {
-                spec: task.spec().clone(),
-                bytes: bytes.clone(),
-            });
-            dag.add_task(task)?;
-        }
+        super::expand::ingest_user_files(&mut dag, &mut external, &self.user_files)?;
         let truth = match self.truth {
             Truth::Rollouts(n) => Some(GymTruthParams {
                 env: g.env.clone(),

@@ -1,0 +1,44 @@
+# D4RL Hopper, medium-expert: D4RL's own hopper-medium-expert-v2 file (half medium, half
+# expert trajectories). An expert Hopper policy (about 3,300 return) cannot be trained on
+# this project's 2-core machines in a session (the medium policy took 80,000+ SAC steps and
+# over an hour), so this pipeline reads the file a user already has: download
+#   http://rail.eecs.berkeley.edu/datasets/offline_rl/gym_mujoco_v2/hopper_medium_expert-v2.hdf5
+# to data/hopper-medium-expert-v2.hdf5 beside pipelines/. D4RL recorded it with Hopper-v2
+# (mujoco-py); flow's rollouts use Hopper-v5, whose dynamics differ slightly, so the true
+# values are v5's. D4RL files have no behaviour probabilities: the scores are FQE's.
+# Until the file is there, `flow plan` stops with exit 2 naming it.
+name: paper-hopper-medium-expert
+seed: 0
+dataset:
+  env: Hopper-v5
+  file: ../../data/hopper-medium-expert-v2.hdf5
+  format: d4rl
+splits:
+  # The paper's figure procedure: 10 RRS splits and their swaps; rrs-2/rrs-5 read the
+  # first 2/5 of them.
+  rrs: {repeats: 10, valid_fraction: 0.5}
+  cv: [2, 5]
+algorithms:
+  # The paper's 4 BCQ pairs (appendix "D4RL-Hopper Experiment Details": policy sizes
+  # [512,512] and [64,64], policy learning rates 1e-3 and 1e-4). The paper does not give
+  # the number of gradient steps; 50,000 is our choice (d3rlpy's own D4RL runs use
+  # 500,000-1,000,000), and action_samples is d3rlpy's default.
+  - algo: d3rlpy-bcq
+    grid: {hidden: [[512, 512], [64, 64]], lr: [1.0e-3, 1.0e-4]}
+    params: {steps: 50000}
+  # CQL and AWAC with the appendix's grids. The paper's RRS and CV rows select among BCQ's
+  # 4 pairs only; CQL and AWAC entered its BVFT "pi x FQE" column, which flow does not have
+  # yet (issue 24). Uncomment to select among all 12:
+  # - algo: d3rlpy-cql
+  #   grid: {hidden: [[256, 256, 256], [64, 64, 64]], lr: [1.0e-3, 1.0e-4]}
+  #   params: {steps: 50000}
+  # - algo: d3rlpy-awac
+  #   grid: {hidden: [[256, 256, 256, 256], [64, 64, 64, 64]], lr: [1.0e-3, 1.0e-4]}
+  #   params: {steps: 50000}
+ope: fqe
+# FQE, "the OPE for continuous action domains"; the paper does not give its settings
+# either (see docs/reproduction.md). d3rlpy's FQE defaults but for the step count.
+fqe: {steps: 50000, lr: 1.0e-4, hidden: [256, 256], batch: 100, gamma: 0.99}
+truth: {rollouts: 10}
+selectors: [one-split, bca, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
+retrain: {seeds: 3}
