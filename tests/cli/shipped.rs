@@ -40,3 +40,33 @@ fn shipped_pipelines_hold_the_papers_grids() {
         assert_eq!(counts(&p), (h, n * h * (2 * k + m + r)), "{file}");
     }
 }
+
+/// The continuous paper pipelines hold the paper's D4RL shape (4 BCQ pairs, 10 RRS splits,
+/// CV-2 and CV-5, 3 retrain seeds) and plan without running anything; they need the
+/// interpreter only for the load-time probe.
+#[test]
+fn shipped_continuous_pipelines_hold_the_papers_shape() {
+    let Some(py) = super::continuous::python() else {
+        return;
+    };
+    for file in [
+        "pipelines/paper/hopper-random.yaml",
+        "pipelines/paper/halfcheetah-random.yaml",
+    ] {
+        let sb = Sandbox::new();
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
+        let out = super::continuous::run(&sb, &py, &["plan", path.to_str().unwrap(), "--json"]);
+        assert_eq!(out.status.code(), Some(0), "{file}: {}", text(&out).1);
+        let plan: Value = serde_json::from_str(&text(&out).0).unwrap();
+        let tasks = plan["tasks"].as_array().unwrap();
+        let trains: Vec<&Value> = tasks.iter().filter(|t| t["stage"] == "gym-train").collect();
+        let ahs: HashSet<&str> = trains.iter().map(|t| t["ah"].as_str().unwrap()).collect();
+        // 4 pairs x (2 x 10 halves + 5 folds + 3 all-data seeds).
+        assert_eq!(
+            (ahs.len(), trains.len()),
+            (4, 4 * (2 * 10 + 5 + 3)),
+            "{file}"
+        );
+        assert!(tasks.iter().all(|t| t["status"] == "pending"), "{file}");
+    }
+}
