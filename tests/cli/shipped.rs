@@ -51,6 +51,7 @@ fn shipped_continuous_pipelines_hold_the_papers_shape() {
     };
     for file in [
         "pipelines/paper/hopper-random.yaml",
+        "pipelines/paper/hopper-medium.yaml",
         "pipelines/paper/halfcheetah-random.yaml",
     ] {
         let sb = Sandbox::new();
@@ -67,6 +68,13 @@ fn shipped_continuous_pipelines_hold_the_papers_shape() {
             (4, 4 * (2 * 10 + 5 + 3)),
             "{file}"
         );
-        assert!(tasks.iter().all(|t| t["status"] == "pending"), "{file}");
+        // Nothing is computed at plan time; only a file read at load time (the behaviour
+        // policy) is recorded, as its bytes are.
+        assert!(
+            tasks
+                .iter()
+                .all(|t| t["status"] == "pending" || t["stage"] == "file"),
+            "{file}"
+        );
     }
 }
