@@ -302,28 +302,19 @@ fn adam_table(runs: usize) {
             l.b.fill(-1e-3);
         }
         let params: usize = net.layers.iter().map(|d| d.w.len() + d.b.len()).sum();
-        let zip_form = || {
+        // CPU seconds of 5,000 steps of one form from a fresh optimiser.
+        let time = |step: fn(&mut Adam, &mut Mlp, &Mlp)| {
             let mut p = net.clone();
             let mut adam = Adam::new(&p, 1e-3);
             let t0 = cpu_seconds();
             for _ in 0..5000 {
-                adam.step_elementwise(&mut p, &g);
+                step(&mut adam, &mut p, &g);
             }
             std::hint::black_box(p);
             cpu_seconds() - t0
         };
-        let library = || {
-            let mut p = net.clone();
-            let mut adam = Adam::new(&p, 1e-3);
-            let t0 = cpu_seconds();
-            for _ in 0..5000 {
-                adam.step(&mut p, &g);
-            }
-            std::hint::black_box(p);
-            cpu_seconds() - t0
-        };
-        let a = median((0..runs).map(|_| zip_form()).collect());
-        let b = median((0..runs).map(|_| library()).collect());
+        let a = median((0..runs).map(|_| time(Adam::step_elementwise)).collect());
+        let b = median((0..runs).map(|_| time(Adam::step)).collect());
         println!(
             "| [{width}, {width}] | {params} | {a:.4} | {b:.4} | {:.2} |",
             a / b

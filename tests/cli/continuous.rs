@@ -11,27 +11,10 @@ use std::path::{Path, PathBuf};
 
 use super::util::{Sandbox, text};
 
-/// The interpreter flow would use (as `stages/src/python`), or `None` with a message.
+/// The interpreter flow would use (`flow_stages::python::interpreter`), or `None` with a
+/// message.
 pub(super) fn python() -> Option<PathBuf> {
-    let p = match std::env::var_os("FLOW_PYTHON").filter(|p| !p.is_empty()) {
-        Some(p) => PathBuf::from(p),
-        None => {
-            let env = std::env::var_os("FLOW_PYTHON_ENV")
-                .filter(|p| !p.is_empty())
-                .map(PathBuf::from)
-                .unwrap_or_else(|| {
-                    let cache = std::env::var_os("XDG_CACHE_HOME")
-                        .filter(|p| !p.is_empty())
-                        .map(PathBuf::from)
-                        .unwrap_or_else(|| {
-                            PathBuf::from(std::env::var_os("HOME").unwrap_or_default())
-                                .join(".cache")
-                        });
-                    cache.join("flow/python-env")
-                });
-            env.join("bin/python")
-        }
-    };
+    let p = flow_stages::python::interpreter();
     if p.is_file() {
         return Some(p);
     }

@@ -3,7 +3,7 @@
 use ndarray::Zip;
 
 use super::count;
-use super::mlp::Mlp;
+use super::mlp::{Dense, Mlp};
 
 /// Adam state for one network: first and second moments with the network's shapes.
 #[derive(Debug, Clone)]
@@ -40,58 +40,23 @@ impl Adam {
 
     /// One descent step on `net` along `grads` (same shapes as `net`), bias-corrected.
     pub fn step(&mut self, net: &mut Mlp, grads: &Mlp) {
-        debug_assert_eq!(net.layers.len(), grads.layers.len());
-        self.t += 1;
-        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
-        let c1 = 1.0 - b1.powi(self.t);
-        let c2 = 1.0 - b2.powi(self.t);
-        let lr = self.lr;
         let params: usize = net.layers.iter().map(|d| d.w.len() + d.b.len()).sum();
         // Per parameter: 3 flops for m, 4 for v, 7 for the update (two divisions, a square
         // root, an add, a multiply, a subtraction); reads p, g, m, v and writes p, m, v.
         count::add(14 * params, 8 * 7 * params);
-        for (((p, g), m), v) in net
-            .layers
-            .iter_mut()
-            .zip(&grads.layers)
-            .zip(&mut self.m.layers)
-            .zip(&mut self.v.layers)
-        {
-            let k = Coeffs {
-                b1,
-                b2,
-                c1,
-                c2,
-                lr,
-                eps,
-            };
+        let k = self.next_coeffs();
+        self.each_layer(net, grads, |p, g, m, v| {
             update_all(&mut p.w, &g.w, &mut m.w, &mut v.w, k);
             update_all(&mut p.b, &g.b, &mut m.b, &mut v.b, k);
-        }
+        });
     }
 
     /// [`Adam::step`] element by element through `ndarray::Zip`, the form it had before
     /// issue 25: the reference its test checks bit for bit and `bench/kernels.rs` times.
     pub fn step_elementwise(&mut self, net: &mut Mlp, grads: &Mlp) {
-        self.t += 1;
-        let (b1, b2, eps, lr) = (self.beta1, self.beta2, self.eps, self.lr);
-        let (c1, c2) = (1.0 - b1.powi(self.t), 1.0 - b2.powi(self.t));
-        let k = Coeffs {
-            b1,
-            b2,
-            c1,
-            c2,
-            lr,
-            eps,
-        };
+        let k = self.next_coeffs();
         let up = |p: &mut f64, g: &f64, m: &mut f64, v: &mut f64| update(p, *g, m, v, k);
-        for (((p, g), m), v) in net
-            .layers
-            .iter_mut()
-            .zip(&grads.layers)
-            .zip(&mut self.m.layers)
-            .zip(&mut self.v.layers)
-        {
+        self.each_layer(net, grads, |p, g, m, v| {
             Zip::from(&mut p.w)
                 .and(&g.w)
                 .and(&mut m.w)
@@ -102,6 +67,39 @@ impl Adam {
                 .and(&mut m.b)
                 .and(&mut v.b)
                 .for_each(up);
+        });
+    }
+
+    /// Counts the step and returns its bias-corrected coefficients.
+    fn next_coeffs(&mut self) -> Coeffs {
+        self.t += 1;
+        let (b1, b2) = (self.beta1, self.beta2);
+        Coeffs {
+            b1,
+            b2,
+            c1: 1.0 - b1.powi(self.t),
+            c2: 1.0 - b2.powi(self.t),
+            lr: self.lr,
+            eps: self.eps,
+        }
+    }
+
+    /// `f(parameters, gradients, first moments, second moments)` of every layer.
+    fn each_layer(
+        &mut self,
+        net: &mut Mlp,
+        grads: &Mlp,
+        mut f: impl FnMut(&mut Dense, &Dense, &mut Dense, &mut Dense),
+    ) {
+        debug_assert_eq!(net.layers.len(), grads.layers.len());
+        for (((p, g), m), v) in net
+            .layers
+            .iter_mut()
+            .zip(&grads.layers)
+            .zip(&mut self.m.layers)
+            .zip(&mut self.v.layers)
+        {
+            f(p, g, m, v);
         }
     }
 }

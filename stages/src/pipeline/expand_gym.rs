@@ -204,10 +204,9 @@ impl Pipeline {
                     Role::All { seed } => base.with_seed(seed as u32),
                     _ => base.clone(),
                 };
-                let train = dag.add_task(
-                    gym_train_task(&pair, &ah.label, &g.library, g.threads, tr.data, &tr.label)?
-                        .with_ah(&ah.id),
-                )?;
+                let train = dag.add_task(gym_train_task(
+                    &pair, &ah.label, &g.library, g.threads, tr.data, &tr.label,
+                )?)?;
                 let mut entry = Entry {
                     ah: ah.id.clone(),
                     algo: ah.config.name().to_string(),

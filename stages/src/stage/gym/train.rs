@@ -204,7 +204,8 @@ fn steps(cfg: &AlgoConfig) -> usize {
 }
 
 /// The training of `pair` (shown as `shown`) on `data` (the subset `label`), with torch's
-/// `threads` (a `command` pair runs with its own `threads` setting).
+/// `threads` (a `command` pair runs with its own `threads` setting); the task names its AH
+/// pair, for the planner's and a retrain's tasks alike.
 pub(crate) fn gym_train_task(
     pair: &TrainParams,
     shown: &str,
@@ -232,5 +233,8 @@ pub(crate) fn gym_train_task(
         0 => String::new(),
         s => format!(" (seed {s})"),
     };
-    GymTrainStage::task(&p, &inputs, format!("{shown} on {label}{seed}"))
+    Ok(
+        GymTrainStage::task(&p, &inputs, format!("{shown} on {label}{seed}"))?
+            .with_ah(pair.algo.id()),
+    )
 }
