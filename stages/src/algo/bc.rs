@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use super::hyperparams::{self as hp, Hyperparams, batch_64, hidden_64, lr_default};
 use super::pretrain::{Pretraining, Targets};
+use super::recipe::Recipe;
 use super::softmax::allowed;
 use crate::data::{Dataset, Policy};
 use crate::error::{Error, Result};
@@ -44,6 +45,10 @@ pub struct BcParams {
     /// Minibatch size in transitions.
     #[serde(default = "batch_64")]
     pub batch: usize,
+    /// Trained as the paper's text says (default) or as the authors' code does
+    /// ([`Recipe`]: there the safety mask is computed and never applied).
+    #[serde(default, skip_serializing_if = "Recipe::is_paper")]
+    pub recipe: Recipe,
 }
 impl BcParams {
     pub(crate) fn epochs_default() -> usize {
@@ -133,7 +138,9 @@ pub(crate) fn checked(policy: Policy, data: &Dataset, algo: &'static str) -> Res
 /// BC's softmax fit: towards the safe behaviour probabilities, BC's own batch.
 pub(crate) fn pretraining(p: &BcParams, seed: u32) -> Pretraining {
     Pretraining {
-        targets: Targets::Behavior { safety: p.safety },
+        targets: Targets::Behavior {
+            safety: p.recipe.safety(p.safety),
+        },
         hidden: p.hidden.clone(),
         epochs: p.epochs,
         lr: p.lr,
@@ -145,7 +152,7 @@ pub(crate) fn pretraining(p: &BcParams, seed: u32) -> Pretraining {
 /// BC is its [`pretraining`] masked: the network comes fitted.
 pub(crate) fn train(p: &BcParams, data: &Dataset, net: Mlp) -> Result<Policy> {
     let tr = Transitions::from_dataset(data, "bc")?;
-    let policy = masked_policy(&net, data, &tr, p.safety)?;
+    let policy = masked_policy(&net, data, &tr, p.recipe.safety(p.safety))?;
     checked(policy, data, "bc")
 }
 
@@ -217,6 +224,30 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn the_authors_recipe_clones_the_unmasked_behaviour_at_any_safety() {
+        let data = synthetic(300, 4, chain_behavior, |_, _, _| 0.0, 1);
+        let p = |safety: f64, recipe: Recipe| BcParams {
+            hidden: vec![16, 16],
+            epochs: 30,
+            safety,
+            lr: 3e-3,
+            batch: 32,
+            recipe,
+        };
+        let run = |p: &BcParams| train(p, &data, &mut ChaCha20Rng::seed_from_u64(2)).unwrap();
+        // The paper masks state 1's action 0 (0.005 < 0.05); the authors' code does not.
+        let paper = run(&p(0.05, Recipe::Paper));
+        assert_eq!(row(&paper, 1)[0], 0.0);
+        let authors = run(&p(0.05, Recipe::Authors));
+        assert!(row(&authors, 1)[0] > 0.0);
+        assert_eq!(authors, run(&p(0.0, Recipe::Paper)));
+        assert_eq!(
+            pretraining(&p(0.05, Recipe::Authors), 0),
+            pretraining(&p(0.0, Recipe::Paper), 0)
+        );
+    }
+
+    #[test]
     fn clones_the_behaviour_probabilities() {
         let data = synthetic(300, 4, chain_behavior, |_, _, _| 0.0, 1);
         let p = BcParams {
@@ -225,6 +256,7 @@ pub(crate) mod tests {
             safety: 0.0,
             lr: 3e-3,
             batch: 32,
+            recipe: Recipe::Paper,
         };
         let pol = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(2)).unwrap();
         pol.validate(2).unwrap();
@@ -258,6 +290,7 @@ pub(crate) mod tests {
             safety: 0.01,
             lr: 1e-3,
             batch: 16,
+            recipe: Recipe::Paper,
         };
         let a = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(9)).unwrap();
         let b = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(9)).unwrap();
@@ -357,6 +390,7 @@ pub(crate) mod tests {
             safety: 0.01,
             lr: 1e-3,
             batch: 64,
+            recipe: Recipe::Paper,
         };
         let pol = train(&p, &data, &mut ChaCha20Rng::seed_from_u64(0)).unwrap();
         pol.validate(8).unwrap();

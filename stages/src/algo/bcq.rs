@@ -33,6 +33,7 @@ use serde::{Deserialize, Serialize};
 
 use super::hyperparams::{self as hp, Hyperparams, batch_64, hidden_64, lr_default};
 use super::pretrain::{Pretraining, Targets};
+use super::q_export::Export;
 use super::softmax::ACTIVATION;
 use crate::data::{Dataset, Policy};
 use crate::error::Result;
@@ -60,6 +61,9 @@ pub struct BcqParams {
     /// Minibatch size in transitions.
     #[serde(default = "batch_64")]
     pub batch: usize,
+    /// The deployed form of the trained Q network ([`Export`]): greedy unless set.
+    #[serde(default, skip_serializing_if = "Export::is_greedy")]
+    pub export: Export,
 }
 impl BcqParams {
     pub(crate) fn epochs_default() -> usize {
@@ -76,7 +80,8 @@ impl Hyperparams for BcqParams {
         hp::epochs(self.epochs)?;
         hp::prob("threshold", self.threshold)?;
         hp::pos("lr", self.lr > 0.0, "must be positive")?;
-        hp::batch(self.batch, false)
+        hp::batch(self.batch, false)?;
+        self.export.check()
     }
 }
 
@@ -260,20 +265,23 @@ pub(crate) fn fit_q(
     Ok(QNets { q, g })
 }
 
-/// The final policy of trained Q networks: for tabular domains the greedy table over the
-/// allowed actions at every observation, further restricted to `familiar (n_obs,
-/// n_actions)` where that leaves an action; for continuous domains the Q network at
-/// [`GREEDY_TEMPERATURE`].
+/// The final policy of trained Q networks: for tabular domains the `export` table (greedy
+/// or softmax, [`Export`]) over the allowed actions at every observation, further
+/// restricted to `familiar (n_obs, n_actions)` where that leaves an action; for continuous
+/// domains the Q network at [`GREEDY_TEMPERATURE`], or at the softmax's temperature.
 pub(crate) fn q_policy(
     nets: &QNets,
     data: &Dataset,
     threshold: f64,
     familiar: Option<&Array2<bool>>,
+    export: Export,
 ) -> Result<Policy> {
     if data.n_obs().is_none() {
-        return Ok(Policy::Network(
-            nets.q.to_network_policy(GREEDY_TEMPERATURE),
-        ));
+        let temperature = match export {
+            Export::Greedy => GREEDY_TEMPERATURE,
+            Export::Softmax(tau) => tau,
+        };
+        return Ok(Policy::Network(nets.q.to_network_policy(temperature)));
     }
     let x = obs_feature_matrix(data.domain)?;
     let qv = nets.q.predict(x.view())?;
@@ -287,7 +295,7 @@ pub(crate) fn q_policy(
             }
         }
     }
-    Ok(table_policy(greedy_table(&qv, &mask)))
+    Ok(table_policy(export.table(&qv, &mask)))
 }
 
 /// G's fit, shared by every BCQ and MBS-QI pair of the same widths, epochs, learning rate
@@ -330,7 +338,7 @@ pub(crate) fn train(
         batch: p.batch,
     };
     let nets = fit_q(&qp, &tr, None, g, rng)?;
-    let policy = q_policy(&nets, data, p.threshold, None)?;
+    let policy = q_policy(&nets, data, p.threshold, None, p.export)?;
     super::bc::checked(policy, data, "bcq")
 }
 
@@ -365,6 +373,7 @@ mod tests {
             threshold: 0.3,
             lr: 3e-3,
             batch: 32,
+            export: Export::Greedy,
         }
     }
 
@@ -379,6 +388,35 @@ mod tests {
 
     fn greedy(p: &Policy, o: u32) -> Vec<f64> {
         p.probs(o, &[], 2).unwrap()
+    }
+
+    #[test]
+    fn a_softmax_export_samples_the_same_q_within_the_support() {
+        let rare = |o: u32| {
+            if o == 0 {
+                vec![0.5, 0.5]
+            } else {
+                vec![0.05, 0.95]
+            }
+        };
+        let data = synthetic(300, 5, rare, reward, 2);
+        let greedy_pol = train(&params(), &data, &mut ChaCha20Rng::seed_from_u64(3)).unwrap();
+        let soft = BcqParams {
+            export: Export::Softmax(0.1),
+            ..params()
+        };
+        let pol = train(&soft, &data, &mut ChaCha20Rng::seed_from_u64(3)).unwrap();
+        pol.validate(2).unwrap();
+        // State 0: both actions allowed, so both get mass, more on the greedy one.
+        let (p0, g0) = (greedy(&pol, 0), greedy(&greedy_pol, 0));
+        assert!(p0[0] > 0.0 && p0[1] > 0.0 && p0[1] > p0[0], "{p0:?}");
+        assert_eq!(g0, vec![0.0, 1.0]);
+        // State 1: the rare action is outside the BCQ support and stays at exactly 0.
+        assert_eq!(greedy(&pol, 1), vec![0.0, 1.0]);
+        // The export is part of the pair: its key differs, the greedy default's does not.
+        let json = |p: &BcqParams| serde_json::to_value(p).unwrap();
+        assert!(json(&params()).get("export").is_none());
+        assert_eq!(json(&soft)["export"], serde_json::json!({"softmax": 0.1}));
     }
 
     #[test]

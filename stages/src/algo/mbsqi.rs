@@ -48,6 +48,7 @@ use serde::{Deserialize, Serialize};
 use super::bcq::{BcqParams, Clip, GAMMA, QParams, fit_q, q_policy};
 use super::hyperparams::{self as hp, Hyperparams, batch_64, hidden_64, lr_default};
 use super::pretrain::Pretraining;
+use super::q_export::Export;
 use crate::data::{Dataset, DomainKind, Policy};
 use crate::error::Result;
 use crate::nn::{Mlp, Transitions};
@@ -74,6 +75,9 @@ pub struct MbsqiParams {
     /// Minibatch size in transitions.
     #[serde(default = "batch_64")]
     pub batch: usize,
+    /// The deployed form of the trained Q network, as `bcq`'s.
+    #[serde(default, skip_serializing_if = "Export::is_greedy")]
+    pub export: Export,
 }
 impl MbsqiParams {
     fn beta_default() -> f64 {
@@ -88,7 +92,8 @@ impl Hyperparams for MbsqiParams {
         hp::prob("threshold", self.threshold)?;
         hp::pos("beta", self.beta >= 0.0, "must be non-negative")?;
         hp::pos("lr", self.lr > 0.0, "must be positive")?;
-        hp::batch(self.batch, false)
+        hp::batch(self.batch, false)?;
+        self.export.check()
     }
 }
 
@@ -186,7 +191,7 @@ pub(crate) fn train(
         floor: return_floor(data.domain, &tr),
     };
     let nets = fit_q(&qp, &tr, Some(clip), g, rng)?;
-    let policy = q_policy(&nets, data, p.threshold, obs_familiar.as_ref())?;
+    let policy = q_policy(&nets, data, p.threshold, obs_familiar.as_ref(), p.export)?;
     super::bc::checked(policy, data, "mbsqi")
 }
 
@@ -212,6 +217,7 @@ mod tests {
             beta,
             lr: 3e-3,
             batch: 32,
+            export: Export::Greedy,
         }
     }
 

@@ -34,6 +34,8 @@ mod params;
 mod pmdp;
 mod pois;
 pub mod pretrain;
+mod q_export;
+mod recipe;
 mod softmax;
 
 use rand_chacha::ChaCha20Rng;
@@ -54,6 +56,8 @@ pub use mbsqi::MbsqiParams;
 pub use mopo::MopoParams;
 pub use pmdp::PmdpParams;
 pub use pois::PoisParams;
+pub use q_export::Export;
+pub use recipe::Recipe;
 
 use crate::data::{Dataset, Policy};
 use crate::error::Result;

@@ -39,6 +39,7 @@ use rand_chacha::ChaCha20Rng;
 use super::bc::{BcParams, masked_policy};
 use super::hyperparams::{self as hp, Hyperparams, hidden_64, lr_default};
 use super::pretrain::{Pretraining, Targets};
+use super::recipe::{Form, Recipe};
 use super::softmax::{ACTIVATION, allowed, safe_behavior};
 use crate::data::{Dataset, Policy};
 use crate::error::Result;
@@ -69,6 +70,10 @@ pub struct PoisParams {
     /// Trajectories per gradient step; 0 = all (POIS, BC+POIS), 4 for BC+mini-POIS.
     #[serde(default)]
     pub batch: usize,
+    /// Trained as the paper's text says (default) or as the authors' code does
+    /// ([`Recipe`]: the safety mask and the objective).
+    #[serde(default, skip_serializing_if = "Recipe::is_paper")]
+    pub recipe: Recipe,
 }
 impl PoisParams {
     fn ess_default() -> f64 {
@@ -105,7 +110,9 @@ pub(crate) enum Start {
 /// very fit of the `bc` pair of those parameters at BC's default batch, so one serves both.
 pub(crate) fn bc_pretraining(p: &PoisParams, seed: u32) -> Pretraining {
     Pretraining {
-        targets: Targets::Behavior { safety: p.safety },
+        targets: Targets::Behavior {
+            safety: p.recipe.safety(p.safety),
+        },
         hidden: p.hidden.clone(),
         epochs: p.epochs,
         lr: p.lr,
@@ -128,10 +135,9 @@ pub(crate) fn mini_defaults(params: &mut serde_json::Map<String, serde_json::Val
     }
 }
 
-/// Cumulative importance weights are clipped to `[W_MIN, W_MAX]`, as the authors do.
+/// Cumulative importance weights are clipped to `[W_MIN, cap]` ([`Form::cap`]: `1e3`, or
+/// the authors' `1e2` for minibatches), as the authors do.
 const W_MIN: f64 = 1e-16;
-/// Upper clip of the cumulative weights.
-const W_MAX: f64 = 1e3;
 
 /// The fixed per-row and per-trajectory quantities of the objective.
 #[derive(Debug, Clone)]
@@ -197,6 +203,10 @@ pub(crate) struct Work {
     w: Vec<f64>,
     /// Whether each batch trajectory's weight passes gradient (not clipped, not zero).
     live: Vec<bool>,
+    /// Return of each batch trajectory.
+    g: Vec<f64>,
+    /// `dJ/dw` of each batch trajectory.
+    slopes: Vec<f64>,
 }
 
 impl Work {
@@ -208,11 +218,13 @@ impl Work {
             lp: vec![0.0; n_actions],
             w: Vec::with_capacity(max_trajs),
             live: Vec::with_capacity(max_trajs),
+            g: Vec::with_capacity(max_trajs),
+            slopes: Vec::with_capacity(max_trajs),
         }
     }
 }
 
-/// The POIS objective `J` of the trajectories `batch` (indices into `pd.trajs`) whose rows,
+/// The POIS objective `J` ([`Form`]) of the trajectories `batch` (indices into `pd.trajs`) whose rows,
 /// concatenated in that order, have logits `logits (m, n_actions)`. Writes `-dJ/dlogits`
 /// (the gradient of the loss to minimise) into `grad (m, n_actions)`. Returns `None`, with
 /// a zero gradient, when every weight is zero.
@@ -220,14 +232,14 @@ pub(crate) fn objective(
     logits: ArrayView2<f64>,
     batch: &[usize],
     pd: &PoisData,
-    ess_penalty: f64,
+    form: &Form,
     mut grad: ArrayViewMut2<f64>,
     work: &mut Work,
 ) -> Option<f64> {
     let na = logits.ncols();
     work.w.clear();
     work.live.clear();
-    let (lo, hi) = (W_MIN.ln(), W_MAX.ln());
+    let (lo, hi) = (W_MIN.ln(), form.cap.ln());
     let mut r = 0;
     for &ti in batch {
         let mut logw = 0.0;
@@ -257,24 +269,16 @@ pub(crate) fn objective(
         }
     }
     debug_assert_eq!(r, logits.nrows());
-    let s1: f64 = work.w.iter().sum();
-    let s2: f64 = work.w.iter().map(|w| w * w).sum();
-    if s1 <= 0.0 {
+    work.g.clear();
+    work.g.extend(batch.iter().map(|&ti| pd.returns[ti]));
+    let Some(j) = form.value_and_slopes(&work.w, &work.g, &mut work.slopes) else {
         grad.fill(0.0);
         return None;
-    }
-    let v = batch
-        .iter()
-        .zip(&work.w)
-        .map(|(&ti, w)| w * pd.returns[ti])
-        .sum::<f64>()
-        / s1;
-    let j = v - ess_penalty * s2 / (s1 * s1);
+    };
     let mut r = 0;
     for (k, &ti) in batch.iter().enumerate() {
         let w = work.w[k];
-        let djdw = (pd.returns[ti] - v) / s1
-            - ess_penalty * (2.0 * w / (s1 * s1) - 2.0 * s2 / (s1 * s1 * s1));
+        let djdw = work.slopes[k];
         let scale = if work.live[k] { -djdw * w } else { 0.0 };
         for row in pd.trajs[ti].clone() {
             let a_t = pd.actions[row];
@@ -301,7 +305,7 @@ pub(crate) fn train(
 ) -> Result<Policy> {
     let tr = Transitions::from_dataset(data, "pois")?;
     let net = fit_pois(p, start, &tr, rng);
-    let policy = masked_policy(&net, data, &tr, p.safety)?;
+    let policy = masked_policy(&net, data, &tr, p.recipe.safety(p.safety))?;
     super::bc::checked(policy, data, "pois")
 }
 
@@ -312,7 +316,7 @@ pub(crate) fn fit_pois(
     tr: &Transitions,
     rng: &mut ChaCha20Rng,
 ) -> Mlp {
-    let pd = PoisData::new(tr, p.safety);
+    let pd = PoisData::new(tr, p.recipe.safety(p.safety));
     let mut net = match start {
         Start::Random => Mlp::new(tr.dim(), &p.hidden, tr.n_actions, ACTIVATION, rng),
         Start::Bc(net) => net,
@@ -333,6 +337,7 @@ pub(crate) fn fit_pois(
     let mut grad = Array2::zeros((max_rows, tr.n_actions));
     let mut work = Work::new(max_rows, tr.n_actions, bs);
     let mut adam = Adam::new(&net, p.lr);
+    let form = p.recipe.objective(p.ess_penalty, bs == nt);
     let mut order: Vec<usize> = (0..nt).collect();
     let head = |m: usize| Slice::from(..m);
     for _ in 0..p.epochs {
@@ -351,7 +356,7 @@ pub(crate) fn fit_pois(
                 logits.slice_axis(Axis(0), head(m)),
                 chunk,
                 &pd,
-                p.ess_penalty,
+                &form,
                 grad.slice_axis_mut(Axis(0), head(m)),
                 &mut work,
             );
@@ -387,6 +392,11 @@ mod tests {
             Init::Bc => Start::Bc(bc_pretraining(p, 0).fit(data, rng)?),
         };
         super::train(p, start, data, rng)
+    }
+
+    /// The paper's objective at penalty `lambda`.
+    fn paper(lambda: f64) -> Form {
+        Recipe::Paper.objective(lambda, true)
     }
 
     fn step(action: u32, reward: f64) -> Step {
@@ -426,7 +436,15 @@ mod tests {
         let mut grad = Array2::zeros((m, 3));
         let mut tmp = Array2::zeros((m, 3));
         for lambda in [0.0, 0.05, 0.7] {
-            objective(z.view(), &batch, &pd, lambda, grad.view_mut(), &mut work).unwrap();
+            objective(
+                z.view(),
+                &batch,
+                &pd,
+                &paper(lambda),
+                grad.view_mut(),
+                &mut work,
+            )
+            .unwrap();
             let mut worst: f64 = 0.0;
             for r in 0..m {
                 for a in 0..3 {
@@ -434,8 +452,22 @@ mod tests {
                     up[[r, a]] += 1e-6;
                     let mut down = z.clone();
                     down[[r, a]] -= 1e-6;
-                    let ju = objective(up.view(), &batch, &pd, lambda, tmp.view_mut(), &mut work);
-                    let jd = objective(down.view(), &batch, &pd, lambda, tmp.view_mut(), &mut work);
+                    let ju = objective(
+                        up.view(),
+                        &batch,
+                        &pd,
+                        &paper(lambda),
+                        tmp.view_mut(),
+                        &mut work,
+                    );
+                    let jd = objective(
+                        down.view(),
+                        &batch,
+                        &pd,
+                        &paper(lambda),
+                        tmp.view_mut(),
+                        &mut work,
+                    );
                     let fd = -(ju.unwrap() - jd.unwrap()) / 2e-6;
                     let an = grad[[r, a]];
                     worst = worst.max((fd - an).abs() / (fd.abs() + an.abs()).max(1e-6));
@@ -457,7 +489,15 @@ mod tests {
             row[0] = (0.6f64 / 0.995).ln();
             row[1] = (0.395f64 / 0.995).ln();
         }
-        let j = objective(zb.view(), &batch, &pd, 0.3, grad.view_mut(), &mut work).unwrap();
+        let j = objective(
+            zb.view(),
+            &batch,
+            &pd,
+            &paper(0.3),
+            grad.view_mut(),
+            &mut work,
+        )
+        .unwrap();
         let mean = (1.0 - 1.0 + 0.7) / 3.0;
         assert!((j - (mean - 0.3 / 3.0)).abs() < 1e-12, "{j}");
     }
@@ -473,7 +513,7 @@ mod tests {
         crate::nn::gather_rows(tr.x.view(), &rows, sc.input_mut(m));
         net.forward(&mut sc, m);
         let (out, grad) = sc.output_and_grad(m);
-        let j_rows = objective(out, chunk, pd, 0.3, grad, &mut work).unwrap();
+        let j_rows = objective(out, chunk, pd, &paper(0.3), grad, &mut work).unwrap();
         net.backward(&mut sc, m);
         let per_row = sc.grads.clone();
 
@@ -487,7 +527,14 @@ mod tests {
         let mut logits = Array2::zeros((m, na));
         let mut g = Array2::zeros((m, na));
         db.expand(sc.output(u), logits.view_mut());
-        let j_distinct = objective(logits.view(), chunk, pd, 0.3, g.view_mut(), &mut work);
+        let j_distinct = objective(
+            logits.view(),
+            chunk,
+            pd,
+            &paper(0.3),
+            g.view_mut(),
+            &mut work,
+        );
         assert_eq!(Some(j_rows), j_distinct);
         db.reduce(g.view(), sc.output_grad_mut(u));
         net.backward(&mut sc, u);
@@ -534,6 +581,7 @@ mod tests {
             ess_penalty,
             lr: 3e-3,
             batch,
+            recipe: Recipe::Paper,
         }
     }
 
@@ -592,6 +640,36 @@ mod tests {
         let m = good_prob(&mini);
         println!("pi(good): bc_mini_pois {m:?}, pois full batch {g:?}, ess_penalty 5 {h:?}");
         assert!(h[0] < m[0] && h[1] < m[1], "penalised {h:?} vs free {m:?}");
+    }
+
+    #[test]
+    fn the_authors_recipe_ignores_safety_and_trains_its_own_objective() {
+        let data = sepsis_like(300, 13, 3);
+        let with = |safety: f64, recipe: Recipe| PoisParams {
+            safety,
+            recipe,
+            ..params(4, 3, 0.05)
+        };
+        let run =
+            |p: &PoisParams| train(p, Init::Bc, &data, &mut ChaCha20Rng::seed_from_u64(5)).unwrap();
+        // Under the authors' code the safety threshold changes nothing: the BC fit, the
+        // weights and the export all run at 0, and so share the BC fit's key.
+        let a05 = run(&with(0.05, Recipe::Authors));
+        assert_eq!(a05, run(&with(0.0, Recipe::Authors)));
+        assert_eq!(
+            bc_pretraining(&with(0.05, Recipe::Authors), 0),
+            bc_pretraining(&with(0.0, Recipe::Paper), 0)
+        );
+        // At safety 0 the two recipes differ only in the objective, and that shows.
+        let p0 = run(&with(0.0, Recipe::Paper));
+        assert_ne!(a05, p0);
+        // The paper's text at 0.05 masks what the authors' code does not.
+        assert_ne!(run(&with(0.05, Recipe::Paper)), p0);
+        // The default recipe stays out of the parameters, hence out of every key.
+        let json = serde_json::to_value(with(0.05, Recipe::Paper)).unwrap();
+        assert!(json.get("recipe").is_none());
+        let json = serde_json::to_value(with(0.05, Recipe::Authors)).unwrap();
+        assert_eq!(json["recipe"], "authors");
     }
 
     #[test]
