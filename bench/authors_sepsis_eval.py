@@ -20,7 +20,7 @@ environment, `$(bash scripts/python-env.sh | tail -1)`, runs it):
     flow run pipelines/sepsis.yaml                      # fills .flow/ and results/
     python bench/authors_sepsis_eval.py --authors /some/dir/ssr-authors \\
         --pipeline pipelines/sepsis.yaml --selectors all --all-trained \\
-        --named behavior --named optimal --check-behavior
+        --named behavior --named optimal --check-behavior --sample-rounds 3
 
 What it evaluates (any mix, in this order):
 
@@ -28,8 +28,10 @@ What it evaluates (any mix, in this order):
                          `uniform`, `no-treatment`; epsilon --epsilon, default 0.05). Its
                          exact value comes from `flow env value ENV --policy NAME`; its table
                          from `flow env sample sepsis-mdp --policy NAME` (--sample
-                         trajectories, whose logged action probabilities give the policy's row
-                         at every full state they visit; see "Coverage" below).
+                         trajectories, default 200000, flow's maximum, in --sample-rounds
+                         samples of seeds --sample-seed, +1, ...: their logged action
+                         probabilities give the policy's row at every full state they visit;
+                         see "Coverage" below).
   --pipeline FILE        a pipeline already run with this cache (--cache, default .flow).
                          The script reads `flow plan FILE --json` for task keys, then
     --selectors S,..|all   each selector's deployed policy: the `retrain` task's artifact
@@ -244,17 +246,25 @@ class Flow:
             raise InputError(f"`flow env value {env} --policy {name}` printed no number: {text!r}")
         return float(nums[-1])
 
-    def named_table(self, name, epsilon, trajectories, seed, tmpdir, au=None):
-        """A named policy's full-state rows, from the action probabilities it logs."""
-        out = os.path.join(tmpdir, f"sample-{name}.csv")
-        self.run(
-            "env", "sample", "sepsis-mdp", "--policy", name, "--epsilon", str(epsilon),
-            "--trajectories", str(trajectories), "--seed", str(seed), "--out", out,
-        )
-        table, known = read_ssr_full_csv(out, au)
-        os.remove(out)
+    def named_table(self, name, epsilon, trajectories, seeds, tmpdir, au=None):
+        """A named policy's full-state rows, from the action probabilities it logs in one
+        sample per seed (their union; a state logged differently by two samples is an error)."""
+        table = np.full((N_FULL, N_ACTIONS), 1.0 / N_ACTIONS)
+        known = np.zeros(N_FULL, dtype=bool)
+        for seed in seeds:
+            out = os.path.join(tmpdir, f"sample-{name}-{seed}.csv")
+            self.run(
+                "env", "sample", "sepsis-mdp", "--policy", name, "--epsilon", str(epsilon),
+                "--trajectories", str(trajectories), "--seed", str(seed), "--out", out,
+            )
+            t, k = read_ssr_full_csv(out, au)
+            os.remove(out)
+            both = known & k
+            if np.any(np.abs(table[both] - t[both]) > 1e-9):
+                raise InputError(f"flow env sample --policy {name}: two seeds logged different rows")
+            known |= k
+            table[k] = t[k]
         return table, known
-
 
     def exact_of_table(self, table, tmpdir):
         """flow's exact value of any table: a throwaway pipeline whose one AH pair is a
@@ -427,11 +437,16 @@ def check_behavior(au, maps, flow, args, tmpdir):
             theirs = np.load(io.BytesIO(z.read("ens_ope/marginalized_005_policy.npz")))["policy"]
     except (OSError, KeyError, zipfile.BadZipFile) as e:
         raise InputError(f"{zpath}: cannot read ens_ope/marginalized_005_policy.npz: {e}") from e
-    ours, known = flow.named_table("behavior", 0.05, args.sample, args.sample_seed, tmpdir, au)
+    ours, known = flow.named_table("behavior", 0.05, args.sample, args.seeds, tmpdir, au)
     mine, mine_known, _ = to_authors(ours, known, maps)
+    differ = mine_known & (np.abs(mine - theirs).max(axis=1) > 1e-9)
+    obs = [au.State(state_idx=int(i), idx_type="full").get_state_idx("proj_obs") for i in range(N_FULL)]
+    n_obs = len({obs[i] for i in np.flatnonzero(mine_known)})
+    n_obs_differ = len({obs[i] for i in np.flatnonzero(differ)})
     diff = np.abs(mine - theirs)[mine_known]
-    print(f"behaviour check: flow's behaviour (epsilon 0.05) at {int(mine_known.sum())} sampled full "
-          f"states against the authors' marginalized_005_policy.npz: max |difference| {diff.max():.3g}",
+    print(f"behaviour check: flow's `behavior` (epsilon 0.05) against the authors' marginalized_005_policy.npz "
+          f"at the {int(mine_known.sum())} full states ({n_obs} observations) flow's sample visited: "
+          f"{int(differ.sum())} rows ({n_obs_differ} observations) differ, max |difference| {diff.max():.3g}",
           flush=True)
     return theirs, float(diff.max())
 
@@ -450,7 +465,8 @@ def main(argv=None):
                     help="the env of --named's exact value")
     ap.add_argument("--epsilon", type=float, default=0.05)
     ap.add_argument("--sample", type=int, default=200000, help="trajectories sampled to tabulate a named policy")
-    ap.add_argument("--sample-seed", type=int, default=1)
+    ap.add_argument("--sample-seed", type=int, default=1, help="seed of the first sample")
+    ap.add_argument("--sample-rounds", type=int, default=1, help="samples (seeds --sample-seed, +1, ...) pooled per named policy")
     ap.add_argument("--policy", action="append", default=[], help="FILE[=VALUE]")
     ap.add_argument("--check-behavior", action="store_true")
     ap.add_argument("--csv")
@@ -458,6 +474,9 @@ def main(argv=None):
     if (args.selectors or args.ah or args.all_trained) and not args.pipeline:
         raise InputError("--selectors, --ah and --all-trained need --pipeline")
 
+    if args.sample < 1 or args.sample_rounds < 1:
+        raise InputError("--sample and --sample-rounds must be positive")
+    args.seeds = range(args.sample_seed, args.sample_seed + args.sample_rounds)
     au = load_authors(args.authors)
     maps = index_maps(au)
     ident = all(np.array_equal(m, np.arange(len(m))) for m in maps)
@@ -475,7 +494,7 @@ def main(argv=None):
         print(HEADER)
         print("|---|---|---|---|---|---|---|---|", flush=True)
         for name in args.named:
-            table, known = flow.named_table(name, args.epsilon, args.sample, args.sample_seed, tmpdir, au)
+            table, known = flow.named_table(name, args.epsilon, args.sample, args.seeds, tmpdir, au)
             truth = flow.named_value(args.env, name, args.epsilon)
             results.append(evaluate_row(au, maps, f"flow named `{name}` ({args.env})", table, known, truth))
         if theirs is not None:
