@@ -54,7 +54,12 @@ a 1440-row one with 'full' (what evaluate_policy's default and their behaviour p
 
 --check-behavior compares flow's behaviour policy (sampled as for --named) with the
 authors' own full-state behaviour table, marginalized_005_policy.npz inside their
-envs/sepsis/ens_ope.zip, row by row, and evaluates that table too.
+envs/sepsis/ens_ope.zip, row by row, and evaluates that table too; flow's exact value of
+it comes from a throwaway pipeline (in a temporary folder, with its own cache) whose one AH
+pair is a `command` that copies the table as its policy.
+
+flow is run as --flow (default target/release/flow). One policy takes 10-20 s (5000
+trajectories of their pure-Python simulator); a named policy adds its samples.
 
 Coverage: a table rebuilt from a sample has rows only at the states the sample visited
 (unvisited rows are set uniform). After each simulation the script counts the authors'
