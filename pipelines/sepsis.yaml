@@ -1,8 +1,10 @@
 # The embedded default: Sepsis-POMDP, 1000 behaviour trajectories, 36 AH pairs over seven
-# algorithms, every selection method of the paper. From a cold cache it runs in one to two
-# minutes on 2 cores; a second run reads everything from the cache.
+# algorithms, every selection method of the paper, on 3 replicate datasets so that the
+# summary can say which differences between methods are outside dataset and training noise
+# (issue 24). A second run reads everything from the cache.
 name: sepsis-pomdp-1000
 seed: 7
+replicates: 3
 dataset:
   env: sepsis-pomdp
   trajectories: 1000

@@ -34,7 +34,7 @@ fn shipped_pipelines_hold_the_papers_grids() {
         ("pipelines/paper/sepsis-mdp-200.yaml", 459, 10, 5, 3, 1),
         ("pipelines/paper/tutorbot-200.yaml", 270, 10, 5, 3, 1),
         ("pipelines/chain.yaml", 6, 1000, 0, 1, 2),
-        ("pipelines/sepsis.yaml", 36, 5, 5, 1, 1),
+        ("pipelines/sepsis.yaml", 36, 5, 5, 1, 3),
     ] {
         let p = plan(file);
         assert_eq!(counts(&p), (h, n * h * (2 * k + m + r)), "{file}");

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use super::paired::Paired;
 use super::params::ReportParams;
 use super::replicate::{Replicate, Summaries};
-use super::stats::{over, seeds_mean_sd};
+use super::stats::{over, seeds_mean_sd, t975};
 use crate::select::{DrawSummary, SplitPool, kendall_tau_b, spearman_rho};
 use crate::sim::Truth;
 
@@ -35,6 +35,11 @@ pub(super) fn summary_md(
     );
     if p.replicates >= 2 {
         md.push_str(&over_replicates(p, summaries, paired));
+    } else {
+        let _ = writeln!(
+            md,
+            "\nThe ± and 5-95% above are over draws of the splits on one dataset with one training per pair: they leave out dataset and training noise, so they cannot say whether two methods differ. `replicates: N` (N >= 2) measures that."
+        );
     }
     if p.truth == Truth::None {
         let _ = writeln!(
@@ -124,7 +129,7 @@ fn over_replicates(p: &ReportParams, summaries: &Summaries, paired: &[Paired]) -
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "\n## Over {} replicates\n\n| selector | resampled mean | regret | p_best |\n|---|---|---|---|",
+        "\n## Over {} replicates\n\n| selector | resampled mean | 95% interval | regret | p_best |\n|---|---|---|---|---|",
         p.replicates
     );
     for (i, s) in p.selectors.iter().enumerate() {
@@ -136,9 +141,17 @@ fn over_replicates(p: &ReportParams, summaries: &Summaries, paired: &[Paired]) -
             let (m, se) = over(&v);
             format!("{m:.4} ± {}", f4(se))
         };
+        let means: Vec<f64> = sums.iter().map(|x| x.mean).collect();
+        let interval = match over(&means) {
+            (m, Some(se)) => {
+                let h = t975(means.len() - 1) * se;
+                format!("{} to {}", f4(Some(m - h)), f4(Some(m + h)))
+            }
+            _ => "-".into(),
+        };
         let _ = writeln!(
             md,
-            "| {s} | {} | {} | {} |",
+            "| {s} | {} | {interval} | {} | {} |",
             col(&|x| x.mean),
             col(&|x| x.regret),
             col(&|x| x.p_best)
@@ -163,9 +176,37 @@ fn over_replicates(p: &ReportParams, summaries: &Summaries, paired: &[Paired]) -
     }
     let _ = writeln!(
         md,
-        "\nEach cell: mean over replicates ± standard error over replicates. A paired difference compares the resampled means of two methods replicate by replicate (Student-t interval)."
+        "\nEach cell: mean over replicates ± standard error over replicates. Each replicate is a new dataset (of a CSV: a new splitting) with its own trainings, so these intervals hold dataset and training noise, which the table above (replicate 1 alone) does not. A paired difference compares the resampled means of two methods replicate by replicate (Student-t interval)."
     );
+    md.push_str(&verdict(paired));
     md
+}
+
+/// In words: which paired differences are outside noise (their 95% interval excludes 0)
+/// and which are within it, and how many of the former chance alone would give.
+fn verdict(paired: &[Paired]) -> String {
+    if paired.is_empty() {
+        return String::new();
+    }
+    let name = |x: &Paired| format!("{} - {}", x.method, x.baseline);
+    let (outside, within): (Vec<&Paired>, Vec<&Paired>) =
+        paired.iter().partition(|x| x.lo > 0.0 || x.hi < 0.0);
+    let list = |xs: &[&Paired]| {
+        if xs.is_empty() {
+            "none".to_string()
+        } else {
+            xs.iter().map(|x| name(x)).collect::<Vec<_>>().join(", ")
+        }
+    };
+    format!(
+        "\nOutside noise (95% interval excludes 0): {}. Within noise (interval holds 0): {}. \
+         Of {} comparisons at 95% each, about {:.2} would exclude 0 by chance alone if no two \
+         methods differed, so read a lone exclusion with care.\n",
+        list(&outside),
+        list(&within),
+        paired.len(),
+        paired.len() as f64 * 0.05
+    )
 }
 
 /// `text` as a code span in a table cell: a line break becomes a space (it would end the
@@ -228,5 +269,30 @@ mod tests {
         assert!(!row.contains('\n'), "{row}");
         let unescaped = row.replace("\\|", "");
         assert_eq!(unescaped.matches('|').count(), 4, "{row}");
+    }
+
+    #[test]
+    fn the_verdict_names_what_is_outside_noise_and_what_chance_would_give() {
+        let pair = |m: &str, b: &str, lo: f64, hi: f64| Paired {
+            method: m.parse().unwrap(),
+            baseline: b.parse().unwrap(),
+            n: 5,
+            mean: (lo + hi) / 2.0,
+            se: (hi - lo) / 4.0,
+            lo,
+            hi,
+        };
+        let v = verdict(&[
+            pair("rrs-5", "cv-5", 0.01, 0.2),
+            pair("rrs-5", "one-split", -0.1, 0.3),
+            pair("rrs-5", "bca", -0.4, -0.02),
+        ]);
+        assert!(
+            v.contains("Outside noise (95% interval excludes 0): rrs-5 - cv-5, rrs-5 - bca."),
+            "{v}"
+        );
+        assert!(v.contains("Within noise (interval holds 0): rrs-5 - one-split."), "{v}");
+        assert!(v.contains("Of 3 comparisons at 95% each, about 0.15 would"), "{v}");
+        assert_eq!(verdict(&[]), "");
     }
 }
