@@ -124,10 +124,7 @@ fn combined_is_flows(dir: &Path) -> bool {
 pub fn input(p: &Pipeline, files: ReportFiles) -> flow_report::PipelineInput {
     let trajectories = match &p.source {
         Source::Simulated { trajectories, .. } => Some(*trajectories),
-        Source::Gym(g) => match &g.data {
-            flow_stages::pipeline::GymData::Generate { episodes, .. } => Some(*episodes),
-            flow_stages::pipeline::GymData::Import { .. } => None,
-        },
+        Source::Gym(g) => g.data.generated(),
         Source::Csv { .. } => None,
     };
     flow_report::PipelineInput {
@@ -136,7 +133,8 @@ pub fn input(p: &Pipeline, files: ReportFiles) -> flow_report::PipelineInput {
             Source::Simulated { domain, .. } => domain.to_string(),
             Source::Csv { format, .. } => format!("{} (csv)", format.domain()),
             Source::Gym(g) => match &g.data {
-                flow_stages::pipeline::GymData::Generate { .. } => g.env.clone(),
+                flow_stages::pipeline::GymData::Generate { .. }
+                | flow_stages::pipeline::GymData::Mixture { .. } => g.env.clone(),
                 flow_stages::pipeline::GymData::Import { format, .. } => {
                     format!("{} ({format})", g.env)
                 }

@@ -10,6 +10,7 @@ mod env;
 mod everyday;
 mod figure;
 mod gc;
+mod mixture;
 mod newuser;
 mod output;
 mod pipelines;

@@ -228,6 +228,36 @@ impl Episodes {
         }
         Ok(out)
     }
+
+    /// `parts` one after another (a mixture's components): their episodes in order, with
+    /// the first part's env. The parts must agree on the env and the dimensions.
+    pub fn concat(parts: Vec<Episodes>) -> Result<Episodes> {
+        let mut parts = parts.into_iter();
+        let mut out = parts.next().ok_or_else(|| bad("nothing to concatenate"))?;
+        for (i, p) in parts.enumerate() {
+            let (h, o) = (&p.header, &out.header);
+            if (&h.env, h.obs_dim, h.act_dim) != (&o.env, o.obs_dim, o.act_dim) {
+                return Err(bad(format!(
+                    "part {} is {:?} of {} observations and {} actions, part 0 {:?} of {} and {}",
+                    i + 1,
+                    h.env,
+                    h.obs_dim,
+                    h.act_dim,
+                    o.env,
+                    o.obs_dim,
+                    o.act_dim
+                )));
+            }
+            out.header.steps += h.steps;
+            out.header.episodes.extend_from_slice(&h.episodes);
+            out.observations.extend_from_slice(&p.observations);
+            out.actions.extend_from_slice(&p.actions);
+            out.rewards.extend_from_slice(&p.rewards);
+            out.next_observations.extend_from_slice(&p.next_observations);
+        }
+        out.header.check()?;
+        Ok(out)
+    }
 }
 
 impl EpisodesHeader {
@@ -300,6 +330,23 @@ pub(crate) mod tests {
         assert!(!second.header.episodes[0].terminal);
         assert_eq!(e.subset(&[0, 1]).unwrap(), e);
         assert!(e.subset(&[2]).is_err());
+    }
+
+    #[test]
+    fn concatenation_keeps_the_parts_in_order_and_refuses_other_shapes() {
+        let e = small();
+        let two = Episodes::concat(vec![e.clone(), e.subset(&[1]).unwrap()]).unwrap();
+        assert_eq!(two.len(), 3);
+        assert_eq!(two.header.steps, 4);
+        assert_eq!(two.subset(&[0, 1]).unwrap(), e);
+        assert_eq!(two.subset(&[2]).unwrap(), e.subset(&[1]).unwrap());
+        assert_eq!(Episodes::parse(&two.to_bytes()).unwrap(), two);
+        assert_eq!(Episodes::concat(vec![e.clone()]).unwrap(), e);
+        let mut other = small();
+        other.header.env = Some("Other-v0".into());
+        let msg = Episodes::concat(vec![e.clone(), other]).unwrap_err().to_string();
+        assert!(msg.contains("part 1"), "{msg}");
+        assert!(Episodes::concat(Vec::new()).is_err());
     }
 
     #[test]

@@ -8,7 +8,7 @@
 use flow_engine::{Bytes, Dag, Dep, TaskKind};
 
 use super::expand::{Expanded, Job, SplitKinds, Subset, ingest};
-use super::gym::{GymData, GymSource};
+use super::gym::{GymComponent, GymData, GymSource};
 use super::validate::Pipeline;
 use crate::data::Episodes;
 use crate::sim::Truth;
@@ -16,7 +16,9 @@ use crate::stage::SplitArtifact;
 use crate::stage::bca::BcaStage;
 use crate::stage::coverage::{Coverage, CoverageParams};
 use crate::stage::gym::coverage::GymCoverageStage;
-use crate::stage::gym::data::{GymBehavior, GymDataInputs, GymDataParams, GymDataStage};
+use crate::stage::gym::data::{
+    GymBehavior, GymComponentParams, GymDataInputs, GymDataParams, GymDataStage,
+};
 use crate::stage::gym::fqe::{GymFqeParams, GymFqeStage};
 use crate::stage::gym::retrain::{GymRetrainParams, GymRetrainStage};
 use crate::stage::gym::split::GymSplitStage;
@@ -70,15 +72,19 @@ impl Pipeline {
     pub(super) fn expand_gym(&self, g: &GymSource) -> flow_engine::Result<Expanded> {
         let mut dag = Dag::new();
         let mut external = Vec::new();
-        // The file every replicate reads: the user's data, or the behaviour policy.
-        let file: Option<Dep<Bytes>> = match &g.data {
-            GymData::Import { path, bytes, .. }
-            | GymData::Generate {
-                policy: Some((path, bytes)),
-                ..
-            } => Some(ingest(&mut dag, &mut external, path, bytes)?.0),
-            GymData::Generate { policy: None, .. } => None,
+        // The files every replicate reads: the user's data, or the behaviour policies.
+        let read: Vec<(&std::path::PathBuf, &Vec<u8>)> = match &g.data {
+            GymData::Import { path, bytes, .. } => vec![(path, bytes)],
+            GymData::Generate { policy, .. } => policy.iter().map(|(p, b)| (p, b)).collect(),
+            GymData::Mixture { components } => components
+                .iter()
+                .filter_map(|c| c.policy.as_ref().map(|(p, b)| (p, b)))
+                .collect(),
         };
+        let mut files: Vec<Dep<Bytes>> = Vec::with_capacity(read.len());
+        for (path, bytes) in read {
+            files.push(ingest(&mut dag, &mut external, path, bytes)?.0);
+        }
         // User files (a command pair's script and deps), ingested like the data file.
         super::expand::ingest_user_files(&mut dag, &mut external, &self.user_files)?;
         let truth = match self.truth {
@@ -94,7 +100,7 @@ impl Pipeline {
         };
         let mut inputs = ReportInputs::default();
         for r in 0..self.replicates {
-            let rep = self.gym_replicate(&mut dag, g, r, file, truth.as_ref())?;
+            let rep = self.gym_replicate(&mut dag, g, r, &files, truth.as_ref())?;
             inputs.replicates.push(rep);
         }
         let p = self.report_params();
@@ -113,7 +119,7 @@ impl Pipeline {
         dag: &mut Dag,
         g: &GymSource,
         r: u32,
-        file: Option<Dep<Bytes>>,
+        files: &[Dep<Bytes>],
         truth: Option<&GymTruthParams>,
     ) -> flow_engine::Result<ReplicateInputs> {
         let prefix = if r == 0 {
@@ -137,6 +143,31 @@ impl Pipeline {
                 },
                 format!("{prefix}generate {} x{episodes}", g.env),
             ),
+            GymData::Mixture { components } => (
+                GymDataParams::Mixture {
+                    env: g.env.clone(),
+                    components: components
+                        .iter()
+                        .map(|c| GymComponentParams {
+                            behavior: match c.policy {
+                                None => GymBehavior::Random,
+                                Some(_) => GymBehavior::Policy,
+                            },
+                            episodes: c.episodes,
+                        })
+                        .collect(),
+                    max_steps: g.max_steps,
+                    seed: self.seed,
+                    replicate: r,
+                    library: g.library.clone(),
+                },
+                format!(
+                    "{prefix}generate {} x{} ({})",
+                    g.env,
+                    g.data.generated().unwrap_or_default(),
+                    mixture_label(components)
+                ),
+            ),
             GymData::Import { format, path, .. } => (
                 GymDataParams::Import {
                     format: *format,
@@ -149,7 +180,10 @@ impl Pipeline {
                 ),
             ),
         };
-        let dataset = dag.add_task(GymDataStage::task(&params, &GymDataInputs { file }, label)?)?;
+        let inputs = GymDataInputs {
+            files: files.to_vec(),
+        };
+        let dataset = dag.add_task(GymDataStage::task(&params, &inputs, label)?)?;
         let all = Subset {
             data: dataset,
             label: format!("{prefix}all"),
@@ -250,6 +284,21 @@ impl Pipeline {
     }
 }
 
+/// A mixture's components for its dataset's label: `hopper-medium.json x25 + random x5`.
+fn mixture_label(components: &[GymComponent]) -> String {
+    components
+        .iter()
+        .map(|c| {
+            let name = match &c.policy {
+                None => "random".to_string(),
+                Some((p, _)) => p.file_name().unwrap_or_default().to_string_lossy().into_owned(),
+            };
+            format!("{name} x{}", c.episodes)
+        })
+        .collect::<Vec<_>>()
+        .join(" + ")
+}
+
 #[cfg(test)]
 mod tests {
     use std::collections::BTreeMap;
@@ -258,6 +307,7 @@ mod tests {
     use crate::algo::AlgoConfig;
     use crate::ope::Estimator;
     use crate::pipeline::validate::{Ah, Source};
+    use crate::stage::file::FileStage;
     use crate::stage::{FileParams, FileRef};
 
     /// A gymnasium pipeline of `ahs` (no Python needed: the source is built, not probed).
@@ -369,5 +419,130 @@ mod tests {
         let data = a.keys().find(|(s, _)| s == "gym-data").unwrap();
         assert_eq!(a[data], b[data]);
         assert!(a.keys().any(|(s, l)| s == "file" && l == "file train.py"));
+    }
+
+    /// `p` on other data.
+    fn on(data: GymData) -> Pipeline {
+        let mut p = pipeline(1, Vec::new(), Vec::new());
+        if let Source::Gym(g) = &mut p.source {
+            g.data = data;
+        }
+        p
+    }
+
+    /// The fingerprint and key of the dataset task of `p`'s first replicate.
+    fn data_task(p: &Pipeline) -> flow_engine::TaskSpec {
+        let Source::Gym(g) = &p.source else {
+            unreachable!()
+        };
+        let e = p.expand_gym(g).unwrap();
+        let t = e
+            .dag
+            .tasks()
+            .find(|t| t.fingerprint.stage == "gym-data")
+            .unwrap();
+        t.clone()
+    }
+
+    fn policy(name: &str, bytes: &[u8]) -> Option<(std::path::PathBuf, Vec<u8>)> {
+        Some((name.into(), bytes.to_vec()))
+    }
+
+    fn component(episodes: usize, p: Option<(std::path::PathBuf, Vec<u8>)>) -> GymComponent {
+        GymComponent {
+            episodes,
+            policy: p,
+        }
+    }
+
+    #[test]
+    fn a_single_policy_dataset_hashes_what_it_hashed_before_mixtures() {
+        let t = data_task(&on(GymData::Generate {
+            episodes: 8,
+            policy: policy("medium.json", b"{\"kind\": \"mlp\"}"),
+        }));
+        // Its parameters, byte for byte as before `mixture` existed, and one input: the
+        // policy file's task (keyed by its bytes).
+        let params = serde_json::json!({
+            "source": "generate",
+            "env": "Hopper-v5",
+            "behavior": "policy",
+            "episodes": 8,
+            "max_steps": 30,
+            "seed": 3,
+            "library": "test",
+        });
+        assert_eq!(*t.fingerprint.params, params);
+        let file = FileStage::task(&FileParams::of(b"{\"kind\": \"mlp\"}"), &(), "f")
+            .unwrap()
+            .dep()
+            .key();
+        assert_eq!(t.fingerprint.inputs, vec![file]);
+        assert_eq!(t.fingerprint.version, crate::stage::gym::versioned("1"));
+        assert_eq!(t.label, "generate Hopper-v5 x8");
+        // The whole key but for the worker's hash (which every continuous key holds, and
+        // which changes with any edit of the worker), pinned.
+        let fixed = flow_engine::Fingerprint {
+            version: "1".into(),
+            ..t.fingerprint.clone()
+        };
+        assert_eq!(
+            fixed.key().to_hex(),
+            "5007a842c95039f0dd277cbbdae51c1145054fee19a6646e81aa71aa41929863",
+            "the key of a single-policy dataset changed"
+        );
+        // Random data read no file.
+        let r = data_task(&on(GymData::Generate {
+            episodes: 8,
+            policy: None,
+        }));
+        assert_eq!(r.fingerprint.params["behavior"], "random");
+        assert!(r.fingerprint.inputs.is_empty());
+    }
+
+    #[test]
+    fn a_mixtures_dataset_key_changes_with_each_component() {
+        let medium = || policy("medium.json", b"medium");
+        let expert = || policy("expert.json", b"expert");
+        let mix = |c: Vec<GymComponent>| data_task(&on(GymData::Mixture { components: c }));
+        let base = mix(vec![component(4, medium()), component(4, expert())]);
+        assert_eq!(
+            base.label,
+            "generate Hopper-v5 x8 (medium.json x4 + expert.json x4)"
+        );
+        assert_eq!(base.fingerprint.params["source"], "mixture");
+        assert_eq!(base.fingerprint.inputs.len(), 2);
+        let variants = [
+            mix(vec![component(5, medium()), component(4, expert())]),
+            mix(vec![component(4, medium()), component(3, expert())]),
+            mix(vec![component(4, expert()), component(4, medium())]),
+            mix(vec![component(4, medium()), component(4, policy("expert.json", b"other"))]),
+            mix(vec![component(4, medium()), component(4, None)]),
+            mix(vec![
+                component(4, medium()),
+                component(4, expert()),
+                component(1, None),
+            ]),
+        ];
+        let mut keys = std::collections::BTreeSet::from([base.key()]);
+        for v in &variants {
+            assert!(keys.insert(v.key()), "{}", v.label);
+        }
+        // Not the key of either policy's own dataset, nor of the other's.
+        for (n, p) in [(8, medium()), (8, expert()), (4, medium())] {
+            let one = data_task(&on(GymData::Generate {
+                episodes: n,
+                policy: p,
+            }));
+            assert!(keys.insert(one.key()), "{}", one.label);
+        }
+        // The same mixture, the same key; a random component reads no file.
+        assert_eq!(
+            mix(vec![component(4, medium()), component(4, expert())]).key(),
+            base.key()
+        );
+        let r = mix(vec![component(2, None), component(4, expert())]);
+        assert_eq!(r.fingerprint.inputs.len(), 1);
+        assert_eq!(r.fingerprint.params["components"][0]["behavior"], "random");
     }
 }

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use flow_engine::spec::{SourceMap, SpecError};
 
 use super::limits;
-use super::spec::{DataFormat, PipelineFile};
+use super::spec::{DataFormat, MixtureSpec, PipelineFile};
 use crate::algo::{ALGORITHMS, AlgoConfig};
 use crate::data::DomainKind;
 use crate::data::episodes::{Episodes, GymFormat};
@@ -42,6 +42,12 @@ pub enum GymData {
         /// The behaviour policy's file and bytes (`None`: uniform random actions).
         policy: Option<(PathBuf, Vec<u8>)>,
     },
+    /// Episodes of several behaviour policies, component after component
+    /// (`dataset.mixture`; D4RL's `medium-expert` is a medium and an expert policy).
+    Mixture {
+        /// Its components, in order (at least two).
+        components: Vec<GymComponent>,
+    },
     /// A D4RL, Minari or robomimic file.
     Import {
         /// Resolved path.
@@ -52,6 +58,29 @@ pub enum GymData {
         bytes: Vec<u8>,
     },
 }
+
+/// One behaviour policy of a mixture and the episodes it draws.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GymComponent {
+    /// Number of episodes.
+    pub episodes: usize,
+    /// The policy's file and bytes (`None`: uniform random actions).
+    pub policy: Option<(PathBuf, Vec<u8>)>,
+}
+
+impl GymData {
+    /// The episodes generated (`None` for a file, counted when it is read).
+    pub fn generated(&self) -> Option<usize> {
+        match self {
+            GymData::Generate { episodes, .. } => Some(*episodes),
+            GymData::Mixture { components } => Some(components.iter().map(|c| c.episodes).sum()),
+            GymData::Import { .. } => None,
+        }
+    }
+}
+
+/// Most behaviour policies of one mixture.
+const MAX_COMPONENTS: usize = 64;
 
 /// Rollouts of a true value when the file does not say.
 pub(crate) const GYM_ROLLOUTS: usize = 10;
@@ -177,8 +206,28 @@ pub(crate) fn gym_source(
     let read = |field: &str, p: &Path| {
         std::fs::read(p).map_err(|e| err(field, format!("cannot read {}: {e}", p.display())))
     };
+    // A mixture is checked before the probe: its mistakes need no Python to report.
+    let mixed = d
+        .mixture
+        .as_deref()
+        .map(|m| mixture(f, map, m, &resolve))
+        .transpose()?;
     let python = crate::python::interpreter();
     let libs = crate::python::probe(&python).map_err(|m| err("dataset.env", m))?;
+    if let Some(components) = mixed {
+        let n = components.iter().map(|c| c.episodes).sum();
+        return Ok((
+            GymSource {
+                env: env.to_string(),
+                data: GymData::Mixture { components },
+                max_steps,
+                library: libs.key(),
+                fqe,
+                threads: f.threads.unwrap_or(1),
+            },
+            n,
+        ));
+    }
     let (data, n) = match (&d.file, d.episodes) {
         (Some(_), Some(_)) => {
             return Err(err(
@@ -280,6 +329,87 @@ pub(crate) fn gym_source(
     ))
 }
 
+/// `dataset.mixture`: at least two components of at least one episode each, every policy
+/// `random` or a file that reads, and nothing of a single-policy or imported dataset beside.
+fn mixture(
+    f: &PipelineFile,
+    map: &SourceMap,
+    m: &[MixtureSpec],
+    resolve: &dyn Fn(&Path) -> PathBuf,
+) -> Result<Vec<GymComponent>, SpecError> {
+    let err = |field: &str, msg: String| map.error(field, msg);
+    let d = &f.dataset;
+    for (field, set, why) in [
+        (
+            "episodes",
+            d.episodes.is_some(),
+            "a mixture counts its episodes per component",
+        ),
+        (
+            "behavior",
+            d.behavior.is_some(),
+            "a mixture names a policy per component",
+        ),
+        ("file", d.file.is_some(), "a file's data are logged already"),
+        ("format", d.format.is_some(), "`format` goes with `file`"),
+    ] {
+        if set {
+            return Err(err(
+                &format!("dataset.{field}"),
+                format!("`{field}` does not go with `mixture`: {why}"),
+            ));
+        }
+    }
+    if m.len() < 2 {
+        return Err(err(
+            "dataset.mixture",
+            format!(
+                "a mixture needs at least 2 behaviour policies, got {}; one policy is \
+                 `episodes: N` with `behavior: {{policy: FILE}}`",
+                m.len()
+            ),
+        ));
+    }
+    limits::at_most("behaviour policies in a mixture", m.len(), MAX_COMPONENTS)
+        .map_err(|msg| err("dataset.mixture", msg))?;
+    let mut out = Vec::with_capacity(m.len());
+    for (i, c) in m.iter().enumerate() {
+        let at = format!("dataset.mixture[{i}]");
+        if c.episodes == 0 {
+            return Err(err(&format!("{at}.episodes"), "must be at least 1".into()));
+        }
+        limits::at_most("episodes", c.episodes, limits::MAX_TRAJECTORIES)
+            .map_err(|msg| err(&format!("{at}.episodes"), msg))?;
+        let policy = match c.policy.as_str() {
+            "random" => None,
+            "" => {
+                return Err(err(
+                    &format!("{at}.policy"),
+                    "`random` or a policy file (docs/continuous-protocol.md)".into(),
+                ));
+            }
+            file => {
+                let p = resolve(Path::new(file));
+                let bytes = std::fs::read(&p).map_err(|e| {
+                    err(
+                        &format!("{at}.policy"),
+                        format!("cannot read {}: {e}", p.display()),
+                    )
+                })?;
+                Some((p, bytes))
+            }
+        };
+        out.push(GymComponent {
+            episodes: c.episodes,
+            policy,
+        });
+    }
+    let total: usize = out.iter().map(|c| c.episodes).sum();
+    limits::at_most("episodes", total, limits::MAX_TRAJECTORIES)
+        .map_err(|msg| err("dataset.mixture", msg))?;
+    Ok(out)
+}
+
 /// Converts a user's file now, to report a malformed one before anything runs.
 fn import_now(path: &Path, format: GymFormat, env: &str) -> Result<Episodes, String> {
     let dir = crate::python::scratch("import").map_err(|e| format!("a scratch folder: {e}"))?;
@@ -321,4 +451,164 @@ pub(crate) fn check_gym_truth(map: &SourceMap, truth: Truth) -> Result<(), SpecE
         return Err(err("truth", "needs at least 1 rollout".into()));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A gymnasium pipeline whose dataset is `dataset` (indented under `dataset:`).
+    fn text(dataset: &str) -> String {
+        format!(
+            "name: m
+seed: 1
+dataset:
+  env: Hopper-v5
+  max_steps: 20
+{dataset}splits: {{rrs: {{repeats: 1}}}}
+algorithms:
+  - algo: d3rlpy-bcq
+ope: fqe
+selectors: [one-split]
+"
+        )
+    }
+
+    const GOOD: &str = "  mixture:
+    - {policy: medium.json, episodes: 3}
+    - {policy: random, episodes: 2}
+    - {policy: sub/expert.json, episodes: 4}
+";
+
+    /// The pipeline written to a folder with its policy files.
+    fn write(dataset: &str) -> (tempfile::TempDir, PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("medium.json"), b"medium").unwrap();
+        std::fs::create_dir(dir.path().join("sub")).unwrap();
+        std::fs::write(dir.path().join("sub/expert.json"), b"expert").unwrap();
+        let p = dir.path().join("p.yaml");
+        std::fs::write(&p, text(dataset)).unwrap();
+        (dir, p)
+    }
+
+    /// The mixture's components, checked without the probe.
+    fn components(dataset: &str) -> Result<Vec<GymComponent>, SpecError> {
+        let (dir, p) = write(dataset);
+        let (f, map): (PipelineFile, SourceMap) = flow_engine::spec::load_yaml(&p)?;
+        let resolve = |q: &Path| dir.path().join(q);
+        mixture(&f, &map, f.dataset.mixture.as_deref().unwrap(), &resolve)
+    }
+
+    #[test]
+    fn a_mixture_is_its_components_in_order_with_their_files_read() {
+        let c = components(GOOD).unwrap();
+        assert_eq!(c.len(), 3);
+        assert_eq!(
+            c.iter().map(|c| c.episodes).collect::<Vec<_>>(),
+            vec![3, 2, 4]
+        );
+        let (p, bytes) = c[0].policy.as_ref().unwrap();
+        assert!(p.ends_with("medium.json"));
+        assert_eq!(bytes, b"medium");
+        assert!(c[1].policy.is_none());
+        assert!(c[2].policy.as_ref().unwrap().0.ends_with("sub/expert.json"));
+        assert_eq!(c[2].policy.as_ref().unwrap().1, b"expert");
+        let data = GymData::Mixture { components: c };
+        assert_eq!(data.generated(), Some(9));
+    }
+
+    /// `dataset` refused at `line`, naming `field`, with `needle` in the message, all
+    /// before the worker is probed (these tests need no Python).
+    fn refused(dataset: &str, line: usize, field: &str, needle: &str) {
+        let (_d, p) = write(dataset);
+        let e = crate::pipeline::load(&p).unwrap_err();
+        assert_eq!((e.line, e.field.as_str()), (line, field), "{e}");
+        assert!(e.to_string().contains(needle), "{e}");
+        assert!(e.to_string().contains("p.yaml"), "{e}");
+    }
+
+    #[test]
+    fn bad_mixtures_are_located_errors() {
+        refused(
+            "  mixture:\n    - {policy: medium.json, episodes: 3}\n",
+            7,
+            "dataset.mixture",
+            "at least 2 behaviour policies, got 1",
+        );
+        refused(
+            "  mixture: []\n",
+            6,
+            "dataset.mixture",
+            "got 0",
+        );
+        refused(
+            "  mixture:\n    - {policy: medium.json, episodes: 3}\n    - {policy: random, episodes: 0}\n",
+            8,
+            "dataset.mixture[1].episodes",
+            "must be at least 1",
+        );
+        refused(
+            "  mixture:\n    - {policy: missing.json, episodes: 3}\n    - {policy: random, episodes: 2}\n",
+            7,
+            "dataset.mixture[0].policy",
+            "cannot read",
+        );
+        refused(
+            "  mixture:\n    - {policy: '', episodes: 3}\n    - {policy: random, episodes: 2}\n",
+            7,
+            "dataset.mixture[0].policy",
+            "`random` or a policy file",
+        );
+        refused(
+            "  mixture:\n    - {policy: random, episodes: 300000}\n    - {policy: random, episodes: 2}\n",
+            7,
+            "dataset.mixture[0].episodes",
+            "above the limit",
+        );
+        refused(
+            &format!("  episodes: 5\n{GOOD}"),
+            6,
+            "dataset.episodes",
+            "does not go with `mixture`",
+        );
+        refused(
+            &format!("  behavior: {{policy: medium.json}}\n{GOOD}"),
+            6,
+            "dataset.behavior",
+            "a mixture names a policy per component",
+        );
+        refused(
+            &format!("  file: medium.json\n{GOOD}"),
+            6,
+            "dataset.file",
+            "does not go with `mixture`",
+        );
+        // Unknown and missing fields of a component: the parser's own located errors.
+        refused(
+            "  mixture:\n    - {policy: random, episodes: 2, epsilon: 0.1}\n    - {policy: random, episodes: 2}\n",
+            7,
+            "dataset.mixture[0].epsilon",
+            "unknown field",
+        );
+        refused(
+            "  mixture:\n    - {policy: random}\n    - {policy: random, episodes: 2}\n",
+            7,
+            "dataset.mixture[0]",
+            "episodes",
+        );
+    }
+
+    #[test]
+    fn a_mixture_needs_a_gymnasium_env() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("p.yaml");
+        std::fs::write(
+            &p,
+            "name: m\nseed: 1\ndataset:\n  env: sepsis-pomdp\n  trajectories: 20\n  mixture:\n    - {policy: random, episodes: 2}\n    - {policy: random, episodes: 2}\nsplits: {rrs: {repeats: 1}}\nalgorithms:\n  - algo: bc\nselectors: [one-split]\n",
+        )
+        .unwrap();
+        let e = crate::pipeline::load(&p).unwrap_err();
+        assert_eq!((e.line, e.field.as_str()), (7, "dataset.mixture"), "{e}");
+        assert!(e.to_string().contains("gymnasium"), "{e}");
+    }
 }

@@ -12,6 +12,8 @@ mod validate;
 
 pub use executor::{ExecutorKind, ExecutorSpec};
 pub use expand::{Expanded, ExternalInput};
-pub use gym::{GymData, GymSource};
-pub use spec::{AlgoEntry, BehaviorSpec, DatasetSpec, PipelineFile, RrsSpec, SplitsSpec};
+pub use gym::{GymComponent, GymData, GymSource};
+pub use spec::{
+    AlgoEntry, BehaviorSpec, DatasetSpec, MixtureSpec, PipelineFile, RrsSpec, SplitsSpec,
+};
 pub use validate::{Ah, Pipeline, Source, load};

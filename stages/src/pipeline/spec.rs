@@ -108,7 +108,7 @@ fn default_ope() -> Estimator {
 
 /// `dataset:`: a simulator (`env`, `trajectories`, `behavior`), a file (`csv`, `format`),
 /// or a gymnasium environment (`env: Hopper-v5`, `episodes`, `max_steps`, `behavior`; or
-/// `file`, `format: d4rl | minari | robomimic`).
+/// `mixture` of several behaviour policies; or `file`, `format: d4rl | minari | robomimic`).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DatasetSpec {
@@ -124,6 +124,9 @@ pub struct DatasetSpec {
     pub trajectories: Option<usize>,
     /// Behaviour policy of the simulated data.
     pub behavior: Option<BehaviorSpec>,
+    /// Gymnasium: episodes of several behaviour policies in one dataset, in this order
+    /// (D4RL's `medium-expert`), instead of `episodes` and `behavior`.
+    pub mixture: Option<Vec<MixtureSpec>>,
     /// Chain only: exactly this many optimal episodes (Theorem 1's dataset).
     pub optimal_episodes: Option<usize>,
     /// A logged-data file, relative to the pipeline file.
@@ -227,6 +230,16 @@ impl Default for BehaviorSpec {
             epsilon: None,
         }
     }
+}
+
+/// One component of `dataset.mixture`: `{policy: behavior/hopper-expert.json, episodes: 250}`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MixtureSpec {
+    /// `random` (uniform actions) or a policy file, relative to the pipeline file.
+    pub policy: String,
+    /// Episodes this policy contributes.
+    pub episodes: usize,
 }
 
 /// `splits:`.

@@ -257,6 +257,7 @@ fn check_dataset(
         ("episodes", d.episodes.is_some()),
         ("max_steps", d.max_steps.is_some()),
         ("file", d.file.is_some()),
+        ("mixture", d.mixture.is_some()),
     ] {
         if set {
             return Err(err(
