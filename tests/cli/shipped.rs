@@ -52,6 +52,7 @@ fn shipped_continuous_pipelines_hold_the_papers_shape() {
     for file in [
         "pipelines/paper/hopper-random.yaml",
         "pipelines/paper/hopper-medium.yaml",
+        "pipelines/paper/hopper-medium-expert.yaml",
         "pipelines/paper/halfcheetah-random.yaml",
     ] {
         let sb = Sandbox::new();

@@ -253,7 +253,8 @@ impl Episodes {
             out.observations.extend_from_slice(&p.observations);
             out.actions.extend_from_slice(&p.actions);
             out.rewards.extend_from_slice(&p.rewards);
-            out.next_observations.extend_from_slice(&p.next_observations);
+            out.next_observations
+                .extend_from_slice(&p.next_observations);
         }
         out.header.check()?;
         Ok(out)
@@ -344,7 +345,9 @@ pub(crate) mod tests {
         assert_eq!(Episodes::concat(vec![e.clone()]).unwrap(), e);
         let mut other = small();
         other.header.env = Some("Other-v0".into());
-        let msg = Episodes::concat(vec![e.clone(), other]).unwrap_err().to_string();
+        let msg = Episodes::concat(vec![e.clone(), other])
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("part 1"), "{msg}");
         assert!(Episodes::concat(Vec::new()).is_err());
     }

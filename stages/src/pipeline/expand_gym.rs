@@ -291,7 +291,11 @@ fn mixture_label(components: &[GymComponent]) -> String {
         .map(|c| {
             let name = match &c.policy {
                 None => "random".to_string(),
-                Some((p, _)) => p.file_name().unwrap_or_default().to_string_lossy().into_owned(),
+                Some((p, _)) => p
+                    .file_name()
+                    .unwrap_or_default()
+                    .to_string_lossy()
+                    .into_owned(),
             };
             format!("{name} x{}", c.episodes)
         })
@@ -516,7 +520,10 @@ mod tests {
             mix(vec![component(5, medium()), component(4, expert())]),
             mix(vec![component(4, medium()), component(3, expert())]),
             mix(vec![component(4, expert()), component(4, medium())]),
-            mix(vec![component(4, medium()), component(4, policy("expert.json", b"other"))]),
+            mix(vec![
+                component(4, medium()),
+                component(4, policy("expert.json", b"other")),
+            ]),
             mix(vec![component(4, medium()), component(4, None)]),
             mix(vec![
                 component(4, medium()),

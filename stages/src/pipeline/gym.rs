@@ -535,12 +535,7 @@ selectors: [one-split]
             "dataset.mixture",
             "at least 2 behaviour policies, got 1",
         );
-        refused(
-            "  mixture: []\n",
-            6,
-            "dataset.mixture",
-            "got 0",
-        );
+        refused("  mixture: []\n", 6, "dataset.mixture", "got 0");
         refused(
             "  mixture:\n    - {policy: medium.json, episodes: 3}\n    - {policy: random, episodes: 0}\n",
             8,

@@ -98,7 +98,9 @@ impl GymDataParams {
     /// How many files the task reads.
     fn files(&self) -> usize {
         match self {
-            GymDataParams::Generate { behavior, .. } => usize::from(*behavior == GymBehavior::Policy),
+            GymDataParams::Generate { behavior, .. } => {
+                usize::from(*behavior == GymBehavior::Policy)
+            }
             GymDataParams::Mixture { components, .. } => components
                 .iter()
                 .filter(|c| c.behavior == GymBehavior::Policy)
@@ -224,9 +226,8 @@ fn mixture(
         });
         super::run(ctx, "generate", &request)?;
         let bytes = super::get("the episodes", &out)?;
-        let part = Episodes::parse(&bytes).map_err(|e| {
-            StageError::msg(format!("the worker's generate of component {k}: {e}"))
-        })?;
+        let part = Episodes::parse(&bytes)
+            .map_err(|e| StageError::msg(format!("the worker's generate of component {k}: {e}")))?;
         let returns = part.returns();
         tracing::info!(
             component = k,
