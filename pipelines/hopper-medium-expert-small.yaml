@@ -4,7 +4,8 @@
 # as a `mixture`), the paper's four BCQ pairs with few gradient steps, FQE scores, 10
 # rollouts a true value. Like hopper-medium-small.yaml, a small stand-in for the paper's
 # row (pipelines/paper/hopper-medium-expert.yaml), not the row itself; measured in
-# docs/reproduction.md. Needs the Python of scripts/python-env.sh.
+# docs/reproduction.md (165 tasks, about 1,400 CPU-seconds). Needs the Python of
+# scripts/python-env.sh.
 name: hopper-medium-expert-small
 seed: 1
 dataset:
