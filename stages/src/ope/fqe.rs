@@ -22,17 +22,52 @@ use crate::data::{Dataset, Policy};
 use crate::{Error, Result};
 
 /// A fitted Q function.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
 pub(crate) enum QModel {
     /// Row-major `(n_obs, n_actions)` table.
-    Table { n_actions: usize, q: Vec<f64> },
+    Table {
+        /// Columns.
+        n_actions: usize,
+        /// The table.
+        q: Vec<f64>,
+    },
     /// `n_actions` blocks of `n_features + 1` coefficients (features, then intercept).
-    Linear { n_actions: usize, theta: Vec<f64> },
+    Linear {
+        /// Blocks.
+        n_actions: usize,
+        /// The coefficients.
+        theta: Vec<f64>,
+    },
 }
 
 impl QModel {
+    /// Number of actions.
+    pub(crate) fn n_actions(&self) -> usize {
+        match self {
+            QModel::Table { n_actions, .. } | QModel::Linear { n_actions, .. } => *n_actions,
+        }
+    }
+
+    /// Errors unless [`QModel::q_into`] can read this observation (a decoded model).
+    pub(crate) fn check(&self, obs: u32, features: &[f64]) -> Result<()> {
+        let ok = match self {
+            QModel::Table { n_actions, q } => (obs as usize + 1) * n_actions <= q.len(),
+            QModel::Linear { n_actions, theta } => (features.len() + 1) * n_actions == theta.len(),
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::Data(format!(
+                "a Q-function of {} actions cannot read observation {obs} with {} features",
+                self.n_actions(),
+                features.len()
+            )))
+        }
+    }
+
     /// `Q(s, a)` for every action into `out` (length `n_actions`).
-    fn q_into(&self, obs: u32, features: &[f64], out: &mut [f64]) {
+    pub(crate) fn q_into(&self, obs: u32, features: &[f64], out: &mut [f64]) {
         match self {
             QModel::Table { n_actions, q } => {
                 let o = obs as usize * n_actions;

@@ -44,6 +44,7 @@
 //! ```
 
 mod bca;
+mod bvft;
 mod config;
 mod contributions;
 mod cwpdis;
@@ -61,6 +62,11 @@ mod wis;
 
 pub use bca::{
     BcaBound, BcaConfig, Quantile, bca_bound, bca_lower_bound, bca_lower_bound_with, bca_parts,
+};
+pub(crate) use bvft::{
+    FqeFit, FqeVariant, RESOLUTIONS, argmin as bvft_argmin, candidate as bvft_candidate,
+    default_variants as bvft_fqe_variants, fit_variants as bvft_fit_variants,
+    losses as bvft_losses,
 };
 pub use config::OpeConfig;
 pub use contributions::{Contributions, contributions, estimate};

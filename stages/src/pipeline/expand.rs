@@ -524,9 +524,18 @@ impl Pipeline {
             .collect();
         let built = built.into_iter().collect::<flow_engine::Result<Vec<_>>>()?;
         let mut trainings = Vec::new();
+        let split0 = Role::Rrs {
+            split: 0,
+            swap: false,
+        };
+        let mut bvft_pairs = Vec::new();
         for t in built.into_iter().flatten() {
             if let Some(fit) = t.pretrain {
                 dag.add_task(fit)?;
+            }
+            if t.entry.role == split0 {
+                let label = t.train.spec().ah.clone().unwrap_or_default();
+                bvft_pairs.push((t.entry.ah.clone(), label, t.train.dep()));
             }
             dag.add_task(t.train)?;
             let inputs = EntryInputs {
@@ -541,7 +550,19 @@ impl Pipeline {
             .iter()
             .map(|a| (a.id.clone(), a.train_params()))
             .collect();
-        let (params, inputs) = ScoresParams::new(trainings, coverage, self.ope, configs);
+        let (mut params, mut inputs) = ScoresParams::new(trainings, coverage, self.ope, configs);
+        let strategies = super::expand_bvft::strategies(&self.selectors);
+        if let Some((_, Some(va), _)) = jobs.iter().find(|j| j.2 == split0) {
+            let bvft = super::expand_bvft::tasks(
+                dag,
+                prefix,
+                &strategies,
+                &bvft_pairs,
+                va.data,
+                &va.label,
+            )?;
+            params.add_bvft(&mut inputs, bvft);
+        }
         let label = format!("{prefix}scores ({} AH pairs)", self.ahs.len());
         dag.add_task(ScoresStage::task(&params, &inputs, label)?)
     }

@@ -4,6 +4,7 @@
 
 mod executor;
 mod expand;
+mod expand_bvft;
 mod expand_gym;
 mod gym;
 pub mod limits;

@@ -183,6 +183,17 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         _ => None,
     };
     let selectors = check_selectors(&f, map, rrs, &cv, truth, csv_default)?;
+    if let Source::Gym(_) = &source
+        && let Some(i) = f.selectors.iter().position(|s| s.needs().bvft.is_some())
+    {
+        return Err(err(
+            &format!("selectors[{i}]"),
+            format!(
+                "`{}` runs on tabular and TutorBot pipelines only (its FQE is flow's own)",
+                f.selectors[i]
+            ),
+        ));
+    }
 
     if f.bca.resamples < 2 {
         return Err(err("bca.resamples", "needs at least 2 resamples".into()));

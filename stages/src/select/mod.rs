@@ -40,4 +40,4 @@ mod table;
 pub use figure::{Draw, DrawSummary, MethodDraws, SplitPool, draws, mean_sd, quantile};
 pub use measure::{Correlations, correlations, kendall_tau_b, regret, spearman_rho, top_k_regret};
 pub use selector::{Choice, Needs, Selector, SplitSet, table_columns};
-pub use table::{AhId, AhScores, Evaluation, ScoreTable};
+pub use table::{AhId, AhScores, BvftStrategy, Evaluation, ScoreTable};

@@ -105,6 +105,8 @@ pub struct Needs {
     pub bca: bool,
     /// Whether it reads true values (the oracle: selection on the test set).
     pub truth: bool,
+    /// The BVFT tournament it reads (on the first RRS split, whatever the figure draws).
+    pub bvft: Option<super::BvftStrategy>,
 }
 
 impl Needs {
@@ -161,9 +163,10 @@ impl Selector {
         self.method().needs(self.n)
     }
 
-    /// RRS repeats the selector reads.
+    /// RRS repeats the selector reads (a BVFT selector: the first split's).
     pub fn rrs_needed(self) -> usize {
-        self.needs().rrs_splits.unwrap_or(0)
+        let n = self.needs();
+        n.rrs_splits.unwrap_or(usize::from(n.bvft.is_some()))
     }
 
     /// The M-fold partition it reads, if one (`cv-2` uses the first RRS split instead).
@@ -205,6 +208,8 @@ impl Selector {
         let k = n.rrs_splits.unwrap_or(0);
         if n.truth {
             vec![Evaluation::TrueValue]
+        } else if let Some(s) = n.bvft {
+            vec![Evaluation::Bvft(s)]
         } else if n.bca {
             (0..k).map(Evaluation::BcaSplit).collect()
         } else if let Some(m) = n.folds {

@@ -22,6 +22,26 @@ impl From<&str> for AhId {
     }
 }
 
+/// The two BVFT-FQE strategies of Zhang and Jiang (2021), as the paper's appendix names
+/// them (`select/methods/bvft.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BvftStrategy {
+    /// Strategy 1, "pi x FQE": every policy's FQE Q-function in one tournament.
+    PiXFqe,
+    /// Strategy 2, "pi + FQE": per policy, a tournament of its FQE settings.
+    PiPlusFqe,
+}
+
+impl fmt::Display for BvftStrategy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            BvftStrategy::PiXFqe => "pi-x-fqe",
+            BvftStrategy::PiPlusFqe => "pi-plus-fqe",
+        })
+    }
+}
+
 /// One subset evaluation a selector may need.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -43,6 +63,8 @@ pub enum Evaluation {
     BcaSwap(usize),
     /// True value of the policy retrained on all data (mean over the retrain seeds).
     TrueValue,
+    /// The BVFT score of the policy trained on `train_0`, on `valid_0`.
+    Bvft(BvftStrategy),
 }
 
 impl fmt::Display for Evaluation {
@@ -54,6 +76,7 @@ impl fmt::Display for Evaluation {
             Evaluation::BcaSplit(k) => write!(f, "bca lower bound on rrs split {k}"),
             Evaluation::BcaSwap(k) => write!(f, "bca lower bound on the swap of rrs split {k}"),
             Evaluation::TrueValue => f.write_str("true value of the retrained policy"),
+            Evaluation::Bvft(s) => write!(f, "bvft {s} score on rrs split 0"),
         }
     }
 }
@@ -87,6 +110,12 @@ pub struct AhScores {
     /// `true_values[r]`: true value of the all-data training with retrain seed `r`.
     #[serde(default, with = "nan_null::vec")]
     pub true_values: Vec<f64>,
+    /// BVFT strategy 1's score on split 0 (minus the BVFT loss), when it was computed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bvft_pi_x_fqe: Option<f64>,
+    /// BVFT strategy 2's score on split 0 (the chosen FQE's estimate), when computed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bvft_pi_plus_fqe: Option<f64>,
 }
 
 impl AhScores {
@@ -101,6 +130,8 @@ impl AhScores {
             bca_swaps: Vec::new(),
             true_value: None,
             true_values: Vec::new(),
+            bvft_pi_x_fqe: None,
+            bvft_pi_plus_fqe: None,
         }
     }
 
@@ -113,6 +144,8 @@ impl AhScores {
             Evaluation::BcaSplit(k) => self.bca_splits.get(k).copied(),
             Evaluation::BcaSwap(k) => self.bca_swaps.get(k).copied(),
             Evaluation::TrueValue => self.true_value,
+            Evaluation::Bvft(BvftStrategy::PiXFqe) => self.bvft_pi_x_fqe,
+            Evaluation::Bvft(BvftStrategy::PiPlusFqe) => self.bvft_pi_plus_fqe,
         }
     }
 

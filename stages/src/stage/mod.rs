@@ -9,6 +9,8 @@
 mod artifact;
 pub(crate) mod bca;
 pub(crate) mod bridge;
+pub(crate) mod bvft;
+pub(crate) mod bvft_fqe;
 pub(crate) mod coverage;
 pub(crate) mod dataset;
 pub(crate) mod evaluate;
@@ -47,6 +49,8 @@ pub fn registry() -> flow_engine::StageRegistry {
         .register(train::TrainStage)
         .register(evaluate::EvaluateStage)
         .register(bca::BcaStage)
+        .register(bvft_fqe::BvftFqeStage)
+        .register(bvft::BvftStage)
         .register(truth::TruthStage)
         .register(coverage::CoverageStage)
         .register(scores::ScoresStage)

@@ -4,11 +4,12 @@ use flow_engine::{Dep, Inputs, KeyReader, StageError, TaskContext, TaskKey, Task
 use serde::{Deserialize, Serialize};
 
 use super::artifact::{Bound, PairConfig, ScoreRow, ScoresArtifact, TrueValue};
+use super::bvft::BvftArtifact;
 use super::coverage::Coverage;
 use super::evaluate::EvalArtifact;
 use super::train::TrainParams;
 use crate::ope::Estimator;
-use crate::select::{AhScores, ScoreTable};
+use crate::select::{AhScores, BvftStrategy, ScoreTable};
 
 /// Gathers every evaluation, bound and true value into the score table selectors read.
 /// Its parameters carry the layout: which AH pair each training is, and on which subsets.
@@ -76,6 +77,9 @@ pub(crate) struct ScoresParams {
     /// `coverage[k]`: the input holding RRS split `k`'s coverage (Theorem 1's success).
     #[serde(default)]
     pub coverage: Vec<usize>,
+    /// The inputs holding the BVFT tournaments (none unless a `bvft-*` selector is listed).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bvft: Vec<usize>,
 }
 
 impl ScoresParams {
@@ -109,8 +113,34 @@ impl ScoresParams {
             estimator,
             configs,
             coverage: positions,
+            bvft: Vec::new(),
         };
-        (params, ScoresInputs { entries, coverage })
+        let inputs = ScoresInputs {
+            entries,
+            coverage,
+            bvft: Vec::new(),
+        };
+        (params, inputs)
+    }
+
+    /// Adds the BVFT tournaments' inputs, after every other input.
+    pub(crate) fn add_bvft(&mut self, inputs: &mut ScoresInputs, bvft: Vec<Dep<BvftArtifact>>) {
+        let mut at = self.coverage.len()
+            + inputs
+                .entries
+                .iter()
+                .map(|e| {
+                    usize::from(e.score.is_some())
+                        + usize::from(e.bca.is_some())
+                        + usize::from(e.truth.is_some())
+                })
+                .sum::<usize>()
+            + inputs.bvft.len();
+        for d in bvft {
+            self.bvft.push(at);
+            inputs.bvft.push(d);
+            at += 1;
+        }
     }
 }
 
@@ -133,6 +163,8 @@ pub(crate) struct ScoresInputs {
     pub entries: Vec<EntryInputs>,
     /// One per RRS split.
     pub coverage: Vec<Dep<Coverage>>,
+    /// One per BVFT strategy of the listed selectors.
+    pub bvft: Vec<Dep<BvftArtifact>>,
 }
 
 impl Inputs<ScoresParams> for ScoresInputs {
@@ -143,6 +175,7 @@ impl Inputs<ScoresParams> for ScoresInputs {
             out.extend(e.truth.map(|d| d.key()));
         }
         out.extend(self.coverage.iter().map(|c| c.key()));
+        out.extend(self.bvft.iter().map(|c| c.key()));
     }
 
     fn read(p: &ScoresParams, r: &mut KeyReader<'_>) -> Result<Self, String> {
@@ -168,7 +201,16 @@ impl Inputs<ScoresParams> for ScoresInputs {
             .iter()
             .map(|&i| at(r, Some(i)).map(|d| d.expect("present")))
             .collect::<Result<_, _>>()?;
-        Ok(ScoresInputs { entries, coverage })
+        let bvft = p
+            .bvft
+            .iter()
+            .map(|&i| at(r, Some(i)).map(|d| d.expect("present")))
+            .collect::<Result<_, _>>()?;
+        Ok(ScoresInputs {
+            entries,
+            coverage,
+            bvft,
+        })
     }
 }
 
@@ -264,6 +306,18 @@ impl TaskKind for ScoresStage {
         for (ah, values) in retrained {
             if let Some(row) = by_ah.get_mut(&ah) {
                 row.set_true_values(values);
+            }
+        }
+        for d in &inputs.bvft {
+            let t = ctx.get(d)?;
+            for b in t.rows {
+                let row = by_ah.get_mut(&b.ah).ok_or_else(|| {
+                    StageError::msg(format!("bvft scores an unknown AH pair `{}`", b.ah))
+                })?;
+                match t.strategy {
+                    BvftStrategy::PiXFqe => row.bvft_pi_x_fqe = Some(b.score),
+                    BvftStrategy::PiPlusFqe => row.bvft_pi_plus_fqe = Some(b.score),
+                }
             }
         }
         let table = ScoreTable {

@@ -116,6 +116,8 @@ mod tests {
             [
                 "one-split",
                 "bca",
+                "bvft-pi-x-fqe",
+                "bvft-pi-plus-fqe",
                 "cv-2",
                 "cv-5",
                 "nested-cv",

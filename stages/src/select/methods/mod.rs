@@ -7,6 +7,7 @@
 //! (`dummy.rs`, compiled in tests only, is the proof).
 
 mod bca;
+mod bvft;
 mod cv2;
 mod cv_fold;
 #[cfg(test)]
@@ -23,6 +24,8 @@ use super::selector::Method;
 pub(crate) static METHODS: &[&dyn Method] = &[
     &one_split::OneSplit,
     &bca::Bca,
+    &bvft::BvftPiXFqe,
+    &bvft::BvftPiPlusFqe,
     &cv2::Cv2,
     &cv_fold::CvFold,
     &nested_cv::NestedCv,
