@@ -68,7 +68,7 @@ splits:
 
 ope: wis
 
-selectors: [one-split, bca, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
+selectors: [one-split, bca, bvft-pi-x-fqe, bvft-pi-plus-fqe, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
 
 # Each AH pair is trained 3 times on all data; the deployed value is the mean (issue 10).
 retrain: {seeds: 3}

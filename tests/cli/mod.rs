@@ -2,6 +2,7 @@
 
 mod algorithms;
 mod bad_yaml;
+mod bvft;
 mod checks;
 mod command;
 mod continuous;

@@ -24,6 +24,23 @@
 //! linear FQE, swept `iterations` times, ridge `ridge`). The first of [`default_variants`]
 //! is flow's FQE estimator itself (the "optimal FQE" that one-split, CV and RRS use).
 //!
+//! **Differences from the authors' code** (read for facts; also in `docs/reproduction.md`):
+//! - Their Q-functions come from a neural FQE (`ope/fqe.py`: two GELU layers of 128, Adam
+//!   at 3e-4, Polyak 0.005, smooth-L1, trained on transitions whose actions are replaced by
+//!   `argmax pi(s)`, with a max target); flow's are its own FQE (an exact tabular sweep of
+//!   `sum_a' pi(a'|s') Q(s', a')` targets, or linear FQE on TutorBot's features).
+//! - Their Sepsis FQE grid is not public (the paper: F = 5 in its cost table, 4 settings
+//!   on Hopper, 8 neural variants in its sensitivity table). A converged tabular FQE has no
+//!   hyperparameter, so flow's grid is the number of sweeps (200, 2, 5, 10).
+//! - Their Sepsis backup hard-codes `gamma = 0.99`; flow uses its FQE's discount (1: the
+//!   paper's returns are undiscounted).
+//! - The max runs over every action, as theirs; a tabular FQE keeps `Q = 0` for pairs the
+//!   data never logged, where their network extrapolates some value.
+//! - Strategy 2 scores a policy by flow's FQE estimate `mean V(s_0)` of the winning
+//!   setting; theirs (`get_q_values_per_traj`) by `Q(s_0, argmax pi(s_0))`.
+//! - Ties: equal losses (pairs that learned the same policy) are drawn by the select
+//!   stage's stream; their `np.argsort` takes the lowest index.
+//!
 //! Shapes: every candidate of a tournament holds one value per transition of the same
 //! dataset, in trajectory-then-step order.
 
