@@ -125,7 +125,7 @@ impl ScoresParams {
 
     /// Adds the BVFT tournaments' inputs, after every other input.
     pub(crate) fn add_bvft(&mut self, inputs: &mut ScoresInputs, bvft: Vec<Dep<BvftArtifact>>) {
-        let mut at = self.coverage.len()
+        let first = self.coverage.len()
             + inputs
                 .entries
                 .iter()
@@ -136,10 +136,9 @@ impl ScoresParams {
                 })
                 .sum::<usize>()
             + inputs.bvft.len();
-        for d in bvft {
-            self.bvft.push(at);
+        for (i, d) in bvft.into_iter().enumerate() {
+            self.bvft.push(first + i);
             inputs.bvft.push(d);
-            at += 1;
         }
     }
 }
