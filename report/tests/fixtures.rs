@@ -97,7 +97,7 @@ fn alldomains_has_the_papers_columns_and_marks_the_best() {
     let head = md.lines().find(|l| l.starts_with("| pipeline")).unwrap();
     assert_eq!(
         head,
-        "| pipeline | N | one-split | bca | cv-2 | cv-5 | nested-cv | rrs-2 | rrs-5 | oracle | rrs-3 |"
+        "| pipeline | N | one-split | bca | bvft-pi-x-fqe | bvft-pi-plus-fqe | cv-2 | cv-5 | nested-cv | rrs-2 | rrs-5 | oracle | rrs-3 |"
     );
     assert!(md.contains("**"), "{md}");
     let tex = text(&r, "alldomains.tex");
@@ -157,7 +157,8 @@ fn a_method_with_one_draw_is_marked_as_not_resampled() {
         .unwrap()
         .split(" | ")
         .collect();
-    // pipeline, N, one-split, bca, cv-2, cv-5: only cv-5 carries the mark.
-    assert!(row[5].ends_with('†'), "{row:?}");
+    // pipeline, N, one-split, bca, bvft-pi-x-fqe, bvft-pi-plus-fqe (empty), cv-2, cv-5:
+    // only cv-5 carries the mark.
+    assert!(row[7].ends_with('†'), "{row:?}");
     assert!(!row[2].contains('†'), "{row:?}");
 }
