@@ -34,6 +34,8 @@ use serde::{Deserialize, Serialize};
 use super::hyperparams::{self as hp, Hyperparams, batch_64, hidden_64, lr_default};
 use super::pretrain::{Pretraining, Targets};
 use super::q_export::Export;
+#[cfg(test)]
+use super::q_export::greedy_table;
 use super::softmax::ACTIVATION;
 use crate::data::{Dataset, Policy};
 use crate::error::Result;
@@ -159,23 +161,6 @@ fn bootstrap(
     } else {
         clip.map_or(0.0, |c| c.1)
     }
-}
-
-/// Greedy action per row over the actions with `mask` true (ties: lowest index); rows with
-/// no allowed action fall back to all actions. `q (n, k)`, `mask (n, k)` -> `(n, k)` one-hot.
-pub(crate) fn greedy_table(q: &Array2<f64>, mask: &Array2<bool>) -> Array2<f64> {
-    let mut out = Array2::zeros(q.dim());
-    for ((qr, mr), mut o) in q.rows().into_iter().zip(mask.rows()).zip(out.rows_mut()) {
-        let any = mr.iter().any(|&m| m);
-        let mut best: Option<usize> = None;
-        for a in 0..qr.len() {
-            if (!any || mr[a]) && best.is_none_or(|b| qr[a] > qr[b]) {
-                best = Some(a);
-            }
-        }
-        o[best.unwrap_or(0)] = 1.0;
-    }
-    out
 }
 
 /// The TD targets `y[i] = r_i + gamma * bootstrap(s_j)` for every row `i` with next row

@@ -51,10 +51,27 @@ impl Export {
     /// true at each row (every action where none is).
     pub(crate) fn table(&self, q: &Array2<f64>, mask: &Array2<bool>) -> Array2<f64> {
         match *self {
-            Export::Greedy => super::bcq::greedy_table(q, mask),
+            Export::Greedy => greedy_table(q, mask),
             Export::Softmax(tau) => softmax_table(q, mask, tau),
         }
     }
+}
+
+/// Greedy action per row over the actions with `mask` true (ties: lowest index); rows with
+/// no allowed action fall back to all actions. `q (n, k)`, `mask (n, k)` -> `(n, k)` one-hot.
+pub(crate) fn greedy_table(q: &Array2<f64>, mask: &Array2<bool>) -> Array2<f64> {
+    let mut out = Array2::zeros(q.dim());
+    for ((qr, mr), mut o) in q.rows().into_iter().zip(mask.rows()).zip(out.rows_mut()) {
+        let any = mr.iter().any(|&m| m);
+        let mut best: Option<usize> = None;
+        for a in 0..qr.len() {
+            if (!any || mr[a]) && best.is_none_or(|b| qr[a] > qr[b]) {
+                best = Some(a);
+            }
+        }
+        o[best.unwrap_or(0)] = 1.0;
+    }
+    out
 }
 
 /// `exp((q - max) / tau)` normalised over the actions with `mask` true per row (all actions

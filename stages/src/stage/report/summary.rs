@@ -291,8 +291,14 @@ mod tests {
             v.contains("Outside noise (95% interval excludes 0): rrs-5 - cv-5, rrs-5 - bca."),
             "{v}"
         );
-        assert!(v.contains("Within noise (interval holds 0): rrs-5 - one-split."), "{v}");
-        assert!(v.contains("Of 3 comparisons at 95% each, about 0.15 would"), "{v}");
+        assert!(
+            v.contains("Within noise (interval holds 0): rrs-5 - one-split."),
+            "{v}"
+        );
+        assert!(
+            v.contains("Of 3 comparisons at 95% each, about 0.15 would"),
+            "{v}"
+        );
         assert_eq!(verdict(&[]), "");
     }
 }
