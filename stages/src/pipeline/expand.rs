@@ -25,6 +25,10 @@ use crate::stage::train::TrainStage;
 use crate::stage::truth::TruthStage;
 use crate::stage::{SplitArtifact, TrainTemplate, truth_of, truth_template};
 
+/// The step between the all-data training seeds of two replicates of an imported dataset
+/// ([`Pipeline::first_all_data_seed`]).
+const REPLICATE_SEED_STRIDE: u32 = 1 << 16;
+
 /// Bytes that enter the cache from outside (a CSV file): `flow run` records them as the
 /// artifact of `spec` before executing, so no stage ever reads a path.
 #[derive(Debug, Clone)]
@@ -202,7 +206,8 @@ impl Pipeline {
         let mut dag = Dag::new();
         let mut external = Vec::new();
 
-        // A CSV enters once; every replicate imports the same bytes.
+        // A CSV enters once; every replicate imports the same bytes (and trains its own
+        // all-data policies: `first_all_data_seed`).
         let csv_file = match &self.source {
             Source::Csv {
                 path,
@@ -293,7 +298,8 @@ impl Pipeline {
         };
         let parts = self.partitions(dag, r, &prefix, dataset)?;
         let jobs = self.jobs(&parts, &all);
-        let scores = self.score_table(dag, &prefix, &jobs, parts.coverage.clone())?;
+        let first_seed = self.first_all_data_seed(r);
+        let scores = self.score_table(dag, &prefix, &jobs, parts.coverage.clone(), first_seed)?;
 
         let mut retrains = Vec::with_capacity(self.selectors.len());
         for &selector in &self.selectors {
@@ -307,11 +313,33 @@ impl Pipeline {
                 truth: self.truth,
                 domain: self.tabular_domain(),
                 seeds: self.retrain_seeds,
+                first_seed,
             };
             let label = format!("{prefix}retrain {selector} choice on all");
             retrains.push(dag.add_task(RetrainStage::task(&p, &(choice, all.data), label)?)?);
         }
         Ok(ReplicateInputs { scores, retrains })
+    }
+
+    /// The training seed of replicate `r`'s first all-data training (retrain seed `s` is
+    /// trained with `first + s`). The replicates of a simulated dataset draw their own
+    /// data, so their all-data trainings differ by their input already; those of an
+    /// imported file (a CSV, gymnasium episodes) all read the same bytes, so replicate
+    /// `r > 0` trains its own all-data networks from seeds `r * 2^16 + s`, each its own key
+    /// and hence its own random stream. Replicate 0 keeps seeds `0..S`: the keys of a
+    /// pipeline without replicates.
+    pub(super) fn first_all_data_seed(&self, r: u32) -> u32 {
+        const _: () = assert!(super::limits::MAX_RETRAIN_SEEDS < REPLICATE_SEED_STRIDE as usize);
+        const _: () = assert!(
+            (super::limits::MAX_REPLICATES as u64) * (REPLICATE_SEED_STRIDE as u64)
+                <= u32::MAX as u64
+        );
+        let shared = match &self.source {
+            Source::Csv { .. } => true,
+            Source::Gym(g) => matches!(g.data, super::gym::GymData::Import { .. }),
+            Source::Simulated { .. } => false,
+        };
+        if shared { r * REPLICATE_SEED_STRIDE } else { 0 }
     }
 
     /// Replicate `r`'s dataset: drawn from the simulator, or imported from the CSV.
@@ -500,6 +528,7 @@ impl Pipeline {
         prefix: &str,
         jobs: &[Job<'_>],
         coverage: Vec<Dep<Coverage>>,
+        first_seed: u32,
     ) -> flow_engine::Result<Dep<crate::stage::ScoresArtifact>> {
         // BCa bounds on every RRS score, so `bca` is drawn from the same pool.
         let bca = self.selectors.iter().any(|s| s.needs_bca());
@@ -512,6 +541,7 @@ impl Pipeline {
                 Truth::None => None,
                 truth => Some(truth_template(truth, self.tabular_domain())?),
             },
+            first_seed,
         };
         // Every pair's tasks are built on all threads (their keys and labels are most of an
         // expansion), then added in the order a serial loop would add them, so the graph
@@ -562,8 +592,10 @@ impl Pipeline {
         let mut out = Vec::with_capacity(jobs.len());
         for &(tr, va, role) in jobs {
             let tasks = match role {
-                Role::All { seed } => TrainTemplate::new(&base.with_seed(seed as u32), &ah.label)?
-                    .tasks(tr.data, &tr.label),
+                Role::All { seed } => {
+                    TrainTemplate::new(&base.with_seed(shared.first_seed + seed as u32), &ah.label)?
+                        .tasks(tr.data, &tr.label)
+                }
                 _ => trained.tasks(tr.data, &tr.label),
             };
             let train = tasks.train;
@@ -617,6 +649,8 @@ struct Shared {
     evaluate: TaskTemplate<EvaluateStage>,
     bca: Option<TaskTemplate<BcaStage>>,
     truth: Option<TaskTemplate<TruthStage>>,
+    /// The replicate's first all-data training seed ([`Pipeline::first_all_data_seed`]).
+    first_seed: u32,
 }
 
 /// The tasks one AH pair needs for one (train subset, evaluation subset, role), in the
@@ -820,6 +854,175 @@ mod tests {
         assert_eq!(count(&three, "report"), 1);
         let report = three.dag.get(&three.report).unwrap();
         assert_eq!(report.fingerprint.inputs.len(), 3 * (1 + 2));
+    }
+
+    /// A pipeline on an imported CSV (40 simulated Sepsis-POMDP trajectories), with
+    /// `extra` appended; its folder is kept alive by the returned guard.
+    fn csv_pipeline(extra: &str) -> (Pipeline, tempfile::TempDir) {
+        let dir = tempfile::tempdir().unwrap();
+        let data = crate::sim::sample(
+            crate::data::DomainKind::SepsisPomdp,
+            crate::sim::NamedPolicy::Behavior,
+            0.05,
+            40,
+            5,
+        )
+        .unwrap();
+        let csv = dir.path().join("data.csv");
+        crate::data::csv::write(&csv, &data, crate::data::csv::Format::SsrSepsis).unwrap();
+        let p = dir.path().join("p.yaml");
+        std::fs::write(
+            &p,
+            format!(
+                "name: c\nseed: 1\ndataset: {{csv: data.csv, format: ssr-sepsis}}\ntruth: exact\n\
+                 splits:\n  rrs: {{repeats: 2}}\nalgorithms:\n  - algo: bc\n    grid: {{epochs: [1]}}\n\
+                 \x20 - algo: pmdp\nope: wis\nselectors: [rrs-2, oracle]\nfigure: {{draws: 10}}\n{extra}"
+            ),
+        )
+        .unwrap();
+        (super::super::load(&p).unwrap(), dir)
+    }
+
+    /// The all-data trainings of each replicate, by replicate prefix (`""`, `"rep-2/"`..).
+    fn all_data_trains(e: &Expanded) -> BTreeMap<String, std::collections::BTreeSet<TaskKey>> {
+        let mut out: BTreeMap<String, std::collections::BTreeSet<TaskKey>> = BTreeMap::new();
+        for t in e.dag.tasks().filter(|t| t.stage() == "train") {
+            let Some((_, on)) = t.label.split_once(" on ") else {
+                continue;
+            };
+            let on = on.split(" (seed").next().unwrap();
+            if let Some(prefix) = on.strip_suffix("all") {
+                out.entry(prefix.to_string()).or_default().insert(t.key());
+            }
+        }
+        out
+    }
+
+    /// Issue 24: every replicate of a CSV imports the same bytes, so its all-data
+    /// trainings had one key for all replicates (one true-value table, no retrain noise
+    /// between replicates). Replicate r > 0 now trains its own, with seeds of its own;
+    /// replicate 0 keeps the keys of a pipeline without replicates.
+    #[test]
+    fn csv_replicates_train_their_own_all_data_policies() {
+        let (one, _d1) = csv_pipeline("retrain: {seeds: 2}\n");
+        let (three, _d3) = csv_pipeline("retrain: {seeds: 2}\nreplicates: 3\n");
+        let (one, three) = (one.expand().unwrap(), three.expand().unwrap());
+        assert_eq!(count(&three, "dataset"), 1, "one import of the same bytes");
+        let by_rep = all_data_trains(&three);
+        assert_eq!(by_rep.len(), 3, "{:?}", by_rep.keys());
+        for trains in by_rep.values() {
+            assert_eq!(trains.len(), 2 * 2, "two pairs x two retrain seeds");
+        }
+        let reps: Vec<_> = by_rep.values().collect();
+        for i in 0..3 {
+            for j in i + 1..3 {
+                assert!(reps[i].is_disjoint(reps[j]), "replicates {i} and {j}");
+            }
+        }
+        // Replicate 0 is the pipeline without replicates, key for key.
+        assert!(keys(&one, "train").is_subset(&keys(&three, "train")));
+        assert_eq!(all_data_trains(&one)[""], by_rep[""]);
+        let one_all: std::collections::BTreeSet<TaskKey> =
+            one.dag.tasks().map(|t| t.key()).collect();
+        let three_all: std::collections::BTreeSet<TaskKey> =
+            three.dag.tasks().map(|t| t.key()).collect();
+        let report = |e: &Expanded| e.dag.get(&e.report).unwrap().key();
+        assert!(
+            one_all
+                .iter()
+                .filter(|k| **k != report(&one))
+                .all(|k| three_all.contains(k))
+        );
+        // The retraining of a choice uses its replicate's seeds; replicate 0's has none
+        // in its key.
+        let first: Vec<Option<u64>> = three
+            .dag
+            .tasks()
+            .filter(|t| t.stage() == "retrain")
+            .map(|t| {
+                t.fingerprint
+                    .params
+                    .get("first_seed")
+                    .and_then(|v| v.as_u64())
+            })
+            .collect();
+        assert_eq!(
+            first,
+            [
+                None,
+                None,
+                Some(1 << 16),
+                Some(1 << 16),
+                Some(2 << 16),
+                Some(2 << 16)
+            ]
+        );
+        // Simulated replicates draw their own data: their seeds are left as they were.
+        let sim = pipeline_with("rrs-3, oracle", "", "replicates: 2")
+            .expand()
+            .unwrap();
+        assert!(
+            sim.dag.tasks().filter(|t| t.stage() == "retrain").all(|t| t
+                .fingerprint
+                .params
+                .get("first_seed")
+                .is_none())
+        );
+    }
+
+    /// The same, run: the two replicates of a CSV train different BC policies on all
+    /// data, so their true-value tables differ, and each replicate's retraining of its
+    /// choice is one of its own all-data trainings.
+    #[test]
+    fn csv_replicates_have_their_own_true_values() {
+        use std::sync::Arc;
+
+        use flow_engine::{Cache, Executor, LocalExecutor, NullReporter, Runner};
+
+        let (p, _dir) = csv_pipeline("replicates: 2\n");
+        let e = p.expand().unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Arc::new(Cache::open(dir.path()).unwrap());
+        let runner = Runner::new(
+            cache,
+            Arc::new(crate::stage::registry()),
+            Arc::new(NullReporter),
+        );
+        for x in &e.external {
+            runner.ingest(&x.spec, &x.bytes).unwrap();
+        }
+        let summary = LocalExecutor::builder()
+            .jobs(2)
+            .build()
+            .execute(&e.dag, &runner)
+            .unwrap();
+        assert!(summary.failures.is_empty(), "{:?}", summary.failures);
+        let tables: Vec<crate::stage::ScoresArtifact> = e
+            .dag
+            .tasks()
+            .filter(|t| t.stage() == "scores")
+            .map(|t| {
+                let bytes = runner.cached_artifact(&t.key(), &t.label).unwrap().unwrap();
+                serde_json::from_slice(&bytes).unwrap()
+            })
+            .collect();
+        assert_eq!(tables.len(), 2);
+        let value = |t: &crate::stage::ScoresArtifact, id: &str| {
+            t.table
+                .rows
+                .iter()
+                .find(|r| r.id.0 == id)
+                .unwrap()
+                .true_value
+        };
+        let bc = "bc{epochs=1}";
+        for id in [bc, "pmdp"] {
+            assert_ne!(
+                value(&tables[0], id),
+                value(&tables[1], id),
+                "{id}: its own training"
+            );
+        }
     }
 
     #[test]

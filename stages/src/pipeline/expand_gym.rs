@@ -156,7 +156,16 @@ impl Pipeline {
         };
         let parts = self.partitions_with(dag, r, &prefix, &GymKinds(dataset))?;
         let jobs = self.jobs(&parts, &all);
-        let scores = self.gym_score_table(dag, g, &prefix, &jobs, parts.coverage.clone(), truth)?;
+        let first_seed = self.first_all_data_seed(r);
+        let scores = self.gym_score_table(
+            dag,
+            g,
+            &prefix,
+            &jobs,
+            parts.coverage.clone(),
+            truth,
+            first_seed,
+        )?;
         let mut retrains = Vec::with_capacity(self.selectors.len());
         for &selector in &self.selectors {
             let choice = dag.add_task(SelectStage::task(
@@ -170,6 +179,7 @@ impl Pipeline {
                 library: g.library.clone(),
                 threads: g.threads,
                 truth: truth.cloned(),
+                first_seed,
             };
             let label = format!("{prefix}retrain {selector} choice on all");
             retrains.push(dag.add_task(GymRetrainStage::task(&p, &(choice, dataset), label)?)?);
@@ -187,6 +197,7 @@ impl Pipeline {
         jobs: &[Job<'_, Episodes>],
         coverage: Vec<Dep<Coverage>>,
         truth: Option<&GymTruthParams>,
+        first_seed: u32,
     ) -> flow_engine::Result<Dep<crate::stage::ScoresArtifact>> {
         let bca = self.selectors.iter().any(|s| s.needs_bca());
         let fqe = GymFqeStage::template(&GymFqeParams {
@@ -201,7 +212,7 @@ impl Pipeline {
             let base = ah.train_params();
             for &(tr, va, role) in jobs {
                 let pair = match role {
-                    Role::All { seed } => base.with_seed(seed as u32),
+                    Role::All { seed } => base.with_seed(first_seed + seed as u32),
                     _ => base.clone(),
                 };
                 let train = dag.add_task(gym_train_task(

@@ -26,11 +26,20 @@ pub(crate) struct RetrainParams {
     pub domain: DomainKind,
     /// Number of all-data retrainings (`retrain.seeds`).
     pub seeds: u32,
+    /// The training seed of the first retraining (retrain seed `s` is trained with
+    /// `first_seed + s`): 0, or the replicate's own for a replicate of an imported
+    /// dataset (`Pipeline::first_all_data_seed`). Left out of the key at 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub first_seed: u32,
+}
+
+fn is_zero(x: &u32) -> bool {
+    *x == 0
 }
 
 impl TaskKind for RetrainStage {
     const NAME: &'static str = "retrain";
-    const VERSION: &'static str = "2";
+    const VERSION: &'static str = "3";
     type Params = RetrainParams;
     /// The selector's choice, and the `all` subset it is retrained on.
     type Inputs = (Dep<SelectArtifact>, Dep<Dataset>);
@@ -46,7 +55,7 @@ impl TaskKind for RetrainStage {
         let mut deployed = None;
         let mut true_values = Vec::new();
         for seed in 0..p.seeds.max(1) {
-            let tasks = train_task(&choice.choice.with_seed(seed), all, "all")?;
+            let tasks = train_task(&choice.choice.with_seed(p.first_seed + seed), all, "all")?;
             if let Some(fit) = &tasks.pretrain {
                 ctx.ensure(fit)?;
             }

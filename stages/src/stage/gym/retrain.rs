@@ -27,11 +27,20 @@ pub(crate) struct GymRetrainParams {
     pub threads: usize,
     /// The rollouts of the true value (none without truth).
     pub truth: Option<GymTruthParams>,
+    /// The training seed of the first retraining (retrain seed `s` is trained with
+    /// `first_seed + s`): 0, or the replicate's own for a replicate of imported episodes
+    /// (`Pipeline::first_all_data_seed`). Left out of the key at 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub first_seed: u32,
+}
+
+fn is_zero(x: &u32) -> bool {
+    *x == 0
 }
 
 impl TaskKind for GymRetrainStage {
     const NAME: &'static str = "gym-retrain";
-    const VERSION: &'static str = "1";
+    const VERSION: &'static str = "2";
     type Params = GymRetrainParams;
     /// The selector's choice, and all the data.
     type Inputs = (Dep<SelectArtifact>, Dep<Episodes>);
@@ -47,7 +56,7 @@ impl TaskKind for GymRetrainStage {
         let mut deployed = None;
         let mut true_values = Vec::new();
         for seed in 0..p.seeds.max(1) {
-            let pair = choice.choice.with_seed(seed);
+            let pair = choice.choice.with_seed(p.first_seed + seed);
             let train = gym_train_task(&pair, &pair.algo.id(), &p.library, p.threads, all, "all")?;
             ctx.ensure(&train)?;
             if let Some(t) = &p.truth {
