@@ -185,7 +185,10 @@ pub(crate) fn section(tables: &[&Tables]) -> Section {
          Mean true value of each method's choice over the figure procedure's draws (and \
          replicates) ± its standard error; the best method other than the oracle in bold. \
          † not resampled (the method's splits are fixed, as cv-5's folds and the oracle's \
-         all data): the true value of the policy it deploys on its default splits.\n\n{}\n## Deployed on the default splits\n\nMean ± sd over retrain seeds of \
+         all data): the true value of the policy it deploys on its default splits. The \
+         oracle is cross-fitted: it picks on the first half of the retrain seeds and reports \
+         the mean over the other half (with one retrain seed it cannot be, and is the \
+         maximum of noisy values).\n\n{}\n## Deployed on the default splits\n\nMean ± sd over retrain seeds of \
          the true value of the AH each method picks on its default splits, retrained on all \
          data.\n\n{}",
         md_table(&md_main),
@@ -229,6 +232,8 @@ pub(crate) fn section(tables: &[&Tables]) -> Section {
             "The paper's Table <em>alldomains</em>. Each cell: the mean true value of the \
              policy a method deploys over the figure procedure's draws {}, ± its standard \
              error; † not resampled (fixed splits, as cv-5 and the oracle): the policy it deploys on its default splits. \
+             The oracle is cross-fitted: picked on the first half of the retrain seeds, \
+             reported on the other half. \
              The second table: the AH each method picks on its default splits, mean ± sd \
              over retrain seeds.",
             esc("(and replicates)")

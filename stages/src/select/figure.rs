@@ -25,7 +25,11 @@
 //!   probability 0.246.
 //!
 //! The true value of a chosen pair is the table's `true_value`: the mean over the
-//! pipeline's retrain seeds of the pair trained on all data.
+//! pipeline's retrain seeds of the pair trained on all data. The oracle is cross-fitted:
+//! it picks on the first half of the retrain seeds and its draw reports the mean over the
+//! other half (`Selector::reported_value`), so its value is not the maximum of noisy means
+//! (with one retrain seed it cannot be, and is). `best` and `regret` still compare with the
+//! table's best mean over every seed.
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -49,7 +53,8 @@ pub enum SplitPool {
 pub struct Draw {
     /// The pair the method chose on the drawn splits.
     pub ah: AhId,
-    /// Its true value (mean over retrain seeds).
+    /// Its true value (mean over retrain seeds; for the oracle, over the seeds it did not
+    /// pick on).
     pub true_value: f64,
     /// Whether that is the best true value of the table.
     pub best: bool,
@@ -127,8 +132,19 @@ pub fn draws<R: Rng + ?Sized>(
         let true_value = c
             .true_value
             .ok_or_else(|| Error::Data(format!("AH pair `{}` has no true value", c.ah)))?;
+        // A best pair is one whose mean over every retrain seed is the table's best; the
+        // oracle reports its pick on the seeds it did not pick on, so that value is not it.
+        let pair_value = if selector.needs_truth() {
+            table
+                .rows
+                .iter()
+                .find(|r| r.id == c.ah)
+                .and_then(|r| r.true_value)
+        } else {
+            Some(true_value)
+        };
         Ok(Draw {
-            best: true_value == best,
+            best: pair_value == Some(best),
             ah: c.ah,
             true_value,
             tied: c.tied,

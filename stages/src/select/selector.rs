@@ -35,6 +35,12 @@ pub(crate) trait Method: Sync + 'static {
     /// The selection score of one row on the given RRS evaluations (ignored by
     /// selectors that read none). NaN when an evaluation is missing or NaN.
     fn score(&self, n: usize, row: &AhScores, set: &SplitSet) -> f64;
+    /// The retrain seeds, of `n`, whose true values report this method's choice: all of
+    /// them, except for a method that chooses on true values (the oracle), which reports
+    /// on the seeds it did not choose on.
+    fn reported_seeds(&self, n: usize) -> std::ops::Range<usize> {
+        0..n
+    }
     /// Whether this is SSR, the method the report's paired differences compare every
     /// other method with.
     fn is_ssr(&self) -> bool {
@@ -192,6 +198,25 @@ impl Selector {
         self.needs().truth
     }
 
+    /// The retrain seeds, of `n`, whose true values report the choice: all of them but
+    /// for the oracle, which picks on the first half and reports on the rest
+    /// (cross-fitted; the same one seed when there is one).
+    pub fn reported_seeds(self, n: usize) -> std::ops::Range<usize> {
+        self.method().reported_seeds(n)
+    }
+
+    /// The true value that reports a choice of `row`: its mean over
+    /// [`Selector::reported_seeds`] (the row's mean over every seed for every selector but
+    /// the oracle).
+    pub fn reported_value(self, row: &AhScores) -> Option<f64> {
+        let n = row.true_values.len();
+        let seeds = self.reported_seeds(n);
+        if seeds == (0..n) {
+            return row.true_value;
+        }
+        Some(super::methods::mean(row.true_values[seeds].iter().copied()))
+    }
+
     /// Whether this is SSR (`rrs-K`).
     pub fn is_ssr(self) -> bool {
         self.method().is_ssr()
@@ -329,9 +354,11 @@ pub enum SplitSet {
 pub struct Choice {
     /// The chosen pair.
     pub ah: AhId,
-    /// Its selection score (for `oracle`, its true value).
+    /// Its selection score (for `oracle`, its mean true value over the retrain seeds it
+    /// picks on).
     pub score: f64,
-    /// Its true value, when the table has one.
+    /// Its true value, when the table has one ([`Selector::reported_value`]: for `oracle`,
+    /// the mean over the retrain seeds it did not pick on).
     pub true_value: Option<f64>,
     /// How many pairs shared the best score (1: no tie; the choice was drawn among them).
     pub tied: usize,
@@ -385,7 +412,7 @@ impl Selector {
         Ok(Choice {
             ah: row.id.clone(),
             score: best,
-            true_value: row.true_value,
+            true_value: self.reported_value(row),
             tied: tied.len(),
         })
     }

@@ -214,10 +214,11 @@ pub struct RetrainResult {
     pub score: f64,
     /// How many pairs tied for the choice.
     pub tied: usize,
-    /// True value of the retrained policy: the mean over retrain seeds (`None` without
-    /// truth).
+    /// True value of the retrained policy: the mean over the selector's reported retrain
+    /// seeds (`Selector::reported_seeds`: every seed, but for the cross-fitted oracle the
+    /// half it did not pick on; `None` without truth).
     pub true_value: Option<f64>,
-    /// True value of each retraining, by retrain seed.
+    /// True value of each retraining, by retrain seed (every seed).
     pub true_values: Vec<Option<f64>>,
     /// The train task on all data with retrain seed 0: the deployed policy.
     pub policy_task: TaskKey,
@@ -225,7 +226,8 @@ pub struct RetrainResult {
 
 impl RetrainResult {
     /// `selector`'s retrained `choice`: the deployed policy is the training `policy_task`
-    /// (retrain seed 0), its true value the mean over the seeds' (see [`mean_value`]).
+    /// (retrain seed 0), its true value the mean over the reported seeds' (see
+    /// [`mean_value`] and `Selector::reported_seeds`).
     pub(crate) fn of(
         selector: Selector,
         choice: SelectArtifact,
@@ -238,7 +240,7 @@ impl RetrainResult {
             algo: choice.choice.algo,
             score: choice.score,
             tied: choice.tied,
-            true_value: mean_value(&true_values),
+            true_value: mean_value(&true_values[selector.reported_seeds(true_values.len())]),
             true_values,
             policy_task,
         }

@@ -18,7 +18,7 @@ pub(crate) struct SelectParams {
 
 impl TaskKind for SelectStage {
     const NAME: &'static str = "select";
-    const VERSION: &'static str = "2";
+    const VERSION: &'static str = "3";
     type Params = SelectParams;
     /// The score table.
     type Inputs = Dep<ScoresArtifact>;

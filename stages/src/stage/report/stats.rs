@@ -28,11 +28,11 @@ pub(super) fn t975(df: usize) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-/// Mean and standard deviation of a retrained choice's true values over retrain seeds
-/// (`None, None` unless every seed has a finite one).
+/// Mean and standard deviation of a retrained choice's true values over the selector's
+/// reported retrain seeds (every seed; for the cross-fitted oracle, those it did not pick
+/// on), `None, None` unless each of them has a finite one.
 pub(super) fn seeds_mean_sd(r: &RetrainResult) -> (Option<f64>, Option<f64>) {
-    let v: Vec<f64> = r
-        .true_values
+    let v: Vec<f64> = r.true_values[r.selector.reported_seeds(r.true_values.len())]
         .iter()
         .map(|x| x.unwrap_or(f64::NAN))
         .collect();

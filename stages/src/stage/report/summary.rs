@@ -33,6 +33,9 @@ pub(super) fn summary_md(
             SplitPool::Splits => "the splits",
         }
     );
+    if p.selectors.iter().any(|s| s.needs_truth()) {
+        md.push_str(&oracle_note(first));
+    }
     if p.replicates >= 2 {
         md.push_str(&over_replicates(p, summaries, paired));
     }
@@ -43,6 +46,31 @@ pub(super) fn summary_md(
         );
     }
     md
+}
+
+/// How the oracle's value was found: cross-fitted over the retrain seeds, or not (one
+/// seed).
+fn oracle_note(first: &Replicate) -> String {
+    let n = first
+        .scores
+        .table
+        .rows
+        .iter()
+        .map(|r| r.true_values.len())
+        .min()
+        .unwrap_or(0);
+    let oracle: crate::select::Selector = "oracle".parse().expect("the oracle is a selector");
+    let report = oracle.reported_seeds(n);
+    if n >= 2 {
+        format!(
+            "\nOracle: cross-fitted. It picks the pair with the best mean true value over retrain seed(s) 1-{} and reports that pair's mean over seed(s) {}-{}, which its pick did not see (so its value is not the maximum of noisy means).\n",
+            report.start,
+            report.start + 1,
+            report.end
+        )
+    } else {
+        "\nOracle: not cross-fitted. With one retrain seed it picks and reports on the same training, so its value is the maximum of noisy values and biased upward; `retrain: {seeds: 2}` or more cross-fits it.\n".to_string()
+    }
 }
 
 /// Replicate 1's table: one row per selector, its retrained choice and its draws.
