@@ -1,5 +1,5 @@
+use flow_stages::data::DatasetStats;
 use flow_stages::data::csv::Format;
-use flow_stages::data::{DatasetStats, DomainKind};
 
 use super::{Failure, Outcome, emit, errln};
 use crate::cli::{EnvCommand, EnvPolicy};
@@ -26,11 +26,6 @@ pub fn env(cmd: EnvCommand) -> Outcome {
                 Some(n) => {
                     let pol = flow_stages::sim::named_policy(d, p, epsilon).map_err(bad)?;
                     flow_stages::sim::rollout_value(d, &pol, n, seed).map_err(bad)?
-                }
-                None if d == DomainKind::Tutorbot => {
-                    return Err(Failure::BadInput(
-                        "error: TutorBot has no exact model: pass --rollouts N".into(),
-                    ));
                 }
                 None => flow_stages::sim::exact_value(d, p, epsilon).map_err(bad)?,
             };

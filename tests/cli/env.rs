@@ -318,12 +318,16 @@ fn chain_values() {
 #[test]
 fn tutorbot_values() {
     let sb = Sandbox::new();
-    let e = bad(&sb, &w("env value tutorbot"));
-    assert!(e.contains("--rollouts"), "{e}");
-    let e = bad(&sb, &w("env value tutorbot --policy uniform"));
-    assert!(e.contains("--rollouts"), "{e}");
     let n: f64 = 2000.0;
     let beh = value(&sb, "tutorbot --policy behavior --rollouts 2000 --seed 1");
+    // Without --rollouts, the exact value (issue 24: dynamic programming over TutorBot's
+    // finite model): within 4 standard errors of the 2000 rollouts (sd below 0.9).
+    let exact = value(&sb, "tutorbot --policy behavior");
+    assert!(
+        (exact - beh).abs() < 4.0 * 0.9 / n.sqrt(),
+        "{exact} vs {beh}"
+    );
+    assert_eq!(value(&sb, "tutorbot --policy uniform"), exact);
     // The shipped data (200 students, uniform policy): mean return 1.246 (FACTS), sd
     // 0.864 (`flow env stats student_200_rand.csv`). Two independent sample means.
     let sd = 0.864;

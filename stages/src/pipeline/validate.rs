@@ -146,10 +146,6 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         Some(t) => t,
         None => match source {
             Source::Csv { .. } => Truth::None,
-            Source::Simulated {
-                domain: DomainKind::Tutorbot,
-                ..
-            } => Truth::Rollouts(1000),
             Source::Simulated { .. } => Truth::Exact,
             Source::Gym(_) => Truth::Rollouts(GYM_ROLLOUTS),
         },
@@ -170,13 +166,6 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
                 .into(),
         ));
     }
-    if truth == Truth::Exact && domain == Some(DomainKind::Tutorbot) {
-        return Err(err(
-            "truth",
-            "TutorBot has no exact model: use `truth: {rollouts: N}`".into(),
-        ));
-    }
-
     // A CSV left without `truth` has none: its file comes with no simulator.
     let csv_default = match source {
         Source::Csv { format, .. } if f.truth.is_none() => Some(format.domain()),
@@ -681,16 +670,9 @@ fn check_selectors(
         }
         if sel.needs_truth() && truth == Truth::None {
             let msg = match csv_default {
-                Some(domain) => {
-                    let set = if domain == DomainKind::Tutorbot {
-                        "`truth: {rollouts: N}`".to_string()
-                    } else {
-                        "`truth: exact` (or `{rollouts: N}`)".to_string()
-                    };
-                    format!(
-                        "`{sel}` needs true values, but a CSV dataset has no simulator of its own, so `truth` is none: drop `{sel}` from `selectors`, or set {set} if the file was logged in the {domain} simulator"
-                    )
-                }
+                Some(domain) => format!(
+                    "`{sel}` needs true values, but a CSV dataset has no simulator of its own, so `truth` is none: drop `{sel}` from `selectors`, or set `truth: exact` (or `{{rollouts: N}}`) if the file was logged in the {domain} simulator"
+                ),
                 None => format!(
                     "`{sel}` needs true values, but `truth` is none: drop `{sel}` from `selectors`, or set `truth`"
                 ),

@@ -143,8 +143,8 @@ pub fn named_policy(env: DomainKind, policy: NamedPolicy, epsilon: f64) -> Resul
     }
 }
 
-/// Exact value of a named policy (Sepsis: 20 steps, undiscounted; chain: 6 steps).
-/// TutorBot has no exact value (an error).
+/// Exact value of a named policy (Sepsis: 20 steps, undiscounted; chain: 6 steps;
+/// TutorBot: one episode of 2 to 8 steps, by dynamic programming over its finite model).
 pub fn exact_value(env: DomainKind, policy: NamedPolicy, epsilon: f64) -> Result<f64> {
     let p = named_policy(env, policy, epsilon)?;
     true_value(env, &p, Truth::Exact, 0)
@@ -184,18 +184,15 @@ pub fn rollout_value(env: DomainKind, policy: &Policy, n: usize, seed: u64) -> R
     }
 }
 
-/// The true value of a trained policy for the pipeline's truth stage. `Exact` on
-/// TutorBot is an error; `seed` only matters for rollouts.
+/// The true value of a trained policy for the pipeline's truth stage; `seed` only matters
+/// for rollouts.
 pub fn true_value(domain: DomainKind, policy: &Policy, truth: Truth, seed: u64) -> Result<f64> {
     match (truth, domain) {
         (Truth::Exact, DomainKind::SepsisPomdp | DomainKind::SepsisMdp) => {
             sepsis::exact_value(policy)
         }
         (Truth::Exact, DomainKind::Chain) => chain::exact_value(policy),
-        (Truth::Exact, DomainKind::Tutorbot) => Err(Error::Param {
-            field: "truth".into(),
-            msg: "tutorbot has no exact value; use rollouts".into(),
-        }),
+        (Truth::Exact, DomainKind::Tutorbot) => tutorbot::exact_value(policy),
         (Truth::Rollouts(n), _) => rollout_value(domain, policy, n, seed),
         (Truth::None, _) => Err(Error::Param {
             field: "truth".into(),
@@ -216,7 +213,15 @@ mod tests {
         assert!((v + 0.809).abs() < 0.0015);
         let v = exact_value(DomainKind::Chain, NamedPolicy::Optimal, 0.0).unwrap();
         assert!((v - 201.0 - 1.0 / 6.0).abs() < 1e-9);
-        assert!(exact_value(DomainKind::Tutorbot, NamedPolicy::Uniform, 0.0).is_err());
+        // TutorBot's exact values (issue 24): its uniform behaviour and the near-optimal
+        // rule, about the paper's 1.246 and 1.43 (`tutorbot`'s tests check them against
+        // rollouts).
+        let u = exact_value(DomainKind::Tutorbot, NamedPolicy::Uniform, 0.0).unwrap();
+        let o = exact_value(DomainKind::Tutorbot, NamedPolicy::Optimal, 0.0).unwrap();
+        assert!(
+            (u - 1.246).abs() < 0.15 && (o - 1.43).abs() < 0.1,
+            "{u} {o}"
+        );
         assert!(named_policy(DomainKind::Tutorbot, NamedPolicy::NoisyOptimal, 0.0).is_err());
         assert!(named_policy(DomainKind::Tutorbot, NamedPolicy::Optimal, 0.0).is_ok());
         assert!(named_policy(DomainKind::SepsisPomdp, NamedPolicy::Behavior, 1.5).is_err());
@@ -248,7 +253,11 @@ mod tests {
             assert!(v.is_finite());
         }
         let p = named_policy(DomainKind::Tutorbot, NamedPolicy::Uniform, 0.0).unwrap();
-        assert!(true_value(DomainKind::Tutorbot, &p, Truth::Exact, 0).is_err());
+        let exact = true_value(DomainKind::Tutorbot, &p, Truth::Exact, 0).unwrap();
+        assert_eq!(
+            exact,
+            true_value(DomainKind::Tutorbot, &p, Truth::Exact, 9).unwrap()
+        );
     }
 
     /// Generation speed, printed (no assertion on wall time).

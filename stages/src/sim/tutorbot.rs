@@ -80,6 +80,13 @@ impl Student {
             draw(&PRE_LOW, rng) as u8
         };
         let k = rng.random_range(-1i32..=1);
+        Student::of(pre, k)
+    }
+
+    /// The student of pre-test score `pre` (high when at least 5) whose episode length is
+    /// shifted by `k` in -1..=1.
+    fn of(pre: u8, k: i32) -> Student {
+        let high = pre >= 5;
         // 7 - 0.46 pre never ends in .5, so rounding ties do not arise.
         let length = (7.0 - 0.46 * f64::from(pre) + f64::from(k)).round() as usize;
         let (anxiety, thinking) = if high { (0.2, 0.5) } else { (0.3, 0.3) };
@@ -116,31 +123,13 @@ impl Student {
 
     /// Applies `action` (0..3) and returns the reward (non-zero only at the end).
     pub fn act<R: Rng>(&mut self, action: usize, rng: &mut R) -> f64 {
-        let a = action as f64;
-        if self.past.len() == 4 {
-            self.past.pop_front();
-        }
-        self.past.push_back(a);
-        if self.pre >= 5 {
-            self.final_reward -= ANNOYANCE * a;
-            self.anxiety = (self.anxiety + JITTER[rng.random_range(0..3)]).max(0.0);
-            self.thinking = (self.anxiety + JITTER[rng.random_range(0..3)]).max(0.0);
-        } else if self.past.len() >= 4 {
-            self.anxiety = 0.0;
-            self.thinking = 0.0;
-            for (i, &p) in self.past.iter().enumerate() {
-                self.anxiety += ANXIETY_COEFF[i] * p;
-                self.thinking += THINKING_COEFF[i] * p;
-            }
+        // A high student's two jitters, drawn in this order (anxiety, then thinking).
+        let jitter = if self.pre >= 5 {
+            (rng.random_range(0..3), rng.random_range(0..3))
         } else {
-            for (i, &p) in self.past.iter().enumerate() {
-                self.anxiety += ANXIETY_COEFF[3 - i] * p;
-                self.thinking += THINKING_COEFF[3 - i] * p;
-            }
-        }
-        self.anxiety = self.anxiety.clamp(-1.0, 0.0);
-        self.thinking = self.thinking.clamp(0.0, 1.0);
-        self.step += 1;
+            (1, 1)
+        };
+        self.advance(action, jitter);
         if !self.done() {
             return 0.0;
         }
@@ -157,6 +146,177 @@ impl Student {
             (BASE_IMPROVE[pre] + 0.4 * normal(rng)).max(0.0)
         }
     }
+
+    /// The state after `action`, given a high student's jitters (indices into `JITTER` of
+    /// anxiety's and thinking's; ignored for a low student): everything of [`Student::act`]
+    /// but the reward.
+    fn advance(&mut self, action: usize, (ja, jt): (usize, usize)) {
+        let a = action as f64;
+        if self.past.len() == 4 {
+            self.past.pop_front();
+        }
+        self.past.push_back(a);
+        if self.pre >= 5 {
+            self.final_reward -= ANNOYANCE * a;
+            self.anxiety = (self.anxiety + JITTER[ja]).max(0.0);
+            self.thinking = (self.anxiety + JITTER[jt]).max(0.0);
+        } else if self.past.len() >= 4 {
+            self.anxiety = 0.0;
+            self.thinking = 0.0;
+            for (i, &p) in self.past.iter().enumerate() {
+                self.anxiety += ANXIETY_COEFF[i] * p;
+                self.thinking += THINKING_COEFF[i] * p;
+            }
+        } else {
+            for (i, &p) in self.past.iter().enumerate() {
+                self.anxiety += ANXIETY_COEFF[3 - i] * p;
+                self.thinking += THINKING_COEFF[3 - i] * p;
+            }
+        }
+        self.anxiety = self.anxiety.clamp(-1.0, 0.0);
+        self.thinking = self.thinking.clamp(0.0, 1.0);
+        self.step += 1;
+    }
+
+    /// The expected reward of a finished episode (what [`Student::act`] draws on its last
+    /// step): `E[max(m + s Z, 0)]` for a standard normal `Z`, mixed over a low student's
+    /// two outcomes.
+    fn expected_final_reward(&self) -> f64 {
+        let pre = self.pre as usize;
+        if self.pre >= 5 {
+            if self.pre == 8 {
+                0.0
+            } else {
+                positive_part(self.final_reward, HIGH_SD[pre - 5])
+            }
+        } else {
+            // `random::<f64>()` is uniform on [0, 1): below `x` with probability `x`
+            // clamped to [0, 1] (to within 2^-53).
+            let p = (self.anxiety + self.thinking).clamp(0.0, 1.0);
+            p * positive_part(RL_IMPROVE[pre], 1.0)
+                + (1.0 - p) * positive_part(BASE_IMPROVE[pre], 0.4)
+        }
+    }
+
+    /// Everything the rest of the episode depends on, bit for bit.
+    fn state_key(&self) -> StateKey {
+        // A high student's future does not depend on its past actions (only on their sum,
+        // in `final_reward`).
+        let mut past = [u8::MAX; 4];
+        if self.pre < 5 {
+            for (p, a) in past.iter_mut().zip(&self.past) {
+                *p = *a as u8;
+            }
+        }
+        (
+            self.pre,
+            self.length as u8,
+            self.step as u8,
+            past,
+            [
+                self.anxiety.to_bits(),
+                self.thinking.to_bits(),
+                self.final_reward.to_bits(),
+            ],
+        )
+    }
+}
+
+/// A student's state as [`Student::state_key`] spells it.
+type StateKey = (u8, u8, u8, [u8; 4], [u64; 3]);
+
+/// `E[max(m + s Z, 0)] = m Phi(m / s) + s phi(m / s)` for a standard normal `Z`, `s > 0`.
+fn positive_part(m: f64, s: f64) -> f64 {
+    let z = m / s;
+    let cdf = 0.5 * statrs::function::erf::erfc(-z / std::f64::consts::SQRT_2);
+    let pdf = (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    m * cdf + s * pdf
+}
+
+/// The probabilities of a categorical draw over `probs` as [`draw`] makes it: the last
+/// category absorbs the rounding.
+fn as_drawn(probs: &[f64]) -> Vec<f64> {
+    let mut p = probs.to_vec();
+    let head: f64 = p[..p.len() - 1].iter().sum();
+    if let Some(last) = p.last_mut() {
+        *last = 1.0 - head;
+    }
+    p
+}
+
+/// The exact expected return of `policy` (a 1-row table or a 4-input network), what
+/// [`rollout_value`] estimates: dynamic programming over TutorBot's finite model. A
+/// student is one of 9 pre-test scores and 3 episode lengths; a step's randomness is a
+/// high student's two jitters (3 x 3 equally likely), the last step's reward a clipped
+/// normal whose mean has a closed form ([`positive_part`]); anxiety and thinking follow
+/// from the actions and jitters, so the states, keyed bit for bit, are few (about 10^4)
+/// and the policy is evaluated once on each.
+pub fn exact_value(policy: &Policy) -> Result<f64> {
+    policy.validate(N_ACTIONS)?;
+    let mut memo = std::collections::HashMap::new();
+    let mut total = 0.0;
+    let high = as_drawn(&PRE_HIGH);
+    let low = as_drawn(&PRE_LOW);
+    let pres = high
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (5 + i as u8, P_HIGH * p))
+        .chain(
+            low.iter()
+                .enumerate()
+                .map(|(i, p)| (i as u8, (1.0 - P_HIGH) * p)),
+        );
+    for (pre, p) in pres {
+        for k in -1..=1 {
+            total += p / 3.0 * state_value(&Student::of(pre, k), policy, &mut memo)?;
+        }
+    }
+    Ok(total)
+}
+
+/// The expected return from `st` (not done) on, memoised by state.
+fn state_value(
+    st: &Student,
+    policy: &Policy,
+    memo: &mut std::collections::HashMap<StateKey, f64>,
+) -> Result<f64> {
+    let key = st.state_key();
+    if let Some(v) = memo.get(&key) {
+        return Ok(*v);
+    }
+    const HIGH: [(usize, usize); 9] = [
+        (0, 0),
+        (0, 1),
+        (0, 2),
+        (1, 0),
+        (1, 1),
+        (1, 2),
+        (2, 0),
+        (2, 1),
+        (2, 2),
+    ];
+    let jitters: &[(usize, usize)] = if st.pre >= 5 { &HIGH } else { &[(1, 1)] };
+    let mut probs = [0.0; N_ACTIONS];
+    policy.probs_into(0, &st.features(), &mut probs)?;
+    let mut v = 0.0;
+    for (a, &pa) in probs.iter().enumerate() {
+        if pa == 0.0 {
+            continue;
+        }
+        let mut sum = 0.0;
+        for &j in jitters {
+            let mut next = st.clone();
+            next.advance(a, j);
+            sum += if next.done() {
+                next.expected_final_reward()
+            } else {
+                state_value(&next, policy, memo)?
+            };
+        }
+        v += pa * sum / jitters.len() as f64;
+    }
+    memo.insert(key, v);
+    Ok(v)
 }
 
 /// The uniform behaviour policy of the shipped data: a one-row table (TutorBot steps
@@ -361,6 +521,62 @@ mod tests {
         println!("near-optimal {v:.4}, uniform {u:.4}");
         assert!(v > u + 0.1);
         assert!((v - 1.43).abs() < 0.1, "{v}");
+    }
+
+    /// Mean and standard error of `n` rollouts' returns of `policy` (seed 11).
+    fn mc(policy: &Policy, n: usize) -> (f64, f64) {
+        let rets: Vec<f64> = (0..n)
+            .into_par_iter()
+            .map(|i| episode(policy, &mut stream(11, i), |_, _, _, _| {}).unwrap())
+            .collect();
+        let (m, sd) = crate::select::mean_sd(&rets);
+        (m, sd.unwrap() / (n as f64).sqrt())
+    }
+
+    /// The exact value is what rollouts estimate: within 4 standard errors of 200,000
+    /// students for the uniform behaviour policy, the near-optimal network, a stochastic
+    /// table and a policy that reads anxiety and thinking; and the shipped data's 1.246
+    /// for uniform (itself a mean of 200 students, standard error about 0.07).
+    #[test]
+    fn the_exact_value_is_what_rollouts_estimate() {
+        // Prefers hints while thinking is low, a guided prompt while anxiety is low.
+        let reads_state = Policy::Network(NetworkPolicy {
+            layers: vec![DenseLayer {
+                inp: N_FEATURES,
+                out: N_ACTIONS,
+                w: vec![0.1, 0.0, 0.0, 0.5, 0.0, 1.0, -2.0, 0.0, 0.0, -3.0, 0.5, 0.0],
+                b: vec![0.0, 0.2, -0.1],
+            }],
+            activation: Activation::Relu,
+            temperature: 1.0,
+        });
+        let table = Policy::Table {
+            n_obs: 1,
+            n_actions: N_ACTIONS,
+            probs: vec![0.5, 0.25, 0.25],
+        };
+        let policies = [
+            ("uniform", uniform_policy()),
+            ("near-optimal", near_optimal_policy()),
+            ("table", table),
+            ("reads-state", reads_state),
+        ];
+        for (name, p) in &policies {
+            let exact = exact_value(p).unwrap();
+            let (m, se) = mc(p, 200_000);
+            println!("{name}: exact {exact:.5}, 200k rollouts {m:.5} ± {se:.5}");
+            assert!(
+                (exact - m).abs() < 4.0 * se,
+                "{name}: {exact} vs {m} ± {se}"
+            );
+        }
+        let u = exact_value(&uniform_policy()).unwrap();
+        assert!((u - 1.246).abs() < 0.15, "{u}");
+        // Deterministic, and the same for one thread.
+        assert_eq!(
+            u.to_bits(),
+            exact_value(&uniform_policy()).unwrap().to_bits()
+        );
     }
 
     /// The logged behaviour probabilities and rewards are what the policy and the student
