@@ -10,8 +10,9 @@
 # of draws deploying a pair as good as the oracle's), with ties between the horizons that
 # learned the same policy drawn at random. Averaging over K splits lowers both.
 #
-# The failure rate of one split is estimated from the splits built: 2 datasets x 1000
-# splits give a standard error of about 0.01.
+# The failure rate of one split is counted over all the splits built (`pool_failure`: the
+# fraction of them that fail): 10 datasets x 1000 splits give a standard error of
+# sqrt(0.246 x 0.754 / 10,000) = 0.0043, and `.ci/run` allows 4 of them.
 name: chain
 seed: 0
 
@@ -21,7 +22,7 @@ dataset:
   behavior: {policy: uniform}
   optimal_episodes: 3
 
-replicates: 2
+replicates: 10
 
 truth: exact
 

@@ -19,7 +19,7 @@
 //!     selector: "oracle".into(), splits: None, replicates: 1, draws: None,
 //!     resampled_mean: None, resampled_se: None, resampled_p05: None, resampled_p95: None,
 //!     p_best: None, p_best_se: None, regret_mean: None, regret_se: None,
-//!     split_failure: None, deployed_ah: Some("a".into()), deployed_mean: Some(1.5),
+//!     split_failure: None, pool_failure: None, deployed_ah: Some("a".into()), deployed_mean: Some(1.5),
 //!     deployed_sd: None,
 //! };
 //! let files = BTreeMap::from([

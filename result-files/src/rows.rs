@@ -78,6 +78,11 @@ pub struct MethodRow {
     /// both sides (Theorem 1).
     #[serde(serialize_with = "opt_num")]
     pub split_failure: Option<f64>,
+    /// The probability of that failure, exact over the figure pool rather than counted
+    /// over the draws: for `one-split`, the fraction of all built splits that fail (over
+    /// replicates with several). Absent from files written before it existed.
+    #[serde(default, serialize_with = "opt_num")]
+    pub pool_failure: Option<f64>,
     /// The method's pick on its default splits, retrained on all data.
     pub deployed_ah: Option<String>,
     /// Its true value, the mean over retrain seeds.

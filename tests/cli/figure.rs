@@ -145,8 +145,15 @@ fn retrain_seeds_are_trained_once_and_shared_with_the_oracle() {
     for (name, s) in sel.as_object().unwrap() {
         let v = s["true_values"].as_array().unwrap();
         assert_eq!(v.len(), 3, "{name}: {s}");
-        let mean = v.iter().map(|x| x.as_f64().unwrap()).sum::<f64>() / 3.0;
-        assert!((mean - s["true_value"].as_f64().unwrap()).abs() < 1e-12);
+        // Every selector reports the mean over the 3 seeds; the cross-fitted oracle (issue
+        // 24) the mean over seeds 2 and 3, which its pick (on seed 1) did not see.
+        let reported = if name == "oracle" { &v[1..] } else { &v[..] };
+        let mean =
+            reported.iter().map(|x| x.as_f64().unwrap()).sum::<f64>() / reported.len() as f64;
+        assert!(
+            (mean - s["true_value"].as_f64().unwrap()).abs() < 1e-12,
+            "{name}: {s}"
+        );
     }
     // The all-data trainings: 5 pairs x 3 seeds, planned up front; the retrain stage finds
     // every one of them in the cache (no training runs at retrain time).
@@ -156,13 +163,31 @@ fn retrain_seeds_are_trained_once_and_shared_with_the_oracle() {
     let plan = sb.run(&["plan", "p.yaml"]);
     let text = String::from_utf8_lossy(&plan.stdout).to_string();
     assert!(text.contains(" 0 pending"), "{text}");
-    // The oracle is the pair with the best mean over the same trainings.
-    let ah = csv_rows(&sb, "seeds", "ah.csv");
-    let best = ah
+    // The oracle picks the pair with the best true value of its seed-1 training (the first
+    // half of 3 seeds), the same trainings the score table holds, and reports its mean over
+    // seeds 2 and 3 (issue 24: before, the best mean over all three, a winner's curse).
+    let seed_1 = all
         .iter()
-        .map(|r| r[8].parse::<f64>().unwrap())
+        .filter(|r| &r[2] == "all")
+        .map(|r| (r[0].to_string(), r[6].parse::<f64>().unwrap()));
+    let best = seed_1
+        .clone()
+        .map(|x| x.1)
         .fold(f64::NEG_INFINITY, f64::max);
-    assert!((sel["oracle"]["true_value"].as_f64().unwrap() - best).abs() < 1e-12);
+    let picks: Vec<String> = seed_1.filter(|x| x.1 == best).map(|x| x.0).collect();
+    let oracle = sel["oracle"]["ah"].as_str().unwrap();
+    assert!(
+        picks.iter().any(|p| p == oracle),
+        "{oracle} not in {picks:?}"
+    );
+    let later: Vec<f64> = all
+        .iter()
+        .filter(|r| &r[0] == oracle && &r[2] != "all")
+        .map(|r| r[6].parse::<f64>().unwrap())
+        .collect();
+    assert_eq!(later.len(), 2);
+    let reported = sel["oracle"]["true_value"].as_f64().unwrap();
+    assert!((reported - (later[0] + later[1]) / 2.0).abs() < 1e-12);
 }
 
 #[test]
@@ -215,7 +240,7 @@ fn replicates_give_standard_errors_and_paired_intervals() {
     }
 }
 
-/// A smaller Theorem 1 than `pipelines/chain.yaml` (which builds 2 x 1000 splits and is run
+/// A smaller Theorem 1 than `pipelines/chain.yaml` (which builds 10 x 1000 splits and is run
 /// by `.ci/run`): 150 splits of one dataset with exactly 3 optimal episodes. One split fails
 /// with probability 0.246 (standard error here about 0.035); RRS-5 lowers the failure rate
 /// and raises the chance of deploying the best pair.

@@ -59,7 +59,10 @@ fn assert_links_exist(dir: &Path) -> usize {
 fn report_files_do_not_depend_on_jobs_and_link_only_existing_files() {
     let a = Sandbox::new();
     a.write("p.yaml", SMALL);
-    a.write("chain.yaml", CHAIN);
+    // Two of the shipped file's 10 datasets are enough here (`.ci/run` runs all 10).
+    let chain = CHAIN.replace("replicates: 10\n", "replicates: 2\n");
+    assert_ne!(chain, CHAIN);
+    a.write("chain.yaml", &chain);
     let (out, _) = ok_run(&a, &["run", "p.yaml", "--jobs", "1"]);
     assert!(
         out.contains("report in results/small/report/index.html"),

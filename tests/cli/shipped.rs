@@ -33,7 +33,7 @@ fn shipped_pipelines_hold_the_papers_grids() {
         ("pipelines/paper/sepsis-pomdp-5000.yaml", 148, 10, 5, 3, 1),
         ("pipelines/paper/sepsis-mdp-200.yaml", 459, 10, 5, 3, 1),
         ("pipelines/paper/tutorbot-200.yaml", 270, 10, 5, 3, 1),
-        ("pipelines/chain.yaml", 6, 1000, 0, 1, 2),
+        ("pipelines/chain.yaml", 6, 1000, 0, 1, 10),
         ("pipelines/sepsis.yaml", 36, 5, 5, 1, 1),
     ] {
         let p = plan(file);

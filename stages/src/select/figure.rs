@@ -22,7 +22,10 @@
 //! - A draw **fails in the sense of Theorem 1** when none of its splits is a successful
 //!   split: one whose two halves both hold a best-return trajectory ([`draws`]'s
 //!   `coverage`). With 3 optimal episodes of 200 a single 50/50 split fails with
-//!   probability 0.246.
+//!   probability 0.246. The summary's `split_failure` is the fraction of draws that fail,
+//!   its `pool_failure` the probability of failing exact over the pool (hypergeometric,
+//!   [`MethodDraws::failure`]): for `one-split`, the fraction of all built splits that
+//!   fail.
 //!
 //! The true value of a chosen pair is the table's `true_value`: the mean over the
 //! pipeline's retrain seeds of the pair trained on all data. The oracle is cross-fitted:
@@ -75,6 +78,19 @@ pub struct MethodDraws {
     pub draws: Vec<Draw>,
     /// Whether the draws differ in their splits.
     pub resampled: bool,
+    /// The probability that a draw fails in the sense of Theorem 1, exact over the pool
+    /// (what the fraction of failing draws estimates): `C(F, K) / C(m, K)` when `F` of the
+    /// pool's `m` items fail and the method draws `K`; for `one-split`, the fraction of all
+    /// built splits that fail. `None` for methods that draw no split, or without coverage.
+    pub failure: Option<f64>,
+}
+
+/// `C(f, k) / C(m, k)`: the probability that `k` items drawn without replacement from `m`
+/// are all among `f` given ones.
+fn all_drawn_among(f: usize, m: usize, k: usize) -> f64 {
+    (0..k)
+        .map(|i| f.saturating_sub(i) as f64 / (m - i) as f64)
+        .product()
 }
 
 /// The items a method draws from.
@@ -158,6 +174,7 @@ pub fn draws<R: Rng + ?Sized>(
             selector,
             draws: vec![d],
             resampled: false,
+            failure: None,
         });
     };
     let mut items = items(table, selector, pool)?;
@@ -181,12 +198,20 @@ pub fn draws<R: Rng + ?Sized>(
                 .all(|e| !c.get(split_of(e)).copied().unwrap_or(false))
         })
     };
+    let failure = coverage.map(|c| {
+        let f = items
+            .iter()
+            .filter(|e| !c.get(split_of(e)).copied().unwrap_or(false))
+            .count();
+        all_drawn_among(f, m, k)
+    });
     if k == m {
         let d = one(&as_set(&items), failed(&items), rng)?;
         return Ok(MethodDraws {
             selector,
             draws: vec![d],
             resampled: false,
+            failure,
         });
     }
     let mut out = Vec::with_capacity(n_draws);
@@ -202,6 +227,7 @@ pub fn draws<R: Rng + ?Sized>(
         selector,
         draws: out,
         resampled: true,
+        failure,
     })
 }
 
@@ -242,6 +268,10 @@ pub struct DrawSummary {
     pub regret: f64,
     /// Fraction of draws failing in the sense of Theorem 1.
     pub split_failure: Option<f64>,
+    /// The probability that a draw fails, exact over the pool ([`MethodDraws::failure`];
+    /// for `one-split`, the fraction of all built splits that fail).
+    #[serde(default)]
+    pub pool_failure: Option<f64>,
 }
 
 impl MethodDraws {
@@ -263,6 +293,7 @@ impl MethodDraws {
             regret: best - mean,
             split_failure: (fails.len() == n)
                 .then(|| fails.iter().filter(|f| **f).count() as f64 / n as f64),
+            pool_failure: self.failure.filter(|_| fails.len() == n),
         }
     }
 }
@@ -372,6 +403,22 @@ mod tests {
         .unwrap();
         let s = d.summary(4.0);
         assert!((s.split_failure.unwrap() - 1.0 / 3.0).abs() < 0.03, "{s:?}");
+        // Exactly over the pool: 2 of its 6 halves fail (split 0 and its swap).
+        assert!((s.pool_failure.unwrap() - 1.0 / 3.0).abs() < 1e-12, "{s:?}");
+        // rrs-2 on the halves fails when both drawn halves are split 0's: 1 of C(6, 2).
+        let mut rng = ChaCha20Rng::seed_from_u64(5);
+        let d = draws(
+            &table(),
+            sel("rrs-2"),
+            SplitPool::Halves,
+            Some(&cov),
+            10,
+            &mut rng,
+        )
+        .unwrap();
+        assert!((d.summary(4.0).pool_failure.unwrap() - 1.0 / 15.0).abs() < 1e-12);
+        assert_eq!(all_drawn_among(2, 6, 3), 0.0);
+        assert_eq!(all_drawn_among(3, 3, 3), 1.0);
         // d (true 4) is never chosen by one-split.
         assert_eq!(s.p_best, 0.0);
         assert!((s.regret - (4.0 - s.mean)).abs() < 1e-12);

@@ -20,6 +20,7 @@ struct Resampled {
     regret: f64,
     regret_se: Option<f64>,
     split_failure: Option<f64>,
+    pool_failure: Option<f64>,
 }
 
 /// Selector `i`'s draws over every replicate, from each replicate's summary `sums`.
@@ -42,6 +43,7 @@ fn resampled(reps: &Reps, i: usize, sums: &[DrawSummary]) -> Resampled {
     // One replicate: the Monte-Carlo error over draws; several: over replicates.
     let se = if reps.len() >= 2 { rep_se } else { sums[0].se };
     let failure: Option<Vec<f64>> = sums.iter().map(|x| x.split_failure).collect();
+    let pool: Option<Vec<f64>> = sums.iter().map(|x| x.pool_failure).collect();
     Resampled {
         draws: sums[0].n,
         mean,
@@ -53,6 +55,7 @@ fn resampled(reps: &Reps, i: usize, sums: &[DrawSummary]) -> Resampled {
         regret,
         regret_se,
         split_failure: failure.map(|f| over(&f).0),
+        pool_failure: pool.map(|f| over(&f).0),
     }
 }
 
@@ -80,6 +83,7 @@ pub(super) fn methods_rows(p: &ReportParams, reps: &Reps, summaries: &Summaries)
                 regret_mean: x.as_ref().map(|x| x.regret),
                 regret_se: x.as_ref().and_then(|x| x.regret_se),
                 split_failure: x.as_ref().and_then(|x| x.split_failure),
+                pool_failure: x.as_ref().and_then(|x| x.pool_failure),
                 deployed_ah: deployed.map(|d| p.label(&d.ah.0)),
                 deployed_mean: dm.or(deployed.and_then(|d| d.true_value)),
                 deployed_sd: dsd,

@@ -41,7 +41,7 @@ fn put<T: ResultFile>(files: &mut BTreeMap<String, String>, rows: &[T]) -> Resul
 
 impl TaskKind for ReportStage {
     const NAME: &'static str = "report";
-    const VERSION: &'static str = "4";
+    const VERSION: &'static str = "5";
     type Params = ReportParams;
     type Inputs = ReportInputs;
     type Output = ReportFiles;
