@@ -7,7 +7,9 @@
 # does not say which algorithms/grid points make up those 81 (the TutorBot section only
 # says "We trained BC+POIS, POIS, and BC+mini-POIS"). All four listed grids are kept;
 # keep only one POIS-family entry for an 81-pair run.
-# Truth: mean return of 1000 simulated students per policy, as the authors did.
+# Truth: the exact expected return (dynamic programming over TutorBot's finite model;
+# issue 24). The authors used the mean return of 1000 simulated students per policy, a
+# standard error of 0.015-0.03 per policy: `truth: exact` for theirs.
 # Train tasks: 270 x (2 x 10 + 5 + 3) = 7560 (20 halves, 5 folds, 3 all-data seeds).
 name: paper-tutorbot-200
 seed: 0
@@ -16,7 +18,7 @@ dataset:
   env: tutorbot
   trajectories: 200
   behavior: {policy: uniform}
-  # The authors' file instead (then `truth` must stay {rollouts: N}):
+  # The authors' file instead (then `truth` must be set: exact or {rollouts: N}):
   #   csv: ../../../shared/reference/ssr-data/student_200_rand.csv
   #   format: ssr-tutorbot
 
