@@ -29,6 +29,16 @@ use crate::stage::select::{SelectParams, SelectStage};
 use crate::stage::split::SplitParams;
 use crate::stage::subset::SubsetParams;
 
+/// The label prefix of replicate `r`'s tasks (none for replicate 0). Labels only; never part
+/// of a key.
+fn rep_prefix(r: u32) -> String {
+    if r == 0 {
+        String::new()
+    } else {
+        format!("rep-{}/", r + 1)
+    }
+}
+
 /// The gymnasium kinds on one dataset's episodes.
 struct GymKinds(Dep<Episodes>);
 
@@ -116,11 +126,7 @@ impl Pipeline {
         file: Option<Dep<Bytes>>,
         truth: Option<&GymTruthParams>,
     ) -> flow_engine::Result<ReplicateInputs> {
-        let prefix = if r == 0 {
-            String::new()
-        } else {
-            format!("rep-{}/", r + 1)
-        };
+        let prefix = rep_prefix(r);
         let (params, label) = match &g.data {
             GymData::Generate { episodes, policy } => (
                 GymDataParams::Generate {
@@ -156,16 +162,7 @@ impl Pipeline {
         };
         let parts = self.partitions_with(dag, r, &prefix, &GymKinds(dataset))?;
         let jobs = self.jobs(&parts, &all);
-        let first_seed = self.first_all_data_seed(r);
-        let scores = self.gym_score_table(
-            dag,
-            g,
-            &prefix,
-            &jobs,
-            parts.coverage.clone(),
-            truth,
-            first_seed,
-        )?;
+        let scores = self.gym_score_table(dag, g, r, &jobs, parts.coverage.clone(), truth)?;
         let mut retrains = Vec::with_capacity(self.selectors.len());
         for &selector in &self.selectors {
             let choice = dag.add_task(SelectStage::task(
@@ -179,7 +176,7 @@ impl Pipeline {
                 library: g.library.clone(),
                 threads: g.threads,
                 truth: truth.cloned(),
-                first_seed,
+                first_seed: self.first_all_data_seed(r),
             };
             let label = format!("{prefix}retrain {selector} choice on all");
             retrains.push(dag.add_task(GymRetrainStage::task(&p, &(choice, dataset), label)?)?);
@@ -193,12 +190,13 @@ impl Pipeline {
         &self,
         dag: &mut Dag,
         g: &GymSource,
-        prefix: &str,
+        r: u32,
         jobs: &[Job<'_, Episodes>],
         coverage: Vec<Dep<Coverage>>,
         truth: Option<&GymTruthParams>,
-        first_seed: u32,
     ) -> flow_engine::Result<Dep<crate::stage::ScoresArtifact>> {
+        let prefix = rep_prefix(r);
+        let first_seed = self.first_all_data_seed(r);
         let bca = self.selectors.iter().any(|s| s.needs_bca());
         let fqe = GymFqeStage::template(&GymFqeParams {
             fqe: g.fqe.clone(),
