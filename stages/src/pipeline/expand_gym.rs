@@ -31,6 +31,16 @@ use crate::stage::select::{SelectParams, SelectStage};
 use crate::stage::split::SplitParams;
 use crate::stage::subset::SubsetParams;
 
+/// The label prefix of replicate `r`'s tasks (none for replicate 0). Labels only; never part
+/// of a key.
+fn rep_prefix(r: u32) -> String {
+    if r == 0 {
+        String::new()
+    } else {
+        format!("rep-{}/", r + 1)
+    }
+}
+
 /// The gymnasium kinds on one dataset's episodes.
 struct GymKinds(Dep<Episodes>);
 
@@ -122,11 +132,7 @@ impl Pipeline {
         files: &[Dep<Bytes>],
         truth: Option<&GymTruthParams>,
     ) -> flow_engine::Result<ReplicateInputs> {
-        let prefix = if r == 0 {
-            String::new()
-        } else {
-            format!("rep-{}/", r + 1)
-        };
+        let prefix = rep_prefix(r);
         let (params, label) = match &g.data {
             GymData::Generate { episodes, policy } => (
                 GymDataParams::Generate {
@@ -190,7 +196,7 @@ impl Pipeline {
         };
         let parts = self.partitions_with(dag, r, &prefix, &GymKinds(dataset))?;
         let jobs = self.jobs(&parts, &all);
-        let scores = self.gym_score_table(dag, g, &prefix, &jobs, parts.coverage.clone(), truth)?;
+        let scores = self.gym_score_table(dag, g, r, &jobs, parts.coverage.clone(), truth)?;
         let mut retrains = Vec::with_capacity(self.selectors.len());
         for &selector in &self.selectors {
             let choice = dag.add_task(SelectStage::task(
@@ -204,6 +210,7 @@ impl Pipeline {
                 library: g.library.clone(),
                 threads: g.threads,
                 truth: truth.cloned(),
+                first_seed: self.first_all_data_seed(r),
             };
             let label = format!("{prefix}retrain {selector} choice on all");
             retrains.push(dag.add_task(GymRetrainStage::task(&p, &(choice, dataset), label)?)?);
@@ -217,11 +224,13 @@ impl Pipeline {
         &self,
         dag: &mut Dag,
         g: &GymSource,
-        prefix: &str,
+        r: u32,
         jobs: &[Job<'_, Episodes>],
         coverage: Vec<Dep<Coverage>>,
         truth: Option<&GymTruthParams>,
     ) -> flow_engine::Result<Dep<crate::stage::ScoresArtifact>> {
+        let prefix = rep_prefix(r);
+        let first_seed = self.first_all_data_seed(r);
         let bca = self.selectors.iter().any(|s| s.needs_bca());
         let fqe = GymFqeStage::template(&GymFqeParams {
             fqe: g.fqe.clone(),
@@ -235,7 +244,7 @@ impl Pipeline {
             let base = ah.train_params();
             for &(tr, va, role) in jobs {
                 let pair = match role {
-                    Role::All { seed } => base.with_seed(seed as u32),
+                    Role::All { seed } => base.with_seed(first_seed + seed as u32),
                     _ => base.clone(),
                 };
                 let train = dag.add_task(gym_train_task(
