@@ -241,7 +241,8 @@ fn dag_stages_is_the_graph_of_kinds() {
             .unwrap()
             .to_string()
     };
-    assert!(o.contains("[\"train (576)\"]"), "{o}");
+    // 576 trainings a replicate, 3 replicates.
+    assert!(o.contains("[\"train (1728)\"]"), "{o}");
     let (train, evaluate, dataset) = (node("train"), node("evaluate"), node("dataset"));
     assert!(o.contains(&format!("{train} --> {evaluate}\n")), "{o}");
     assert!(!o.contains(&format!("{dataset} --> {evaluate}\n")), "{o}");

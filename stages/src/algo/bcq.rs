@@ -371,20 +371,22 @@ mod tests {
         }
     }
 
+    /// Behaviour that rarely takes action 0 at state 1 (relative probability about 0.05).
+    fn rare_better_action(o: u32) -> Vec<f64> {
+        if o == 0 {
+            vec![0.5, 0.5]
+        } else {
+            vec![0.05, 0.95]
+        }
+    }
+
     fn greedy(p: &Policy, o: u32) -> Vec<f64> {
         p.probs(o, &[], 2).unwrap()
     }
 
     #[test]
     fn a_softmax_export_samples_the_same_q_within_the_support() {
-        let rare = |o: u32| {
-            if o == 0 {
-                vec![0.5, 0.5]
-            } else {
-                vec![0.05, 0.95]
-            }
-        };
-        let data = synthetic(300, 5, rare, reward, 2);
+        let data = synthetic(300, 5, rare_better_action, reward, 2);
         let greedy_pol = train(&params(), &data, &mut ChaCha20Rng::seed_from_u64(3)).unwrap();
         let soft = BcqParams {
             export: Export::Softmax(0.1),
@@ -413,14 +415,7 @@ mod tests {
         assert_eq!(greedy(&pol, 1), vec![1.0, 0.0]);
         // When the behaviour rarely takes the better action at state 1, its relative
         // probability (about 0.05 / 0.95) is under the threshold and BCQ stays in support.
-        let rare = |o: u32| {
-            if o == 0 {
-                vec![0.5, 0.5]
-            } else {
-                vec![0.05, 0.95]
-            }
-        };
-        let data = synthetic(300, 5, rare, reward, 2);
+        let data = synthetic(300, 5, rare_better_action, reward, 2);
         let pol = train(&params(), &data, &mut ChaCha20Rng::seed_from_u64(3)).unwrap();
         assert_eq!(greedy(&pol, 1), vec![0.0, 1.0]);
         assert_eq!(greedy(&pol, 0), vec![0.0, 1.0]);
