@@ -1,6 +1,9 @@
-//! Test helpers shared by the numeric modules.
+//! Test helpers shared by the modules' tests.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use flow_engine::{Cache, Executor, LocalExecutor, NullReporter, Runner};
 
 /// `../shared/reference/ssr-data/` next to the checkout, or `None` (with a line saying the
 /// test skipped) on a user's fresh clone that has no `shared/`. With `FLOW_REQUIRE_DATA`
@@ -44,4 +47,38 @@ pub(crate) fn max_parameter_gap(a: &crate::nn::Mlp, b: &crate::nn::Mlp) -> f64 {
         }
     }
     worst
+}
+
+/// Runs an expanded pipeline in process on a fresh cache in `dir` with `jobs` threads, its
+/// external files ingested first; a failed task fails the test. The runner reads the
+/// artifacts back.
+pub(crate) fn run_expanded(e: &crate::pipeline::Expanded, dir: &Path, jobs: usize) -> Runner {
+    let cache = Arc::new(Cache::open(dir).unwrap());
+    let runner = Runner::new(
+        cache,
+        Arc::new(crate::stage::registry()),
+        Arc::new(NullReporter),
+    );
+    for x in &e.external {
+        runner.ingest(&x.spec, &x.bytes).unwrap();
+    }
+    let summary = LocalExecutor::builder()
+        .jobs(jobs)
+        .build()
+        .execute(&e.dag, &runner)
+        .unwrap();
+    assert!(summary.failures.is_empty(), "{:?}", summary.failures);
+    runner
+}
+
+/// The files of the expanded pipeline's `report` task, after [`run_expanded`].
+pub(crate) fn report_files(
+    runner: &Runner,
+    e: &crate::pipeline::Expanded,
+) -> crate::stage::ReportFiles {
+    let bytes = runner
+        .cached_artifact(&e.report, "report")
+        .unwrap()
+        .unwrap();
+    serde_json::from_slice(&bytes).unwrap()
 }

@@ -996,28 +996,10 @@ mod tests {
     /// choice is one of its own all-data trainings.
     #[test]
     fn csv_replicates_have_their_own_true_values() {
-        use std::sync::Arc;
-
-        use flow_engine::{Cache, Executor, LocalExecutor, NullReporter, Runner};
-
         let (p, _dir) = csv_pipeline("replicates: 2\n");
         let e = p.expand().unwrap();
         let dir = tempfile::tempdir().unwrap();
-        let cache = Arc::new(Cache::open(dir.path()).unwrap());
-        let runner = Runner::new(
-            cache,
-            Arc::new(crate::stage::registry()),
-            Arc::new(NullReporter),
-        );
-        for x in &e.external {
-            runner.ingest(&x.spec, &x.bytes).unwrap();
-        }
-        let summary = LocalExecutor::builder()
-            .jobs(2)
-            .build()
-            .execute(&e.dag, &runner)
-            .unwrap();
-        assert!(summary.failures.is_empty(), "{:?}", summary.failures);
+        let runner = crate::testutil::run_expanded(&e, dir.path(), 2);
         let tables: Vec<crate::stage::ScoresArtifact> = e
             .dag
             .tasks()

@@ -116,8 +116,6 @@ mod tests {
     }
 
     fn run(dataset: &str, algorithms: &str) -> crate::stage::ReportFiles {
-        use flow_engine::{Cache, Executor, LocalExecutor, NullReporter, Runner};
-        use std::sync::Arc;
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("p.yaml");
         std::fs::write(
@@ -138,20 +136,8 @@ mod tests {
         ] {
             assert!(labels.contains(&l), "{labels:?}");
         }
-        let cache = Arc::new(Cache::open(dir.path()).unwrap());
-        let registry = Arc::new(crate::stage::registry());
-        let runner = Runner::new(cache, registry, Arc::new(NullReporter));
-        let summary = LocalExecutor::builder()
-            .jobs(1)
-            .build()
-            .execute(&e.dag, &runner)
-            .unwrap();
-        assert!(summary.failures.is_empty(), "{:?}", summary.failures);
-        let bytes = runner
-            .cached_artifact(&e.report, "report")
-            .unwrap()
-            .unwrap();
-        serde_json::from_slice(&bytes).unwrap()
+        let runner = crate::testutil::run_expanded(&e, dir.path(), 1);
+        crate::testutil::report_files(&runner, &e)
     }
 
     /// Both selectors run through the pipeline on a tabular domain (tabular FQE) and on

@@ -42,12 +42,7 @@ impl Method for Dummy {
 
 #[cfg(test)]
 mod tests {
-    use std::sync::Arc;
-
-    use flow_engine::{Cache, Executor, LocalExecutor, NullReporter, Runner};
-
     use crate::select::Selector;
-    use crate::stage::ReportFiles;
 
     fn pipeline(selectors: &str, repeats: usize) -> Result<crate::pipeline::Pipeline, String> {
         let dir = tempfile::tempdir().unwrap();
@@ -82,20 +77,8 @@ mod tests {
         let labels: Vec<&str> = e.dag.tasks().map(|t| t.label.as_str()).collect();
         assert!(labels.contains(&"select min-2"), "{labels:?}");
         let dir = tempfile::tempdir().unwrap();
-        let cache = Arc::new(Cache::open(dir.path()).unwrap());
-        let registry = Arc::new(crate::stage::registry());
-        let runner = Runner::new(cache.clone(), registry, Arc::new(NullReporter));
-        let summary = LocalExecutor::builder()
-            .jobs(1)
-            .build()
-            .execute(&e.dag, &runner)
-            .unwrap();
-        assert!(summary.failures.is_empty(), "{:?}", summary.failures);
-        let bytes = runner
-            .cached_artifact(&e.report, "report")
-            .unwrap()
-            .unwrap();
-        let files: ReportFiles = serde_json::from_slice(&bytes).unwrap();
+        let runner = crate::testutil::run_expanded(&e, dir.path(), 1);
+        let files = crate::testutil::report_files(&runner, &e);
         let methods = &files.files["methods.csv"];
         let order: Vec<&str> = methods
             .lines()
