@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use flow_stages::data::DomainKind;
+use flow_stages::pipeline::Slice;
 use flow_stages::sim::NamedPolicy;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -60,6 +61,10 @@ pub enum Command {
     Report(ReportArgs),
     /// Show every task of a pipeline and whether it is cached, without running anything.
     Plan(PlanArgs),
+    /// Join the results of a pipeline's replicates run in separate sittings
+    /// (`flow run --replicates A-B`, in DIR/<name>.replicates-A-B/) into DIR/<name>/: the
+    /// files one run of those replicates writes, and their report.
+    Combine(CombineArgs),
     /// Print a pipeline's task graph.
     Dag(DagArgs),
     /// Show a task's provenance: parameters, inputs, artifact, timings.
@@ -96,6 +101,11 @@ pub struct RunArgs {
     /// Keep running independent tasks after a failure.
     #[arg(long)]
     pub keep_going: bool,
+    /// Run only these replicates of the pipeline's `replicates` (from 1: `4-6`, or `4`),
+    /// in a sitting of their own; results go to DIR/<name>.replicates-4-6/, and
+    /// `flow combine` joins consecutive slices into DIR/<name>/.
+    #[arg(long, value_name = "A-B", value_parser = slice)]
+    pub replicates: Option<Slice>,
     // Where the tasks are computed: each flag overrides the pipeline's `executor:` field of
     // the same name (one definition for both, in the engine).
     #[command(flatten)]
@@ -129,6 +139,25 @@ pub struct PlanArgs {
     /// its version, a parameter (old -> new) or an input, down to the first cause.
     #[arg(long)]
     pub why: bool,
+    /// Plan only these replicates (from 1: `4-6`), as `flow run --replicates` runs them.
+    #[arg(long, value_name = "A-B", value_parser = slice)]
+    pub replicates: Option<Slice>,
+}
+
+/// `flow combine`.
+#[derive(Debug, Args)]
+pub struct CombineArgs {
+    /// The pipeline file whose slices were run (`flow run --replicates A-B`).
+    pub pipeline: PathBuf,
+    /// Where the slices' folders are (DIR/<name>.replicates-A-B/); the combined results
+    /// go to DIR/<name>/.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+}
+
+/// A replicate or a range of them, from 1.
+fn slice(s: &str) -> Result<Slice, String> {
+    s.parse()
 }
 
 /// Graph output formats.

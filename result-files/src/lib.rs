@@ -46,6 +46,8 @@ pub use columns::columns;
 pub use error::Error;
 pub use file::{ResultFile, from_csv, to_csv};
 pub use format::{CvMeans, NumList};
-pub use rows::{AhRow, DeployedRow, DrawRow, HeatRow, MethodRow, PairedRow, ScoreRow};
+pub use rows::{
+    AhRow, DeployedRow, DrawRow, HeatRow, MethodRow, PairedRow, ReplicateRow, ScoreRow,
+};
 pub use selection::{Chosen, Selection, selection_json};
 pub use table::TableColumn;

@@ -229,3 +229,75 @@ pub struct AhRow {
 impl ResultFile for AhRow {
     const FILE: &'static str = "ah.csv";
 }
+
+/// A row of `replicates.csv`: what one selector did on one replicate, in full precision.
+/// Every number of `methods.csv`, `paired.csv` and `summary.md` that spans replicates is
+/// computed from these rows (and `draws.csv`), so the replicates of one pipeline run in
+/// separate sittings combine into the same files as one run of all of them
+/// (`flow combine`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplicateRow {
+    /// The replicate, from 1.
+    pub replicate: usize,
+    /// The key of the replicate's score table (hex): which data, splits and trainings the
+    /// row is about.
+    pub scores: String,
+    /// The selector.
+    pub selector: String,
+    /// The pair it chose on its default splits.
+    pub chosen: String,
+    /// Pairs tied at the best score (1 without a tie).
+    pub tied: usize,
+    /// The choice's selection score.
+    #[serde(serialize_with = "opt_num")]
+    pub score: Option<f64>,
+    /// True values per retraining of the choice (its retrain seeds).
+    pub seeds: usize,
+    /// The fewest true values of any pair in the score table (its all-data trainings).
+    pub table_seeds: usize,
+    /// The retrained choice's true value, the mean over the seeds it reports.
+    #[serde(serialize_with = "opt_num")]
+    pub deployed_mean: Option<f64>,
+    /// Its standard deviation over those seeds.
+    #[serde(serialize_with = "opt_num")]
+    pub deployed_sd: Option<f64>,
+    /// The best true value of the score table.
+    #[serde(serialize_with = "opt_num")]
+    pub oracle: Option<f64>,
+    /// Kendall's tau-b between the selector's scores and the true values.
+    #[serde(serialize_with = "opt_num")]
+    pub kendall: Option<f64>,
+    /// Spearman's rho between the same.
+    #[serde(serialize_with = "opt_num")]
+    pub spearman: Option<f64>,
+    /// Draws of the figure procedure (none when the selector has none).
+    pub draws: Option<usize>,
+    /// Mean true value of the draws' picks.
+    #[serde(serialize_with = "opt_num")]
+    pub mean: Option<f64>,
+    /// Its standard error over draws.
+    #[serde(serialize_with = "opt_num")]
+    pub se: Option<f64>,
+    /// The draws' 5% quantile.
+    #[serde(serialize_with = "opt_num")]
+    pub p05: Option<f64>,
+    /// Their 95% quantile.
+    #[serde(serialize_with = "opt_num")]
+    pub p95: Option<f64>,
+    /// The fraction of draws picking a pair with the best true value.
+    #[serde(serialize_with = "opt_num")]
+    pub p_best: Option<f64>,
+    /// The best true value minus `mean`.
+    #[serde(serialize_with = "opt_num")]
+    pub regret: Option<f64>,
+    /// The fraction of draws failing in the sense of Theorem 1.
+    #[serde(serialize_with = "opt_num")]
+    pub split_failure: Option<f64>,
+    /// The probability of that failure, exact over the pool.
+    #[serde(serialize_with = "opt_num")]
+    pub pool_failure: Option<f64>,
+}
+
+impl ResultFile for ReplicateRow {
+    const FILE: &'static str = "replicates.csv";
+}

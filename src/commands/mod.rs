@@ -1,5 +1,6 @@
 //! One file per subcommand; [`main`] dispatches and maps failures to exit codes.
 
+mod combine;
 mod dag;
 mod env;
 mod executor;
@@ -10,6 +11,7 @@ mod report;
 mod results_dir;
 mod run;
 mod show;
+mod slices;
 mod status;
 mod verify;
 mod worker;
@@ -152,6 +154,7 @@ pub fn main() -> i32 {
         Command::Run(a) => run::run(a, cli.quiet, color),
         Command::Report(a) => report::report(a),
         Command::Plan(a) => plan::plan(a),
+        Command::Combine(a) => combine::combine(a),
         Command::Dag(a) => dag::dag(a),
         Command::Show(a) => show::show(a),
         Command::Export(a) => export::export(a),
@@ -175,8 +178,6 @@ pub fn main() -> i32 {
     }
 }
 
-/// Loads and checks a pipeline (its data file included), so bad input is reported before
-/// anything touches the cache.
 /// Ends the life of a plan without freeing it node by node. Only at the end of a
 /// command, right before the process exits and the OS takes the memory back at once:
 /// dropping the 54,612 tasks of the paper's grid took a tenth of a second.
@@ -184,8 +185,24 @@ pub fn leak_at_exit<T>(plan: T) {
     std::mem::forget(plan);
 }
 
+/// Loads and checks a pipeline (its data file included), so bad input is reported before
+/// anything touches the cache.
 pub fn load_pipeline(path: &Path) -> Result<flow_stages::pipeline::Pipeline, Failure> {
     Ok(flow_stages::pipeline::load(path)?)
+}
+
+/// [`load_pipeline`], cut to the replicates of `--replicates` when given.
+pub fn load_slice(
+    path: &Path,
+    slice: Option<flow_stages::pipeline::Slice>,
+) -> Result<flow_stages::pipeline::Pipeline, Failure> {
+    let p = load_pipeline(path)?;
+    match slice {
+        Some(s) => p
+            .only(s)
+            .map_err(|e| Failure::BadInput(format!("error: {e}"))),
+        None => Ok(p),
+    }
 }
 
 /// How every command counts the cache, in the same words: a *result* is a finished task's

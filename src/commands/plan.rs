@@ -1,12 +1,12 @@
 use flow_engine::why::History;
 use flow_engine::{Plan, TaskStatus};
 
-use super::{Failure, Outcome, emit, load_pipeline, open_existing_cache};
+use super::{Failure, Outcome, emit, load_slice, open_existing_cache};
 use crate::cli::PlanArgs;
 
 /// `flow plan`: every task with its status; reads the YAML, the data file and the index.
 pub fn plan(a: PlanArgs) -> Outcome {
-    let pipeline = load_pipeline(&a.pipeline)?;
+    let pipeline = load_slice(&a.pipeline, a.replicates)?;
     let expanded = pipeline.expand().map_err(|e| Failure::Other(e.into()))?;
     let cache = open_existing_cache(&a.cache.cache)?;
     let keys: Vec<flow_engine::TaskKey> = expanded.dag.tasks().map(|t| t.key()).collect();

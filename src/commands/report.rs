@@ -1,5 +1,6 @@
 //! `flow report`: the paper's figures and tables of pipelines already run, drawn by
-//! `flow-report` from each pipeline's cached report artifact into `results/<name>/report/`
+//! `flow-report` from each pipeline's cached report artifact (or, without one, from the
+//! folder `flow combine` wrote of its replicates' slices) into `results/<name>/report/`
 //! (and `results/combined/` for several pipelines). `flow run` ends with the same.
 
 use std::path::{Path, PathBuf};
@@ -43,12 +44,8 @@ pub fn report(a: ReportArgs) -> Outcome {
             )));
         }
     }
-    let Some(cache) = open_existing_cache(&a.cache.cache)? else {
-        return Err(Failure::BadInput(format!(
-            "error: no cache at {}: run `flow run` on the pipeline first",
-            a.cache.cache.display()
-        )));
-    };
+    // Without a cache, only the folders `flow combine` wrote can be drawn.
+    let cache = open_existing_cache(&a.cache.cache)?;
     // Every folder is checked before any is written.
     let combined = a.out.join(COMBINED);
     if pipelines.len() > 1 && !combined_is_flows(&combined) {
@@ -63,20 +60,28 @@ pub fn report(a: ReportArgs) -> Outcome {
     let mut targets = Vec::new();
     for p in &pipelines {
         let expanded = p.expand().map_err(|e| Failure::Other(e.into()))?;
-        let Some(files) = report_files(&cache, &expanded.report)? else {
+        let dir = a.out.join(&p.name);
+        let cached = match &cache {
+            Some(cache) => report_files(cache, &expanded.report)?.map(|f| (expanded.report, f)),
+            None => None,
+        };
+        let Some((key, files)) =
+            cached.map_or_else(|| super::slices::combined_files(p, &dir), |c| Ok(Some(c)))?
+        else {
             return Err(Failure::BadInput(format!(
-                "error: {}: pipeline `{}` has no results in {}: run `flow run {}` first",
+                "error: {}: pipeline `{}` has no results in {} (nor combined ones in {}): run \
+                 `flow run {}` first",
                 p.file.display(),
                 p.name,
                 a.cache.cache.display(),
+                dir.display(),
                 p.file.display()
             )));
         };
-        let dir = a.out.join(&p.name);
         super::results_dir::check_out(&a.out, &dir)?;
-        let target = super::results_dir::report_target(&dir, &expanded.report, &p.file, &a.out)?;
+        let target = super::results_dir::report_target(&dir, &key, &p.file, &a.out)?;
         inputs.push(input(p, files.clone()));
-        targets.push((dir, expanded.report, target, files));
+        targets.push((dir, key, target, files));
     }
     for (i, (dir, key, target, files)) in inputs.iter().zip(&targets) {
         let draw = || write_pipeline_report(&a.out, i).map(drop);

@@ -42,8 +42,11 @@ pub(super) struct ResultsDir {
     report: flow_engine::TaskKey,
     /// Where an older plan's files are, if anywhere.
     previous: Option<std::path::PathBuf>,
-    /// Written by `flow report`, which ran no task: `run.json` says so and has no counts.
-    by_report: bool,
+    /// Written by `flow report` or `flow combine`, which ran no task: `run.json` says so
+    /// and has no counts.
+    written_by: Option<&'static str>,
+    /// For `flow combine`: the slices' folders the files were combined from.
+    combined: Vec<String>,
 }
 
 impl ResultsDir {
@@ -104,7 +107,8 @@ impl ResultsDir {
             dir: dir.to_path_buf(),
             report: *report,
             previous: previous.is_dir().then_some(previous),
-            by_report: false,
+            written_by: None,
+            combined: Vec::new(),
         };
         results.write_run_json(&RunSummary::default(), Status::Running, None)?;
         Ok(results)
@@ -145,7 +149,7 @@ impl ResultsDir {
         if let Some(p) = &self.previous {
             v["previous"] = p.display().to_string().into();
         }
-        if self.by_report
+        if let Some(by) = self.written_by
             && let Some(m) = v.as_object_mut()
         {
             for k in [
@@ -158,7 +162,10 @@ impl ResultsDir {
             ] {
                 m.remove(k);
             }
-            m.insert("written_by".into(), "flow report".into());
+            m.insert("written_by".into(), by.into());
+            if !self.combined.is_empty() {
+                m.insert("combined".into(), self.combined.clone().into());
+            }
         }
         if let Some(e) = error {
             v["error"] = e.into();
@@ -242,12 +249,58 @@ pub(super) fn write_for_report(
         dir: dir.to_path_buf(),
         report: *report,
         previous: None,
-        by_report: true,
+        written_by: Some("flow report"),
+        combined: Vec::new(),
     };
     results.write_run_json(&RunSummary::default(), Status::Running, None)?;
     results.write_files(files)?;
     draw()?;
     results.write_run_json(&RunSummary::default(), Status::Complete, None)
+}
+
+impl ResultsDir {
+    /// [`ResultsDir::prepare`] for `flow combine`: `run.json` names the plan of the
+    /// replicates combined and the slices' folders they came from.
+    pub(super) fn prepare_combined(
+        dir: &Path,
+        report: &flow_engine::TaskKey,
+        slices: Vec<String>,
+    ) -> Result<ResultsDir, Failure> {
+        let mut d = ResultsDir::prepare(dir, report)?;
+        d.written_by = Some("flow combine");
+        d.combined = slices;
+        d.write_run_json(&RunSummary::default(), Status::Running, None)?;
+        Ok(d)
+    }
+}
+
+/// The `run.json` of `dir`, when it is a regular file holding a JSON object.
+pub(super) fn run_json(dir: &Path) -> Option<serde_json::Map<String, serde_json::Value>> {
+    let path = dir.join("run.json");
+    if !std::fs::symlink_metadata(&path).is_ok_and(|m| m.is_file()) {
+        return None;
+    }
+    match serde_json::from_slice(&std::fs::read(&path).ok()?).ok()? {
+        serde_json::Value::Object(m) => Some(m),
+        _ => None,
+    }
+}
+
+/// The report task's files a results folder holds: every regular file but `run.json`
+/// and flow's temporary ones (`report/`, a folder, is not one of them).
+pub(super) fn read_files(dir: &Path) -> anyhow::Result<ReportFiles> {
+    let mut files = BTreeMap::new();
+    for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+        let e = e.with_context(|| format!("reading {}", dir.display()))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name == "run.json" || name.starts_with('.') || !e.file_type()?.is_file() {
+            continue;
+        }
+        let text = std::fs::read_to_string(e.path())
+            .with_context(|| format!("reading {}", e.path().display()))?;
+        files.insert(name, text);
+    }
+    Ok(ReportFiles { files })
 }
 
 /// Refuses (exit 2) an output folder flow cannot write into: `out` (`--out`), or the

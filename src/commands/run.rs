@@ -6,7 +6,7 @@ use anyhow::Context;
 use flow_engine::{Cache, RunSummary, Runner};
 
 use super::results_dir::{ResultsDir, Status, check_out};
-use super::{Failure, Outcome, load_pipeline, outln};
+use super::{Failure, Outcome, load_slice, outln};
 use crate::cli::RunArgs;
 use crate::exit_code;
 use crate::progress::Progress;
@@ -15,7 +15,7 @@ use crate::progress::Progress;
 /// `results/<name>/`.
 pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     let mut phase = Phases::start();
-    let pipeline = load_pipeline(&a.pipeline)?;
+    let pipeline = load_slice(&a.pipeline, a.replicates)?;
     phase.done("load");
     let expanded = pipeline.expand().map_err(|e| Failure::Other(e.into()))?;
     phase.done("expand");

@@ -21,6 +21,7 @@ mod report;
 mod run;
 mod safety;
 mod shipped;
+mod sittings;
 mod slurm;
 mod util;
 mod why;

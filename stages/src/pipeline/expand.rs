@@ -228,7 +228,7 @@ impl Pipeline {
         ingest_user_files(&mut dag, &mut external, &self.user_files)?;
 
         let mut inputs = ReportInputs::default();
-        for r in 0..self.replicates {
+        for r in self.replicate_range() {
             let rep = self.expand_replicate(&mut dag, r, csv_file.as_ref())?;
             inputs.replicates.push(rep);
         }
@@ -251,7 +251,8 @@ impl Pipeline {
             selectors: self.selectors.clone(),
             truth: self.truth,
             estimator: self.ope,
-            replicates: self.replicates,
+            replicates: self.replicate_range().len() as u32,
+            first_replicate: self.replicate_range().start,
             pool: self.pool,
             draws: self.draws,
             labels: self

@@ -109,7 +109,7 @@ impl Pipeline {
             _ => None,
         };
         let mut inputs = ReportInputs::default();
-        for r in 0..self.replicates {
+        for r in self.replicate_range() {
             let rep = self.gym_replicate(&mut dag, g, r, &files, truth.as_ref())?;
             inputs.replicates.push(rep);
         }
@@ -349,6 +349,7 @@ mod tests {
             bca: Default::default(),
             retrain_seeds: 1,
             replicates: 1,
+            slice: None,
             pool: Default::default(),
             draws: 10,
             user_files,

@@ -8,12 +8,14 @@ mod expand_bvft;
 mod expand_gym;
 mod gym;
 pub mod limits;
+mod slice;
 mod spec;
 mod validate;
 
 pub use executor::{ExecutorKind, ExecutorSpec};
 pub use expand::{Expanded, ExternalInput};
 pub use gym::{GymComponent, GymData, GymSource};
+pub use slice::Slice;
 pub use spec::{
     AlgoEntry, BehaviorSpec, DatasetSpec, MixtureSpec, PipelineFile, RrsSpec, SplitsSpec,
 };

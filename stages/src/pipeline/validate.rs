@@ -100,6 +100,8 @@ pub struct Pipeline {
     pub retrain_seeds: u32,
     /// Dataset replicates.
     pub replicates: u32,
+    /// The replicates a sitting runs (`flow run --replicates`), when not all of them.
+    pub slice: Option<super::Slice>,
     /// What the figure procedure draws from.
     pub pool: crate::select::SplitPool,
     /// Draws per method and replicate in the figure procedure.
@@ -233,6 +235,7 @@ fn check(path: &Path, f: PipelineFile, map: &SourceMap) -> Result<Pipeline, Spec
         bca: f.bca,
         retrain_seeds,
         replicates,
+        slice: None,
         pool,
         draws: f.figure.draws,
         user_files,

@@ -34,6 +34,7 @@ pub use bridge::read_csv_bytes;
 pub use dataset::{BehaviorPolicy, DatasetParams};
 pub use file::FileParams;
 pub use gym::fqe::FqeSettings;
+pub(crate) use report::combine as combine_report;
 pub use train::{FileRef, TrainParams};
 pub(crate) use train::{TrainTemplate, file_task};
 pub(crate) use truth::{truth_of, truth_template};

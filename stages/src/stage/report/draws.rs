@@ -13,7 +13,7 @@ pub(super) fn draws_rows(p: &ReportParams, reps: &Reps) -> Vec<DrawRow> {
             let Some(m) = &rep.methods[i] else { continue };
             for (j, d) in m.draws.iter().enumerate() {
                 rows.push(DrawRow {
-                    replicate: r + 1,
+                    replicate: p.first_replicate as usize + r + 1,
                     selector: s.to_string(),
                     draw: j + 1,
                     ah: p.label(&d.ah.0),

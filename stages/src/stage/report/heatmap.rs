@@ -49,7 +49,7 @@ pub(super) fn heatmap_rows(p: &ReportParams, reps: &Reps) -> Vec<HeatRow> {
             }
             for row in &table.rows {
                 rows.push(HeatRow {
-                    replicate: r + 1,
+                    replicate: p.first_replicate as usize + r + 1,
                     k,
                     ah: p.label(&row.id.0),
                     // A missing true value is an empty cell, as every number's.

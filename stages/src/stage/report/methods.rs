@@ -4,8 +4,9 @@
 use flow_results::MethodRow;
 
 use super::params::ReportParams;
-use super::replicate::{Reps, Summaries};
-use super::stats::{over, seeds_mean_sd};
+use super::record::Records;
+use super::replicate::Summaries;
+use super::stats::over;
 use crate::select::{DrawSummary, quantile};
 
 /// What the draws of one method say over every replicate.
@@ -23,17 +24,9 @@ struct Resampled {
     pool_failure: Option<f64>,
 }
 
-/// Selector `i`'s draws over every replicate, from each replicate's summary `sums`.
-fn resampled(reps: &Reps, i: usize, sums: &[DrawSummary]) -> Resampled {
-    let mut sorted: Vec<f64> = reps
-        .iter()
-        .flat_map(|(_, r)| {
-            r.methods[i]
-                .iter()
-                .flat_map(|m| m.draws.iter().map(|d| d.true_value))
-        })
-        .collect();
-    sorted.sort_by(f64::total_cmp);
+/// The draws `sorted` (true values over every replicate, sorted) of one selector, and
+/// each replicate's summary `sums` of them.
+fn resampled(sorted: &[f64], sums: &[DrawSummary]) -> Resampled {
     let means: Vec<f64> = sums.iter().map(|x| x.mean).collect();
     let bests: Vec<f64> = sums.iter().map(|x| x.p_best).collect();
     let regrets: Vec<f64> = sums.iter().map(|x| x.regret).collect();
@@ -41,15 +34,15 @@ fn resampled(reps: &Reps, i: usize, sums: &[DrawSummary]) -> Resampled {
     let (p_best, p_best_se) = over(&bests);
     let (regret, regret_se) = over(&regrets);
     // One replicate: the Monte-Carlo error over draws; several: over replicates.
-    let se = if reps.len() >= 2 { rep_se } else { sums[0].se };
+    let se = if sums.len() >= 2 { rep_se } else { sums[0].se };
     let failure: Option<Vec<f64>> = sums.iter().map(|x| x.split_failure).collect();
     let pool: Option<Vec<f64>> = sums.iter().map(|x| x.pool_failure).collect();
     Resampled {
         draws: sums[0].n,
         mean,
         se,
-        p05: quantile(&sorted, 0.05),
-        p95: quantile(&sorted, 0.95),
+        p05: quantile(sorted, 0.05),
+        p95: quantile(sorted, 0.95),
         p_best,
         p_best_se,
         regret,
@@ -59,20 +52,24 @@ fn resampled(reps: &Reps, i: usize, sums: &[DrawSummary]) -> Resampled {
     }
 }
 
-/// One row per selector, in pipeline order.
-pub(super) fn methods_rows(p: &ReportParams, reps: &Reps, summaries: &Summaries) -> Vec<MethodRow> {
+/// One row per selector, in pipeline order; the deployed pick is the first replicate's.
+pub(super) fn methods_rows(
+    p: &ReportParams,
+    records: &Records,
+    summaries: &Summaries,
+) -> Vec<MethodRow> {
+    let first = records.first(p);
     p.selectors
         .iter()
         .enumerate()
         .map(|(i, s)| {
             let sums: Option<Vec<DrawSummary>> = summaries[i].iter().copied().collect();
-            let x = sums.map(|sums| resampled(reps, i, &sums));
-            let deployed = reps[0].1.retrains.get(i);
-            let (dm, dsd) = deployed.map(seeds_mean_sd).unwrap_or((None, None));
+            let x = sums.map(|sums| resampled(&records.sorted_draws(&s.to_string()), &sums));
+            let deployed = first[i];
             MethodRow {
                 selector: s.to_string(),
                 splits: s.rrs_splits_used(),
-                replicates: reps.len(),
+                replicates: p.replicates as usize,
                 draws: x.as_ref().map(|x| x.draws),
                 resampled_mean: x.as_ref().map(|x| x.mean),
                 resampled_se: x.as_ref().and_then(|x| x.se),
@@ -84,9 +81,9 @@ pub(super) fn methods_rows(p: &ReportParams, reps: &Reps, summaries: &Summaries)
                 regret_se: x.as_ref().and_then(|x| x.regret_se),
                 split_failure: x.as_ref().and_then(|x| x.split_failure),
                 pool_failure: x.as_ref().and_then(|x| x.pool_failure),
-                deployed_ah: deployed.map(|d| p.label(&d.ah.0)),
-                deployed_mean: dm.or(deployed.and_then(|d| d.true_value)),
-                deployed_sd: dsd,
+                deployed_ah: deployed.map(|d| d.chosen.clone()),
+                deployed_mean: deployed.and_then(|d| d.deployed_mean),
+                deployed_sd: deployed.and_then(|d| d.deployed_sd),
             }
         })
         .collect()

@@ -20,6 +20,11 @@ pub(crate) struct ReportParams {
     pub estimator: Estimator,
     /// Number of replicates.
     pub replicates: u32,
+    /// The replicates are `first_replicate..first_replicate + replicates` (from 0) of the
+    /// pipeline's: a slice run in a sitting of its own (`flow run --replicates`). Left out
+    /// of the key when 0, so a whole run's key is unchanged.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub first_replicate: u32,
     /// What the figure procedure draws from.
     pub pool: SplitPool,
     /// Draws per method and replicate.
@@ -29,6 +34,10 @@ pub(crate) struct ReportParams {
     /// every label is its id.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub labels: BTreeMap<String, String>,
+}
+
+fn is_zero(x: &u32) -> bool {
+    *x == 0
 }
 
 impl ReportParams {

@@ -4,8 +4,6 @@
 use crate::select::{DrawSummary, MethodDraws, Selector, SplitPool, draws};
 use crate::stage::artifact::{RetrainResult, ScoresArtifact};
 
-use super::params::ReportParams;
-
 /// One replicate's inputs and the figure procedure's draws on it.
 pub(super) struct Replicate {
     pub scores: ScoresArtifact,
@@ -58,20 +56,6 @@ pub(super) fn stream(key: &[u8; 32], name: &str) -> rand_chacha::ChaCha20Rng {
     h.update(key);
     h.update(name.as_bytes());
     <rand_chacha::ChaCha20Rng as rand::SeedableRng>::from_seed(*h.finalize().as_bytes())
-}
-
-/// Per selector: each replicate's summary of its draws (`None` without true values).
-pub(super) fn summaries(p: &ReportParams, reps: &Reps) -> Vec<Vec<Option<DrawSummary>>> {
-    (0..p.selectors.len())
-        .map(|i| {
-            reps.iter()
-                .map(|(_, rep)| {
-                    let m = rep.methods[i].as_ref()?;
-                    Some(m.summary(rep.oracle?))
-                })
-                .collect()
-        })
-        .collect()
 }
 
 #[cfg(test)]

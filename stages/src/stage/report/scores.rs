@@ -19,7 +19,7 @@ pub(super) fn scores_rows(p: &ReportParams, reps: &Reps) -> Vec<ScoreRow> {
                 bca_lower: row.bca,
                 true_value: row.true_value,
                 ess: row.ess,
-                replicate: r + 1,
+                replicate: p.first_replicate as usize + r + 1,
             })
         })
         .collect()

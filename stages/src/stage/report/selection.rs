@@ -34,7 +34,7 @@ pub(super) fn deployed_rows(p: &ReportParams, reps: &Reps) -> Vec<DeployedRow> {
         for x in &rep.retrains {
             let (m, sd) = seeds_mean_sd(x);
             rows.push(DeployedRow {
-                replicate: r + 1,
+                replicate: p.first_replicate as usize + r + 1,
                 selector: x.selector.to_string(),
                 ah: p.label(&x.ah.0),
                 score: x.score,

@@ -4,25 +4,25 @@ use std::collections::BTreeMap;
 
 use flow_engine::{Dep, Inputs, KeyReader, StageError, TaskContext, TaskKey, TaskKind};
 use flow_results::{
-    AhRow, DeployedRow, DrawRow, HeatRow, MethodRow, PairedRow, ResultFile, ScoreRow,
-    selection_json, to_csv,
+    AhRow, DeployedRow, DrawRow, HeatRow, ReplicateRow, ResultFile, ScoreRow, selection_json,
+    to_csv,
 };
 
 use super::ah::ah_rows;
 use super::draws::draws_rows;
 use super::heatmap::heatmap_rows;
-use super::methods::methods_rows;
-use super::paired::{paired, paired_rows};
 use super::params::ReportParams;
-use super::replicate::{Replicate, method_draws, summaries};
+use super::record::replicate_rows;
+use super::replicate::{Replicate, method_draws};
 use super::scores::scores_rows;
 use super::selection::{deployed_rows, selection};
-use super::summary::summary_md;
+use super::spanning::add_spanning_files;
 use crate::stage::artifact::{ReportFiles, RetrainResult, ScoresArtifact};
 
 /// The files of `results/<name>/`: `scores.csv`, `selection.json`, `deployed.csv`,
-/// `ah.csv`, `methods.csv`, `draws.csv`, `heatmap.csv`, `paired.csv` (with replicates) and
-/// `summary.md`. Built from artifacts only, so they are byte-identical for any `--jobs` or
+/// `ah.csv`, `methods.csv`, `draws.csv`, `heatmap.csv`, `replicates.csv`, `paired.csv`
+/// (with replicates) and `summary.md`; the last three and `methods.csv` are computed from
+/// `replicates.csv` and `draws.csv` as written (`record.rs`). Built from artifacts only, so they are byte-identical for any `--jobs` or
 /// machine. Every figure of `flow report` reads these files; none recomputes a selection.
 ///
 /// Random streams: the draws of method `s` in replicate `r` come from ChaCha20 seeded by
@@ -41,7 +41,7 @@ fn put<T: ResultFile>(files: &mut BTreeMap<String, String>, rows: &[T]) -> Resul
 
 impl TaskKind for ReportStage {
     const NAME: &'static str = "report";
-    const VERSION: &'static str = "5";
+    const VERSION: &'static str = "6";
     type Params = ReportParams;
     type Inputs = ReportInputs;
     type Output = ReportFiles;
@@ -59,6 +59,7 @@ impl TaskKind for ReportStage {
         ctx: &TaskContext<'_>,
     ) -> Result<ReportFiles, StageError> {
         let mut reps = Vec::new();
+        let mut keys = Vec::new();
         for r in &inputs.replicates {
             let scores = ctx.get(&r.scores)?;
             let retrains: Vec<RetrainResult> = r
@@ -70,6 +71,7 @@ impl TaskKind for ReportStage {
             let seed = scores.pool_seed.unwrap_or(r.scores.key().0);
             let oracle = scores.table.oracle_value();
             let methods = method_draws(&scores, &p.selectors, p.pool, p.draws, &seed);
+            keys.push(r.scores.key().to_hex());
             reps.push((
                 seed,
                 Replicate {
@@ -89,18 +91,10 @@ impl TaskKind for ReportStage {
         );
         put::<DeployedRow>(&mut files, &deployed_rows(&p, &reps))?;
         put::<AhRow>(&mut files, &ah_rows(&p, &reps[0].1)?)?;
-        let summaries = summaries(&p, &reps);
-        put::<MethodRow>(&mut files, &methods_rows(&p, &reps, &summaries))?;
         put::<DrawRow>(&mut files, &draws_rows(&p, &reps))?;
         put::<HeatRow>(&mut files, &heatmap_rows(&p, &reps))?;
-        let paired = paired(&p, &summaries);
-        if p.replicates >= 2 {
-            put::<PairedRow>(&mut files, &paired_rows(&paired))?;
-        }
-        files.insert(
-            "summary.md".into(),
-            summary_md(&p, &reps[0].1, &summaries, &paired),
-        );
+        put::<ReplicateRow>(&mut files, &replicate_rows(&p, &reps, &keys))?;
+        add_spanning_files(&p, &mut files).map_err(StageError::msg)?;
         Ok(ReportFiles { files })
     }
 }

@@ -2,29 +2,33 @@
 
 use std::fmt::Write as _;
 
+use flow_results::ReplicateRow;
+
 use super::paired::Paired;
 use super::params::ReportParams;
-use super::replicate::{Replicate, Summaries};
-use super::stats::{over, seeds_mean_sd, t975};
-use crate::select::{DrawSummary, SplitPool, kendall_tau_b, spearman_rho};
+use super::replicate::Summaries;
+use super::stats::{over, t975};
+use crate::select::{DrawSummary, SplitPool};
 use crate::sim::Truth;
 
-/// The whole file: replicate 1's table, the replicates' table and the paired differences
-/// (with 2 or more), and the notes.
+/// The whole file: the first replicate's table (`first`: its row per selector), the
+/// replicates' table and the paired differences (with 2 or more), and the notes.
 pub(super) fn summary_md(
     p: &ReportParams,
-    first: &Replicate,
+    first: &[Option<&ReplicateRow>],
     summaries: &Summaries,
     paired: &[Paired],
 ) -> String {
+    let any = first.iter().flatten().next();
     let mut md = choices(p, first, summaries);
     let _ = writeln!(
         md,
         "\nChosen AH and true value: the method's pick on its default splits, retrained on all data (mean ± sd over {} retrain seed(s)). Resampled: mean true value of the pick over {} draws of the splits the method sees from one pool of {} (± its standard error), with the 5-95% range of the draws; p_best: the fraction of draws picking a pair with the best true value; split failure: the fraction of draws where no drawn split holds a best-return trajectory on both sides (Theorem 1; blank when only one trajectory has the best return). `methods.csv` has the same per method.",
         first
-            .retrains
             .first()
-            .map(|r| r.true_values.len())
+            .copied()
+            .flatten()
+            .map(|r| r.seeds)
             .unwrap_or(1)
             .max(1),
         p.draws,
@@ -34,7 +38,7 @@ pub(super) fn summary_md(
         }
     );
     if p.selectors.iter().any(|s| s.needs_truth()) {
-        md.push_str(&oracle_note(first));
+        md.push_str(&oracle_note(any.map(|r| r.table_seeds).unwrap_or(0)));
     }
     if p.replicates >= 2 {
         md.push_str(&over_replicates(p, summaries, paired));
@@ -54,16 +58,8 @@ pub(super) fn summary_md(
 }
 
 /// How the oracle's value was found: cross-fitted over the retrain seeds, or not (one
-/// seed).
-fn oracle_note(first: &Replicate) -> String {
-    let n = first
-        .scores
-        .table
-        .rows
-        .iter()
-        .map(|r| r.true_values.len())
-        .min()
-        .unwrap_or(0);
+/// seed); `n` is the fewest true values of any pair of the table.
+fn oracle_note(n: usize) -> String {
     let oracle: crate::select::Selector = "oracle".parse().expect("the oracle is a selector");
     let report = oracle.reported_seeds(n);
     if n >= 2 {
@@ -78,14 +74,8 @@ fn oracle_note(first: &Replicate) -> String {
     }
 }
 
-/// Replicate 1's table: one row per selector, its retrained choice and its draws.
-fn choices(p: &ReportParams, first: &Replicate, summaries: &Summaries) -> String {
-    let table = &first.scores.table;
-    let truths: Vec<f64> = table
-        .rows
-        .iter()
-        .map(|r| r.true_value.unwrap_or(f64::NAN))
-        .collect();
+/// The first replicate's table: one row per selector, its retrained choice and its draws.
+fn choices(p: &ReportParams, first: &[Option<&ReplicateRow>], summaries: &Summaries) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -94,27 +84,21 @@ fn choices(p: &ReportParams, first: &Replicate, summaries: &Summaries) -> String
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
     for (i, &s) in p.selectors.iter().enumerate() {
-        let Some(r) = first.retrains.get(i) else {
+        let Some(r) = first.get(i).copied().flatten() else {
             continue;
         };
-        let (m, sd) = seeds_mean_sd(r);
-        let tv = match (m.or(r.true_value), sd) {
+        let tv = match (r.deployed_mean, r.deployed_sd) {
             (Some(m), Some(sd)) => format!("{m:.4} ± {sd:.4}"),
             (Some(m), None) => format!("{m:.4}"),
             _ => "-".into(),
         };
-        let regret = match (first.oracle, m.or(r.true_value)) {
+        let regret = match (r.oracle, r.deployed_mean) {
             (Some(o), Some(v)) => format!("{:.4}", o - v),
             _ => "-".into(),
         };
-        let (kt, sr) = if first.oracle.is_some() && !s.needs_truth() {
-            let sc = s.scores(table);
-            (
-                fmt3(kendall_tau_b(&sc, &truths)),
-                fmt3(spearman_rho(&sc, &truths)),
-            )
-        } else {
-            ("-".into(), "-".into())
+        let (kt, sr) = match (r.kendall, r.spearman) {
+            (Some(k), Some(s)) => (fmt3(k), fmt3(s)),
+            _ => ("-".into(), "-".into()),
         };
         let (res, range, pb, fail) = draws_cells(summaries[i].first().copied().flatten());
         let tie = if r.tied > 1 {
@@ -125,8 +109,8 @@ fn choices(p: &ReportParams, first: &Replicate, summaries: &Summaries) -> String
         let _ = writeln!(
             md,
             "| {s} | {}{tie} | {:.4} | {tv} | {regret} | {res} | {range} | {pb} | {fail} | {kt} | {sr} |",
-            code(&p.label(&r.ah.0)),
-            r.score
+            code(&r.chosen),
+            r.score.unwrap_or(f64::NAN)
         );
     }
     md
@@ -157,8 +141,17 @@ fn over_replicates(p: &ReportParams, summaries: &Summaries, paired: &[Paired]) -
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "\n## Over {} replicates\n\n| selector | resampled mean | 95% interval | regret | p_best |\n|---|---|---|---|---|",
-        p.replicates
+        "\n## Over {} replicates{}\n\n| selector | resampled mean | 95% interval | regret | p_best |\n|---|---|---|---|---|",
+        p.replicates,
+        if p.first_replicate > 0 {
+            format!(
+                " ({}-{})",
+                p.first_replicate + 1,
+                p.first_replicate + p.replicates
+            )
+        } else {
+            String::new()
+        }
     );
     for (i, s) in p.selectors.iter().enumerate() {
         let Some(sums) = summaries[i].iter().copied().collect::<Option<Vec<_>>>() else {
@@ -204,7 +197,8 @@ fn over_replicates(p: &ReportParams, summaries: &Summaries, paired: &[Paired]) -
     }
     let _ = writeln!(
         md,
-        "\nEach cell: mean over replicates ± standard error over replicates. Each replicate is a new dataset (of a CSV: a new splitting) with its own trainings, so these intervals hold dataset and training noise, which the table above (replicate 1 alone) does not. A paired difference compares the resampled means of two methods replicate by replicate (Student-t interval)."
+        "\nEach cell: mean over replicates ± standard error over replicates. Each replicate is a new dataset (of a CSV: a new splitting) with its own trainings, so these intervals hold dataset and training noise, which the table above (replicate {} alone) does not. A paired difference compares the resampled means of two methods replicate by replicate (Student-t interval).",
+        p.first_replicate + 1
     );
     md.push_str(&verdict(paired));
     md
