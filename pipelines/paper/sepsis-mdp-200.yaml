@@ -7,7 +7,7 @@
 # so the paper's 383 is most likely 378 + 5 P-MDP runs, which the paper does not
 # identify). Planning on 1440 states is cheap here, so the full P-MDP grid is kept;
 # delete that entry for the paper's 378-pair set of the other algorithms.
-# Train tasks: 459 x (2 x 10 + 5 + 3) = 12852 (20 halves, 5 folds, 3 all-data seeds).
+# Train tasks per replicate: 459 x (2 x 10 + 5 + 4) = 13311 (20 halves, 5 folds, 4 all-data seeds).
 name: paper-sepsis-mdp-200
 seed: 0
 
@@ -70,5 +70,12 @@ ope: wis
 
 selectors: [one-split, bca, bvft-pi-x-fqe, bvft-pi-plus-fqe, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
 
-# Each AH pair is trained 3 times on all data; the deployed value is the mean (issue 10).
-retrain: {seeds: 3}
+# Each AH pair is trained 4 times on all data; the deployed value is the mean (issue 10),
+# and the oracle picks on seeds 1-2 and reports on seeds 3-4 (cross-fitted, issue 24).
+retrain: {seeds: 4}
+
+# The replicate study (issue 24): 10 datasets, each with its own splits and trainings.
+# One replicate is about a quarter of an hour of 2 cores (README "Replicates in
+# sittings"); run them in slices, `flow run FILE --replicates 1-3` and so on, each writing
+# results/<name>.replicates-A-B/, and join them with `flow combine FILE`.
+replicates: 10

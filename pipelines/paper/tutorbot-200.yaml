@@ -10,7 +10,7 @@
 # Truth: the exact expected return (dynamic programming over TutorBot's finite model;
 # issue 24). The authors used the mean return of 1000 simulated students per policy, a
 # standard error of 0.015-0.03 per policy: `truth: exact` for theirs.
-# Train tasks: 270 x (2 x 10 + 5 + 3) = 7560 (20 halves, 5 folds, 3 all-data seeds).
+# Train tasks per replicate: 270 x (2 x 10 + 5 + 4) = 7830 (20 halves, 5 folds, 4 all-data seeds).
 name: paper-tutorbot-200
 seed: 0
 
@@ -22,7 +22,7 @@ dataset:
   #   csv: ../../../shared/reference/ssr-data/student_200_rand.csv
   #   format: ssr-tutorbot
 
-truth: {rollouts: 1000}
+truth: exact
 
 algorithms:
   # BC: 27
@@ -53,5 +53,12 @@ ope: wis
 
 selectors: [one-split, bca, bvft-pi-x-fqe, bvft-pi-plus-fqe, cv-2, cv-5, nested-cv-5, rrs-2, rrs-5, oracle]
 
-# Each AH pair is trained 3 times on all data; the deployed value is the mean (issue 10).
-retrain: {seeds: 3}
+# Each AH pair is trained 4 times on all data; the deployed value is the mean (issue 10),
+# and the oracle picks on seeds 1-2 and reports on seeds 3-4 (cross-fitted, issue 24).
+retrain: {seeds: 4}
+
+# The replicate study (issue 24): 10 datasets, each with its own splits and trainings.
+# One replicate is about a quarter of an hour of 2 cores (README "Replicates in
+# sittings"); run them in slices, `flow run FILE --replicates 1-3` and so on, each writing
+# results/<name>.replicates-A-B/, and join them with `flow combine FILE`.
+replicates: 10

@@ -28,11 +28,11 @@ fn shipped_pipelines_hold_the_papers_grids() {
     // train tasks = N x H x (2K + M + R), the halves of every split (the figure pool holds
     // their swaps), the CV folds and R all-data trainings of every AH (for the oracle).
     for (file, h, k, m, r, n) in [
-        ("pipelines/paper/sepsis-pomdp-1000.yaml", 540, 10, 5, 3, 1),
+        ("pipelines/paper/sepsis-pomdp-1000.yaml", 540, 10, 5, 4, 10),
         ("pipelines/paper/sepsis-pomdp-200.yaml", 540, 10, 5, 3, 1),
         ("pipelines/paper/sepsis-pomdp-5000.yaml", 148, 10, 5, 3, 1),
-        ("pipelines/paper/sepsis-mdp-200.yaml", 459, 10, 5, 3, 1),
-        ("pipelines/paper/tutorbot-200.yaml", 270, 10, 5, 3, 1),
+        ("pipelines/paper/sepsis-mdp-200.yaml", 459, 10, 5, 4, 10),
+        ("pipelines/paper/tutorbot-200.yaml", 270, 10, 5, 4, 10),
         ("pipelines/chain.yaml", 6, 1000, 0, 1, 10),
         ("pipelines/sepsis.yaml", 36, 5, 5, 1, 3),
     ] {
