@@ -160,6 +160,8 @@ pub(crate) enum Mark {
     Dashed(RGBColor),
     /// A filled dot.
     Dot(RGBColor),
+    /// A hollow dot.
+    Ring(RGBColor),
     /// A filled square.
     Patch(RGBColor),
 }
@@ -220,6 +222,7 @@ pub(crate) fn with_legend<DB: DrawingBackend>(
                     ))?
                 }
                 Mark::Dot(c) => bottom.draw(&Circle::new((x + 15, y), 6, c.filled()))?,
+                Mark::Ring(c) => bottom.draw(&Circle::new((x + 15, y), 6, c.stroke_width(2)))?,
                 Mark::Patch(c) => bottom.draw(&Rectangle::new(
                     [(x + 5, y - 8), (x + 25, y + 8)],
                     c.mix(0.6).filled(),

@@ -42,12 +42,13 @@ fn sections(t: &Tables) -> Result<Vec<Section>, Error> {
     let mut out = Vec::new();
     if !t.methods.is_empty() {
         out.push(figure::alldomains::section(&[t]));
-        out.extend(figure::methods::sections(t));
+        out.push(figure::methods::section(t));
     }
     // Each figure is drawn on a thread of its own: a rerun of a large grid redraws all
     // of them, and they do not depend on each other. The order of the sections is fixed.
     type Draw = fn(&Tables) -> Result<Option<Section>, Error>;
-    let draws: [Draw; 5] = [
+    let draws: [Draw; 6] = [
+        figure::paired::section,
         figure::selection::section,
         figure::retrain::section,
         figure::heatmap::section,

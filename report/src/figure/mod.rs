@@ -3,6 +3,7 @@
 pub(crate) mod alldomains;
 pub(crate) mod heatmap;
 pub(crate) mod methods;
+pub(crate) mod paired;
 pub(crate) mod retrain;
 pub(crate) mod selection;
 pub(crate) mod size;
