@@ -41,7 +41,7 @@ fn text(r: &Report, name: &str) -> String {
 fn one_pipeline_gives_every_figure_with_its_csv() {
     let r = pipeline_report(&small()).unwrap();
     keep(&r, "small/report");
-    for stem in ["selection", "retrain", "heatmap", "variation"] {
+    for stem in ["paired", "selection", "retrain", "heatmap", "variation"] {
         for ext in ["png", "svg", "csv"] {
             assert!(
                 r.files.contains_key(&format!("{stem}.{ext}")),
@@ -80,6 +80,40 @@ fn the_chain_gives_theorem_one() {
         ]
     );
     assert!(r.files.contains_key("theorem1.png") && !r.files.contains_key("paired.csv"));
+    assert!(
+        !r.files.contains_key("paired.png"),
+        "one replicate, no paired figure"
+    );
+}
+
+#[test]
+fn replicates_give_the_paired_figure_with_its_count_of_comparisons() {
+    let r = pipeline_report(&small()).unwrap();
+    let csv = text(&r, "paired.csv");
+    assert_eq!(
+        csv.lines().collect::<Vec<_>>(),
+        [
+            "method,baseline,n,mean_diff,se,ci_low,ci_high,excludes_zero",
+            "rrs-3,one-split,2,0.045462528546964115,0.05,-0.05253747145303589,0.14346252854696412,false",
+            "rrs-2,one-split,2,0.0788694097999557,0.05,-0.019130590200044303,0.1768694097999557,false",
+            "cv-5,one-split,2,0.14890292186985554,0.05,0.05090292186985554,0.24690292186985555,true",
+        ]
+    );
+    let html = text(&r, "index.html");
+    assert!(html.contains("<img src=\"paired.png\""), "{html}");
+    assert!(html.contains("over 2 replicates"), "{html}");
+    assert!(
+        html.contains("3 comparisons: at 95% each, about 0.15 of them"),
+        "{html}"
+    );
+    assert!(
+        html.contains("Excluding 0 (1 of 3): <code>cv-5 - one-split</code>."),
+        "{html}"
+    );
+    // The table sits under the figure, right after the methods table.
+    let at = |s: &str| html.find(s).unwrap();
+    assert!(at("<h2>Methods</h2>") < at("<h2>Paired differences"));
+    assert!(at("<h2>Paired differences") < at("<h2>Selection comparison"));
 }
 
 #[test]
