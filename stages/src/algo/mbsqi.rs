@@ -33,6 +33,13 @@
 //!   VAE's reconstruction error; a kernel count needs no extra training and keeps `beta`
 //!   in visit units.)
 //!
+//! `density: vae` reads `beta` as the paper's appendix defines it instead: a threshold on
+//! a variational autoencoder's reconstruction loss of the next *state*
+//! ([`super::state_vae`], architecture and units there); a state whose loss exceeds `beta`
+//! has every action clipped. The VAE trains on the training rows' features from a stream
+//! of its own (stream 1 of a copy of the training's ChaCha stream), so the Q fit draws the
+//! same numbers under either density. The default `count` keeps every key.
+//!
 //! The final tabular policy is greedy over the actions that are allowed and familiar
 //! (`mu_hat >= beta`) at each observation, the argmax of `zeta o Q` with clipped actions
 //! at `V_min`, or over the allowed ones where none is familiar (there every action is
@@ -78,7 +85,30 @@ pub struct MbsqiParams {
     /// The deployed form of the trained Q network, as `bcq`'s.
     #[serde(default, skip_serializing_if = "Export::is_greedy")]
     pub export: Export,
+    /// What `beta` thresholds (module doc).
+    #[serde(default, skip_serializing_if = "Density::is_count")]
+    pub density: Density,
 }
+
+/// The density estimate `mu_hat` that `beta` thresholds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Density {
+    /// Logged visits of (observation, action), or a kernel count of them (TutorBot).
+    #[default]
+    Count,
+    /// A state VAE's reconstruction loss: a next state is familiar when it is at most
+    /// `beta` (the paper's appendix).
+    Vae,
+}
+
+impl Density {
+    /// Whether this is the default (left out of the serialised parameters, hence the key).
+    fn is_count(&self) -> bool {
+        matches!(self, Density::Count)
+    }
+}
+
 impl MbsqiParams {
     fn beta_default() -> f64 {
         2.0
@@ -153,6 +183,59 @@ pub(crate) fn return_floor(domain: DomainKind, tr: &Transitions) -> f64 {
     to_go.into_iter().fold(known, f64::min)
 }
 
+/// Which actions are familiar at each row's state (`(n, n_actions)`) and, for a tabular
+/// domain, at each observation (`(n_obs, n_actions)`), by visit counts at least `beta`.
+fn counted(
+    p: &MbsqiParams,
+    data: &Dataset,
+    tr: &Transitions,
+) -> (Array2<bool>, Option<Array2<bool>>) {
+    let (row_mu, obs_familiar) = match data.n_obs() {
+        Some(n_obs) => {
+            let counts = visit_counts(tr, n_obs);
+            let mut row_mu = Array2::zeros((tr.len(), tr.n_actions));
+            for (i, &o) in tr.obs.iter().enumerate() {
+                row_mu.row_mut(i).assign(&counts.row(o as usize));
+            }
+            (row_mu, Some(counts.mapv(|c| c >= p.beta)))
+        }
+        None => (kernel_counts(tr), None),
+    };
+    (row_mu.mapv(|m| m >= p.beta), obs_familiar)
+}
+
+/// The same by a state VAE's reconstruction loss at most `beta` (every action of a state
+/// alike), the VAE fitted on the training rows from stream 1 of a copy of `rng`.
+fn vae_familiar(
+    p: &MbsqiParams,
+    data: &Dataset,
+    tr: &Transitions,
+    rng: &ChaCha20Rng,
+) -> Result<(Array2<bool>, Option<Array2<bool>>)> {
+    let mut own = rng.clone();
+    own.set_stream(1);
+    let fit = super::state_vae::VaeFit {
+        hidden: &p.hidden,
+        epochs: p.epochs,
+        lr: p.lr,
+        batch: p.batch,
+    };
+    let vae = super::state_vae::StateVae::fit(tr.x.view(), &fit, &mut own);
+    let per_state = |loss: Vec<f64>| {
+        let n = loss.len();
+        Array2::from_shape_fn((n, tr.n_actions), |(i, _)| loss[i] <= p.beta)
+    };
+    let rows = per_state(vae.recon_loss(tr.x.view())?);
+    let obs = match data.n_obs() {
+        Some(_) => {
+            let x = crate::nn::obs_feature_matrix(data.domain)?;
+            Some(per_state(vae.recon_loss(x.view())?))
+        }
+        None => None,
+    };
+    Ok((rows, obs))
+}
+
 /// MBS-QI's fit of G: BCQ's ([`bcq::g_pretraining`](super::bcq::g_pretraining)) of the
 /// same widths, epochs, rate and batch, so one fit serves both.
 pub(crate) fn pretraining(p: &MbsqiParams, seed: u32) -> Pretraining {
@@ -174,18 +257,10 @@ pub(crate) fn train(
         lr: p.lr,
         batch: p.batch,
     };
-    let (row_mu, obs_familiar) = match data.n_obs() {
-        Some(n_obs) => {
-            let counts = visit_counts(&tr, n_obs);
-            let mut row_mu = Array2::zeros((tr.len(), tr.n_actions));
-            for (i, &o) in tr.obs.iter().enumerate() {
-                row_mu.row_mut(i).assign(&counts.row(o as usize));
-            }
-            (row_mu, Some(counts.mapv(|c| c >= p.beta)))
-        }
-        None => (kernel_counts(&tr), None),
+    let (familiar, obs_familiar) = match p.density {
+        Density::Count => counted(p, data, &tr),
+        Density::Vae => vae_familiar(p, data, &tr, rng)?,
     };
-    let familiar = row_mu.mapv(|m| m >= p.beta);
     let clip = Clip {
         familiar: &familiar,
         floor: return_floor(data.domain, &tr),
@@ -218,6 +293,7 @@ mod tests {
             lr: 3e-3,
             batch: 32,
             export: Export::Greedy,
+            density: Density::Count,
         }
     }
 
@@ -387,5 +463,40 @@ mod tests {
         let x = train(&short, &small, &mut ChaCha20Rng::seed_from_u64(2)).unwrap();
         let y = train(&short, &small, &mut ChaCha20Rng::seed_from_u64(2)).unwrap();
         assert_eq!(x, y);
+    }
+
+    /// `density: vae` with a `beta` above every reconstruction loss clips nothing, as the
+    /// count with `beta` 0 does; since the VAE draws from a stream of its own, the two
+    /// trainings are the very same policy. With `beta` 0 every state is clipped and the
+    /// policy still validates. The default `count` stays out of the serialised parameters.
+    #[test]
+    fn the_papers_vae_density_clips_states_by_reconstruction_loss() {
+        let data = sepsis_like(120, 13, 5);
+        let vae = |beta| MbsqiParams {
+            epochs: 4,
+            density: Density::Vae,
+            ..params(beta)
+        };
+        let count0 = MbsqiParams {
+            epochs: 4,
+            ..params(0.0)
+        };
+        let run = |p: &MbsqiParams| train(p, &data, &mut ChaCha20Rng::seed_from_u64(8)).unwrap();
+        assert_eq!(run(&vae(1e12)), run(&count0));
+        let all_clipped = run(&vae(0.0));
+        all_clipped.validate(8).unwrap();
+
+        let parsed = crate::algo::AlgoConfig::from_params(
+            "mbsqi",
+            serde_json::json!({"density": "vae"}).as_object().unwrap(),
+        )
+        .unwrap();
+        let crate::algo::AlgoConfig::Mbsqi(p) = &parsed else {
+            panic!()
+        };
+        assert_eq!(p.density, Density::Vae);
+        let json = |p: &MbsqiParams| serde_json::to_value(p).unwrap();
+        assert_eq!(json(p)["density"], "vae");
+        assert!(json(&params(2.0)).get("density").is_none());
     }
 }

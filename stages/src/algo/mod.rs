@@ -37,6 +37,7 @@ pub mod pretrain;
 mod q_export;
 mod recipe;
 mod softmax;
+mod state_vae;
 
 use rand_chacha::ChaCha20Rng;
 use serde::{Deserialize, Serialize};

@@ -308,6 +308,14 @@ impl Scratch {
         self.dz[last].slice_axis_mut(Axis(0), Slice::from(..n))
     }
 
+    /// The loss gradient with respect to the first `n` inputs, `(n, inp)`, after
+    /// [`Mlp::backward`] of `net` on them: what a network feeding this one (a VAE's
+    /// encoder, through its decoder) backpropagates.
+    pub fn input_grad(&self, net: &Mlp, n: usize) -> Array2<f64> {
+        let dz = self.dz[0].slice_axis(Axis(0), Slice::from(..n));
+        dz.dot(&net.layers[0].w)
+    }
+
     /// Outputs and their gradient buffer at once, for losses that read one and write the
     /// other.
     pub fn output_and_grad(&mut self, n: usize) -> (ArrayView2<'_, f64>, ArrayViewMut2<'_, f64>) {
