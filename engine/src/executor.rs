@@ -356,10 +356,10 @@ impl LocalExecutor {
         runner: &Runner,
         pending: &KeySet<TaskKey>,
     ) -> KeyMap<TaskKey, usize> {
-        let mut seen: HashMap<(*const serde_json::Value, &str), usize> = HashMap::new();
+        let mut seen: HashMap<(*const (), &str), usize> = HashMap::new();
         let mut heavy = KeyMap::default();
         for t in dag.tasks().filter(|t| pending.contains(&t.key())) {
-            let shared = (std::sync::Arc::as_ptr(&t.fingerprint.params), t.stage());
+            let shared = (t.fingerprint.params.as_ptr(), t.stage());
             let w = *seen
                 .entry(shared)
                 .or_insert_with(|| runner.registry().threads(t));

@@ -1,8 +1,8 @@
-use std::sync::Arc;
-
 use flow_cache::TaskKey;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+
+use crate::params::Params;
 
 /// Everything that determines a task's output, and nothing else.
 ///
@@ -14,9 +14,9 @@ pub struct Fingerprint {
     pub stage: String,
     /// The stage implementation's version string; bump it when outputs change.
     pub version: String,
-    /// Canonical parameters; shared by the tasks of one [`crate::TaskTemplate`] (an AH
-    /// pair's trainings on every subset hold one copy).
-    pub params: Arc<Value>,
+    /// Canonical parameters, as compact JSON text; shared by the tasks of one
+    /// [`crate::TaskTemplate`] (an AH pair's trainings on every subset hold one copy).
+    pub params: Params,
     /// Keys of the input tasks, in the order the stage reads them.
     pub inputs: Vec<TaskKey>,
 }
@@ -26,7 +26,7 @@ impl Fingerprint {
     pub fn new(
         stage: impl Into<String>,
         version: impl Into<String>,
-        params: impl Into<Arc<Value>>,
+        params: impl Into<Params>,
         inputs: Vec<TaskKey>,
     ) -> Self {
         Fingerprint {
@@ -40,7 +40,7 @@ impl Fingerprint {
     /// The task key: blake3 over the canonical encoding of all four parts.
     pub fn key(&self) -> TaskKey {
         key_of(
-            &prefix(&self.stage, &self.version, &self.params),
+            &prefix(&self.stage, &self.version, &self.params.value()),
             &self.inputs,
         )
     }
@@ -96,7 +96,7 @@ impl TaskSpec {
         debug_assert_eq!(key, fingerprint.key());
         TaskSpec {
             fingerprint,
-            label: label.into(),
+            label: fitted(label.into()),
             ah: None,
             key,
         }
@@ -104,7 +104,7 @@ impl TaskSpec {
 
     /// Sets the AH pair.
     pub fn with_ah(mut self, ah: impl Into<String>) -> TaskSpec {
-        self.ah = Some(ah.into());
+        self.ah = Some(fitted(ah.into()));
         self
     }
 
@@ -150,6 +150,13 @@ impl TaskSpec {
         }
         Ok(spec)
     }
+}
+
+/// `s` without spare capacity: a plan holds a label per task for the whole run, and
+/// `format!` leaves up to half of a label's allocation unused.
+fn fitted(mut s: String) -> String {
+    s.shrink_to_fit();
+    s
 }
 
 #[cfg(test)]

@@ -23,6 +23,7 @@ use crate::context::TaskContext;
 pub use crate::dep::Dep;
 use crate::error::{Error, StageError};
 use crate::fingerprint::{Fingerprint, TaskSpec};
+use crate::params::Params;
 
 /// One kind of task, defined once: its name, its implementation version, the types of
 /// its parameters, inputs and output, and how it runs. The planner builds tasks with
@@ -106,7 +107,7 @@ pub trait TaskKind: Send + Sync + Sized + 'static {
         Ok(TaskTemplate {
             prefix: Arc::new(crate::fingerprint::prefix(Self::NAME, &version, &value)),
             version,
-            params: Arc::new(value),
+            params: Params::new(&value),
             kind: PhantomData,
         })
     }
@@ -317,7 +318,7 @@ impl<K> From<Task<K>> for TaskSpec {
 /// on top of the encoded prefix; their keys are those of [`TaskKind::task`].
 pub struct TaskTemplate<K> {
     version: String,
-    params: Arc<serde_json::Value>,
+    params: Params,
     prefix: Arc<Vec<u8>>,
     kind: PhantomData<fn() -> K>,
 }

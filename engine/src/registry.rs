@@ -5,14 +5,13 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use serde::Deserialize;
-
 use crate::artifact::Artifact;
 use crate::context::TaskContext;
 use crate::dag::Dag;
 use crate::error::{Error, StageError};
 use crate::fingerprint::TaskSpec;
 use crate::kind::{TaskKind, read_inputs};
+use crate::params::Params;
 
 /// The object-safe face of a [`TaskKind`], as the registry stores it.
 trait ErasedKind: Send + Sync {
@@ -30,10 +29,10 @@ trait ErasedKind: Send + Sync {
 
 struct Erased<K>(K);
 
-fn decode<K: TaskKind>(params: &serde_json::Value) -> Result<K::Params, String> {
-    // From the borrowed tree: `from_value` would take a deep copy of it first, and the
-    // plan check decodes every task of the grid.
-    K::Params::deserialize(params).map_err(|e| format!("bad `{}` parameters: {e}", K::NAME))
+fn decode<K: TaskKind>(params: &Params) -> Result<K::Params, String> {
+    params
+        .decode::<K::Params>()
+        .map_err(|e| format!("bad `{}` parameters: {e}", K::NAME))
 }
 
 impl<K: TaskKind> ErasedKind for Erased<K> {
@@ -150,7 +149,7 @@ impl StageRegistry {
             c.iter().try_for_each(|t| {
                 let f = &t.fingerprint;
                 let shared = (
-                    Arc::as_ptr(&f.params),
+                    f.params.as_ptr(),
                     f.stage.as_str(),
                     f.version.as_str(),
                     f.inputs.len(),
@@ -252,7 +251,7 @@ mod tests {
             assert_eq!(from_template.spec().fingerprint.inputs, inputs);
             seen.push(from_template.into_spec());
         }
-        assert!(Arc::ptr_eq(
+        assert!(Params::ptr_eq(
             &seen[0].fingerprint.params,
             &seen[2].fingerprint.params
         ));
@@ -276,7 +275,7 @@ mod tests {
         let twin = t.task(&vec![last], "twin").into_spec();
         let mut f = twin.fingerprint.clone();
         f.version = "0".into();
-        assert!(Arc::ptr_eq(&f.params, &twin.fingerprint.params));
+        assert!(Params::ptr_eq(&f.params, &twin.fingerprint.params));
         dag.add(TaskSpec::new(f, "old version")).unwrap();
         let err = registry.check_dag(&dag).unwrap_err();
         assert!(matches!(err, Error::VersionMismatch { .. }), "{err}");

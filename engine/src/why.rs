@@ -271,7 +271,10 @@ fn diff_at(
         });
     }
     let mut params = Vec::new();
-    param_changes(&a.params, &b.params, "", &mut params);
+    // Parsed here and dropped: a plan explains thousands of tasks.
+    if a.params != b.params {
+        param_changes(&a.params.value(), &b.params.value(), "", &mut params);
+    }
     let extra = params.len().saturating_sub(MAX_PARAM_CHANGES);
     params.truncate(MAX_PARAM_CHANGES);
     out.extend(params);
