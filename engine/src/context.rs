@@ -27,6 +27,9 @@ pub(crate) trait Host: Sync {
     fn cache_root(&self) -> &Path;
     /// This process.
     fn owner(&self) -> &Owner;
+    /// The verified bytes of `key`, an input of `consumer`, with their hash (recomputed
+    /// from its registered fingerprint if missing or corrupt).
+    fn input(&self, key: &TaskKey, consumer: &TaskSpec) -> Result<Input, Error>;
     /// Inputs decoded once per process.
     fn decoded(&self) -> &Decoded;
 }
@@ -35,30 +38,38 @@ pub(crate) trait Host: Sync {
 /// table reads tens of thousands), below it by a scan.
 const SCAN_MAX: usize = 16;
 
+/// A task of at most this many inputs has them all read (and verified) before its stage
+/// runs; one of more (a score table of 15,000 evaluations, a report over replicates)
+/// reads each when the stage asks for it and keeps its bytes only if the stage borrows
+/// them ([`TaskContext::bytes`]), so its inputs are never all in memory at once.
+pub(crate) const EAGER_MAX: usize = 16;
+
+/// An input's verified bytes and the content hash they were checked against.
+pub(crate) type Input = (ContentHash, Arc<Vec<u8>>);
+
 /// What a running stage sees: its inputs' verified bytes, read through the handles of
 /// its [`TaskKind::Inputs`], a seeded random stream, and a way to ask for further tasks
 /// whose identity is only known at run time.
 pub struct TaskContext<'a> {
     spec: &'a TaskSpec,
-    inputs: Vec<Arc<Vec<u8>>>,
-    /// The content hash each input's bytes were checked against.
-    input_hashes: Vec<ContentHash>,
+    /// Each input's bytes once read: all of them from the start for a task of at most
+    /// [`EAGER_MAX`] inputs, else only those the stage borrowed.
+    inputs: Vec<OnceLock<Input>>,
     host: &'a dyn Host,
     scratch: OnceLock<PathBuf>,
     positions: OnceLock<KeyMap<TaskKey, usize>>,
 }
 
 impl<'a> TaskContext<'a> {
-    pub(crate) fn new(
-        spec: &'a TaskSpec,
-        inputs: Vec<Arc<Vec<u8>>>,
-        input_hashes: Vec<ContentHash>,
-        host: &'a dyn Host,
-    ) -> TaskContext<'a> {
+    /// The context of `spec`, whose inputs `read` holds (every one, in order) or, for a
+    /// task of more than [`EAGER_MAX`] inputs, none: those are read on demand.
+    pub(crate) fn new(spec: &'a TaskSpec, read: Vec<Input>, host: &'a dyn Host) -> TaskContext<'a> {
+        let n = spec.fingerprint.inputs.len();
+        let mut inputs: Vec<OnceLock<Input>> = read.into_iter().map(OnceLock::from).collect();
+        inputs.resize_with(n, OnceLock::new);
         TaskContext {
             spec,
             inputs,
-            input_hashes,
             host,
             scratch: OnceLock::new(),
             positions: OnceLock::new(),
@@ -108,32 +119,44 @@ impl<'a> TaskContext<'a> {
         })
     }
 
-    /// The verified bytes of an input.
-    fn input_bytes<T>(&self, dep: &Dep<T>) -> Result<(usize, &[u8]), StageError> {
+    /// The verified bytes of an input with their hash: those already read, or read now
+    /// and not kept.
+    fn input<T>(&self, dep: &Dep<T>) -> Result<Input, StageError> {
         let i = self.position(dep)?;
-        Ok((i, self.inputs[i].as_slice()))
+        match self.inputs[i].get() {
+            Some(input) => Ok(input.clone()),
+            None => Ok(self.host.input(&dep.key(), self.spec)?),
+        }
     }
 
     /// An input's value.
     pub fn get<T: Artifact>(&self, dep: &Dep<T>) -> Result<T, StageError> {
-        let (_, bytes) = self.input_bytes(dep)?;
-        T::decode(bytes)
+        T::decode(&self.input(dep)?.1)
     }
 
     /// An input's value, decoded once per process: tasks that read the same bytes as the
     /// same type share one value (`decoded.rs`). For inputs many tasks read, like a
     /// subset's dataset. The bytes are verified per task all the same.
     pub fn get_shared<T: Artifact>(&self, dep: &Dep<T>) -> Result<Arc<T>, StageError> {
-        let (i, bytes) = self.input_bytes(dep)?;
+        let (hash, bytes) = self.input(dep)?;
         self.host
             .decoded()
-            .get_or_decode(self.input_hashes[i], bytes.len(), || T::decode(bytes))
+            .get_or_decode(hash, bytes.len(), || T::decode(&bytes))
     }
 
     /// An input's stored bytes, undecoded and without a copy: a raw file (`Dep<Bytes>`), or
-    /// an artifact handed as it is to an external program.
+    /// an artifact handed as it is to an external program. Kept until the task ends.
     pub fn bytes<T>(&self, dep: &Dep<T>) -> Result<&[u8], StageError> {
-        self.input_bytes(dep).map(|(_, b)| b)
+        let i = self.position(dep)?;
+        let slot = &self.inputs[i];
+        if slot.get().is_none() {
+            let input = self.host.input(&dep.key(), self.spec)?;
+            let _ = slot.set(input);
+        }
+        match slot.get() {
+            Some((_, bytes)) => Ok(bytes.as_slice()),
+            None => Err(StageError::msg("an input read just now is gone")),
+        }
     }
 
     /// A 64-bit seed derived from the key.

@@ -452,12 +452,15 @@ impl Runner {
         if !self.registry.contains(spec.stage()) {
             return Err(Error::UnknownStage(spec.stage().to_string()));
         }
-        let (input_hashes, inputs) = spec
-            .fingerprint
-            .inputs
-            .iter()
-            .map(|k| self.input_bytes(k, spec))
-            .collect::<Result<(Vec<_>, Vec<_>)>>()?;
+        // A task of many inputs reads each when its stage asks (`TaskContext::new`).
+        let keys = &spec.fingerprint.inputs;
+        let inputs = if keys.len() <= crate::context::EAGER_MAX {
+            keys.iter()
+                .map(|k| self.input_bytes(k, spec))
+                .collect::<Result<Vec<_>>>()?
+        } else {
+            Vec::new()
+        };
         let span = tracing::info_span!("task", key = %key.short(), stage = spec.stage());
         let _guard = span.enter();
         self.reporter.event(&Event::Started {
@@ -467,7 +470,7 @@ impl Runner {
         });
         let started_wall = flow_cache::now();
         let t0 = Instant::now();
-        let ctx = TaskContext::new(spec, inputs, input_hashes, self);
+        let ctx = TaskContext::new(spec, inputs, self);
         let out = catch_unwind(AssertUnwindSafe(|| self.registry.run(&ctx))).unwrap_or_else(|p| {
             Err(crate::StageError::msg(format!(
                 "stage panicked: {}",
@@ -570,5 +573,8 @@ impl Host for Runner {
     }
     fn decoded(&self) -> &crate::decoded::Decoded {
         &self.decoded
+    }
+    fn input(&self, key: &TaskKey, consumer: &TaskSpec) -> Result<crate::context::Input> {
+        self.input_bytes(key, consumer)
     }
 }
