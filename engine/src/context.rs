@@ -141,7 +141,7 @@ impl<'a> TaskContext<'a> {
         let (hash, bytes) = self.input(dep)?;
         self.host
             .decoded()
-            .get_or_decode(hash, bytes.len(), || T::decode(&bytes))
+            .get_or_decode(dep.key(), hash, bytes.len(), || T::decode(&bytes))
     }
 
     /// An input's stored bytes, undecoded and without a copy: a raw file (`Dep<Bytes>`), or

@@ -12,11 +12,14 @@ use std::any::{Any, TypeId};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
-use flow_cache::ContentHash;
+use flow_cache::{ContentHash, KeyMap, TaskKey};
 
-/// Input bytes whose decoded values are kept at most: 256 MiB, the paper grid's 31 subsets
-/// of the N=1000 Sepsis file several times over.
-pub(crate) const BUDGET_BYTES: usize = 256 << 20;
+/// Input bytes whose decoded values are kept at most: 64 MiB. The paper grid's 31 subsets
+/// of the N=1000 Sepsis data are 37 MB, read by every pair; its 1,008 shared fits another
+/// 164 MB, each read by 7 or 12 pairs, which the plan's order (pair after pair) puts far
+/// apart. The subsets stay; a fit beyond the budget is decoded again (a millisecond, against
+/// its readers' trainings of tens to hundreds) rather than held.
+pub(crate) const BUDGET_BYTES: usize = 64 << 20;
 
 type Value = Arc<dyn Any + Send + Sync>;
 
@@ -35,6 +38,10 @@ struct Entries {
     map: HashMap<(ContentHash, TypeId), (Slot, usize, u64)>,
     bytes: usize,
     clock: u64,
+    /// The task each decoded content was read as (by any reader), and how many such
+    /// tasks each content has: [`Decoded::release`] forgets a content with its last task.
+    read_as: KeyMap<TaskKey, ContentHash>,
+    tasks_of: HashMap<ContentHash, usize>,
 }
 
 impl Entries {
@@ -69,6 +76,13 @@ impl Entries {
             self.bytes -= n;
         }
     }
+
+    /// Notes that `hash` is the artifact of task `key`.
+    fn note(&mut self, key: TaskKey, hash: ContentHash) {
+        if self.read_as.insert(key, hash).is_none() {
+            *self.tasks_of.entry(hash).or_default() += 1;
+        }
+    }
 }
 
 impl Decoded {
@@ -78,6 +92,7 @@ impl Decoded {
     /// decoding waits for it. A failed decode keeps nothing.
     pub(crate) fn get_or_decode<T, E>(
         &self,
+        key: TaskKey,
         hash: ContentHash,
         len: usize,
         decode: impl FnOnce() -> Result<T, E>,
@@ -86,11 +101,11 @@ impl Decoded {
         T: Send + Sync + 'static,
     {
         let id = (hash, TypeId::of::<T>());
-        let slot = self
-            .inner
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .slot(id, len);
+        let slot = {
+            let mut entries = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+            entries.note(key, hash);
+            entries.slot(id, len)
+        };
         let mut value = slot.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(v) = value.as_ref()
             && let Ok(t) = v.clone().downcast::<T>()
@@ -118,6 +133,32 @@ impl Decoded {
         }
     }
 
+    /// Task `key` has no reader left to run: the values decoded from its artifact go,
+    /// unless another task that is not released has the very same bytes. A reader that
+    /// comes after all (a task asked for at run time) decodes them again.
+    pub(crate) fn release(&self, key: &TaskKey) {
+        let mut entries = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+        let Some(hash) = entries.read_as.remove(key) else {
+            return;
+        };
+        let left = entries.tasks_of.get_mut(&hash).map(|n| {
+            *n -= 1;
+            *n
+        });
+        if left == Some(0) {
+            entries.tasks_of.remove(&hash);
+            let ids: Vec<_> = entries
+                .map
+                .keys()
+                .filter(|id| id.0 == hash)
+                .copied()
+                .collect();
+            for id in ids {
+                entries.forget(&id);
+            }
+        }
+    }
+
     /// How many values are kept (tests).
     #[cfg(test)]
     pub(crate) fn len(&self) -> usize {
@@ -129,6 +170,8 @@ impl Decoded {
 mod tests {
     use super::*;
 
+    const K: TaskKey = TaskKey([7; 32]);
+
     #[test]
     fn a_value_is_decoded_once_per_content_and_type() {
         let memo = Decoded::default();
@@ -136,7 +179,7 @@ mod tests {
         let mut calls = 0;
         for _ in 0..3 {
             let v: Arc<Vec<u32>> = memo
-                .get_or_decode(h, 5, || {
+                .get_or_decode(K, h, 5, || {
                     calls += 1;
                     Ok::<_, ()>(vec![1, 2])
                 })
@@ -145,17 +188,50 @@ mod tests {
         }
         assert_eq!(calls, 1);
         // Another type from the same bytes is its own entry; other bytes too.
-        let n: Arc<usize> = memo.get_or_decode(h, 5, || Ok::<_, ()>(2)).unwrap();
+        let n: Arc<usize> = memo.get_or_decode(K, h, 5, || Ok::<_, ()>(2)).unwrap();
         assert_eq!(*n, 2);
         let other: Arc<Vec<u32>> = memo
-            .get_or_decode(ContentHash::of(b"[3]"), 3, || Ok::<_, ()>(vec![3]))
+            .get_or_decode(K, ContentHash::of(b"[3]"), 3, || Ok::<_, ()>(vec![3]))
             .unwrap();
         assert_eq!(*other, [3]);
         assert_eq!(memo.len(), 3);
         // A failed decode is not kept.
-        let err = memo.get_or_decode::<u8, _>(ContentHash::of(b"x"), 1, || Err("bad"));
+        let err = memo.get_or_decode::<u8, _>(K, ContentHash::of(b"x"), 1, || Err("bad"));
         assert_eq!(err.unwrap_err(), "bad");
         assert_eq!(memo.len(), 3);
+    }
+
+    #[test]
+    fn a_released_task_takes_its_values_along_unless_another_task_has_its_bytes() {
+        let memo = Decoded::default();
+        let (a, b, c) = (TaskKey([1; 32]), TaskKey([2; 32]), TaskKey([3; 32]));
+        let h = ContentHash::of(b"[1]");
+        let other = ContentHash::of(b"[2]");
+        // `a` and `b` made the same bytes; `c` other bytes. Two types from `a`'s bytes.
+        memo.get_or_decode(a, h, 3, || Ok::<_, ()>(vec![1u32]))
+            .unwrap();
+        memo.get_or_decode(a, h, 3, || Ok::<_, ()>(1usize)).unwrap();
+        memo.get_or_decode(b, h, 3, || Ok::<_, ()>(vec![9u32]))
+            .unwrap();
+        memo.get_or_decode(c, other, 3, || Ok::<_, ()>(vec![2u32]))
+            .unwrap();
+        assert_eq!(memo.len(), 3);
+        memo.release(&a);
+        assert_eq!(memo.len(), 3, "`b` still has those bytes");
+        memo.release(&b);
+        assert_eq!(memo.len(), 1);
+        memo.release(&b);
+        memo.release(&TaskKey([4; 32]));
+        assert_eq!(memo.len(), 1);
+        // Read again after its release: decoded again.
+        let mut decoded = false;
+        memo.get_or_decode(a, h, 3, || {
+            decoded = true;
+            Ok::<_, ()>(vec![1u32])
+        })
+        .unwrap();
+        assert!(decoded);
+        assert_eq!(memo.inner.lock().unwrap().bytes, 6);
     }
 
     #[test]
@@ -164,17 +240,17 @@ mod tests {
         let third = BUDGET_BYTES / 3 + 1;
         let key = |i: u8| ContentHash::of(&[i]);
         for i in 0..2 {
-            memo.get_or_decode(key(i), third, || Ok::<_, ()>(i))
+            memo.get_or_decode(K, key(i), third, || Ok::<_, ()>(i))
                 .unwrap();
         }
         // Touch 0, so 1 is the oldest when 2 pushes the total over the budget.
-        memo.get_or_decode(key(0), third, || Ok::<_, ()>(9))
+        memo.get_or_decode(K, key(0), third, || Ok::<_, ()>(9))
             .unwrap();
-        memo.get_or_decode(key(2), third, || Ok::<_, ()>(2))
+        memo.get_or_decode(K, key(2), third, || Ok::<_, ()>(2))
             .unwrap();
         assert_eq!(memo.len(), 2);
         let mut decoded = false;
-        memo.get_or_decode(key(1), third, || {
+        memo.get_or_decode(K, key(1), third, || {
             decoded = true;
             Ok::<_, ()>(1)
         })
@@ -182,7 +258,7 @@ mod tests {
         assert!(decoded, "1 was dropped");
         // Bringing 1 back dropped 0, now the oldest.
         let zero = memo
-            .get_or_decode(key(0), third, || Ok::<_, ()>(7))
+            .get_or_decode(K, key(0), third, || Ok::<_, ()>(7))
             .unwrap();
         assert_eq!(*zero, 7);
     }

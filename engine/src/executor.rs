@@ -158,6 +158,9 @@ struct State {
     /// The tasks that take more than one slot ([`crate::TaskKind::threads`]), clamped to
     /// `--jobs`.
     heavy: KeyMap<TaskKey, usize>,
+    /// Per task, how many pending tasks that read it have not finished (nor failed): at
+    /// zero, the values decoded from its artifact are released (`decoded.rs`).
+    readers: KeyMap<TaskKey, usize>,
 }
 
 impl State {
@@ -225,14 +228,32 @@ impl State {
         }
     }
 
+    /// Task `key` reads nothing more (it finished, failed or was skipped): the inputs it
+    /// was the last reader of release their decoded values.
+    fn read(&mut self, dag: &Dag, runner: &Runner, key: &TaskKey) {
+        let Some(t) = dag.get(key) else {
+            return;
+        };
+        for input in distinct(&t.fingerprint.inputs) {
+            if let Some(n) = self.readers.get_mut(&input) {
+                *n -= 1;
+                if *n == 0 {
+                    self.readers.remove(&input);
+                    runner.decoded.release(&input);
+                }
+            }
+        }
+    }
+
     fn ready_len(&self) -> usize {
         self.ready.len() + self.ready_rev.len()
     }
 
     /// A task is recorded: its consumers may become ready.
-    fn finish(&mut self, dag: &Dag, reverse: bool, key: TaskKey) {
+    fn finish(&mut self, dag: &Dag, runner: &Runner, reverse: bool, key: TaskKey) {
         self.running -= 1;
         self.finished.insert(key);
+        self.read(dag, runner, &key);
         for c in dag.consumers(&key) {
             if let Some(n) = self.waiting_on.get_mut(&c) {
                 *n -= 1;
@@ -288,16 +309,15 @@ impl Executor for LocalExecutor {
             last_seconds: HashMap::new(),
             slots: 0,
             heavy: self.heavy(dag, runner, &pending),
+            readers: KeyMap::default(),
         };
         for t in dag.tasks().filter(|t| pending.contains(&t.key())) {
             // Distinct inputs: the graph has one edge per input task, however often it is read.
-            let n = t
-                .fingerprint
-                .inputs
-                .iter()
-                .filter(|i| pending.contains(i))
-                .collect::<HashSet<_>>()
-                .len();
+            let inputs = distinct(&t.fingerprint.inputs);
+            let n = inputs.iter().filter(|i| pending.contains(i)).count();
+            for i in inputs {
+                *state.readers.entry(i).or_default() += 1;
+            }
             if n == 0 {
                 state.push(
                     self.reverse_ready,
@@ -437,7 +457,7 @@ impl LocalExecutor {
             lock().running -= keys.len() - tasks.len();
             let holds = match runner.claim_run(&tasks, &mut staged) {
                 Ok((recorded, holds)) => {
-                    self.finished(dag, state, wake, recorded);
+                    self.finished(dag, runner, state, wake, recorded);
                     holds
                 }
                 Err(e) => {
@@ -476,7 +496,7 @@ impl LocalExecutor {
                     },
                     // Done, held by another process, or computing in another thread.
                     None => match runner.ensure(task) {
-                        Ok(_) => self.finished(dag, state, wake, vec![key]),
+                        Ok(_) => self.finished(dag, runner, state, wake, vec![key]),
                         Err(e) => self.failed(dag, runner, state, key, &e),
                     },
                 }
@@ -495,7 +515,7 @@ impl LocalExecutor {
         staged: &mut StagedRun,
     ) {
         match runner.flush(staged) {
-            Ok(recorded) => self.finished(dag, state, wake, recorded),
+            Ok(recorded) => self.finished(dag, runner, state, wake, recorded),
             Err(e) => {
                 for key in runner.abandon(staged) {
                     self.failed(dag, runner, state, key, &e);
@@ -505,13 +525,20 @@ impl LocalExecutor {
         }
     }
 
-    fn finished(&self, dag: &Dag, state: &Mutex<State>, wake: &Condvar, keys: Vec<TaskKey>) {
+    fn finished(
+        &self,
+        dag: &Dag,
+        runner: &Runner,
+        state: &Mutex<State>,
+        wake: &Condvar,
+        keys: Vec<TaskKey>,
+    ) {
         if keys.is_empty() {
             return;
         }
         let mut st = state.lock().unwrap_or_else(|p| p.into_inner());
         for key in keys {
-            st.finish(dag, self.reverse_ready, key);
+            st.finish(dag, runner, self.reverse_ready, key);
         }
         wake.notify_all();
     }
@@ -520,6 +547,7 @@ impl LocalExecutor {
     fn failed(&self, dag: &Dag, runner: &Runner, state: &Mutex<State>, key: TaskKey, e: &Error) {
         let mut st = state.lock().unwrap_or_else(|p| p.into_inner());
         st.running -= 1;
+        st.read(dag, runner, &key);
         if matches!(e, Error::Interrupted) {
             st.stop = true;
             return;
@@ -547,6 +575,23 @@ impl LocalExecutor {
     }
 }
 
+/// The distinct keys of `inputs`, in order: most tasks have one to three inputs, which a
+/// scan deduplicates; a score table has tens of thousands.
+fn distinct(inputs: &[TaskKey]) -> Vec<TaskKey> {
+    let mut out: Vec<TaskKey> = Vec::with_capacity(inputs.len());
+    if inputs.len() <= 8 {
+        for k in inputs {
+            if !out.contains(k) {
+                out.push(*k);
+            }
+        }
+    } else {
+        let mut seen = HashSet::with_capacity(inputs.len());
+        out.extend(inputs.iter().filter(|k| seen.insert(**k)));
+    }
+    out
+}
+
 /// The first line of a failure's message, for the log line written when it happens: the
 /// whole message (a command's standard error, say) is in [`RunSummary::failures`], which
 /// the binary prints once at the end.
@@ -565,6 +610,7 @@ fn skip_dependents(dag: &Dag, runner: &Runner, st: &mut State, failed: TaskKey, 
     let mut stack = dag.consumers(&failed);
     while let Some(k) = stack.pop() {
         if st.waiting_on.remove(&k).is_some() {
+            st.read(dag, runner, &k);
             if let Some(t) = dag.get(&k) {
                 runner.count(k, t.stage(), |c| c.failed += 1);
                 runner.reporter().event(&Event::Failed {
@@ -576,5 +622,91 @@ fn skip_dependents(dag: &Dag, runner: &Runner, st: &mut State, failed: TaskKey, 
             }
             stack.extend(dag.consumers(&k));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use serde_json::{Value, json};
+
+    use super::*;
+    use crate::{Dep, Fingerprint, NullReporter, StageError, StageRegistry, TaskContext, TaskKind};
+
+    /// Emits its `value` parameter.
+    struct Const;
+    impl TaskKind for Const {
+        const NAME: &'static str = "const";
+        const VERSION: &'static str = "1";
+        type Params = Value;
+        type Inputs = ();
+        type Output = Value;
+        fn run(&self, p: Value, _: (), _: &TaskContext<'_>) -> Result<Value, StageError> {
+            Ok(p["value"].clone())
+        }
+    }
+
+    /// Sums its inputs, read through `get_shared`, `get` and `bytes` in turn.
+    struct Sum;
+    impl TaskKind for Sum {
+        const NAME: &'static str = "sum";
+        const VERSION: &'static str = "1";
+        type Params = Value;
+        type Inputs = Vec<Dep<Value>>;
+        type Output = Value;
+        fn run(
+            &self,
+            _: Value,
+            inputs: Vec<Dep<Value>>,
+            ctx: &TaskContext<'_>,
+        ) -> Result<Value, StageError> {
+            let mut sum = 0;
+            for (i, d) in inputs.iter().enumerate() {
+                sum += match i % 3 {
+                    0 => ctx.get_shared(d)?.as_u64(),
+                    1 => ctx.get(d)?.as_u64(),
+                    _ => String::from_utf8_lossy(ctx.bytes(d)?).parse().ok(),
+                }
+                .ok_or_else(|| StageError::msg("not a number"))?;
+            }
+            Ok(json!(sum))
+        }
+    }
+
+    fn task(stage: &str, params: Value, inputs: Vec<TaskKey>) -> TaskSpec {
+        TaskSpec::new(Fingerprint::new(stage, "1", params, inputs), stage)
+    }
+
+    /// A task of more than `EAGER_MAX` inputs reads each when asked, with the same values;
+    /// and once the last reader of a task is done, what was decoded from it is released.
+    #[test]
+    fn many_inputs_are_read_on_demand_and_decoded_values_go_with_their_last_reader() {
+        let mut registry = StageRegistry::new();
+        registry.register(Const).register(Sum);
+        let mut dag = Dag::new();
+        let consts: Vec<TaskKey> = (0..20u64)
+            .map(|i| {
+                dag.add(task("const", json!({ "value": i }), vec![]))
+                    .unwrap()
+            })
+            .collect();
+        let few = dag
+            .add(task("sum", json!(1), consts[..3].to_vec()))
+            .unwrap();
+        let many = dag.add(task("sum", json!(2), consts.clone())).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Arc::new(flow_cache::Cache::open(dir.path()).unwrap());
+        let runner = Runner::new(cache, Arc::new(registry), Arc::new(NullReporter));
+        let s = LocalExecutor::builder()
+            .jobs(2)
+            .build()
+            .execute(&dag, &runner)
+            .unwrap();
+        assert_eq!((s.total().executed, s.not_run), (22, 0), "{s:?}");
+        let out = |k: &TaskKey| runner.cached_artifact(k, "sum").unwrap().unwrap();
+        assert_eq!(out(&few), b"3");
+        assert_eq!(out(&many), b"190");
+        assert_eq!(runner.decoded.len(), 0, "every reader is done");
     }
 }
