@@ -11,8 +11,12 @@ use rusqlite::{Connection, OpenFlags};
 use super::{Index, schema};
 use crate::error::{Result, sql};
 
-/// SQLite's page cache per connection, negative as SQLite wants kibibytes: 64 MiB.
-const PAGE_CACHE_KIB: i64 = -65_536;
+/// SQLite's page cache per connection, negative as SQLite wants kibibytes: 16 MiB. A cold
+/// run of the paper grid grows the index past 250 MB (the small artifacts are in it), so
+/// the cache is always full: at 64 MiB it was a sixth of the run's peak memory. Point
+/// lookups need the B-trees' upper pages, a fraction of that; the walks of whole tables
+/// (a rerun's scan) read more than any cache holds, from the kernel's page cache.
+const PAGE_CACHE_KIB: i64 = -16_384;
 
 /// Longest time a recorded result may stay in the WAL without an fsync.
 pub const SYNC_EVERY: Duration = Duration::from_secs(1);
