@@ -65,8 +65,10 @@ pub fn report(a: ReportArgs) -> Outcome {
             Some(cache) => report_files(cache, &expanded.report)?.map(|f| (expanded.report, f)),
             None => None,
         };
-        let Some((key, files)) =
-            cached.map_or_else(|| super::slices::combined_files(p, &dir), |c| Ok(Some(c)))?
+        let Some((key, files)) = cached.map_or_else(
+            || super::slices::combined_files(p, &dir, &expanded.report),
+            |c| Ok(Some(c)),
+        )?
         else {
             return Err(Failure::BadInput(format!(
                 "error: {}: pipeline `{}` has no results in {} (nor combined ones in {}): run \

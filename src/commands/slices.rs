@@ -22,9 +22,12 @@ pub(super) fn report_key(p: &Pipeline, slice: Slice) -> Result<flow_engine::Task
 
 /// The files of `dir` when `flow combine` wrote them from slices of `p` and they are the
 /// complete results of its first replicates as `p` now plans them; `None` otherwise.
+/// `whole` is the key of `p`'s own report (all its replicates), which the caller has:
+/// only a combination of fewer replicates needs another expansion.
 pub(super) fn combined_files(
     p: &Pipeline,
     dir: &Path,
+    whole: &flow_engine::TaskKey,
 ) -> Result<Option<(flow_engine::TaskKey, ReportFiles)>, Failure> {
     let Some(json) = run_json(dir) else {
         return Ok(None);
@@ -41,7 +44,11 @@ pub(super) fn combined_files(
     let (true, true, Some(n)) = (by_combine, complete, end) else {
         return Ok(None);
     };
-    let key = report_key(p, Slice { first: 0, count: n })?;
+    let key = if n == p.replicates {
+        *whole
+    } else {
+        report_key(p, Slice { first: 0, count: n })?
+    };
     if json.get("report").and_then(|v| v.as_str()) != Some(key.to_hex().as_str()) {
         return Ok(None);
     }

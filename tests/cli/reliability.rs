@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use super::run::ok_run;
-use super::util::{Sandbox, text};
+use super::util::{Sandbox, refused, text};
 
 /// One P-MDP pair on one split: about a second of work.
 const TINY: &str = "name: tiny
@@ -23,19 +23,6 @@ truth: exact
 /// [`TINY`] with another seed: another plan of the same name.
 fn tiny_seed(seed: u32) -> String {
     TINY.replace("seed: 3", &format!("seed: {seed}"))
-}
-
-/// Runs `flow ARGS`, expects exit 2 and `needle` in stderr, no panic; returns stderr.
-fn refused(sb: &Sandbox, args: &[&str], needle: &str) -> String {
-    let out = sb.run(args);
-    let (_, err) = text(&out);
-    assert_eq!(out.status.code(), Some(2), "flow {args:?}: {err}");
-    assert!(
-        err.contains(needle),
-        "flow {args:?}: wanted `{needle}` in:\n{err}"
-    );
-    assert!(!err.contains("panicked"), "{err}");
-    err
 }
 
 fn read(p: &Path) -> String {

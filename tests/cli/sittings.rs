@@ -4,7 +4,7 @@
 //! without a cache.
 
 use super::run::ok_run;
-use super::util::{Sandbox, text};
+use super::util::{Sandbox, refused};
 
 const STUDY: &str = "name: study
 seed: 11
@@ -39,13 +39,6 @@ fn files(dir: &std::path::Path) -> std::collections::BTreeMap<String, Vec<u8>> {
             )
         })
         .collect()
-}
-
-fn fails_with(sb: &Sandbox, args: &[&str], needle: &str) {
-    let out = sb.run(args);
-    let (o, e) = text(&out);
-    assert_eq!(out.status.code(), Some(2), "flow {args:?}\n{o}\n{e}");
-    assert!(e.contains(needle), "flow {args:?}: {e}");
 }
 
 #[test]
@@ -107,22 +100,22 @@ fn sittings_on_two_machines_combine_into_the_files_of_one_run() {
 
     // A slice of another plan (the pipeline changed since) is refused, naming it.
     sb.write("q.yaml", &STUDY.replace("seed: 11", "seed: 12"));
-    fails_with(
+    refused(
         &sb,
         &["combine", "q.yaml"],
         "study.replicates-1-1: its results are of another plan",
     );
     // A missing slice, and a slice past the pipeline's replicates.
     std::fs::remove_dir_all(sb.path().join("results/study.replicates-1-1")).unwrap();
-    fails_with(
+    refused(
         &sb,
         &["combine", "p.yaml"],
         "replicate(s) 1-1 missing before 2-3",
     );
-    fails_with(
+    refused(
         &sb,
         &["run", "p.yaml", "--replicates", "3-4"],
         "lists 3 replicate(s)",
     );
-    fails_with(&sb, &["plan", "p.yaml", "--replicates", "0-2"], "from 1");
+    refused(&sb, &["plan", "p.yaml", "--replicates", "0-2"], "from 1");
 }

@@ -45,6 +45,19 @@ impl Sandbox {
     }
 }
 
+/// Runs `flow ARGS`, expects exit 2 and `needle` in stderr, no panic; returns stderr.
+pub fn refused(sb: &Sandbox, args: &[&str], needle: &str) -> String {
+    let out = sb.run(args);
+    let (_, err) = text(&out);
+    assert_eq!(out.status.code(), Some(2), "flow {args:?}: {err}");
+    assert!(
+        err.contains(needle),
+        "flow {args:?}: wanted `{needle}` in:\n{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    err
+}
+
 /// Stdout and stderr as text.
 pub fn text(o: &Output) -> (String, String) {
     (
