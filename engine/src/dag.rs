@@ -1,6 +1,7 @@
 use std::collections::HashSet;
+use std::sync::Arc;
 
-use flow_cache::{KeyMap, TaskKey};
+use flow_cache::{KeyMap, KeySet, TaskKey};
 use petgraph::graph::{DiGraph, NodeIndex};
 
 use crate::error::{Error, Result};
@@ -10,10 +11,22 @@ use crate::fingerprint::TaskSpec;
 ///
 /// Adding a task whose key is already present returns the existing node, which is how
 /// identical work planned twice (by two selectors, two pipeline entries) runs once.
+///
+/// A graph may be one *wave* of a larger one that runs wave after wave, so that only one
+/// wave's tasks are in memory at a time (a pipeline's replicates): its tasks may then read
+/// tasks of an earlier wave ([`Dag::after`], [`Dag::earlier_key`]). Those are not nodes,
+/// are never run here and must be cached by the time this wave runs.
 #[derive(Debug, Default, Clone)]
 pub struct Dag {
     graph: DiGraph<TaskSpec, ()>,
     by_key: KeyMap<TaskKey, NodeIndex>,
+    /// The keys of an earlier wave: adding one of them names it instead.
+    prior: Option<Arc<KeySet<TaskKey>>>,
+    /// Tasks of earlier waves that tasks of this graph read.
+    earlier: KeySet<TaskKey>,
+    /// Of those, the ones added again (a shared file's task): their specs, so that
+    /// `flow plan --why` can still look into them.
+    earlier_specs: KeyMap<TaskKey, TaskSpec>,
 }
 
 impl Dag {
@@ -32,10 +45,64 @@ impl Dag {
         self.add(task.into_spec()).map(crate::Dep::new)
     }
 
-    /// Adds an untyped task (its inputs must already be in the graph) and returns its key.
+    /// An empty wave that runs after the wave whose keys are `prior`: a task of `prior`
+    /// added to it (one every replicate shares, such as the data file) becomes a task of
+    /// that wave which this one reads, not a node of its own.
+    pub fn after(prior: Arc<KeySet<TaskKey>>) -> Dag {
+        Dag {
+            prior: Some(prior),
+            ..Dag::default()
+        }
+    }
+
+    /// The keys of this graph's tasks, for [`Dag::after`].
+    pub fn key_set(&self) -> KeySet<TaskKey> {
+        self.by_key.keys().copied().collect()
+    }
+
+    /// Names a task planned and run in an earlier wave, known by its key, so that tasks of
+    /// this graph may read it (see [`Dag`]).
+    pub fn earlier_key(&mut self, key: TaskKey) {
+        if !self.by_key.contains_key(&key) {
+            self.earlier.insert(key);
+        }
+    }
+
+    /// The tasks of earlier waves this graph reads, in no particular order.
+    pub fn earlier(&self) -> impl Iterator<Item = &TaskKey> {
+        self.earlier.iter()
+    }
+
+    /// Fails unless every task of an earlier wave that this graph reads has a result: a
+    /// wave runs only after the waves before it finished.
+    pub fn check_earlier(&self, index: &flow_cache::Index) -> Result<()> {
+        // A few keys per wave (the shared data files, the report's inputs): point lookups.
+        let mut missing = Vec::new();
+        for k in &self.earlier {
+            if index.result(k)?.is_none() {
+                missing.push(k);
+            }
+        }
+        missing.sort();
+        match missing.first() {
+            None => Ok(()),
+            Some(first) => Err(Error::EarlierWave {
+                count: missing.len(),
+                first: first.short(),
+            }),
+        }
+    }
+
+    /// Adds an untyped task (its inputs must already be in the graph, or be tasks of an
+    /// earlier wave) and returns its key.
     pub fn add(&mut self, task: TaskSpec) -> Result<TaskKey> {
         let key = task.key();
         if self.by_key.contains_key(&key) {
+            return Ok(key);
+        }
+        if self.prior.as_ref().is_some_and(|p| p.contains(&key)) {
+            self.earlier.insert(key);
+            self.earlier_specs.insert(key, task);
             return Ok(key);
         }
         // One edge per distinct input, in input order. The node is new, so no edge to it
@@ -46,10 +113,15 @@ impl Dag {
         let mut input_nodes = Vec::with_capacity(inputs.len());
         let mut seen = HashSet::new();
         for input in inputs {
-            let n = *self.by_key.get(input).ok_or_else(|| Error::UnknownInput {
-                task: task.label.clone(),
-                input: input.short(),
-            })?;
+            let Some(&n) = self.by_key.get(input) else {
+                if self.earlier.contains(input) {
+                    continue;
+                }
+                return Err(Error::UnknownInput {
+                    task: task.label.clone(),
+                    input: input.short(),
+                });
+            };
             let new = if inputs.len() <= 8 {
                 !input_nodes.contains(&n)
             } else {
@@ -73,6 +145,11 @@ impl Dag {
         let tasks: Vec<&TaskSpec> = self.tasks().collect();
         let keys: Vec<TaskKey> = tasks.iter().map(|t| t.key()).collect();
         index.register_with(&keys, |i| tasks[i].to_row())
+    }
+
+    /// The task with this key: a node, or a task of an earlier wave added again.
+    pub fn spec(&self, key: &TaskKey) -> Option<&TaskSpec> {
+        self.get(key).or_else(|| self.earlier_specs.get(key))
     }
 
     /// Number of distinct tasks.
@@ -194,7 +271,23 @@ mod tests {
             Fingerprint::new("c", "1", json!(1), vec![TaskKey::of(b"nope")]),
             "c",
         );
-        assert!(d.add(orphan).is_err());
+        assert!(d.add(orphan.clone()).is_err());
+        // The same input named as a task of an earlier wave: a reader, and no node.
+        let mut wave = Dag::new();
+        wave.earlier_key(TaskKey::of(b"nope"));
+        wave.add(orphan).unwrap();
+        assert_eq!(wave.len(), 1);
+        assert_eq!(wave.earlier().count(), 1);
+        // A wave after `d`: `a` again is `d`'s task, read, not a node.
+        let mut next = Dag::after(Arc::new(d.key_set()));
+        let a3 = next
+            .add(TaskSpec::new(
+                Fingerprint::new("a", "1", json!(1), vec![]),
+                "a",
+            ))
+            .unwrap();
+        assert_eq!((a3, next.len()), (a, 0));
+        assert_eq!(next.earlier().collect::<Vec<_>>(), vec![&a]);
         assert!(d.to_dot().contains("->"));
         assert!(d.to_mermaid().contains("-->"));
     }

@@ -37,6 +37,15 @@ pub enum Error {
         /// The input's short key.
         input: String,
     },
+    /// A wave's task reads a task of an earlier wave that has no result: that wave did not
+    /// finish (or its results were removed since).
+    #[error("{count} task(s) of an earlier wave this one reads have no result (first: {first})")]
+    EarlierWave {
+        /// How many.
+        count: usize,
+        /// The short key of the first.
+        first: String,
+    },
     /// A task key is not registered in the index.
     #[error("task {0} is not in the cache index")]
     UnknownTask(String),

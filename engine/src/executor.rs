@@ -43,6 +43,22 @@ impl RunSummary {
             })
     }
 
+    /// Adds what a later wave of the same run did (`Dag::after`): its tasks are none of
+    /// this one's, so every count adds.
+    pub fn absorb(&mut self, wave: RunSummary) {
+        self.tasks += wave.tasks;
+        for (stage, c) in wave.stages {
+            let mine = self.stages.entry(stage).or_default();
+            mine.cached += c.cached;
+            mine.executed += c.executed;
+            mine.failed += c.failed;
+        }
+        self.failures.extend(wave.failures);
+        self.interrupted |= wave.interrupted;
+        self.not_run += wave.not_run;
+        self.skipped += wave.skipped;
+    }
+
     /// What `runner` did so far on the tasks of `dag`: for a run that ended in an error
     /// (a disk full) after tasks had run, whose counts are still true.
     pub fn so_far(dag: &Dag, runner: &Runner) -> RunSummary {
@@ -269,6 +285,7 @@ impl State {
 impl Executor for LocalExecutor {
     fn execute(&self, dag: &Dag, runner: &Runner) -> Result<RunSummary> {
         let index = runner.cache().index();
+        dag.check_earlier(index)?;
         let at = std::time::Instant::now();
         dag.register(index)?;
         tracing::debug!("register: {:.3} s", at.elapsed().as_secs_f64());
@@ -708,5 +725,53 @@ mod tests {
         assert_eq!(out(&few), b"3");
         assert_eq!(out(&many), b"190");
         assert_eq!(runner.decoded.len(), 0, "every reader is done");
+    }
+
+    /// A wave runs after the waves it reads: one whose earlier task has no result is
+    /// refused before anything runs; once that task is cached it runs, reading it from the
+    /// cache, and counts only its own tasks.
+    #[test]
+    fn a_wave_reads_earlier_waves_from_the_cache_and_refuses_to_run_before_them() {
+        let mut registry = StageRegistry::new();
+        registry.register(Const).register(Sum);
+        let registry = Arc::new(registry);
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Arc::new(flow_cache::Cache::open(dir.path()).unwrap());
+        // A runner per wave, as `flow run` has.
+        let runner = || Runner::new(cache.clone(), registry.clone(), Arc::new(NullReporter));
+        let run = |dag: &Dag| {
+            LocalExecutor::builder()
+                .jobs(2)
+                .build()
+                .execute(dag, &runner())
+        };
+
+        let mut first = Dag::new();
+        let seven = first
+            .add(task("const", json!({ "value": 7 }), vec![]))
+            .unwrap();
+        let mut second = Dag::after(Arc::new(first.key_set()));
+        // The shared task added again is the first wave's, not a node of this one.
+        assert_eq!(
+            second
+                .add(task("const", json!({ "value": 7 }), vec![]))
+                .unwrap(),
+            seven
+        );
+        let sum = second
+            .add(task("sum", json!(1), vec![seven, seven]))
+            .unwrap();
+        assert_eq!(second.len(), 1);
+        match run(&second) {
+            Err(Error::EarlierWave { count: 1, first }) => assert_eq!(first, seven.short()),
+            other => panic!("ran before the wave it reads: {other:?}"),
+        }
+        assert_eq!(run(&first).unwrap().total().executed, 1);
+        let s = run(&second).unwrap();
+        assert_eq!((s.tasks, s.total().executed, s.not_run), (1, 1, 0), "{s:?}");
+        assert_eq!(
+            runner().cached_artifact(&sum, "sum").unwrap().unwrap(),
+            b"14"
+        );
     }
 }

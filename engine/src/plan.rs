@@ -31,13 +31,51 @@ pub struct PlanEntry {
     pub ah: Option<String>,
 }
 
+/// How many of a plan's tasks are cached and pending, in all and per stage kind. Its JSON
+/// is `flow plan --json`'s `counts`: `{total, cached, pending, stages: {stage: {cached,
+/// pending}}}`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct PlanCounts {
+    /// Every task.
+    pub total: usize,
+    /// Cached.
+    pub cached: usize,
+    /// Pending.
+    pub pending: usize,
+    /// Per stage kind.
+    pub stages: BTreeMap<String, StageStatus>,
+}
+
+/// A stage kind's cached and pending tasks.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct StageStatus {
+    /// Cached.
+    pub cached: usize,
+    /// Pending.
+    pub pending: usize,
+}
+
+impl PlanCounts {
+    /// Adds the counts of another wave of the same plan (`Dag::after`: no task in both).
+    pub fn absorb(&mut self, wave: &PlanCounts) {
+        self.total += wave.total;
+        self.cached += wave.cached;
+        self.pending += wave.pending;
+        for (stage, c) in &wave.stages {
+            let mine = self.stages.entry(stage.clone()).or_default();
+            mine.cached += c.cached;
+            mine.pending += c.pending;
+        }
+    }
+}
+
 /// The dry run: every task of a graph and whether it is cached. Reads only the index.
 #[derive(Debug, Clone, Serialize)]
 pub struct Plan {
     /// Tasks in topological order.
     pub tasks: Vec<PlanEntry>,
-    /// Counts: `total`, `cached`, `pending`, and per stage `{stage: {cached, pending}}`.
-    pub counts: BTreeMap<String, serde_json::Value>,
+    /// How many are cached and pending.
+    pub counts: PlanCounts,
 }
 
 impl Plan {
@@ -64,27 +102,23 @@ impl Plan {
                 ah: t.ah.clone(),
             })
             .collect();
-        let mut per_stage: BTreeMap<String, (usize, usize)> = BTreeMap::new();
+        let mut counts = PlanCounts {
+            total: tasks.len(),
+            ..PlanCounts::default()
+        };
         for t in &tasks {
-            let e = per_stage.entry(t.stage.clone()).or_default();
+            let e = counts.stages.entry(t.stage.clone()).or_default();
             match t.status {
-                TaskStatus::Cached => e.0 += 1,
-                TaskStatus::Pending => e.1 += 1,
+                TaskStatus::Cached => {
+                    e.cached += 1;
+                    counts.cached += 1;
+                }
+                TaskStatus::Pending => {
+                    e.pending += 1;
+                    counts.pending += 1;
+                }
             }
         }
-        let cached = tasks
-            .iter()
-            .filter(|t| t.status == TaskStatus::Cached)
-            .count();
-        let mut counts = BTreeMap::new();
-        counts.insert("total".into(), tasks.len().into());
-        counts.insert("cached".into(), cached.into());
-        counts.insert("pending".into(), (tasks.len() - cached).into());
-        let stages: serde_json::Map<String, serde_json::Value> = per_stage
-            .into_iter()
-            .map(|(s, (c, p))| (s, serde_json::json!({"cached": c, "pending": p})))
-            .collect();
-        counts.insert("stages".into(), serde_json::Value::Object(stages));
         Plan { tasks, counts }
     }
 }

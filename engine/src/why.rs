@@ -397,7 +397,7 @@ impl History {
                 changes: Vec::new(),
             };
         };
-        let new_input = |k: &TaskKey| dag.get(k).or_else(|| self.task(k)).cloned();
+        let new_input = |k: &TaskKey| dag.spec(k).or_else(|| self.task(k)).cloned();
         let old_input = |k: &TaskKey| self.task(k).cloned();
         Reason {
             against: Some((old.key(), old.label.clone())),
@@ -453,7 +453,7 @@ impl History {
                 .collect::<Vec<_>>();
             if trace
                 && !self.computed.contains_key(i)
-                && let Some(input) = dag.get(i)
+                && let Some(input) = dag.spec(i)
                 && let Some(before) = self.nearest_at(input, dag, depth + 1)
             {
                 read.extend(self.by_input.get(&before.key()).into_iter().flatten());
@@ -467,11 +467,11 @@ impl History {
                 shared.insert(*c, 0);
             }
         }
-        let new_input = |k: &TaskKey| dag.get(k).or_else(|| self.task(k)).cloned();
+        let new_input = |k: &TaskKey| dag.spec(k).or_else(|| self.task(k)).cloned();
         let old_input = |k: &TaskKey| self.task(k).cloned();
         let mut best: Option<(&TaskSpec, (usize, usize, f64))> = None;
         for (k, n) in shared {
-            if k == key || dag.get(&k).is_some() {
+            if k == key || dag.spec(&k).is_some() {
                 continue;
             }
             let Some(c) = self.tasks.get(&k) else {

@@ -81,8 +81,11 @@ fn kept_tasks(cache: &Cache, a: &GcArgs) -> Result<(HashSet<TaskKey>, Inputs), F
     let mut keep: HashSet<TaskKey> = HashSet::new();
     for p in &a.pipelines {
         let pipeline = load_pipeline(p)?;
-        let expanded = pipeline.expand().map_err(|e| Failure::Other(e.into()))?;
-        keep.extend(expanded.dag.tasks().map(|t| t.key()));
+        // A wave at a time: one replicate's graph in memory, however many there are.
+        for wave in pipeline.waves() {
+            let wave = wave.map_err(|e| Failure::Other(e.into()))?;
+            keep.extend(wave.dag.tasks().map(|t| t.key()));
+        }
     }
     let index = cache.index();
     let results = index.all_results().map_err(anyhow::Error::from)?;

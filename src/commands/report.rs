@@ -59,14 +59,15 @@ pub fn report(a: ReportArgs) -> Outcome {
     let mut inputs = Vec::new();
     let mut targets = Vec::new();
     for p in &pipelines {
-        let expanded = p.expand().map_err(|e| Failure::Other(e.into()))?;
+        // A wave at a time: one replicate's graph in memory, however many there are.
+        let report = p.report_key().map_err(|e| Failure::Other(e.into()))?;
         let dir = a.out.join(&p.name);
         let cached = match &cache {
-            Some(cache) => report_files(cache, &expanded.report)?.map(|f| (expanded.report, f)),
+            Some(cache) => report_files(cache, &report)?.map(|f| (report, f)),
             None => None,
         };
         let Some((key, files)) = cached.map_or_else(
-            || super::slices::combined_files(p, &dir, &expanded.report),
+            || super::slices::combined_files(p, &dir, &report),
             |c| Ok(Some(c)),
         )?
         else {

@@ -10,58 +10,117 @@ use super::{Failure, Outcome, load_slice, outln};
 use crate::cli::RunArgs;
 use crate::exit_code;
 use crate::progress::Progress;
+use flow_stages::pipeline::{Wave, WaveOf};
 
 /// `flow run`: check the pipeline, ingest its data file, run what is not cached, write
 /// `results/<name>/`.
+///
+/// A pipeline of several replicates runs a wave at a time (`pipeline/waves.rs`): each
+/// replicate's tasks, then the report, so that one replicate's graph is in memory at a time
+/// however many the pipeline lists. The tasks and their keys are those of the whole graph.
 pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     let mut phase = Phases::start();
     let pipeline = load_slice(&a.pipeline, a.replicates)?;
     phase.done("load");
-    let expanded = pipeline.expand().map_err(|e| Failure::Other(e.into()))?;
+    let expand = |e: flow_engine::Error| Failure::Other(e.into());
+    let mut waves = pipeline.waves();
+    // One replicate: the whole graph, the one wave. More: their report's wave first,
+    // expanding a wave at a time, for its key (the results folder's) and its inputs.
+    let (first, report_wave) = if pipeline.wave_count() == 1 {
+        (Some(waves.next().expect("one wave").map_err(expand)?), None)
+    } else {
+        (None, Some(pipeline.report_wave().map_err(expand)?))
+    };
+    let report = first
+        .as_ref()
+        .or(report_wave.as_ref())
+        .and_then(Wave::report)
+        .expect("the whole graph, or the report's wave");
     phase.done("expand");
     let out_dir = a.out.join(&pipeline.name);
     check_out(&a.out, &out_dir)?;
-    ResultsDir::check(&out_dir, &expanded.report)?;
+    ResultsDir::check(&out_dir, &report)?;
 
     // Only now, with every input checked, is the cache touched.
     let cache =
         Arc::new(Cache::open(&a.cache.cache).map_err(|e| cache_failure(&a.cache.cache, e))?);
-    // Held until this function returns: `flow gc` spares every result of the plan.
-    let plan_keys: Vec<flow_engine::TaskKey> = expanded.dag.tasks().map(|t| t.key()).collect();
-    let _live = cache
-        .index()
-        .begin_run(&flow_cache::Owner::current(), &plan_keys)
-        .map_err(anyhow::Error::from)?;
+    // Held until this function returns: `flow gc` spares every result of the plan (and
+    // what it is computed from): here the report and its inputs; each wave holds its own
+    // tasks while it runs.
+    let owner = flow_cache::Owner::current();
+    let _live = match &report_wave {
+        Some(w) => Some(
+            cache
+                .index()
+                .begin_run(&owner, &wave_keys(w))
+                .map_err(anyhow::Error::from)?,
+        ),
+        None => None,
+    };
     phase.done("open cache and begin run");
-    let results = ResultsDir::prepare(&out_dir, &expanded.report)?;
+    let results = ResultsDir::prepare(&out_dir, &report)?;
     let cancel = Arc::new(AtomicBool::new(false));
     let slurm = a.executor.kind.or(pipeline.executor.kind)
         == Some(flow_stages::pipeline::ExecutorKind::Slurm);
     install_ctrlc(cancel.clone(), slurm);
-    let progress = Arc::new(Progress::new(quiet, color, &expanded.dag, a.jobs));
     let registry = Arc::new(flow_stages::stage::registry());
-    let runner = Runner::new(cache.clone(), registry, progress.clone()).with_cancel(cancel.clone());
-    for ext in &expanded.external {
-        runner
-            .ingest(&ext.spec, &ext.bytes)
-            .context("ingesting the data file")?;
-    }
     let executor = super::executor::executor(&a, &pipeline)?;
-    phase.done("prepare results and ingest");
-    let summary = match executor.execute(&expanded.dag, &runner) {
-        Ok(s) => s,
-        Err(e) => {
-            let e = anyhow::Error::from(e);
-            // The counts of what ran before the error, not zeros.
-            let _ = results.write_run_json(
-                &RunSummary::so_far(&expanded.dag, &runner),
-                Status::Failed,
-                Some(&format!("{e:#}")),
-            );
-            return Err(Failure::Other(e));
+    let count = pipeline.wave_count();
+    let mut summary = RunSummary::default();
+    let mut report_wave = report_wave;
+    let mut replicates = first.map(Ok).into_iter().chain(waves.take(count - 1));
+    for i in 0..count {
+        if summary.interrupted || (!summary.failures.is_empty() && !a.keep_going) {
+            break;
         }
-    };
-    progress.finish();
+        let wave = match replicates.next() {
+            Some(w) => w.map_err(expand)?,
+            None => report_wave.take().expect("the report's wave comes last"),
+        };
+        if !summary.failures.is_empty() && matches!(wave.of, WaveOf::Report(_)) {
+            // `--keep-going` ran the other replicates; the report reads the failed one.
+            summary.absorb(RunSummary {
+                tasks: wave.dag.len(),
+                not_run: wave.dag.len(),
+                skipped: wave.dag.len(),
+                ..RunSummary::default()
+            });
+            break;
+        }
+        if count > 1 && !quiet {
+            super::errln!(
+                "{} ({} of {count}): {} tasks",
+                wave_name(&wave),
+                i + 1,
+                wave.dag.len()
+            );
+        }
+        let step = WaveRun {
+            cache: &cache,
+            registry: &registry,
+            cancel: &cancel,
+            owner: &owner,
+            jobs: a.jobs,
+            quiet,
+            color,
+        };
+        match step.run(&wave, executor.as_ref()) {
+            Ok(s) => summary.absorb(s),
+            Err((so_far, e)) => {
+                summary.absorb(so_far);
+                // The counts of what ran before the error, not zeros.
+                let _ = results.write_run_json(&summary, Status::Failed, Some(&format!("{e:#}")));
+                return Err(Failure::Other(e));
+            }
+        }
+        if count == 1 {
+            // The whole graph lives until the process exits (no node-by-node free).
+            super::leak_at_exit(wave);
+        } else {
+            // Freed before the next wave is expanded: the point of waves.
+            drop(wave);
+        }
+    }
     phase.done("execute");
 
     for (label, error) in &summary.failures {
@@ -69,7 +128,7 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     }
     let complete = summary.failures.is_empty() && !summary.interrupted && summary.not_run == 0;
     if complete {
-        let files = match super::report::report_files(&cache, &expanded.report)
+        let files = match super::report::report_files(&cache, &report)
             .and_then(|files| files.context("report missing"))
             .and_then(|files| results.write_files(&files).map(|()| files))
             .and_then(|files| {
@@ -101,7 +160,6 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
         };
         results.write_run_json(&summary, status, None)?;
     }
-    super::leak_at_exit(expanded);
     outln!("{}", summary.line());
     if !complete && summary.failures.is_empty() && !summary.interrupted {
         eprintln!(
@@ -118,6 +176,64 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     } else {
         exit_code::OK
     })
+}
+
+/// The keys a wave's run holds against `flow gc`: its tasks and the earlier ones it reads.
+fn wave_keys(w: &Wave) -> Vec<flow_engine::TaskKey> {
+    w.dag
+        .tasks()
+        .map(|t| t.key())
+        .chain(w.dag.earlier().copied())
+        .collect()
+}
+
+/// `replicate 3` or `the report`, for the line that starts a wave.
+fn wave_name(w: &Wave) -> String {
+    match w.of {
+        WaveOf::Replicate(r) => format!("replicate {}", r + 1),
+        WaveOf::Report(_) | WaveOf::Whole(_) => "the report".into(),
+    }
+}
+
+/// What every wave of one run shares.
+struct WaveRun<'a> {
+    cache: &'a Arc<Cache>,
+    registry: &'a Arc<flow_engine::StageRegistry>,
+    cancel: &'a Arc<AtomicBool>,
+    owner: &'a flow_cache::Owner,
+    jobs: Option<usize>,
+    quiet: bool,
+    color: bool,
+}
+
+impl WaveRun<'_> {
+    /// Runs one wave with a progress display of its own; on an error, what it did so far.
+    fn run(
+        &self,
+        wave: &Wave,
+        executor: &dyn flow_engine::Executor,
+    ) -> Result<RunSummary, (RunSummary, anyhow::Error)> {
+        let none = RunSummary::default;
+        let _live = self
+            .cache
+            .index()
+            .begin_run(self.owner, &wave_keys(wave))
+            .map_err(|e| (none(), e.into()))?;
+        let progress = Arc::new(Progress::new(self.quiet, self.color, &wave.dag, self.jobs));
+        let runner = Runner::new(self.cache.clone(), self.registry.clone(), progress.clone())
+            .with_cancel(self.cancel.clone());
+        for ext in &wave.external {
+            runner
+                .ingest(&ext.spec, &ext.bytes)
+                .context("ingesting the data file")
+                .map_err(|e| (none(), e))?;
+        }
+        let summary = executor
+            .execute(&wave.dag, &runner)
+            .map_err(|e| (RunSummary::so_far(&wave.dag, &runner), e.into()))?;
+        progress.finish();
+        Ok(summary)
+    }
 }
 
 /// The opening error of the cache in the user's terms: a path that is a file or a cache

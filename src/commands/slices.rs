@@ -17,7 +17,7 @@ pub(super) fn report_key(p: &Pipeline, slice: Slice) -> Result<flow_engine::Task
         .clone()
         .only(slice)
         .map_err(|e| Failure::BadInput(format!("error: {e}")))?;
-    Ok(cut.expand().map_err(|e| Failure::Other(e.into()))?.report)
+    cut.report_key().map_err(|e| Failure::Other(e.into()))
 }
 
 /// The files of `dir` when `flow combine` wrote them from slices of `p` and they are the

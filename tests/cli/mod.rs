@@ -24,4 +24,5 @@ mod shipped;
 mod sittings;
 mod slurm;
 mod util;
+mod waves;
 mod why;

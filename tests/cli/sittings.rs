@@ -6,7 +6,7 @@
 use super::run::ok_run;
 use super::util::{Sandbox, refused};
 
-const STUDY: &str = "name: study
+pub(super) const STUDY: &str = "name: study
 seed: 11
 dataset: {env: sepsis-pomdp, trajectories: 60}
 splits:

@@ -506,3 +506,42 @@ fn the_default_pipeline_submits_a_job_per_training_and_matches_a_local_run() {
         "{elements} array elements for {heavy} training-stage tasks"
     );
 }
+
+/// Issue 25: a pipeline of replicates runs a wave at a time on Slurm too (a later wave
+/// reads the earlier ones' results from the shared cache), with the local run's bytes.
+#[test]
+fn replicates_run_a_wave_at_a_time_on_slurm_as_locally() {
+    if !slurm() {
+        return;
+    }
+    let sb = Sandbox::new();
+    sb.write("p.yaml", &format!("{TINY}replicates: 2\n"));
+    let local = flow(&sb, &["run", "p.yaml", "--cache", "lc", "--out", "lr"])
+        .output()
+        .unwrap();
+    assert!(local.status.success(), "{:?}", text(&local));
+    let out = flow(
+        &sb,
+        &[
+            "run",
+            "p.yaml",
+            "--executor",
+            "slurm",
+            "--cache",
+            "sc",
+            "--out",
+            "sr",
+        ],
+    )
+    .output()
+    .unwrap();
+    let (o, e) = text(&out);
+    assert!(out.status.success(), "{o}\n{e}");
+    assert!(e.contains("the report (3 of 3): 1 tasks"), "{e}");
+    let a = results(&sb.path().join("lr/tiny"));
+    let b = results(&sb.path().join("sr/tiny"));
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    for (name, bytes) in &a {
+        assert!(bytes == &b[name], "{name} differs between local and slurm");
+    }
+}

@@ -225,6 +225,17 @@ impl Index {
             .collect()
     }
 
+    /// Every key with a recorded result: for asking of many graphs in turn (the waves of a
+    /// plan) with one read of the index.
+    pub fn done_keys(&self) -> Result<crate::KeySet<TaskKey>> {
+        let all: Vec<String> = self.with(|c| {
+            let mut st = c.prepare("SELECT key FROM results")?;
+            st.query_map([], |r| r.get(0))?.collect()
+        })?;
+        // A row that is not a key is nobody's result.
+        Ok(all.iter().filter_map(|k| k.parse().ok()).collect())
+    }
+
     /// Which of `keys` have a recorded result.
     pub fn done_among(&self, keys: &[TaskKey]) -> Result<std::collections::HashSet<TaskKey>> {
         let all: Vec<String> = self.with(|c| {

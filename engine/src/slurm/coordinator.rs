@@ -114,6 +114,7 @@ struct Coordinator<'a> {
 impl<'a> Coordinator<'a> {
     fn new(cfg: &'a SlurmConfig, dag: &Dag, runner: &'a Runner) -> Result<Coordinator<'a>> {
         let index = runner.cache().index();
+        dag.check_earlier(index)?;
         dag.register(index)?;
         let dir = SlurmDir::new(runner.cache().root());
         dir.create()?;
@@ -145,6 +146,8 @@ impl<'a> Coordinator<'a> {
             last_submit: None,
             batch_seq: 0,
         };
+        // The tasks of earlier waves it reads have results (checked above).
+        c.done.extend(dag.earlier().copied());
         let mut cached = Vec::new();
         let tasks: Vec<&TaskSpec> = dag.tasks().collect();
         let verdicts = runner.cached_among(&tasks, scan_threads())?;

@@ -118,7 +118,7 @@ pub(super) fn ingest_user_files(
 }
 
 /// The kinds that split a replicate's data, count each RRS split's coverage and take a
-/// split's sides: the tabular ones, or the gymnasium ones (`expand_gym`).
+/// split's sides: the tabular ones, or the gymnasium ones (`expand_gym.rs`).
 pub(super) trait SplitKinds {
     /// What a subset is.
     type Data;
@@ -199,11 +199,31 @@ impl Pipeline {
     /// and true value, `retrain.seeds` all-data trainings of every pair when true values
     /// exist, one score table, and a choice and retraining per selector. One report reads
     /// every replicate. Replicate 0's keys are those of a pipeline without replicates.
+    /// [`Pipeline::waves`] is the same graph, one replicate at a time.
     pub fn expand(&self) -> flow_engine::Result<Expanded> {
+        let (mut dag, external, inputs) =
+            self.expand_replicates(Dag::new(), self.replicate_range())?;
+        let report = dag.add_task(ReportStage::task(&self.report_params(), &inputs, "report")?)?;
+        // The planner and the stages share their parameter types; this catches any task
+        // built another way before it can reach the cache.
+        crate::stage::registry().check_dag(&dag)?;
+        Ok(Expanded {
+            dag,
+            external,
+            report: report.key(),
+        })
+    }
+
+    /// The tasks of replicates `reps` added to `dag` (empty, or a wave after others),
+    /// without the report; the files to ingest; and the report's inputs from them.
+    pub(super) fn expand_replicates(
+        &self,
+        mut dag: Dag,
+        reps: std::ops::Range<u32>,
+    ) -> flow_engine::Result<(Dag, Vec<ExternalInput>, ReportInputs)> {
         if let Source::Gym(g) = &self.source {
-            return self.expand_gym(g);
+            return self.gym_replicates(dag, g, reps);
         }
-        let mut dag = Dag::new();
         let mut external = Vec::new();
 
         // A CSV enters once; every replicate imports the same bytes (and trains its own
@@ -228,20 +248,11 @@ impl Pipeline {
         ingest_user_files(&mut dag, &mut external, &self.user_files)?;
 
         let mut inputs = ReportInputs::default();
-        for r in self.replicate_range() {
+        for r in reps {
             let rep = self.expand_replicate(&mut dag, r, csv_file.as_ref())?;
             inputs.replicates.push(rep);
         }
-        let p = self.report_params();
-        let report = dag.add_task(ReportStage::task(&p, &inputs, "report")?)?;
-        // The planner and the stages share their parameter types; this catches any task
-        // built another way before it can reach the cache.
-        crate::stage::registry().check_dag(&dag)?;
-        Ok(Expanded {
-            dag,
-            external,
-            report: report.key(),
-        })
+        Ok((dag, external, inputs))
     }
 
     /// The report's parameters: the selectors, the figure procedure's settings and the
@@ -265,7 +276,7 @@ impl Pipeline {
     }
 
     /// The domain of a tabular pipeline (every pipeline but a gymnasium one, which
-    /// [`Pipeline::expand`] sends to `expand_gym` first).
+    /// `expand_replicates` sends to `gym_replicates` first).
     fn tabular_domain(&self) -> crate::data::DomainKind {
         self.domain()
             .expect("only a gymnasium pipeline has no domain, and it expands elsewhere")
@@ -387,7 +398,7 @@ impl Pipeline {
                 format!("import {} ({})", csv.name, csv.format),
             )?,
             (Source::Csv { .. }, None) => unreachable!("a CSV source is ingested first"),
-            (Source::Gym(_), _) => unreachable!("a gymnasium pipeline expands in expand_gym"),
+            (Source::Gym(_), _) => unreachable!("a gymnasium pipeline expands in gym_replicates"),
         };
         dag.add_task(task)
     }
@@ -687,7 +698,7 @@ struct PairTasks {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::algo::AlgoConfig;
 
@@ -880,7 +891,7 @@ mod tests {
 
     /// A pipeline on an imported CSV (40 simulated Sepsis-POMDP trajectories), with
     /// `extra` appended; its folder is kept alive by the returned guard.
-    fn csv_pipeline(extra: &str) -> (Pipeline, tempfile::TempDir) {
+    pub(in crate::pipeline) fn csv_pipeline(extra: &str) -> (Pipeline, tempfile::TempDir) {
         let dir = tempfile::tempdir().unwrap();
         let data = crate::sim::sample(
             crate::data::DomainKind::SepsisPomdp,

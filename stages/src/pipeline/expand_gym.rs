@@ -7,7 +7,7 @@
 
 use flow_engine::{Bytes, Dag, Dep, TaskKind};
 
-use super::expand::{Expanded, Job, SplitKinds, Subset, ingest};
+use super::expand::{ExternalInput, Job, SplitKinds, Subset, ingest};
 use super::gym::{GymComponent, GymData, GymSource};
 use super::validate::Pipeline;
 use crate::data::Episodes;
@@ -25,7 +25,7 @@ use crate::stage::gym::split::GymSplitStage;
 use crate::stage::gym::subset::GymSubsetStage;
 use crate::stage::gym::train::gym_train_task;
 use crate::stage::gym::truth::{GymTruthParams, GymTruthStage};
-use crate::stage::report::{ReplicateInputs, ReportInputs, ReportStage};
+use crate::stage::report::{ReplicateInputs, ReportInputs};
 use crate::stage::scores::{Entry, EntryInputs, Role, ScoresParams, ScoresStage};
 use crate::stage::select::{SelectParams, SelectStage};
 use crate::stage::split::SplitParams;
@@ -78,9 +78,14 @@ impl SplitKinds for GymKinds {
 }
 
 impl Pipeline {
-    /// The graph of a gymnasium pipeline. Pure: reads nothing, runs nothing.
-    pub(super) fn expand_gym(&self, g: &GymSource) -> flow_engine::Result<Expanded> {
-        let mut dag = Dag::new();
+    /// The tasks of replicates `reps` of a gymnasium pipeline, without the report
+    /// ([`Pipeline::expand_replicates`]). Pure: reads nothing, runs nothing.
+    pub(super) fn gym_replicates(
+        &self,
+        mut dag: Dag,
+        g: &GymSource,
+        reps: std::ops::Range<u32>,
+    ) -> flow_engine::Result<(Dag, Vec<ExternalInput>, ReportInputs)> {
         let mut external = Vec::new();
         // The files every replicate reads: the user's data, or the behaviour policies.
         let read: Vec<(&std::path::PathBuf, &Vec<u8>)> = match &g.data {
@@ -109,18 +114,11 @@ impl Pipeline {
             _ => None,
         };
         let mut inputs = ReportInputs::default();
-        for r in self.replicate_range() {
+        for r in reps {
             let rep = self.gym_replicate(&mut dag, g, r, &files, truth.as_ref())?;
             inputs.replicates.push(rep);
         }
-        let p = self.report_params();
-        let report = dag.add_task(ReportStage::task(&p, &inputs, "report")?)?;
-        crate::stage::registry().check_dag(&dag)?;
-        Ok(Expanded {
-            dag,
-            external,
-            report: report.key(),
-        })
+        Ok((dag, external, inputs))
     }
 
     /// One replicate: its dataset, partitions, trainings, score table and retrainings.
@@ -369,10 +367,7 @@ mod tests {
 
     /// (stage, label) -> key of every planned task.
     fn keys(p: &Pipeline) -> BTreeMap<(String, String), flow_engine::TaskKey> {
-        let Source::Gym(g) = &p.source else {
-            unreachable!()
-        };
-        let e = p.expand_gym(g).unwrap();
+        let e = p.expand().unwrap();
         e.dag
             .tasks()
             .map(|t| ((t.fingerprint.stage.clone(), t.label.clone()), t.key()))
@@ -446,10 +441,7 @@ mod tests {
 
     /// The fingerprint and key of the dataset task of `p`'s first replicate.
     fn data_task(p: &Pipeline) -> flow_engine::TaskSpec {
-        let Source::Gym(g) = &p.source else {
-            unreachable!()
-        };
-        let e = p.expand_gym(g).unwrap();
+        let e = p.expand().unwrap();
         let t = e
             .dag
             .tasks()

@@ -11,6 +11,7 @@ pub mod limits;
 mod slice;
 mod spec;
 mod validate;
+mod waves;
 
 pub use executor::{ExecutorKind, ExecutorSpec};
 pub use expand::{Expanded, ExternalInput};
@@ -20,3 +21,4 @@ pub use spec::{
     AlgoEntry, BehaviorSpec, DatasetSpec, MixtureSpec, PipelineFile, RrsSpec, SplitsSpec,
 };
 pub use validate::{Ah, Pipeline, Source, load};
+pub use waves::{Wave, WaveOf, Waves};
