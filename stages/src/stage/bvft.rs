@@ -85,10 +85,9 @@ impl TaskKind for BvftStage {
         }
         let data = ctx.get_shared(&data)?;
         let gamma = OpeConfig::default().gamma;
-        let fits = pairs
-            .iter()
-            .map(|d| ctx.get(d))
-            .collect::<Result<Vec<_>, _>>()?;
+        // One pair's fits at a time: what the tournament compares is each Q-function on
+        // the validation transitions, a small fraction of its table (the fits of 459
+        // Sepsis-MDP pairs held at once were 175 MB a tournament).
         let candidates = |f: &BvftFqeArtifact| {
             f.fits
                 .iter()
@@ -98,8 +97,9 @@ impl TaskKind for BvftStage {
         let mut rows = Vec::with_capacity(p.ahs.len());
         match p.strategy {
             BvftStrategy::PiPlusFqe => {
-                for (ah, f) in p.ahs.iter().zip(&fits) {
-                    let c = candidates(f).map_err(super::fail)?;
+                for (ah, d) in p.ahs.iter().zip(&pairs) {
+                    let f = ctx.get(d)?;
+                    let c = candidates(&f).map_err(super::fail)?;
                     let losses = ope::bvft_losses(&c, &p.resolutions).map_err(super::fail)?;
                     let best = ope::bvft_argmin(&losses)
                         .ok_or_else(|| StageError::msg(format!("bvft: `{ah}` has no loss")))?;
@@ -112,16 +112,14 @@ impl TaskKind for BvftStage {
                 }
             }
             BvftStrategy::PiXFqe => {
-                let c = fits
-                    .iter()
-                    .map(|f| {
-                        let first = f.fits.first().ok_or_else(|| {
-                            crate::Error::Data("bvft: a pair has no FQE fit".into())
-                        })?;
-                        ope::bvft_candidate(&data, &first.model, gamma)
-                    })
-                    .collect::<crate::Result<Vec<_>>>()
-                    .map_err(super::fail)?;
+                let mut c = Vec::with_capacity(pairs.len());
+                for d in &pairs {
+                    let f = ctx.get(d)?;
+                    let first = f.fits.first().ok_or_else(|| {
+                        super::fail(crate::Error::Data("bvft: a pair has no FQE fit".into()))
+                    })?;
+                    c.push(ope::bvft_candidate(&data, &first.model, gamma).map_err(super::fail)?);
+                }
                 let losses = ope::bvft_losses(&c, &p.resolutions).map_err(super::fail)?;
                 for (ah, loss) in p.ahs.iter().zip(losses) {
                     rows.push(BvftRow {
