@@ -90,9 +90,13 @@ impl Pipeline {
     pub fn report_wave(&self) -> flow_engine::Result<Wave> {
         let mut last = None;
         for wave in self.waves() {
-            last = Some(wave?);
+            // Each replicate's wave is dropped before the next is expanded.
+            let wave = wave?;
+            if wave.report().is_some() {
+                last = Some(wave);
+            }
         }
-        Ok(last.expect("a pipeline has at least one wave"))
+        Ok(last.expect("the last wave holds the report"))
     }
 
     /// The key of the report task, expanding the graph a wave at a time.

@@ -58,21 +58,24 @@ impl TaskKind for ReportStage {
         inputs: ReportInputs,
         ctx: &TaskContext<'_>,
     ) -> Result<ReportFiles, StageError> {
-        let mut reps = Vec::new();
-        let mut keys = Vec::new();
-        for r in &inputs.replicates {
-            let scores = ctx.get(&r.scores)?;
-            let retrains: Vec<RetrainResult> = r
+        // A replicate at a time: its score table (megabytes decoded) is read, turned into
+        // its rows of every file and dropped before the next one is read, so a report over
+        // many replicates holds one table, not all (the rows of a replicate do not depend
+        // on the others; each file's rows are in replicate order, as they always were).
+        let mut rows = Rows::default();
+        let mut first = None;
+        for (r, inputs) in inputs.replicates.iter().enumerate() {
+            let scores = ctx.get(&inputs.scores)?;
+            let retrains: Vec<RetrainResult> = inputs
                 .retrains
                 .iter()
                 .map(|d| ctx.get(d))
                 .collect::<Result<_, _>>()?;
             // Without RRS there is no pool: the table's own key seeds the draws.
-            let seed = scores.pool_seed.unwrap_or(r.scores.key().0);
+            let seed = scores.pool_seed.unwrap_or(inputs.scores.key().0);
             let oracle = scores.table.oracle_value();
             let methods = method_draws(&scores, &p.selectors, p.pool, p.draws, &seed);
-            keys.push(r.scores.key().to_hex());
-            reps.push((
+            let rep = [(
                 seed,
                 Replicate {
                     scores,
@@ -80,23 +83,47 @@ impl TaskKind for ReportStage {
                     methods,
                     oracle,
                 },
-            ));
+            )];
+            if r == 0 {
+                first = Some((selection(&p, &rep[0].1), ah_rows(&p, &rep[0].1)?));
+            }
+            // Its rows number it `first_replicate + r + 1`, as in a report of all.
+            let pr = ReportParams {
+                first_replicate: p.first_replicate + r as u32,
+                ..p.clone()
+            };
+            let key = [inputs.scores.key().to_hex()];
+            rows.scores.extend(scores_rows(&pr, &rep));
+            rows.deployed.extend(deployed_rows(&pr, &rep));
+            rows.draws.extend(draws_rows(&pr, &rep));
+            rows.heat.extend(heatmap_rows(&pr, &rep));
+            rows.replicates.extend(replicate_rows(&pr, &rep, &key));
         }
+        let (selected, ah) = first.ok_or_else(|| StageError::msg("report: no replicate"))?;
         let mut files = BTreeMap::new();
-        put::<ScoreRow>(&mut files, &scores_rows(&p, &reps))?;
+        put::<ScoreRow>(&mut files, &rows.scores)?;
         files.insert(
             "selection.json".into(),
-            selection_json(&selection(&p, &reps[0].1))
-                .map_err(|e| StageError::wrap("selection.json", e))?,
+            selection_json(&selected).map_err(|e| StageError::wrap("selection.json", e))?,
         );
-        put::<DeployedRow>(&mut files, &deployed_rows(&p, &reps))?;
-        put::<AhRow>(&mut files, &ah_rows(&p, &reps[0].1)?)?;
-        put::<DrawRow>(&mut files, &draws_rows(&p, &reps))?;
-        put::<HeatRow>(&mut files, &heatmap_rows(&p, &reps))?;
-        put::<ReplicateRow>(&mut files, &replicate_rows(&p, &reps, &keys))?;
+        put::<DeployedRow>(&mut files, &rows.deployed)?;
+        put::<AhRow>(&mut files, &ah)?;
+        put::<DrawRow>(&mut files, &rows.draws)?;
+        put::<HeatRow>(&mut files, &rows.heat)?;
+        put::<ReplicateRow>(&mut files, &rows.replicates)?;
         add_spanning_files(&p, &mut files).map_err(StageError::msg)?;
         Ok(ReportFiles { files })
     }
+}
+
+/// The rows of the per-replicate files, every replicate's in order.
+#[derive(Default)]
+struct Rows {
+    scores: Vec<ScoreRow>,
+    deployed: Vec<DeployedRow>,
+    draws: Vec<DrawRow>,
+    heat: Vec<HeatRow>,
+    replicates: Vec<ReplicateRow>,
 }
 
 /// One replicate's part of the report: its score table and each selector's retrained
