@@ -65,62 +65,19 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     install_ctrlc(cancel.clone(), slurm);
     let registry = Arc::new(flow_stages::stage::registry());
     let executor = super::executor::executor(&a, &pipeline)?;
+    let step = WaveRun {
+        cache: &cache,
+        registry: &registry,
+        cancel: &cancel,
+        owner: &owner,
+        jobs: a.jobs,
+        keep_going: a.keep_going,
+        quiet,
+        color,
+    };
     let count = pipeline.wave_count();
-    let mut summary = RunSummary::default();
-    let mut report_wave = report_wave;
-    let mut replicates = first.map(Ok).into_iter().chain(waves.take(count - 1));
-    for i in 0..count {
-        if summary.interrupted || (!summary.failures.is_empty() && !a.keep_going) {
-            break;
-        }
-        let wave = match replicates.next() {
-            Some(w) => w.map_err(expand)?,
-            None => report_wave.take().expect("the report's wave comes last"),
-        };
-        if !summary.failures.is_empty() && matches!(wave.of, WaveOf::Report(_)) {
-            // `--keep-going` ran the other replicates; the report reads the failed one.
-            summary.absorb(RunSummary {
-                tasks: wave.dag.len(),
-                not_run: wave.dag.len(),
-                skipped: wave.dag.len(),
-                ..RunSummary::default()
-            });
-            break;
-        }
-        if count > 1 && !quiet {
-            super::errln!(
-                "{} ({} of {count}): {} tasks",
-                wave_name(&wave),
-                i + 1,
-                wave.dag.len()
-            );
-        }
-        let step = WaveRun {
-            cache: &cache,
-            registry: &registry,
-            cancel: &cancel,
-            owner: &owner,
-            jobs: a.jobs,
-            quiet,
-            color,
-        };
-        match step.run(&wave, executor.as_ref()) {
-            Ok(s) => summary.absorb(s),
-            Err((so_far, e)) => {
-                summary.absorb(so_far);
-                // The counts of what ran before the error, not zeros.
-                let _ = results.write_run_json(&summary, Status::Failed, Some(&format!("{e:#}")));
-                return Err(Failure::Other(e));
-            }
-        }
-        if count == 1 {
-            // The whole graph lives until the process exits (no node-by-node free).
-            super::leak_at_exit(wave);
-        } else {
-            // Freed before the next wave is expanded: the point of waves.
-            drop(wave);
-        }
-    }
+    let replicates = first.map(Ok).into_iter().chain(waves.take(count - 1));
+    let summary = step.all(count, replicates, report_wave, executor.as_ref(), &results)?;
     phase.done("execute");
 
     for (label, error) in &summary.failures {
@@ -202,11 +159,70 @@ struct WaveRun<'a> {
     cancel: &'a Arc<AtomicBool>,
     owner: &'a flow_cache::Owner,
     jobs: Option<usize>,
+    keep_going: bool,
     quiet: bool,
     color: bool,
 }
 
 impl WaveRun<'_> {
+    /// Runs the `count` waves, the replicates' then the report's, until one fails (with
+    /// `--keep-going`, until every replicate ran; the report then does not) or Ctrl-C.
+    fn all(
+        &self,
+        count: usize,
+        mut replicates: impl Iterator<Item = flow_engine::Result<Wave>>,
+        mut report_wave: Option<Wave>,
+        executor: &dyn flow_engine::Executor,
+        results: &ResultsDir,
+    ) -> Result<RunSummary, Failure> {
+        let mut summary = RunSummary::default();
+        for i in 0..count {
+            if summary.interrupted || (!summary.failures.is_empty() && !self.keep_going) {
+                break;
+            }
+            let wave = match replicates.next() {
+                Some(w) => w.map_err(|e| Failure::Other(e.into()))?,
+                None => report_wave.take().expect("the report's wave comes last"),
+            };
+            if !summary.failures.is_empty() && matches!(wave.of, WaveOf::Report(_)) {
+                // `--keep-going` ran the other replicates; the report reads the failed one.
+                summary.absorb(RunSummary {
+                    tasks: wave.dag.len(),
+                    not_run: wave.dag.len(),
+                    skipped: wave.dag.len(),
+                    ..RunSummary::default()
+                });
+                break;
+            }
+            if count > 1 && !self.quiet {
+                super::errln!(
+                    "{} ({} of {count}): {} tasks",
+                    wave_name(&wave),
+                    i + 1,
+                    wave.dag.len()
+                );
+            }
+            match self.run(&wave, executor) {
+                Ok(s) => summary.absorb(s),
+                Err((so_far, e)) => {
+                    summary.absorb(so_far);
+                    // The counts of what ran before the error, not zeros.
+                    let _ =
+                        results.write_run_json(&summary, Status::Failed, Some(&format!("{e:#}")));
+                    return Err(Failure::Other(e));
+                }
+            }
+            if count == 1 {
+                // The whole graph lives until the process exits (no node-by-node free).
+                super::leak_at_exit(wave);
+            } else {
+                // Freed before the next wave is expanded: the point of waves.
+                drop(wave);
+            }
+        }
+        Ok(summary)
+    }
+
     /// Runs one wave with a progress display of its own; on an error, what it did so far.
     fn run(
         &self,
