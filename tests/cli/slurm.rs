@@ -461,33 +461,7 @@ fn the_default_pipeline_submits_a_job_per_training_and_matches_a_local_run() {
     }
     let sb = Sandbox::new();
     let p = concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/sepsis.yaml");
-    let local = flow(&sb, &["run", p, "--cache", "lc", "--out", "lr"])
-        .output()
-        .unwrap();
-    assert!(local.status.success(), "{:?}", text(&local));
-    let out = flow(
-        &sb,
-        &[
-            "run",
-            p,
-            "--executor",
-            "slurm",
-            "--cache",
-            "sc",
-            "--out",
-            "sr",
-        ],
-    )
-    .output()
-    .unwrap();
-    assert!(out.status.success(), "{:?}", text(&out));
-    let name = "sepsis-pomdp-1000";
-    let a = results(&sb.path().join("lr").join(name));
-    let b = results(&sb.path().join("sr").join(name));
-    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
-    for (file, bytes) in &a {
-        assert!(bytes == &b[file], "{file} differs between local and slurm");
-    }
+    local_then_slurm(&sb, p, "sepsis-pomdp-1000");
     let plan = sb.run(&["plan", p, "--cache", "sc", "--json"]);
     let plan: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
     let heavy = plan["tasks"]
@@ -516,15 +490,23 @@ fn replicates_run_a_wave_at_a_time_on_slurm_as_locally() {
     }
     let sb = Sandbox::new();
     sb.write("p.yaml", &format!("{TINY}replicates: 2\n"));
-    let local = flow(&sb, &["run", "p.yaml", "--cache", "lc", "--out", "lr"])
+    let (_, e) = local_then_slurm(&sb, "p.yaml", "tiny");
+    assert!(e.contains("the report (3 of 3): 1 tasks"), "{e}");
+}
+
+/// Runs `pipeline` locally (cache `lc`, results `lr`), then on Slurm (`sc`, `sr`); asserts
+/// both succeed with the same files of the results folder `name`, and returns the Slurm
+/// run's stdout and stderr.
+fn local_then_slurm(sb: &Sandbox, pipeline: &str, name: &str) -> (String, String) {
+    let local = flow(sb, &["run", pipeline, "--cache", "lc", "--out", "lr"])
         .output()
         .unwrap();
     assert!(local.status.success(), "{:?}", text(&local));
     let out = flow(
-        &sb,
+        sb,
         &[
             "run",
-            "p.yaml",
+            pipeline,
             "--executor",
             "slurm",
             "--cache",
@@ -537,11 +519,11 @@ fn replicates_run_a_wave_at_a_time_on_slurm_as_locally() {
     .unwrap();
     let (o, e) = text(&out);
     assert!(out.status.success(), "{o}\n{e}");
-    assert!(e.contains("the report (3 of 3): 1 tasks"), "{e}");
-    let a = results(&sb.path().join("lr/tiny"));
-    let b = results(&sb.path().join("sr/tiny"));
+    let a = results(&sb.path().join("lr").join(name));
+    let b = results(&sb.path().join("sr").join(name));
     assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
-    for (name, bytes) in &a {
-        assert!(bytes == &b[name], "{name} differs between local and slurm");
+    for (file, bytes) in &a {
+        assert!(bytes == &b[file], "{file} differs between local and slurm");
     }
+    (o, e)
 }
