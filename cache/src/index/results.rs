@@ -238,16 +238,8 @@ impl Index {
 
     /// Which of `keys` have a recorded result.
     pub fn done_among(&self, keys: &[TaskKey]) -> Result<std::collections::HashSet<TaskKey>> {
-        let all: Vec<String> = self.with(|c| {
-            let mut st = c.prepare("SELECT key FROM results")?;
-            st.query_map([], |r| r.get(0))?.collect()
-        })?;
-        let all: std::collections::HashSet<String> = all.into_iter().collect();
-        Ok(keys
-            .iter()
-            .filter(|k| all.contains(&k.to_hex()))
-            .copied()
-            .collect())
+        let all = self.done_keys()?;
+        Ok(keys.iter().filter(|k| all.contains(k)).copied().collect())
     }
 
     /// Forgets a result (its artifact was found corrupt or missing), so it is recomputed.
