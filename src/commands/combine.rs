@@ -47,11 +47,11 @@ pub fn combine(a: CombineArgs) -> Outcome {
         })
         .collect();
     let results = ResultsDir::prepare_combined(&dir, &key, names)?;
-    results.write_files(&files)?;
-    let input = super::report::input(&pipeline, files.clone());
+    results.write_files(&files.files)?;
+    let input = super::report::input(&pipeline, files);
     super::report::write_pipeline_report(&a.out, &input)?;
     results.write_run_json(&Default::default(), Status::Complete, None)?;
-    if let Some(md) = files.files.get("summary.md") {
+    if let Some(md) = input.files.get("summary.md") {
         outln!("{md}");
     }
     let list: Vec<String> = slices.iter().map(|(s, _)| s.to_string()).collect();

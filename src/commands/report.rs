@@ -83,15 +83,15 @@ pub fn report(a: ReportArgs) -> Outcome {
         };
         super::results_dir::check_out(&a.out, &dir)?;
         let target = super::results_dir::report_target(&dir, &key, &p.file, &a.out)?;
-        inputs.push(input(p, files.clone()));
-        targets.push((dir, key, target, files));
+        inputs.push(input(p, files));
+        targets.push((dir, key, target));
     }
-    for (i, (dir, key, target, files)) in inputs.iter().zip(&targets) {
+    for (i, (dir, key, target)) in inputs.iter().zip(&targets) {
         let draw = || write_pipeline_report(&a.out, i).map(drop);
         match target {
             super::results_dir::ReportTarget::Own => draw()?,
             super::results_dir::ReportTarget::Fresh => {
-                super::results_dir::write_for_report(dir, key, files, draw)?;
+                super::results_dir::write_for_report(dir, key, &i.files, draw)?;
             }
         }
         outln!(

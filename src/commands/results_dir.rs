@@ -114,8 +114,8 @@ impl ResultsDir {
         Ok(results)
     }
 
-    pub(super) fn write_files(&self, files: &ReportFiles) -> anyhow::Result<()> {
-        for (name, content) in &files.files {
+    pub(super) fn write_files(&self, files: &BTreeMap<String, String>) -> anyhow::Result<()> {
+        for (name, content) in files {
             self.write(name, content.as_bytes())?;
         }
         Ok(())
@@ -241,7 +241,7 @@ pub(super) fn report_target(
 pub(super) fn write_for_report(
     dir: &Path,
     report: &flow_engine::TaskKey,
-    files: &ReportFiles,
+    files: &BTreeMap<String, String>,
     draw: impl FnOnce() -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

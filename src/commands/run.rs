@@ -87,11 +87,11 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     if complete {
         let files = match super::report::report_files(&cache, &report)
             .and_then(|files| files.context("report missing"))
-            .and_then(|files| results.write_files(&files).map(|()| files))
+            .and_then(|files| results.write_files(&files.files).map(|()| files))
             .and_then(|files| {
                 // The figures, in results/<name>/report/, before run.json says complete.
-                let input = super::report::input(&pipeline, files.clone());
-                super::report::write_pipeline_report(&a.out, &input).map(|_| files)
+                let input = super::report::input(&pipeline, files);
+                super::report::write_pipeline_report(&a.out, &input).map(|_| input.files)
             }) {
             Ok(files) => files,
             Err(e) => {
@@ -101,7 +101,7 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
         };
         results.write_run_json(&summary, Status::Complete, None)?;
         phase.done("write results and report");
-        if let Some(md) = files.files.get("summary.md") {
+        if let Some(md) = files.get("summary.md") {
             outln!("{md}");
         }
         outln!("results in {}", out_dir.display());

@@ -2,8 +2,6 @@
 //! data (the mean over the `rrs-*/train` and `rrs-*/valid` trainings of `scores.csv`)
 //! against trained on all of it (the `all` row).
 
-use std::collections::BTreeMap;
-
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -84,26 +82,13 @@ impl Chart for Scatter {
 
 /// The figure, or `None` when no AH has both half- and all-data true values.
 pub(crate) fn section(t: &Tables) -> Result<Option<Section>, Error> {
-    // AH -> (algo, half-data true values, all-data true value), in scores.csv order.
-    let mut order: Vec<String> = Vec::new();
-    let mut by_ah: BTreeMap<&str, (&str, Vec<f64>, Option<f64>)> = BTreeMap::new();
-    for r in &t.scores {
-        let e = by_ah.entry(r.ah.as_str()).or_insert_with(|| {
-            order.push(r.ah.clone());
-            (r.algo.as_str(), Vec::new(), None)
-        });
-        if r.train == "all" {
-            e.2 = r.true_value;
-        } else if r.train.starts_with("rrs-") {
-            e.1.extend(r.true_value);
-        }
-    }
+    // Per pair, in scores.csv order: its half-data true values and all-data true value.
     let algos = t.algos();
     let mut points = Vec::new();
     let mut rows = Vec::new();
-    for ah in &order {
-        let (algo, half, full) = &by_ah[ah.as_str()];
-        let (Some(s), Some(full)) = (Summary::of(half), full) else {
+    for p in &t.scores {
+        let (ah, algo) = (&p.ah, p.algo.as_str());
+        let (Some(s), Some(full)) = (Summary::of(&p.rrs_true), &p.all_true) else {
             continue;
         };
         let se = s.se();

@@ -1,8 +1,6 @@
 //! Variation (the paper's Figure 1 and A.1): per AH pair, the spread across RRS splits of
 //! its OPE estimates and of its true values.
 
-use std::collections::BTreeMap;
-
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -100,27 +98,20 @@ impl Chart for Boxes {
 
 /// The figure, or `None` when no AH has RRS trainings.
 pub(crate) fn section(t: &Tables) -> Result<Option<Section>, Error> {
-    // AH -> (algo, estimates, true values, true value on all data).
-    type Acc<'a> = (&'a str, Vec<f64>, Vec<f64>, Option<f64>);
-    let mut by_ah: BTreeMap<&str, Acc<'_>> = BTreeMap::new();
-    for r in &t.scores {
-        let e =
-            by_ah
-                .entry(r.ah.as_str())
-                .or_insert((r.algo.as_str(), Vec::new(), Vec::new(), None));
-        if r.train == "all" {
-            e.3 = r.true_value;
-        } else if r.train.starts_with("rrs-") {
-            e.1.extend(r.estimate);
-            e.2.extend(r.true_value);
-        }
-    }
-    let mut list: Vec<(&str, &str, Summary, Summary, f64)> = by_ah
+    // Per pair: its RRS estimates and true values, and its true value on all data.
+    let mut list: Vec<(&str, &str, Summary, Summary, f64)> = t
+        .scores
         .iter()
-        .filter_map(|(ah, (algo, est, tv, all))| {
-            let e = Summary::of(est)?;
-            let v = Summary::of(tv)?;
-            Some((*ah, *algo, e, v, all.unwrap_or(v.mean)))
+        .filter_map(|p| {
+            let e = Summary::of(&p.rrs_estimates)?;
+            let v = Summary::of(&p.rrs_true)?;
+            Some((
+                p.ah.as_str(),
+                p.algo.as_str(),
+                e,
+                v,
+                p.all_true.unwrap_or(v.mean),
+            ))
         })
         .collect();
     if list.is_empty() {
