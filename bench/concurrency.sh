@@ -17,7 +17,6 @@ bin=$(cargo bench -p flow-stages --bench kernels --no-run --message-format=json 
 work=$(mktemp -d); trap 'rm -rf "$work"' EXIT
 echo "machine: $(nproc) cores, $(lscpu | sed -n 's/^Model name: *//p' | head -1)"
 echo "start $(date -u +%FT%TZ) load $(cut -d' ' -f1-3 /proc/loadavg)"
-table() { grep '^| [a-z]' "$1" | grep -v '^| kernel' | awk -F'|' '$9 != "" {gsub(/ /,"",$2); gsub(/ /,"",$8); print $2, $8}'; }
 for r in $(seq "$rounds"); do
   "$bin" --peak 50 --runs 5 > "$work/solo-$r.txt"
   "$bin" --peak 50 --runs 5 > "$work/pa-$r.txt" & "$bin" --peak 50 --runs 5 > "$work/pb-$r.txt" & wait

@@ -112,16 +112,21 @@ fn pair_scores(p: &PipelineInput) -> Result<Vec<PairScores>, Error> {
             file: ScoreRow::FILE.to_string(),
             source,
         })?;
-        let i = *at.entry(r.ah.clone()).or_insert_with(|| {
-            pairs.push(PairScores {
-                ah: r.ah.clone(),
-                algo: r.algo.clone(),
-                rrs_estimates: Vec::new(),
-                rrs_true: Vec::new(),
-                all_true: None,
-            });
-            pairs.len() - 1
-        });
+        // The pair's slot; a new pair takes the row's own strings (no copy per row).
+        let i = match at.get(&r.ah) {
+            Some(&i) => i,
+            None => {
+                at.insert(r.ah.clone(), pairs.len());
+                pairs.push(PairScores {
+                    ah: r.ah,
+                    algo: r.algo,
+                    rrs_estimates: Vec::new(),
+                    rrs_true: Vec::new(),
+                    all_true: None,
+                });
+                pairs.len() - 1
+            }
+        };
         let pair = &mut pairs[i];
         if r.train == "all" {
             pair.all_true = r.true_value;
