@@ -175,8 +175,9 @@ impl Cache {
         }
     }
 
-    /// [`Store::check`] for an artifact as the index recorded it; an inline one is read
-    /// from the index and rehashed (it has no file, hence no stamp).
+    /// [`Store::check`] for an artifact as the index recorded it. An inline one (no file,
+    /// hence no stamp) is `Unchanged` if it hashed right before and nothing has written it
+    /// since (`blobs_checked`); else it is read, rehashed and, if right, noted.
     pub fn check(
         &self,
         recorded: &Recorded,
@@ -184,16 +185,21 @@ impl Cache {
         now: std::time::SystemTime,
     ) -> Result<Checked> {
         if recorded.inline {
-            return self.read(recorded).map(|_| Checked::Hashed(None));
+            if self.index.blob_checked(&recorded.artifact)? {
+                return Ok(Checked::Unchanged);
+            }
+            self.read(recorded)?;
+            self.index.mark_blobs_checked(&[recorded.artifact])?;
+            return Ok(Checked::Hashed(None));
         }
         self.store
             .check(&recorded.artifact, recorded.stamp.as_ref(), buf, now)
     }
 
     /// [`Cache::check`] of every recorded artifact in `recorded` (`None`: no result, left
-    /// `None`), on `jobs` threads. Inline artifacts are read from the index a chunk at a
-    /// time, each chunk in one transaction, and hashed on the threads; files are checked
-    /// by their stamps as `check` does. An error reading the index fails the whole call.
+    /// `None`), on `jobs` threads. Inline artifacts not checked before are read from the
+    /// index a chunk at a time, each chunk in one transaction, hashed on the threads and,
+    /// if right, noted; files are checked by their stamps as `check` does. An error reading the index fails the whole call.
     pub fn check_many(
         &self,
         recorded: &[Option<Recorded>],
@@ -204,10 +210,13 @@ impl Cache {
         const CHUNK: usize = 2048;
         // When the plan holds most of the index's inline artifacts, read them all in one
         // walk of the table and hash them there; else look each up.
+        // Inline artifacts hashed right before, and not written since, are not read again
+        // (`blobs_checked`); the rest are, and those that hash right are noted.
+        let checked = self.index.checked_blobs()?;
         let needed: crate::KeySet<ContentHash> = recorded
             .iter()
             .flatten()
-            .filter(|r| r.inline)
+            .filter(|r| r.inline && !checked.contains(&r.artifact))
             .map(|r| r.artifact)
             .collect();
         let scanned = if self.index.blobs_walk_pays(needed.len())? {
@@ -222,7 +231,7 @@ impl Cache {
                 None => chunk
                     .iter()
                     .flatten()
-                    .filter(|r| r.inline)
+                    .filter(|r| r.inline && needed.contains(&r.artifact))
                     .map(|r| r.artifact)
                     .collect(),
             };
@@ -234,6 +243,7 @@ impl Cache {
                 .map(|r| {
                     r.as_ref().map(|r| {
                         let fetched = match (r.inline, &scanned) {
+                            (true, _) if !needed.contains(&r.artifact) => Fetched::Checked,
                             (true, Some(actual)) => {
                                 Fetched::Scanned(actual.get(&r.artifact).copied())
                             }
@@ -256,6 +266,7 @@ impl Cache {
                             let Some(item) = work.get(i) else { break };
                             let Some((r, blob)) = item else { continue };
                             let check = match blob {
+                                Fetched::Checked => Ok(Checked::Unchanged),
                                 Fetched::Inline(Some(bytes)) => {
                                     hashes_to(&r.artifact, bytes).map(|()| Checked::Hashed(None))
                                 }
@@ -279,11 +290,22 @@ impl Cache {
                     });
                 }
             });
-            out.extend(
-                results
-                    .into_iter()
-                    .map(|m| m.into_inner().unwrap_or_else(|p| p.into_inner())),
-            );
+            let results: Vec<Option<Result<Checked>>> = results
+                .into_iter()
+                .map(|m| m.into_inner().unwrap_or_else(|p| p.into_inner()))
+                .collect();
+            let hashed_right: Vec<ContentHash> = work
+                .iter()
+                .zip(&results)
+                .filter_map(|(w, c)| match (w, c) {
+                    (Some((r, Fetched::Inline(_) | Fetched::Scanned(_))), Some(Ok(_))) => {
+                        Some(r.artifact)
+                    }
+                    _ => None,
+                })
+                .collect();
+            self.index.mark_blobs_checked(&hashed_right)?;
+            out.extend(results);
         }
         Ok(out)
     }
@@ -368,6 +390,8 @@ fn writable(dir: &Path) -> bool {
 enum Fetched {
     /// A file of the store, checked in place.
     File,
+    /// An inline artifact that hashed right before and has not been written since.
+    Checked,
     /// An inline artifact's bytes, if the index had them.
     Inline(Option<Vec<u8>>),
     /// An inline artifact already read and hashed by a scan of the table: the hash of its
@@ -552,9 +576,13 @@ mod tests {
             }
             let scans = cache.index().blobs_walk_pays(inline).unwrap();
             assert_eq!(scans, round == 0);
+            // As if none had been checked (a cache made before `blobs_checked`), so that
+            // every inline artifact is read, by a scan in round 0.
+            forget_checks(&cache);
             let many = cache.check_many(&recorded, jobs, now).unwrap();
             assert_eq!(many.len(), recorded.len());
             assert!(many[0].is_none());
+            forget_checks(&cache);
             for (r, verdict) in recorded.iter().zip(&many).skip(1) {
                 let one = cache.check(r.as_ref().unwrap(), &mut Vec::new(), now);
                 let verdict = verdict.as_ref().unwrap();
@@ -564,7 +592,84 @@ mod tests {
             assert!(matches!(many[3], Some(Err(Error::Missing(_)))));
             assert!(matches!(many[1], Some(Ok(Checked::Hashed(None)))));
             assert!(matches!(many[4], Some(Ok(_))));
+            // Now each sound inline artifact is noted as checked and not read again; the
+            // damaged and the deleted ones are still found.
+            let again = cache.check_many(&recorded, jobs, now).unwrap();
+            assert!(matches!(again[1], Some(Ok(Checked::Unchanged))));
+            assert!(matches!(again[2], Some(Err(Error::Corrupt { .. }))));
+            assert!(matches!(again[3], Some(Err(Error::Missing(_)))));
         }
+    }
+
+    fn forget_checks(cache: &Cache) {
+        cache
+            .index
+            .with(|c| c.execute("DELETE FROM blobs_checked", []))
+            .unwrap();
+    }
+
+    /// The marks of `blobs_checked` follow every write of `blobs`, by this process or any
+    /// other, through the schema's triggers.
+    #[test]
+    fn an_inline_artifact_is_rehashed_after_any_write_to_it_and_only_then() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Cache::open(dir.path()).unwrap();
+        let (mut buf, now) = (Vec::new(), std::time::SystemTime::now());
+        let rec = |key: &[u8], bytes: &[u8]| {
+            cache.record(bytes, |h| row(key, h, bytes.len())).unwrap();
+            cache
+                .index()
+                .artifacts_of(&[crate::TaskKey::of(key)])
+                .unwrap()
+                .pop()
+                .unwrap()
+                .unwrap()
+        };
+        let a = rec(b"a", b"alpha");
+        let b = rec(b"b", b"beta");
+        // Written by this process: hashed as it was written, so checked.
+        assert_eq!(cache.check(&a, &mut buf, now).unwrap(), Checked::Unchanged);
+        let raw = rusqlite::Connection::open(dir.path().join("index.sqlite")).unwrap();
+        // Any other connection's update, replace or delete drops the mark.
+        raw.execute(
+            "UPDATE blobs SET bytes = x'00' WHERE hash = ?1",
+            [a.artifact.to_hex()],
+        )
+        .unwrap();
+        assert!(matches!(
+            cache.check(&a, &mut buf, now),
+            Err(Error::Corrupt { .. })
+        ));
+        raw.execute(
+            "INSERT OR REPLACE INTO blobs (hash, bytes) VALUES (?1, x'01')",
+            [b.artifact.to_hex()],
+        )
+        .unwrap();
+        let many = cache.check_many(&[Some(a), Some(b)], 2, now).unwrap();
+        assert!(matches!(many[0], Some(Err(Error::Corrupt { .. }))));
+        assert!(matches!(many[1], Some(Err(Error::Corrupt { .. }))));
+        // Sound bytes put back by hand are rehashed once, then trusted.
+        raw.execute(
+            "UPDATE blobs SET bytes = ?2 WHERE hash = ?1",
+            rusqlite::params![b.artifact.to_hex(), b"beta".to_vec()],
+        )
+        .unwrap();
+        assert_eq!(
+            cache.check(&b, &mut buf, now).unwrap(),
+            Checked::Hashed(None)
+        );
+        assert_eq!(cache.check(&b, &mut buf, now).unwrap(), Checked::Unchanged);
+        raw.execute("DELETE FROM blobs WHERE hash = ?1", [b.artifact.to_hex()])
+            .unwrap();
+        assert!(matches!(
+            cache.check(&b, &mut buf, now),
+            Err(Error::Missing(_))
+        ));
+        // No mark is left: a's went with its update, b's with its delete.
+        let marks: i64 = raw
+            .query_row("SELECT COUNT(*) FROM blobs_checked", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(marks, 0);
     }
 
     /// Many small batches, so that the reader waits for batches coming back and several
@@ -626,9 +731,10 @@ mod tests {
         assert!(objects.contains(&hs) && objects.contains(&hl) && objects.len() == 2);
         let (mut buf, now) = (Vec::new(), std::time::SystemTime::now());
         let small_rec = found[0].unwrap();
+        // Hashed as it was written, and nothing has written it since.
         assert_eq!(
             cache.check(&small_rec, &mut buf, now).unwrap(),
-            Checked::Hashed(None)
+            Checked::Unchanged
         );
 
         // One flipped byte in the index is caught by every reader.

@@ -72,8 +72,20 @@ impl Index {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             for s in staged {
                 if let Some(bytes) = &s.inline {
-                    tx.prepare_cached("INSERT OR IGNORE INTO blobs (hash, bytes) VALUES (?1, ?2)")?
-                        .execute(params![s.row.artifact.to_hex(), bytes])?;
+                    let hex = s.row.artifact.to_hex();
+                    let inserted = tx
+                        .prepare_cached(
+                            "INSERT OR IGNORE INTO blobs (hash, bytes) VALUES (?1, ?2)",
+                        )?
+                        .execute(params![hex, bytes])?;
+                    // Bytes this process just hashed are checked; a row that was already
+                    // there (perhaps damaged) is not, and is rehashed by the next check.
+                    if inserted == 1 {
+                        tx.prepare_cached(
+                            "INSERT OR IGNORE INTO blobs_checked (hash) VALUES (?1)",
+                        )?
+                        .execute([hex])?;
+                    }
                 }
                 insert_result(&tx, &s.row, s.inline.is_some())?;
             }

@@ -8,7 +8,10 @@
 //! a prefix of commits), and no row can name bytes that are not there. Larger artifacts
 //! (datasets, subsets, most trainings) stay files, read without holding the index.
 //!
-//! Readers rehash inline bytes exactly as they rehash files; `flow verify` checks both.
+//! Readers rehash inline bytes exactly as they rehash files, except that a run's check
+//! trusts those it has hashed right before and nothing has written since
+//! (`blobs_checked`, see `schema.rs`), as it trusts a file whose stamp is unchanged;
+//! `flow verify` rehashes both.
 
 use rusqlite::OptionalExtension;
 
@@ -84,6 +87,58 @@ impl Index {
             Ok(())
         });
         no_table_as(scanned, || ())
+    }
+
+    /// The inline artifacts whose bytes hashed right and have not been written since
+    /// (`blobs_checked`, kept true by the schema's triggers): one walk of a table of hashes,
+    /// so a run checks them without reading their bytes. An index made before the table,
+    /// opened read-only, has none.
+    pub fn checked_blobs(&self) -> Result<crate::KeySet<ContentHash>> {
+        let found = self.with(|c| {
+            let mut st = c.prepare("SELECT hash FROM blobs_checked")?;
+            let mut rows = st.query([])?;
+            let mut set = crate::KeySet::default();
+            while let Some(row) = rows.next()? {
+                // A row that does not parse is not a check: its artifact is rehashed.
+                if let Some(h) = row.get_ref(0)?.as_str().ok().and_then(|h| h.parse().ok()) {
+                    set.insert(h);
+                }
+            }
+            Ok(set)
+        });
+        no_table_as(found, crate::KeySet::default)
+    }
+
+    /// Whether one inline artifact is in `blobs_checked` ([`Index::checked_blobs`]).
+    pub fn blob_checked(&self, hash: &ContentHash) -> Result<bool> {
+        let found = self.with(|c| {
+            c.prepare_cached("SELECT 1 FROM blobs_checked WHERE hash = ?1")?
+                .query_row([hash.to_hex()], |_| Ok(()))
+                .optional()
+        });
+        no_table_as(found.map(|f| f.is_some()), || false)
+    }
+
+    /// Notes that the inline artifacts `hashes` were just read and hashed right, in one
+    /// transaction; a hash whose row is gone is not noted. Nothing is written to a
+    /// read-only index.
+    pub fn mark_blobs_checked(&self, hashes: &[ContentHash]) -> Result<()> {
+        if self.read_only || hashes.is_empty() {
+            return Ok(());
+        }
+        self.with(|c| {
+            let tx = c.transaction()?;
+            {
+                let mut st = tx.prepare_cached(
+                    "INSERT OR IGNORE INTO blobs_checked (hash) \
+                     SELECT hash FROM blobs WHERE hash = ?1",
+                )?;
+                for h in hashes {
+                    st.execute([h.to_hex()])?;
+                }
+            }
+            tx.commit()
+        })
     }
 
     /// Deletes an inline artifact (found corrupt). Nothing is written to a read-only index.

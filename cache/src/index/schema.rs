@@ -1,4 +1,11 @@
 //! The index's tables, and the columns a cache made by an older `flow` gains.
+//!
+//! `blobs_checked` lists the inline artifacts (`blobs`) whose bytes hashed right, so a run
+//! need not rehash them: the file stamps' idea (`stamp.rs`) for bytes that live in the
+//! index. Its triggers are part of the schema, so every writer of `blobs` (any `flow`,
+//! the `sqlite3` shell, a test) drops a hash from it when that hash's row is inserted,
+//! updated or deleted (an `INSERT OR REPLACE` fires the insert trigger); what they cannot
+//! see is the disk flipping a bit under SQLite, which `flow verify` rehashes for.
 
 use rusqlite::Connection;
 
@@ -22,6 +29,13 @@ CREATE TABLE IF NOT EXISTS run_roots (
     run INTEGER NOT NULL, key TEXT NOT NULL, PRIMARY KEY (run, key)) WITHOUT ROWID;
 CREATE TABLE IF NOT EXISTS jobs (
     key TEXT PRIMARY KEY, job TEXT NOT NULL, attempt INTEGER NOT NULL, submitted REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS blobs_checked (hash TEXT PRIMARY KEY) WITHOUT ROWID;
+CREATE TRIGGER IF NOT EXISTS blobs_checked_on_insert AFTER INSERT ON blobs BEGIN
+    DELETE FROM blobs_checked WHERE hash = new.hash; END;
+CREATE TRIGGER IF NOT EXISTS blobs_checked_on_update AFTER UPDATE ON blobs BEGIN
+    DELETE FROM blobs_checked WHERE hash = old.hash OR hash = new.hash; END;
+CREATE TRIGGER IF NOT EXISTS blobs_checked_on_delete AFTER DELETE ON blobs BEGIN
+    DELETE FROM blobs_checked WHERE hash = old.hash; END;
 ";
 
 /// Creates the tables a fresh index lacks and adds the columns an older one lacks.
