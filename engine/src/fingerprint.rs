@@ -56,6 +56,15 @@ pub(crate) fn prefix(stage: &str, version: &str, params: &Value) -> Vec<u8> {
     bytes
 }
 
+/// [`prefix`] from the parameters' canonical bytes ([`crate::canon::encode`]'s).
+pub(crate) fn prefix_of_canon(stage: &str, version: &str, canon: &[u8]) -> Vec<u8> {
+    let mut bytes = Vec::with_capacity(canon.len() + stage.len() + version.len() + 18);
+    crate::canon::encode_str(stage, &mut bytes);
+    crate::canon::encode_str(version, &mut bytes);
+    bytes.extend_from_slice(canon);
+    bytes
+}
+
 /// The key of the fingerprint whose [`prefix`] is `prefix`, with `inputs`.
 pub(crate) fn key_of(prefix: &[u8], inputs: &[TaskKey]) -> TaskKey {
     let mut h = blake3::Hasher::new();

@@ -98,16 +98,43 @@ pub trait TaskKind: Send + Sync + Sized + 'static {
 
     /// These parameters serialised and encoded once, for tasks that differ only in their
     /// inputs and labels.
+    ///
+    /// The parameters go straight to their canonical bytes and text (`canon_ser.rs`);
+    /// what that writer leaves alone, and every template in a debug build (so every
+    /// test checks it), also goes through the `serde_json::Value` tree, whose bytes and
+    /// text are the definition.
     fn template(params: &Self::Params) -> Result<TaskTemplate<Self>, Error> {
-        let value = serde_json::to_value(params).map_err(|e| Error::Params {
-            stage: Self::NAME.to_string(),
-            msg: e.to_string(),
-        })?;
         let version = Self::version(params).into_owned();
+        let through_tree = || -> Result<(Vec<u8>, Params), Error> {
+            let value = serde_json::to_value(params).map_err(|e| Error::Params {
+                stage: Self::NAME.to_string(),
+                msg: e.to_string(),
+            })?;
+            Ok((
+                crate::fingerprint::prefix(Self::NAME, &version, &value),
+                Params::new(&value),
+            ))
+        };
+        let (prefix, params) = match crate::canon_ser::encode(params) {
+            Some(e) => {
+                let direct = (
+                    crate::fingerprint::prefix_of_canon(Self::NAME, &version, &e.canon),
+                    Params::from_text(e.text),
+                );
+                #[cfg(debug_assertions)]
+                {
+                    let tree = through_tree()?;
+                    assert_eq!(direct.1.text(), tree.1.text(), "{} parameters", Self::NAME);
+                    assert!(direct.0 == tree.0, "{} canonical bytes", Self::NAME);
+                }
+                direct
+            }
+            None => through_tree()?,
+        };
         Ok(TaskTemplate {
-            prefix: Arc::new(crate::fingerprint::prefix(Self::NAME, &version, &value)),
+            prefix: Arc::new(prefix),
             version,
-            params: Params::new(&value),
+            params,
             kind: PhantomData,
         })
     }

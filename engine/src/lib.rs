@@ -26,6 +26,7 @@
 
 mod artifact;
 pub mod canon;
+mod canon_ser;
 mod context;
 mod counts;
 mod dag;

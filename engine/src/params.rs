@@ -45,6 +45,17 @@ impl Params {
         }))
     }
 
+    /// The parameters whose compact, sorted JSON text (`serde_json::to_string` of their
+    /// value) is `text`, as `canon_ser` writes it.
+    pub(crate) fn from_text(text: String) -> Params {
+        let text = RawValue::from_string(text)
+            .unwrap_or_else(|_| RawValue::from_string("null".into()).expect("valid JSON"));
+        Params(Arc::new(Inner {
+            text,
+            tree: OnceLock::new(),
+        }))
+    }
+
     /// The compact JSON text.
     pub fn text(&self) -> &str {
         self.0.text.get()
