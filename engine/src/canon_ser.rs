@@ -59,6 +59,10 @@ type Result<T = ()> = std::result::Result<T, Unsupported>;
 struct Writer {
     canon: Vec<u8>,
     text: Vec<u8>,
+    /// The entries of every map still open, innermost last.
+    entries: Vec<Entry>,
+    /// Reused while a map's entries are put in order.
+    scratch: Vec<u8>,
 }
 
 impl Writer {
@@ -109,10 +113,14 @@ impl Writer {
     }
 
     fn open_map(&mut self) -> Map {
+        self.canon.push(b'o');
+        let count_at = self.canon.len();
+        self.canon.extend_from_slice(&0u64.to_le_bytes());
+        self.text.push(b'{');
         Map {
-            canon_at: self.canon.len(),
+            count_at,
             text_at: self.text.len(),
-            entries: Vec::new(),
+            first: self.entries.len(),
             key: None,
         }
     }
@@ -129,15 +137,21 @@ struct Seq {
     len: u64,
 }
 
-/// An object's entries as written so far: each value's spans in the two buffers, in
-/// order of arrival, sorted and framed at the end.
+/// An open object. Its entries are written as they arrive (key and value, in both
+/// encodings) and noted on the writer's stack; at the end they are put in the tree's
+/// order if they are not in it already.
 struct Map {
-    canon_at: usize,
+    /// Where the entry count goes in the canonical bytes.
+    count_at: usize,
+    /// Where the entries' text starts (after `{`).
     text_at: usize,
-    entries: Vec<Entry>,
+    /// This map's first entry on [`Writer::entries`].
+    first: usize,
     key: Option<String>,
 }
 
+/// One entry of an open map: its key, and its spans (key and value) in both buffers; the
+/// text span leaves out the comma before it.
 struct Entry {
     key: std::borrow::Cow<'static, str>,
     canon: std::ops::Range<usize>,
@@ -151,9 +165,15 @@ impl Map {
         key: std::borrow::Cow<'static, str>,
         v: &T,
     ) -> Result {
+        if w.entries.len() > self.first {
+            w.text.push(b',');
+        }
         let (c, t) = (w.canon.len(), w.text.len());
+        crate::canon::encode_str(&key, &mut w.canon);
+        json_str(&key, &mut w.text);
+        w.text.push(b':');
         v.serialize(&mut *w)?;
-        self.entries.push(Entry {
+        w.entries.push(Entry {
             key,
             canon: c..w.canon.len(),
             text: t..w.text.len(),
@@ -161,41 +181,44 @@ impl Map {
         Ok(())
     }
 
-    /// Rewrites the entries' region as the object the tree would write: keys sorted, a
-    /// repeated key's last value kept (the tree's map insert replaces).
+    /// Frames the entries as the object the tree would write: keys sorted, a repeated
+    /// key's last value kept (the tree's map insert replaces).
     fn close(self, w: &mut Writer) {
-        let mut order: Vec<usize> = (0..self.entries.len()).collect();
-        order.sort_by(|&a, &b| self.entries[a].key.cmp(&self.entries[b].key));
-        let kept: Vec<&Entry> = order
-            .iter()
-            .enumerate()
-            .filter(|&(i, &e)| {
-                order
-                    .get(i + 1)
-                    .is_none_or(|&next| self.entries[next].key != self.entries[e].key)
-            })
-            .map(|(_, &e)| &self.entries[e])
-            .collect();
-        let mut canon = Vec::with_capacity(w.canon.len() - self.canon_at + 16 * kept.len() + 9);
-        canon.push(b'o');
-        canon.extend_from_slice(&(kept.len() as u64).to_le_bytes());
-        let mut text = Vec::with_capacity(w.text.len() - self.text_at + 4 * kept.len() + 2);
-        text.push(b'{');
-        for (i, e) in kept.iter().enumerate() {
-            crate::canon::encode_str(&e.key, &mut canon);
-            canon.extend_from_slice(&w.canon[e.canon.clone()]);
-            if i > 0 {
-                text.push(b',');
-            }
-            json_str(&e.key, &mut text);
-            text.push(b':');
-            text.extend_from_slice(&w.text[e.text.clone()]);
+        let Writer {
+            canon,
+            text,
+            entries,
+            scratch,
+        } = w;
+        let mine = &mut entries[self.first..];
+        let in_order = mine.windows(2).all(|p| p[0].key < p[1].key);
+        if !in_order {
+            mine.sort_by(|a, b| a.key.cmp(&b.key));
         }
+        let mine = &entries[self.first..];
+        let kept = |i: usize| mine.get(i + 1).is_none_or(|next| next.key != mine[i].key);
+        let count = (0..mine.len()).filter(|&i| kept(i)).count();
+        if !in_order {
+            let survivors = || (0..mine.len()).filter(|&i| kept(i)).map(|i| &mine[i]);
+            scratch.clear();
+            for e in survivors() {
+                scratch.extend_from_slice(&canon[e.canon.clone()]);
+            }
+            canon.truncate(self.count_at + 8);
+            canon.extend_from_slice(scratch);
+            scratch.clear();
+            for (n, e) in survivors().enumerate() {
+                if n > 0 {
+                    scratch.push(b',');
+                }
+                scratch.extend_from_slice(&text[e.text.clone()]);
+            }
+            text.truncate(self.text_at);
+            text.extend_from_slice(scratch);
+        }
+        canon[self.count_at..self.count_at + 8].copy_from_slice(&(count as u64).to_le_bytes());
         text.push(b'}');
-        w.canon.truncate(self.canon_at);
-        w.canon.extend_from_slice(&canon);
-        w.text.truncate(self.text_at);
-        w.text.extend_from_slice(&text);
+        entries.truncate(self.first);
     }
 }
 
