@@ -111,26 +111,36 @@ pub type KeyMap<K, V> = HashMap<K, V, BuildHasherDefault<DigestHasher>>;
 /// A set of task keys (or other digests), hashed by [`DigestHasher`].
 pub type KeySet<K> = HashSet<K, BuildHasherDefault<DigestHasher>>;
 
-/// 64 hex digits (either case) as 32 bytes. A rerun's scan parses two of these per result
-/// row of the index: through `blake3::Hash::from_hex` that was 4% of a no-op rerun's CPU.
+/// 64 hex digits (either case) as 32 bytes. A rerun's scan parses a few per row of the
+/// index (keys, artifacts, checked inline artifacts: about 200,000 for the paper grid):
+/// through `blake3::Hash::from_hex` that was 4% of a no-op rerun's CPU, and a digit at a
+/// time with a branch per digit 9%. A table and one validity test at the end.
 fn from_hex(s: &str) -> Option<[u8; 32]> {
-    fn nibble(c: u8) -> Option<u8> {
-        match c {
-            b'0'..=b'9' => Some(c - b'0'),
-            b'a'..=b'f' => Some(c - b'a' + 10),
-            b'A'..=b'F' => Some(c - b'A' + 10),
-            _ => None,
+    /// Each byte's digit value, or 0xff if it is not a hex digit.
+    const DIGIT: [u8; 256] = {
+        let mut t = [0xffu8; 256];
+        let mut c = 0;
+        while c < 10 {
+            t[b'0' as usize + c] = c as u8;
+            c += 1;
         }
-    }
-    let b = s.as_bytes();
-    if b.len() != 64 {
-        return None;
-    }
+        let mut c = 0;
+        while c < 6 {
+            t[b'a' as usize + c] = 10 + c as u8;
+            t[b'A' as usize + c] = 10 + c as u8;
+            c += 1;
+        }
+        t
+    };
+    let b: &[u8; 64] = s.as_bytes().try_into().ok()?;
     let mut out = [0u8; 32];
+    let mut bad = 0u8;
     for (o, pair) in out.iter_mut().zip(b.chunks_exact(2)) {
-        *o = (nibble(pair[0])? << 4) | nibble(pair[1])?;
+        let (hi, lo) = (DIGIT[pair[0] as usize], DIGIT[pair[1] as usize]);
+        bad |= hi | lo;
+        *o = (hi << 4) | (lo & 0x0f);
     }
-    Some(out)
+    (bad & 0xf0 == 0).then_some(out)
 }
 
 digest_newtype!(
@@ -184,5 +194,18 @@ mod tests {
         }
         let j = serde_json::to_string(&k).unwrap();
         assert_eq!(serde_json::from_str::<TaskKey>(&j).unwrap(), k);
+        // Every character that is not a hex digit is refused, wherever it stands.
+        for c in (0u8..128).map(char::from) {
+            for at in [0, 37, 63] {
+                let mut s = k.to_hex();
+                s.replace_range(at..at + 1, c.encode_utf8(&mut [0; 4]));
+                assert_eq!(
+                    s.parse::<TaskKey>().is_ok(),
+                    c.is_ascii_hexdigit(),
+                    "{c:?} at {at}"
+                );
+            }
+        }
+        assert!(format!("é{}", &k.to_hex()[2..]).parse::<TaskKey>().is_err());
     }
 }
