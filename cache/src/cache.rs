@@ -199,7 +199,8 @@ impl Cache {
     /// [`Cache::check`] of every recorded artifact in `recorded` (`None`: no result, left
     /// `None`), on `jobs` threads. Inline artifacts not checked before are read from the
     /// index a chunk at a time, each chunk in one transaction, hashed on the threads and,
-    /// if right, noted; files are checked by their stamps as `check` does. An error reading the index fails the whole call.
+    /// if right, noted; files are checked by their stamps as `check` does. An error
+    /// reading the index fails the whole call.
     pub fn check_many(
         &self,
         recorded: &[Option<Recorded>],
@@ -208,8 +209,6 @@ impl Cache {
     ) -> Result<Vec<Option<Result<Checked>>>> {
         /// Artifacts per chunk: bounds the inline bytes held at once.
         const CHUNK: usize = 2048;
-        // When the plan holds most of the index's inline artifacts, read them all in one
-        // walk of the table and hash them there; else look each up.
         // Inline artifacts hashed right before, and not written since, are not read again
         // (`blobs_checked`); the rest are, and those that hash right are noted.
         let checked = self.index.checked_blobs()?;
@@ -219,6 +218,8 @@ impl Cache {
             .filter(|r| r.inline && !checked.contains(&r.artifact))
             .map(|r| r.artifact)
             .collect();
+        // When the plan holds most of the index's inline artifacts still to read, read
+        // them all in one walk of the table and hash them there; else look each up.
         let scanned = if self.index.blobs_walk_pays(needed.len())? {
             Some(self.scan_and_hash(&needed, jobs, Batch::FULL)?)
         } else {

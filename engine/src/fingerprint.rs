@@ -49,11 +49,7 @@ impl Fingerprint {
 /// The canonical bytes of a fingerprint's stage, version and parameters, which every task
 /// of one template shares.
 pub(crate) fn prefix(stage: &str, version: &str, params: &Value) -> Vec<u8> {
-    let mut bytes = Vec::with_capacity(512);
-    crate::canon::encode_str(stage, &mut bytes);
-    crate::canon::encode_str(version, &mut bytes);
-    crate::canon::encode(params, &mut bytes);
-    bytes
+    prefix_of_canon(stage, version, &crate::canon::to_bytes(params))
 }
 
 /// [`prefix`] from the parameters' canonical bytes ([`crate::canon::encode`]'s).

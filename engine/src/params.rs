@@ -36,17 +36,11 @@ impl Params {
     pub fn new(value: &Value) -> Params {
         // A `Value` always serialises (its map keys are strings), and the text it gives
         // is valid JSON.
-        let text = serde_json::to_string(value).unwrap_or_else(|_| "null".to_string());
-        let text = RawValue::from_string(text)
-            .unwrap_or_else(|_| RawValue::from_string("null".into()).expect("valid JSON"));
-        Params(Arc::new(Inner {
-            text,
-            tree: OnceLock::new(),
-        }))
+        Params::from_text(serde_json::to_string(value).unwrap_or_else(|_| "null".to_string()))
     }
 
     /// The parameters whose compact, sorted JSON text (`serde_json::to_string` of their
-    /// value) is `text`, as `canon_ser` writes it.
+    /// value) is `text`, as [`Params::new`] and `canon_ser` write it.
     pub(crate) fn from_text(text: String) -> Params {
         let text = RawValue::from_string(text)
             .unwrap_or_else(|_| RawValue::from_string("null".into()).expect("valid JSON"));

@@ -120,7 +120,9 @@ impl Index {
     }
 
     /// Notes that the inline artifacts `hashes` were just read and hashed right, in one
-    /// transaction; a hash whose row is gone is not noted. Nothing is written to a
+    /// transaction; a hash whose row is gone is not noted. Another connection that
+    /// rewrites a row between the hashing and this note goes unseen until `flow verify`
+    /// (flow itself never rewrites a row; it deletes and inserts). Nothing is written to a
     /// read-only index.
     pub fn mark_blobs_checked(&self, hashes: &[ContentHash]) -> Result<()> {
         if self.read_only || hashes.is_empty() {
