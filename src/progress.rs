@@ -82,7 +82,7 @@ impl Progress {
         };
         let shared = Arc::new(Shared {
             tally: Mutex::new(Tally::new(
-                dag.tasks().map(|t| (t.key(), t.stage().to_string())),
+                dag.tasks().map(|t| (t.key(), t.stage())),
                 jobs,
                 Instant::now(),
             )),
@@ -210,19 +210,17 @@ struct Mean {
     n: usize,
 }
 
-/// Adds one to a stage's count and returns it; allocates the name only the first time (a
-/// rerun of the paper's grid reports 54,612 cached tasks one by one).
-fn bump(counts: &mut BTreeMap<String, usize>, stage: &str) -> usize {
-    match counts.get_mut(stage) {
-        Some(n) => {
-            *n += 1;
-            *n
-        }
-        None => {
-            counts.insert(stage.to_string(), 1);
-            1
-        }
-    }
+/// A stage kind of the plan and the counts of its planned tasks. Tasks point at their kind
+/// by its place in [`Tally::kinds`]: a rerun of the paper's grid reports 57,281 cached tasks
+/// one by one, and a dozen kinds are counted by index, not looked up by name.
+#[derive(Debug)]
+struct Kind {
+    name: String,
+    total: usize,
+    /// Finished, cached or failed.
+    done: usize,
+    /// Of `done`, found in the cache.
+    cached: usize,
 }
 
 /// The counts behind the bar and the lines, fed one event at a time. Sets of keys, not
@@ -230,16 +228,15 @@ fn bump(counts: &mut BTreeMap<String, usize>, stage: &str) -> usize {
 /// early, then found cached by the executor) never counts it twice.
 #[derive(Debug)]
 struct Tally {
-    /// Every planned task and its stage kind: the total never changes.
-    planned: KeyMap<TaskKey, String>,
-    /// Planned tasks per stage kind.
-    stage_total: BTreeMap<String, usize>,
+    /// Every planned task and its stage kind (a place in `kinds`): the total never
+    /// changes.
+    planned: KeyMap<TaskKey, usize>,
+    /// The plan's stage kinds, in the order of their names.
+    kinds: Vec<Kind>,
     /// Planned tasks that finished, were cached or failed.
     done: KeySet<TaskKey>,
-    stage_done: BTreeMap<String, usize>,
     /// Of `done`, found in the cache.
     cached: KeySet<TaskKey>,
-    stage_cached: BTreeMap<String, usize>,
     /// Of `done`, failed or skipped.
     failed: usize,
     /// Started and not yet finished (planned or not), and the thread computing each. A
@@ -262,20 +259,38 @@ struct Tally {
 }
 
 impl Tally {
-    fn new(planned: impl Iterator<Item = (TaskKey, String)>, jobs: usize, now: Instant) -> Tally {
-        let planned: KeyMap<TaskKey, String> = planned.collect();
-        let mut stage_total = BTreeMap::new();
-        for s in planned.values() {
-            *stage_total.entry(s.clone()).or_insert(0) += 1;
-        }
+    fn new<'a>(
+        planned: impl Iterator<Item = (TaskKey, &'a str)>,
+        jobs: usize,
+        now: Instant,
+    ) -> Tally {
+        let planned: Vec<(TaskKey, &str)> = planned.collect();
+        let mut names: Vec<&str> = planned.iter().map(|(_, s)| *s).collect();
+        names.sort_unstable();
+        names.dedup();
+        let mut kinds: Vec<Kind> = names
+            .iter()
+            .map(|n| Kind {
+                name: n.to_string(),
+                total: 0,
+                done: 0,
+                cached: 0,
+            })
+            .collect();
+        let planned: KeyMap<TaskKey, usize> = planned
+            .into_iter()
+            .map(|(key, stage)| {
+                let kind = names.binary_search(&stage).unwrap_or_default();
+                kinds[kind].total += 1;
+                (key, kind)
+            })
+            .collect();
         Tally {
             to_run: planned.len(),
             planned,
-            stage_total,
+            kinds,
             done: KeySet::default(),
-            stage_done: BTreeMap::new(),
             cached: KeySet::default(),
-            stage_cached: BTreeMap::new(),
             failed: 0,
             running: KeyMap::default(),
             changed: false,
@@ -319,8 +334,8 @@ impl Tally {
                 None
             }
             Event::Started { key, stage, label } => {
-                let name = if label.starts_with(stage.as_str()) {
-                    label.clone()
+                let name = if label.starts_with(stage) {
+                    label.to_string()
                 } else {
                     format!("{stage} {label}")
                 };
@@ -336,11 +351,11 @@ impl Tally {
             }
             Event::Cached { key, .. } => {
                 self.running.remove(key);
-                if let Some(stage) = self.planned.get(key)
+                if let Some(&kind) = self.planned.get(key)
                     && !self.done.contains(key)
                 {
                     self.cached.insert(*key);
-                    bump(&mut self.stage_cached, stage);
+                    self.kinds[kind].cached += 1;
                 }
                 self.complete(key)
             }
@@ -351,7 +366,7 @@ impl Tally {
                 ..
             } => {
                 self.running.remove(key);
-                let m = self.means.entry(stage.clone()).or_default();
+                let m = self.means.entry(stage.to_string()).or_default();
                 m.sum += seconds;
                 m.n += 1;
                 self.last_finish = Some(now);
@@ -379,7 +394,7 @@ impl Tally {
 
     /// Marks a task done; a line when it was the last of a stage kind that had work to do.
     fn complete(&mut self, key: &TaskKey) -> Option<String> {
-        let Some(stage) = self.planned.get(key) else {
+        let Some(&kind) = self.planned.get(key) else {
             if self.extra.contains(key) {
                 self.extra_done.insert(*key);
             }
@@ -388,10 +403,10 @@ impl Tally {
         if !self.done.insert(*key) {
             return None;
         }
-        let n = bump(&mut self.stage_done, stage);
-        let total = self.stage_total.get(stage).copied().unwrap_or(0);
-        let all_cached = self.stage_cached.get(stage).copied().unwrap_or(0) == total;
-        (n == total && !all_cached).then(|| format!("flow: {stage} done; {}", self.counts_text()))
+        self.kinds[kind].done += 1;
+        let k = &self.kinds[kind];
+        (k.done == k.total && k.cached < k.total)
+            .then(|| format!("flow: {} done; {}", k.name, self.counts_text()))
     }
 
     /// A line naming the running tasks, if something changed and none was printed for
@@ -493,15 +508,14 @@ impl Tally {
         });
         let overall = all.sum / all.n as f64;
         let work: f64 = self
-            .stage_total
+            .kinds
             .iter()
-            .map(|(stage, total)| {
-                let left = total - self.stage_done.get(stage).copied().unwrap_or(0);
+            .map(|k| {
                 let mean = self
                     .means
-                    .get(stage)
+                    .get(&k.name)
                     .map_or(overall, |m| m.sum / m.n as f64);
-                left as f64 * mean
+                (k.total - k.done) as f64 * mean
             })
             .sum();
         (work > 0.0).then(|| work / self.jobs as f64)
@@ -516,35 +530,40 @@ mod tests {
         TaskKey([n; 32])
     }
 
-    fn finished(n: u8, stage: &str, seconds: f64) -> Event {
+    /// `t<n>`, for the life of the test process (events borrow their strings).
+    fn label(n: u8) -> &'static str {
+        Box::leak(format!("t{n}").into_boxed_str())
+    }
+
+    fn finished(n: u8, stage: &str, seconds: f64) -> Event<'_> {
         Event::Finished {
             key: key(n),
-            stage: stage.into(),
-            label: format!("t{n}"),
+            stage,
+            label: label(n),
             seconds,
         }
     }
 
-    fn started(n: u8, stage: &str) -> Event {
+    fn started(n: u8, stage: &str) -> Event<'_> {
         Event::Started {
             key: key(n),
-            stage: stage.into(),
-            label: format!("t{n}"),
+            stage,
+            label: label(n),
         }
     }
 
-    fn cached(n: u8, stage: &str) -> Event {
+    fn cached(n: u8, stage: &str) -> Event<'_> {
         Event::Cached {
             key: key(n),
-            stage: stage.into(),
-            label: format!("t{n}"),
+            stage,
+            label: label(n),
         }
     }
 
     /// Tasks 0..4 are `split`, 4..20 are `train`.
     fn tally(jobs: usize, t0: Instant) -> Tally {
         Tally::new(
-            (0..20u8).map(|n| (key(n), if n < 4 { "split" } else { "train" }.to_string())),
+            (0..20u8).map(|n| (key(n), if n < 4 { "split" } else { "train" })),
             jobs,
             t0,
         )
@@ -689,9 +708,9 @@ mod tests {
         t.event(&started(4, "train"), t0);
         let failed = |n: u8| Event::Failed {
             key: key(n),
-            stage: "train".into(),
-            label: format!("t{n}"),
-            error: "boom".into(),
+            stage: "train",
+            label: label(n),
+            error: "boom",
         };
         t.event(&failed(4), t0);
         t.event(&failed(4), t0);
@@ -733,7 +752,7 @@ mod lines {
     #[test]
     fn lines_name_the_running_tasks_and_drop_a_stale_eta() {
         let t0 = Instant::now();
-        let mut t = Tally::new((0..20u8).map(|n| (key(n), "train".to_string())), 1, t0);
+        let mut t = Tally::new((0..20u8).map(|n| (key(n), "train")), 1, t0);
         t.event(
             &Event::Planned {
                 total: 20,
@@ -745,8 +764,8 @@ mod lines {
             t.event(
                 &Event::Finished {
                     key: key(n),
-                    stage: "train".into(),
-                    label: format!("bc on {n}"),
+                    stage: "train",
+                    label: &format!("bc on {n}"),
                     seconds: 0.2,
                 },
                 t0,
@@ -755,8 +774,8 @@ mod lines {
         t.event(
             &Event::Started {
                 key: key(5),
-                stage: "train".into(),
-                label: "bcq{epochs=15} on rrs-1/train".into(),
+                stage: "train",
+                label: "bcq{epochs=15} on rrs-1/train",
             },
             t0,
         );

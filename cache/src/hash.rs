@@ -29,7 +29,7 @@ macro_rules! digest_newtype {
 
             /// The first 12 hex digits, for labels and logs.
             pub fn short(&self) -> String {
-                self.to_hex()[..12].to_string()
+                blake3::Hash::from_bytes(self.0).to_hex()[..12].to_string()
             }
 
             /// The first two hex digits: the shard directory.

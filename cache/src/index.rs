@@ -7,6 +7,7 @@
 //! - `results.rs`: finished tasks' rows and their artifacts' stamps;
 //! - `batch.rs`: recording results (one, or many with the next claims);
 //! - `blobs.rs`: small artifacts kept in the index;
+//! - `snapshot.rs`: the tables a run's scan reads, read while the pipeline expands;
 //! - `runs.rs`: live runs and their root sets;
 //! - `gc.rs`: forgetting what no pipeline or live run reaches;
 //! - `executions.rs`: the log of every computation;
@@ -35,6 +36,7 @@ mod open;
 mod results;
 mod runs;
 mod schema;
+mod snapshot;
 mod tasks;
 pub use batch::Staged;
 pub use blobs::INLINE_MAX;
@@ -43,6 +45,7 @@ pub use gc::Forgotten;
 pub use jobs::JobRow;
 pub use results::{Recorded, ResultRow};
 pub use runs::LiveRun;
+pub use snapshot::{Prefetch, Snapshot};
 pub use tasks::TaskRow;
 
 /// The SQLite index (`index.sqlite`), shared safely by several processes: WAL journal,
@@ -61,6 +64,8 @@ pub struct Index {
     said_read_only: AtomicBool,
     /// When the WAL was last made durable, and whether commits happened since.
     synced: Mutex<(Instant, bool)>,
+    /// What a [`Prefetch`] read, while nothing it holds has changed.
+    snapshot: Mutex<Option<std::sync::Arc<Snapshot>>>,
 }
 
 /// Fewer asked-for rows than this are looked up one by one without counting the table:

@@ -37,8 +37,8 @@ pub use cache::{Cache, READ_ONLY_ENV};
 pub use error::{Error, Result};
 pub use hash::{ContentHash, DigestHasher, KeyMap, KeySet, TaskKey};
 pub use index::{
-    Claim, Forgotten, INLINE_MAX, Index, JobRow, LiveRun, Recorded, ResultRow, STALE_AFTER_SECS,
-    Staged, TaskRow,
+    Claim, Forgotten, INLINE_MAX, Index, JobRow, LiveRun, Prefetch, Recorded, ResultRow,
+    STALE_AFTER_SECS, Snapshot, Staged, TaskRow,
 };
 pub use owner::{Owner, now};
 pub use stamp::FileStamp;

@@ -1,9 +1,11 @@
 use flow_cache::TaskKey;
 
 /// What the executor reports while it runs. A [`Reporter`] turns these into a progress
-/// bar, log lines or (in tests) a recording.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Event {
+/// bar, log lines or (in tests) a recording. It borrows its strings from the task: a rerun
+/// of a large grid reports every cached task, and copying two strings for each was a tenth
+/// of the rerun.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event<'a> {
     /// The run starts: `total` tasks, `cached` of them already done.
     Planned {
         /// Tasks in the plan.
@@ -16,27 +18,27 @@ pub enum Event {
         /// Key.
         key: TaskKey,
         /// Stage kind.
-        stage: String,
+        stage: &'a str,
         /// Label.
-        label: String,
+        label: &'a str,
     },
     /// A task begins computing.
     Started {
         /// Key.
         key: TaskKey,
         /// Stage kind.
-        stage: String,
+        stage: &'a str,
         /// Label.
-        label: String,
+        label: &'a str,
     },
     /// A task finished computing.
     Finished {
         /// Key.
         key: TaskKey,
         /// Stage kind.
-        stage: String,
+        stage: &'a str,
         /// Label.
-        label: String,
+        label: &'a str,
         /// Seconds it took.
         seconds: f64,
     },
@@ -45,11 +47,11 @@ pub enum Event {
         /// Key.
         key: TaskKey,
         /// Stage kind.
-        stage: String,
+        stage: &'a str,
         /// Label.
-        label: String,
+        label: &'a str,
         /// The error.
-        error: String,
+        error: &'a str,
     },
     /// A task discovered while running (a stage asked for it), not in the original plan.
     Discovered {
@@ -61,14 +63,14 @@ pub enum Event {
         /// Key.
         key: TaskKey,
         /// Label.
-        label: String,
+        label: &'a str,
     },
 }
 
 /// Receives [`Event`]s from worker threads.
 pub trait Reporter: Send + Sync {
     /// Called once per event, from any thread.
-    fn event(&self, event: &Event);
+    fn event(&self, event: &Event<'_>);
 }
 
 /// Ignores every event.
@@ -76,5 +78,5 @@ pub trait Reporter: Send + Sync {
 pub struct NullReporter;
 
 impl Reporter for NullReporter {
-    fn event(&self, _event: &Event) {}
+    fn event(&self, _event: &Event<'_>) {}
 }

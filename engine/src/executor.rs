@@ -310,8 +310,8 @@ impl Executor for LocalExecutor {
         for t in dag.tasks().filter(|t| !pending.contains(&t.key())) {
             runner.reporter().event(&Event::Cached {
                 key: t.key(),
-                stage: t.stage().into(),
-                label: t.label.clone(),
+                stage: t.stage(),
+                label: &t.label,
             });
         }
 
@@ -580,9 +580,9 @@ impl LocalExecutor {
         runner.count(key, &stage, |c| c.failed += 1);
         runner.reporter().event(&Event::Failed {
             key,
-            stage,
-            label: label.clone(),
-            error: msg.clone(),
+            stage: &stage,
+            label: &label,
+            error: &msg,
         });
         st.failures.push((label.clone(), msg));
         skip_dependents(dag, runner, &mut st, key, &label);
@@ -632,9 +632,9 @@ fn skip_dependents(dag: &Dag, runner: &Runner, st: &mut State, failed: TaskKey, 
                 runner.count(k, t.stage(), |c| c.failed += 1);
                 runner.reporter().event(&Event::Failed {
                     key: k,
-                    stage: t.stage().into(),
-                    label: t.label.clone(),
-                    error: format!("skipped: input `{label}` failed"),
+                    stage: t.stage(),
+                    label: &t.label,
+                    error: &format!("skipped: input `{label}` failed"),
                 });
             }
             stack.extend(dag.consumers(&k));

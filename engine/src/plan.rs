@@ -16,19 +16,19 @@ pub enum TaskStatus {
     Pending,
 }
 
-/// One row of a plan.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PlanEntry {
+/// One row of a plan, borrowing its strings from the graph's task.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PlanEntry<'a> {
     /// Task key.
     pub key: TaskKey,
     /// Stage kind.
-    pub stage: String,
+    pub stage: &'a str,
     /// Readable label.
-    pub label: String,
+    pub label: &'a str,
     /// Cached or pending.
     pub status: TaskStatus,
     /// The AH pair the task belongs to, if one.
-    pub ah: Option<String>,
+    pub ah: Option<&'a str>,
 }
 
 /// How many of a plan's tasks are cached and pending, in all and per stage kind. Its JSON
@@ -71,35 +71,35 @@ impl PlanCounts {
 
 /// The dry run: every task of a graph and whether it is cached. Reads only the index.
 #[derive(Debug, Clone, Serialize)]
-pub struct Plan {
+pub struct Plan<'a> {
     /// Tasks in topological order.
-    pub tasks: Vec<PlanEntry>,
+    pub tasks: Vec<PlanEntry<'a>>,
     /// How many are cached and pending.
     pub counts: PlanCounts,
 }
 
-impl Plan {
+impl Plan<'_> {
     /// Builds the plan of `dag` against `cache`'s index.
-    pub fn new(dag: &Dag, cache: &Cache) -> Result<Plan> {
+    pub fn new<'a>(dag: &'a Dag, cache: &Cache) -> Result<Plan<'a>> {
         let keys: Vec<TaskKey> = dag.tasks().map(|t| t.key()).collect();
         Ok(Plan::with_done(dag, &cache.index().done_among(&keys)?))
     }
 
     /// The plan of `dag` when exactly the tasks in `done` are cached (none, for a cache
     /// that does not exist yet).
-    pub fn with_done(dag: &Dag, done: &std::collections::HashSet<TaskKey>) -> Plan {
-        let tasks: Vec<PlanEntry> = dag
+    pub fn with_done<'a>(dag: &'a Dag, done: &std::collections::HashSet<TaskKey>) -> Plan<'a> {
+        let tasks: Vec<PlanEntry<'a>> = dag
             .tasks()
             .map(|t| PlanEntry {
                 key: t.key(),
-                stage: t.stage().to_string(),
-                label: t.label.clone(),
+                stage: t.stage(),
+                label: &t.label,
                 status: if done.contains(&t.key()) {
                     TaskStatus::Cached
                 } else {
                     TaskStatus::Pending
                 },
-                ah: t.ah.clone(),
+                ah: t.ah.as_deref(),
             })
             .collect();
         let mut counts = PlanCounts {
@@ -107,7 +107,15 @@ impl Plan {
             ..PlanCounts::default()
         };
         for t in &tasks {
-            let e = counts.stages.entry(t.stage.clone()).or_default();
+            // The kind's name is copied once, not once per task.
+            if !counts.stages.contains_key(t.stage) {
+                counts
+                    .stages
+                    .insert(t.stage.to_string(), StageStatus::default());
+            }
+            let Some(e) = counts.stages.get_mut(t.stage) else {
+                continue;
+            };
             match t.status {
                 TaskStatus::Cached => {
                     e.cached += 1;

@@ -335,10 +335,7 @@ impl Runner {
         match e {
             flow_cache::Error::Corrupt { .. } | flow_cache::Error::Missing(_) => {
                 tracing::warn!(task = %key.short(), %label, "{e}; recomputing");
-                self.reporter.event(&Event::Corrupt {
-                    key: *key,
-                    label: label.to_string(),
-                });
+                self.reporter.event(&Event::Corrupt { key: *key, label });
                 self.cache.index().forget(key)?;
                 self.cache.remove(artifact)?;
                 Ok(())
@@ -358,8 +355,8 @@ impl Runner {
                 if waited {
                     self.reporter.event(&Event::Cached {
                         key,
-                        stage: spec.stage().to_string(),
-                        label: spec.label.clone(),
+                        stage: spec.stage(),
+                        label: &spec.label,
                     });
                 }
                 return Ok((Arc::new(bytes), Outcome::Cached));
@@ -465,8 +462,8 @@ impl Runner {
         let _guard = span.enter();
         self.reporter.event(&Event::Started {
             key,
-            stage: spec.stage().to_string(),
-            label: spec.label.clone(),
+            stage: spec.stage(),
+            label: &spec.label,
         });
         let started_wall = flow_cache::now();
         let t0 = Instant::now();
@@ -519,8 +516,8 @@ impl Runner {
         self.count(key, stage, |c| c.executed += 1);
         self.reporter.event(&Event::Finished {
             key,
-            stage: stage.to_string(),
-            label,
+            stage,
+            label: &label,
             seconds,
         });
     }

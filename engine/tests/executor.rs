@@ -90,11 +90,24 @@ fn registry() -> Arc<StageRegistry> {
     Arc::new(r)
 }
 
+/// What kind of event came, in order (events borrow their strings, so none is kept).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Seen {
+    Started,
+    Finished,
+    Other,
+}
+
 #[derive(Default)]
-struct Recorder(Mutex<Vec<Event>>);
+struct Recorder(Mutex<Vec<Seen>>);
 impl Reporter for Recorder {
-    fn event(&self, e: &Event) {
-        self.0.lock().unwrap().push(e.clone());
+    fn event(&self, e: &Event<'_>) {
+        let seen = match e {
+            Event::Started { .. } => Seen::Started,
+            Event::Finished { .. } => Seen::Finished,
+            _ => Seen::Other,
+        };
+        self.0.lock().unwrap().push(seen);
     }
 }
 
@@ -484,12 +497,12 @@ fn cheap_tasks_batched_change_no_output() {
             let mut most = 0;
             for e in events.0.lock().unwrap().iter() {
                 match e {
-                    Event::Started { .. } => started_since += 1,
-                    Event::Finished { .. } => {
+                    Seen::Started => started_since += 1,
+                    Seen::Finished => {
                         most = most.max(started_since);
                         started_since = 0;
                     }
-                    _ => {}
+                    Seen::Other => {}
                 }
             }
             assert!(most > 1, "no run of cheap tasks was batched");

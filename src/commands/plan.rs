@@ -1,3 +1,5 @@
+use std::fmt::Write as _;
+
 use flow_engine::why::History;
 use flow_engine::{KeySet, Plan, PlanCounts, TaskKey, TaskStatus};
 
@@ -10,23 +12,20 @@ use crate::cli::PlanArgs;
 pub fn plan(a: PlanArgs) -> Outcome {
     let pipeline = load_slice(&a.pipeline, a.replicates)?;
     let cache = open_existing_cache(&a.cache.cache)?;
-    let recorded: KeySet<TaskKey> = match &cache {
-        Some(cache) => cache
-            .index()
-            .done_keys()
-            .map_err(|e| Failure::Other(e.into()))?,
-        None => KeySet::default(),
-    };
-    let history = match (&cache, a.why) {
-        (Some(cache), true) => {
-            Some(History::from_index(cache.index()).map_err(|e| Failure::Other(e.into()))?)
-        }
-        (None, true) => Some(History::default()),
-        (_, false) => None,
-    };
+    // The index is read on another core while the first wave expands: for a large grid
+    // each is a third of the plan.
+    let (recorded, history, first, waves) = std::thread::scope(|s| {
+        let read = s.spawn(|| read_index(cache.as_ref(), a.why));
+        let mut waves = pipeline.waves();
+        let first = waves.next();
+        let (recorded, history) = read
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+        Ok::<_, Failure>((recorded, history, first, waves))
+    })?;
     let mut counts = PlanCounts::default();
     let mut json_tasks = Vec::new();
-    for wave in pipeline.waves() {
+    for wave in first.into_iter().chain(waves) {
         let wave = wave.map_err(|e| Failure::Other(e.into()))?;
         let mut done: std::collections::HashSet<TaskKey> = wave
             .dag
@@ -61,12 +60,8 @@ pub fn plan(a: PlanArgs) -> Outcome {
                     TaskStatus::Cached => "cached ",
                     TaskStatus::Pending => "pending",
                 };
-                text.push_str(&format!(
-                    "{s}  {}  {:<9} {}\n",
-                    t.key.short(),
-                    t.stage,
-                    t.label
-                ));
+                // Written in place: a line each for tens of thousands of tasks.
+                let _ = writeln!(text, "{s}  {}  {:<9} {}", t.key.short(), t.stage, t.label);
                 if let Some(r) = pending_why(t) {
                     text.push_str(&r.render(4));
                 }
@@ -74,9 +69,10 @@ pub fn plan(a: PlanArgs) -> Outcome {
             emit(&text);
         }
         counts.absorb(&plan.counts);
+        drop(plan);
         if pipeline.wave_count() == 1 {
             // Freed by the exit, not node by node.
-            super::leak_at_exit((wave, plan));
+            super::leak_at_exit(wave);
         }
     }
     if a.json {
@@ -90,4 +86,27 @@ pub fn plan(a: PlanArgs) -> Outcome {
     }
     super::leak_at_exit(history);
     Ok(crate::exit_code::OK)
+}
+
+/// The keys with a recorded result and, for `--why`, what the index remembers of earlier
+/// plans; nothing of either without a cache.
+fn read_index(
+    cache: Option<&flow_cache::Cache>,
+    why: bool,
+) -> Result<(KeySet<TaskKey>, Option<History>), Failure> {
+    let recorded = match cache {
+        Some(cache) => cache
+            .index()
+            .done_keys()
+            .map_err(|e| Failure::Other(e.into()))?,
+        None => KeySet::default(),
+    };
+    let history = match (cache, why) {
+        (Some(cache), true) => {
+            Some(History::from_index(cache.index()).map_err(|e| Failure::Other(e.into()))?)
+        }
+        (None, true) => Some(History::default()),
+        (_, false) => None,
+    };
+    Ok((recorded, history))
 }

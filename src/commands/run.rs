@@ -20,6 +20,8 @@ use flow_stages::pipeline::{Wave, WaveOf};
 /// however many the pipeline lists. The tasks and their keys are those of the whole graph.
 pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     let mut phase = Phases::start();
+    // The index's tables are read on another core while the pipeline loads and expands.
+    let prefetch = flow_cache::Prefetch::start(&a.cache.cache);
     let pipeline = load_slice(&a.pipeline, a.replicates)?;
     phase.done("load");
     let expand = |e: flow_engine::Error| Failure::Other(e.into());
@@ -44,6 +46,9 @@ pub fn run(a: RunArgs, quiet: bool, color: bool) -> Outcome {
     // Only now, with every input checked, is the cache touched.
     let cache =
         Arc::new(Cache::open(&a.cache.cache).map_err(|e| cache_failure(&a.cache.cache, e))?);
+    if let Some(snapshot) = prefetch.take() {
+        cache.index().adopt(snapshot);
+    }
     // Held until this function returns: `flow gc` spares every result of the plan (and
     // what it is computed from): here the report and its inputs; each wave holds its own
     // tasks while it runs.

@@ -94,6 +94,9 @@ impl Index {
     /// so a run checks them without reading their bytes. An index made before the table,
     /// opened read-only, has none.
     pub fn checked_blobs(&self) -> Result<crate::KeySet<ContentHash>> {
+        if let Some(s) = self.snapshot()? {
+            return Ok(s.checked().clone());
+        }
         let found = self.with(|c| {
             let mut st = c.prepare("SELECT hash FROM blobs_checked")?;
             let mut rows = st.query([])?;

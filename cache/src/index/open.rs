@@ -62,6 +62,7 @@ impl Index {
             announced: Mutex::new(HashSet::new()),
             said_read_only: AtomicBool::new(false),
             synced: Mutex::new((Instant::now(), false)),
+            snapshot: Mutex::new(None),
         }
     }
 
@@ -110,7 +111,7 @@ impl Index {
         Ok(conn)
     }
 
-    fn try_open_read_only(path: &Path) -> rusqlite::Result<Connection> {
+    pub(super) fn try_open_read_only(path: &Path) -> rusqlite::Result<Connection> {
         let sidecar = |ext: &str| {
             let mut p = path.as_os_str().to_owned();
             p.push(ext);

@@ -101,6 +101,34 @@ fn stamp_from(b: &[u8]) -> Option<FileStamp> {
     })
 }
 
+/// A result's artifact as its row holds it: the hash (`None` if it does not parse, an
+/// error for whoever asks), the stamp, whether inline. Parsed in place from SQLite's
+/// buffers: two allocations per key were a third of a rerun's lookup.
+pub(super) type RawRecord = (Option<ContentHash>, Option<FileStamp>, bool);
+
+/// The [`RawRecord`] in columns `at..at + 3` (artifact, stamp, inline) of `r`.
+fn parse_record(r: &rusqlite::Row<'_>, at: usize) -> rusqlite::Result<RawRecord> {
+    let artifact = r.get_ref(at)?.as_str().ok().and_then(|a| a.parse().ok());
+    let stamp = r.get_ref(at + 1)?.as_blob_or_null()?.and_then(stamp_from);
+    let inline = r.get::<_, Option<i64>>(at + 2)?.is_some_and(|i| i != 0);
+    Ok((artifact, stamp, inline))
+}
+
+/// Calls `f` with every result row whose key parses, in one walk of the table.
+pub(super) fn walk_results(
+    c: &rusqlite::Connection,
+    mut f: impl FnMut(TaskKey, RawRecord),
+) -> rusqlite::Result<()> {
+    let mut st = c.prepare("SELECT key, artifact, stamp, inline FROM results")?;
+    let mut rows = st.query([])?;
+    while let Some(r) = rows.next()? {
+        if let Some(k) = r.get_ref(0)?.as_str().ok().and_then(|k| k.parse().ok()) {
+            f(k, parse_record(r, 1)?);
+        }
+    }
+    Ok(())
+}
+
 impl Index {
     /// The recorded result of a task.
     pub fn result(&self, key: &TaskKey) -> Result<Option<ResultRow>> {
@@ -112,44 +140,38 @@ impl Index {
     /// had when it last hashed right, if remembered: what a run's scan of its plan needs,
     /// in one transaction with one prepared statement.
     pub fn artifacts_of(&self, keys: &[TaskKey]) -> Result<Vec<Option<Recorded>>> {
-        // Parsed in place from SQLite's buffers: two allocations per key were a third of
-        // the lookup.
-        type Raw = (Option<ContentHash>, Option<FileStamp>, bool);
-        let parse = |r: &rusqlite::Row<'_>, at: usize| -> rusqlite::Result<Raw> {
-            let artifact = r.get_ref(at)?.as_str().ok().and_then(|a| a.parse().ok());
-            let stamp = r.get_ref(at + 1)?.as_blob_or_null()?.and_then(stamp_from);
-            let inline = r.get::<_, Option<i64>>(at + 2)?.is_some_and(|i| i != 0);
-            Ok((artifact, stamp, inline))
+        let raw: Vec<Option<RawRecord>> = match self.snapshot()? {
+            // Read while the pipeline expanded, and nothing written since.
+            Some(s) => keys.iter().map(|k| s.result(k)).collect(),
+            None => self.with(|c| {
+                let tx = c.transaction()?;
+                let found = if walk_pays(&tx, "results", keys.len())? {
+                    // Most results are asked for (a rerun of a plan): one walk of the table.
+                    let at: crate::KeyMap<TaskKey, usize> =
+                        keys.iter().enumerate().map(|(i, k)| (*k, i)).collect();
+                    let mut found = vec![None; keys.len()];
+                    walk_results(&tx, |k, raw| {
+                        if let Some(&i) = at.get(&k) {
+                            found[i] = Some(raw);
+                        }
+                    })?;
+                    found
+                } else {
+                    let mut st = tx.prepare_cached(
+                        "SELECT artifact, stamp, inline FROM results WHERE key = ?1",
+                    )?;
+                    keys.iter()
+                        .map(|k| {
+                            let hex = blake3::Hash::from_bytes(k.0).to_hex();
+                            st.query_row([hex.as_str()], |r| parse_record(r, 0))
+                                .optional()
+                        })
+                        .collect::<rusqlite::Result<Vec<_>>>()?
+                };
+                tx.commit()?;
+                Ok(found)
+            })?,
         };
-        let raw: Vec<Option<Raw>> = self.with(|c| {
-            let tx = c.transaction()?;
-            let found = if walk_pays(&tx, "results", keys.len())? {
-                // Most results are asked for (a rerun of a plan): one walk of the table.
-                let at: crate::KeyMap<TaskKey, usize> =
-                    keys.iter().enumerate().map(|(i, k)| (*k, i)).collect();
-                let mut found = vec![None; keys.len()];
-                let mut st = tx.prepare("SELECT key, artifact, stamp, inline FROM results")?;
-                let mut rows = st.query([])?;
-                while let Some(r) = rows.next()? {
-                    let key = r.get_ref(0)?.as_str().ok().and_then(|k| k.parse().ok());
-                    if let Some(&i) = key.and_then(|k: TaskKey| at.get(&k)) {
-                        found[i] = Some(parse(r, 1)?);
-                    }
-                }
-                found
-            } else {
-                let mut st = tx
-                    .prepare_cached("SELECT artifact, stamp, inline FROM results WHERE key = ?1")?;
-                keys.iter()
-                    .map(|k| {
-                        let hex = blake3::Hash::from_bytes(k.0).to_hex();
-                        st.query_row([hex.as_str()], |r| parse(r, 0)).optional()
-                    })
-                    .collect::<rusqlite::Result<Vec<_>>>()?
-            };
-            tx.commit()?;
-            Ok(found)
-        })?;
         raw.into_iter()
             .zip(keys)
             .map(|(row, k)| {
@@ -228,12 +250,18 @@ impl Index {
     /// Every key with a recorded result: for asking of many graphs in turn (the waves of a
     /// plan) with one read of the index.
     pub fn done_keys(&self) -> Result<crate::KeySet<TaskKey>> {
-        let all: Vec<String> = self.with(|c| {
+        // Parsed in place; a row that is not a key is nobody's result.
+        self.with(|c| {
             let mut st = c.prepare("SELECT key FROM results")?;
-            st.query_map([], |r| r.get(0))?.collect()
-        })?;
-        // A row that is not a key is nobody's result.
-        Ok(all.iter().filter_map(|k| k.parse().ok()).collect())
+            let mut rows = st.query([])?;
+            let mut keys = crate::KeySet::default();
+            while let Some(r) = rows.next()? {
+                if let Some(k) = r.get_ref(0)?.as_str().ok().and_then(|k| k.parse().ok()) {
+                    keys.insert(k);
+                }
+            }
+            Ok(keys)
+        })
     }
 
     /// Which of `keys` have a recorded result.

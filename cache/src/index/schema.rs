@@ -6,6 +6,12 @@
 //! the `sqlite3` shell, a test) drops a hash from it when that hash's row is inserted,
 //! updated or deleted (an `INSERT OR REPLACE` fires the insert trigger); what they cannot
 //! see is the disk flipping a bit under SQLite, which `flow verify` rehashes for.
+//!
+//! `generation` is one number that every insert, update or delete of `results`, `blobs`
+//! or `tasks`, and every delete from `blobs_checked`, raises, through triggers of the same
+//! kind. A [`Snapshot`](super::Snapshot) of those tables, read on another thread while a
+//! pipeline expands, is used only while the number is still the one it was read with:
+//! then nothing it holds can have changed, whichever process wrote.
 
 use rusqlite::Connection;
 
@@ -36,11 +42,70 @@ CREATE TRIGGER IF NOT EXISTS blobs_checked_on_update AFTER UPDATE ON blobs BEGIN
     DELETE FROM blobs_checked WHERE hash = old.hash OR hash = new.hash; END;
 CREATE TRIGGER IF NOT EXISTS blobs_checked_on_delete AFTER DELETE ON blobs BEGIN
     DELETE FROM blobs_checked WHERE hash = old.hash; END;
+CREATE TABLE IF NOT EXISTS generation (n INTEGER NOT NULL);
+INSERT INTO generation (n) SELECT 0 WHERE NOT EXISTS (SELECT 1 FROM generation);
 ";
+
+/// The triggers that raise `generation`: (table, event) for each, named
+/// `generation_on_<event>_<table>`. [`generation_kept`] checks that a cache has them all.
+pub(super) const GENERATION_TRIGGERS: [(&str, &str); 10] = [
+    ("results", "insert"),
+    ("results", "update"),
+    ("results", "delete"),
+    ("blobs", "insert"),
+    ("blobs", "update"),
+    ("blobs", "delete"),
+    ("tasks", "insert"),
+    ("tasks", "update"),
+    ("tasks", "delete"),
+    ("blobs_checked", "delete"),
+];
+
+fn generation_trigger(table: &str, event: &str) -> String {
+    format!(
+        "CREATE TRIGGER IF NOT EXISTS generation_on_{event}_{table} AFTER {} ON {table} \
+         BEGIN UPDATE generation SET n = n + 1; END;",
+        event.to_uppercase()
+    )
+}
+
+/// Whether the index holds `generation` and every trigger that keeps it (a cache an
+/// older `flow` made and no newer one opened for writing lacks them).
+pub(super) fn generation_kept(conn: &Connection) -> rusqlite::Result<bool> {
+    let names: Vec<String> = GENERATION_TRIGGERS
+        .iter()
+        .map(|(t, e)| format!("'generation_on_{e}_{t}'"))
+        .collect();
+    let found: i64 = conn.query_row(
+        &format!(
+            "SELECT COUNT(*) FROM sqlite_schema WHERE type = 'trigger' AND name IN ({})",
+            names.join(", ")
+        ),
+        [],
+        |r| r.get(0),
+    )?;
+    let table: i64 = conn.query_row(
+        "SELECT COUNT(*) FROM sqlite_schema WHERE type = 'table' AND name = 'generation'",
+        [],
+        |r| r.get(0),
+    )?;
+    Ok(found as usize == GENERATION_TRIGGERS.len() && table == 1)
+}
+
+/// The index's generation; `None` when its row is gone (nothing can then be trusted to
+/// be unchanged).
+pub(super) fn generation(conn: &Connection) -> rusqlite::Result<Option<i64>> {
+    use rusqlite::OptionalExtension;
+    conn.query_row("SELECT n FROM generation", [], |r| r.get(0))
+        .optional()
+}
 
 /// Creates the tables a fresh index lacks and adds the columns an older one lacks.
 pub(super) fn create_or_upgrade(conn: &Connection) -> rusqlite::Result<()> {
     conn.execute_batch(SCHEMA)?;
+    for (table, event) in GENERATION_TRIGGERS {
+        conn.execute_batch(&generation_trigger(table, event))?;
+    }
     // Caches made before results had a record time (NULL: long ago), runs kept their
     // plan in their row, or results the stamp of their artifact's file gain the
     // columns.

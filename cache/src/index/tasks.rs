@@ -40,12 +40,16 @@ impl Index {
                 path: self.path.clone(),
             });
         }
+        let snapshot = self.snapshot()?;
         let mut live = self.live.lock().unwrap_or_else(|p| p.into_inner());
         self.with(|c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             {
-                // Many keys (a plan): which are known, in one walk of the table.
-                let walked: Option<crate::KeySet<TaskKey>> = if walk_pays(&tx, "tasks", keys.len())? {
+                // Many keys (a plan): which are known, in one walk of the table (or none,
+                // when a prefetch read it while nothing was written since).
+                let walked: Option<crate::KeySet<TaskKey>> = if snapshot.is_some() {
+                    None
+                } else if walk_pays(&tx, "tasks", keys.len())? {
                     let mut st = tx.prepare("SELECT key FROM tasks")?;
                     let mut rows = st.query([])?;
                     let mut known = crate::KeySet::default();
@@ -64,9 +68,10 @@ impl Index {
                 )?;
                 for (i, k) in keys.iter().enumerate() {
                     let hex = k.to_hex();
-                    let is_known = match &walked {
-                        Some(w) => w.contains(k),
-                        None => known.exists([&hex])?,
+                    let is_known = match (&snapshot, &walked) {
+                        (Some(s), _) => s.registered(k),
+                        (None, Some(w)) => w.contains(k),
+                        (None, None) => known.exists([&hex])?,
                     };
                     if !is_known {
                         let r = row(i);

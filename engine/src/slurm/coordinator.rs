@@ -169,8 +169,8 @@ impl<'a> Coordinator<'a> {
         for t in cached {
             runner.reporter().event(&Event::Cached {
                 key: t.key(),
-                stage: t.stage().into(),
-                label: t.label.clone(),
+                stage: t.stage(),
+                label: &t.label,
             });
         }
         Ok(c)
@@ -288,8 +288,8 @@ impl<'a> Coordinator<'a> {
         self.runner.count(*key, spec.stage(), |c| c.cached += 1);
         self.runner.reporter().event(&Event::Cached {
             key: *key,
-            stage: spec.stage().into(),
-            label: spec.label.clone(),
+            stage: spec.stage(),
+            label: &spec.label,
         });
         self.pending.remove(key);
         self.done.insert(*key);
@@ -391,8 +391,8 @@ impl<'a> Coordinator<'a> {
                 self.runner.count(*key, spec.stage(), |c| c.executed += 1);
                 self.runner.reporter().event(&Event::Finished {
                     key: *key,
-                    stage: spec.stage().into(),
-                    label: spec.label.clone(),
+                    stage: spec.stage(),
+                    label: &spec.label,
                     seconds: (finished - started).max(0.0),
                 });
                 self.pending.remove(key);
@@ -649,9 +649,9 @@ impl<'a> Coordinator<'a> {
         self.runner.count(*key, spec.stage(), |c| c.failed += 1);
         self.runner.reporter().event(&Event::Failed {
             key: *key,
-            stage: spec.stage().into(),
-            label: spec.label.clone(),
-            error: msg.clone(),
+            stage: spec.stage(),
+            label: &spec.label,
+            error: &msg,
         });
         self.failures.push((spec.label.clone(), msg));
         self.pending.remove(key);
@@ -667,9 +667,9 @@ impl<'a> Coordinator<'a> {
             self.runner.count(k, t.stage(), |c| c.failed += 1);
             self.runner.reporter().event(&Event::Failed {
                 key: k,
-                stage: t.stage().into(),
-                label: t.label.clone(),
-                error: format!("skipped: input `{}` failed", spec.label),
+                stage: t.stage(),
+                label: &t.label,
+                error: &format!("skipped: input `{}` failed", spec.label),
             });
             stack.extend(self.dependents.get(&k).cloned().unwrap_or_default());
         }
@@ -682,8 +682,8 @@ impl<'a> Coordinator<'a> {
     fn started_event(&self, spec: &TaskSpec) {
         self.runner.reporter().event(&Event::Started {
             key: spec.key(),
-            stage: spec.stage().into(),
-            label: spec.label.clone(),
+            stage: spec.stage(),
+            label: &spec.label,
         });
     }
 

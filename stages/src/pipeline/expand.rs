@@ -565,7 +565,21 @@ impl Pipeline {
             .map(|ah| self.pair_tasks(ah, jobs, &shared))
             .collect();
         let built = built.into_iter().collect::<flow_engine::Result<Vec<_>>>()?;
-        let mut trainings = Vec::new();
+        let (tasks, inputs) = built.iter().flatten().fold((0, 0), |(n, i), t| {
+            let specs = [
+                t.pretrain.as_ref().map(|x| x.spec()),
+                Some(t.train.spec()),
+                t.evaluate.as_ref().map(|x| x.spec()),
+                t.bca.as_ref().map(|x| x.spec()),
+                t.truth.as_ref().map(|x| x.spec()),
+            ];
+            specs
+                .iter()
+                .flatten()
+                .fold((n, i), |(n, i), s| (n + 1, i + s.fingerprint.inputs.len()))
+        });
+        dag.reserve(tasks, inputs);
+        let mut trainings = Vec::with_capacity(built.iter().map(Vec::len).sum());
         let split0 = Role::Rrs {
             split: 0,
             swap: false,
@@ -1105,12 +1119,12 @@ pub(super) mod tests {
         assert!(
             pending_trains
                 .iter()
-                .all(|t| t.ah.as_deref().unwrap().starts_with("bc{"))
+                .all(|t| t.ah.unwrap().starts_with("bc{"))
         );
         assert!(
             plan.tasks
                 .iter()
-                .filter(|t| t.ah.as_deref() == Some("pmdp"))
+                .filter(|t| t.ah == Some("pmdp"))
                 .all(|t| t.status == flow_engine::TaskStatus::Cached)
         );
 
