@@ -84,6 +84,37 @@ pub(crate) fn walk_pays(c: &Connection, table: &str, asked: usize) -> rusqlite::
     Ok(held as usize <= 2 * asked)
 }
 
+/// The largest rowid of `table`: at least its number of rows, found in one descent of its
+/// B-tree where `COUNT(*)` walks it. Sizes the maps, which would otherwise grow a dozen
+/// times, rehashing all they hold each time. Capped: rowids only grow, so a cache that
+/// `flow gc` shrank many times holds far fewer rows than its largest rowid says.
+pub(crate) fn rows_at_most(c: &rusqlite::Connection, table: &str) -> rusqlite::Result<usize> {
+    const CAP: i64 = 1 << 20;
+    let max: Option<i64> =
+        c.query_row(&format!("SELECT MAX(rowid) FROM {table}"), [], |r| r.get(0))?;
+    Ok(max.unwrap_or(0).clamp(0, CAP) as usize)
+}
+
+/// The values of the one column `sql` selects that parse as keys, parsed in place from
+/// SQLite's buffers, in a set sized for `rows`. A row that does not parse is left out: a
+/// row that is not a key is nobody's result, task or check.
+pub(crate) fn key_set<K: std::str::FromStr + std::hash::Hash + Eq>(
+    c: &rusqlite::Connection,
+    sql: &str,
+    rows: usize,
+) -> rusqlite::Result<crate::KeySet<K>> {
+    let mut st = c.prepare(sql)?;
+    let mut query = st.query([])?;
+    let mut set = crate::KeySet::default();
+    set.reserve(rows);
+    while let Some(r) = query.next()? {
+        if let Some(k) = r.get_ref(0)?.as_str().ok().and_then(|k| k.parse().ok()) {
+            set.insert(k);
+        }
+    }
+    Ok(set)
+}
+
 impl Index {
     /// Whether this index was opened read-only.
     pub fn is_read_only(&self) -> bool {

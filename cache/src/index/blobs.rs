@@ -97,18 +97,8 @@ impl Index {
         if let Some(s) = self.snapshot()? {
             return Ok(s.checked().clone());
         }
-        let found = self.with(|c| {
-            let mut st = c.prepare("SELECT hash FROM blobs_checked")?;
-            let mut rows = st.query([])?;
-            let mut set = crate::KeySet::default();
-            while let Some(row) = rows.next()? {
-                // A row that does not parse is not a check: its artifact is rehashed.
-                if let Some(h) = row.get_ref(0)?.as_str().ok().and_then(|h| h.parse().ok()) {
-                    set.insert(h);
-                }
-            }
-            Ok(set)
-        });
+        // A row that does not parse is not a check: its artifact is rehashed.
+        let found = self.with(|c| super::key_set(c, "SELECT hash FROM blobs_checked", 0));
         no_table_as(found, crate::KeySet::default)
     }
 

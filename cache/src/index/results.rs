@@ -250,17 +250,9 @@ impl Index {
     /// Every key with a recorded result: for asking of many graphs in turn (the waves of a
     /// plan) with one read of the index.
     pub fn done_keys(&self) -> Result<crate::KeySet<TaskKey>> {
-        // Parsed in place; a row that is not a key is nobody's result.
         self.with(|c| {
-            let mut st = c.prepare("SELECT key FROM results")?;
-            let mut rows = st.query([])?;
-            let mut keys = crate::KeySet::default();
-            while let Some(r) = rows.next()? {
-                if let Some(k) = r.get_ref(0)?.as_str().ok().and_then(|k| k.parse().ok()) {
-                    keys.insert(k);
-                }
-            }
-            Ok(keys)
+            let rows = super::rows_at_most(c, "results")?;
+            super::key_set(c, "SELECT key FROM results", rows)
         })
     }
 

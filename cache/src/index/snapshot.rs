@@ -16,7 +16,7 @@ use std::thread::JoinHandle;
 use rusqlite::InterruptHandle;
 
 use super::results::{RawRecord, walk_results};
-use super::{Index, schema};
+use super::{Index, key_set, rows_at_most, schema};
 use crate::error::Result;
 use crate::{ContentHash, KeyMap, KeySet, TaskKey};
 
@@ -46,9 +46,9 @@ impl Snapshot {
         walk_results(&tx, |k, raw| {
             results.insert(k, raw);
         })?;
-        let tasks = keys_of(&tx, "SELECT key FROM tasks", rows_at_most(&tx, "tasks")?)?;
+        let tasks = key_set(&tx, "SELECT key FROM tasks", rows_at_most(&tx, "tasks")?)?;
         // `blobs_checked` has no rowid; it holds at most a row per blob.
-        let checked = keys_of(
+        let checked = key_set(
             &tx,
             "SELECT hash FROM blobs_checked",
             rows_at_most(&tx, "blobs")?,
@@ -76,36 +76,6 @@ impl Snapshot {
     pub(super) fn checked(&self) -> &KeySet<ContentHash> {
         &self.checked
     }
-}
-
-/// The largest rowid of `table`: at least its number of rows, found in one descent of its
-/// B-tree where `COUNT(*)` walks it. Sizes the maps, which would otherwise grow a dozen
-/// times, rehashing all they hold each time. Capped: rowids only grow, so a cache that
-/// `flow gc` shrank many times holds far fewer rows than its largest rowid says.
-fn rows_at_most(c: &rusqlite::Connection, table: &str) -> rusqlite::Result<usize> {
-    const CAP: i64 = 1 << 20;
-    let max: Option<i64> =
-        c.query_row(&format!("SELECT MAX(rowid) FROM {table}"), [], |r| r.get(0))?;
-    Ok(max.unwrap_or(0).clamp(0, CAP) as usize)
-}
-
-/// The values of the one column `sql` selects that parse as keys (a row that does not is
-/// left out, as the reads it stands in for leave it out), in a set sized for `rows`.
-fn keys_of<K: std::str::FromStr + std::hash::Hash + Eq>(
-    c: &rusqlite::Connection,
-    sql: &str,
-    rows: usize,
-) -> rusqlite::Result<KeySet<K>> {
-    let mut st = c.prepare(sql)?;
-    let mut query = st.query([])?;
-    let mut set = KeySet::default();
-    set.reserve(rows);
-    while let Some(r) = query.next()? {
-        if let Some(k) = r.get_ref(0)?.as_str().ok().and_then(|k| k.parse().ok()) {
-            set.insert(k);
-        }
-    }
-    Ok(set)
 }
 
 /// A [`Snapshot`] being read on a thread of its own.

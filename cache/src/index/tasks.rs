@@ -50,15 +50,7 @@ impl Index {
                 let walked: Option<crate::KeySet<TaskKey>> = if snapshot.is_some() {
                     None
                 } else if walk_pays(&tx, "tasks", keys.len())? {
-                    let mut st = tx.prepare("SELECT key FROM tasks")?;
-                    let mut rows = st.query([])?;
-                    let mut known = crate::KeySet::default();
-                    while let Some(r) = rows.next()? {
-                        if let Some(k) = r.get_ref(0)?.as_str().ok().and_then(|k| k.parse().ok()) {
-                            known.insert(k);
-                        }
-                    }
-                    Some(known)
+                    Some(super::key_set(&tx, "SELECT key FROM tasks", keys.len())?)
                 } else {
                     None
                 };
