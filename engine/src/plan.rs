@@ -102,31 +102,24 @@ impl Plan<'_> {
                 ah: t.ah.as_deref(),
             })
             .collect();
-        let mut counts = PlanCounts {
-            total: tasks.len(),
-            ..PlanCounts::default()
-        };
+        // Counted under the borrowed names; each kind's name is copied once at the end.
+        let mut stages: BTreeMap<&str, StageStatus> = BTreeMap::new();
         for t in &tasks {
-            // The kind's name is copied once, not once per task.
-            if !counts.stages.contains_key(t.stage) {
-                counts
-                    .stages
-                    .insert(t.stage.to_string(), StageStatus::default());
-            }
-            let Some(e) = counts.stages.get_mut(t.stage) else {
-                continue;
-            };
+            let e = stages.entry(t.stage).or_default();
             match t.status {
-                TaskStatus::Cached => {
-                    e.cached += 1;
-                    counts.cached += 1;
-                }
-                TaskStatus::Pending => {
-                    e.pending += 1;
-                    counts.pending += 1;
-                }
+                TaskStatus::Cached => e.cached += 1,
+                TaskStatus::Pending => e.pending += 1,
             }
         }
+        let counts = PlanCounts {
+            total: tasks.len(),
+            cached: stages.values().map(|s| s.cached).sum(),
+            pending: stages.values().map(|s| s.pending).sum(),
+            stages: stages
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+        };
         Plan { tasks, counts }
     }
 }

@@ -72,24 +72,20 @@ fn generation_trigger(table: &str, event: &str) -> String {
 /// Whether the index holds `generation` and every trigger that keeps it (a cache an
 /// older `flow` made and no newer one opened for writing lacks them).
 pub(super) fn generation_kept(conn: &Connection) -> rusqlite::Result<bool> {
-    let names: Vec<String> = GENERATION_TRIGGERS
+    let triggers: Vec<String> = GENERATION_TRIGGERS
         .iter()
         .map(|(t, e)| format!("'generation_on_{e}_{t}'"))
         .collect();
     let found: i64 = conn.query_row(
         &format!(
-            "SELECT COUNT(*) FROM sqlite_schema WHERE type = 'trigger' AND name IN ({})",
-            names.join(", ")
+            "SELECT COUNT(*) FROM sqlite_schema WHERE (type = 'trigger' AND name IN ({})) \
+             OR (type = 'table' AND name = 'generation')",
+            triggers.join(", ")
         ),
         [],
         |r| r.get(0),
     )?;
-    let table: i64 = conn.query_row(
-        "SELECT COUNT(*) FROM sqlite_schema WHERE type = 'table' AND name = 'generation'",
-        [],
-        |r| r.get(0),
-    )?;
-    Ok(found as usize == GENERATION_TRIGGERS.len() && table == 1)
+    Ok(found as usize == GENERATION_TRIGGERS.len() + 1)
 }
 
 /// The index's generation; `None` when its row is gone (nothing can then be trusted to

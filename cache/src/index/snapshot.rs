@@ -67,9 +67,9 @@ impl Snapshot {
         self.results.get(key).copied()
     }
 
-    /// Whether `key` was registered.
-    pub(super) fn registered(&self, key: &TaskKey) -> bool {
-        self.tasks.contains(key)
+    /// The registered tasks.
+    pub(super) fn tasks(&self) -> &KeySet<TaskKey> {
+        &self.tasks
     }
 
     /// The inline artifacts that had hashed right.
@@ -81,8 +81,19 @@ impl Snapshot {
 /// A [`Snapshot`] being read on a thread of its own.
 pub struct Prefetch {
     thread: Option<JoinHandle<Option<Snapshot>>>,
-    /// Stops the thread's query when the snapshot is not wanted any more.
-    interrupt: Arc<Mutex<Option<InterruptHandle>>>,
+    /// How the thread's read is stopped when the snapshot is not wanted any more.
+    stop: Arc<Mutex<Stop>>,
+}
+
+/// Between the thread and [`Prefetch::take`]: whichever comes second acts, so a read is
+/// stopped even when `take` comes before the thread has its connection.
+enum Stop {
+    /// The thread has no connection yet, and nobody asked it to stop.
+    NotYet,
+    /// The thread is reading through this connection.
+    Reading(InterruptHandle),
+    /// Not wanted any more: the thread reads nothing (more).
+    Stopped,
 }
 
 impl Prefetch {
@@ -91,19 +102,22 @@ impl Prefetch {
     /// left alone (there is nothing to read).
     pub fn start(root: &Path) -> Prefetch {
         let path = root.join("index.sqlite");
-        let interrupt = Arc::new(Mutex::new(None));
+        let stop = Arc::new(Mutex::new(Stop::NotYet));
         if !path.is_file() {
-            return Prefetch {
-                thread: None,
-                interrupt,
-            };
+            return Prefetch { thread: None, stop };
         }
-        let slot = interrupt.clone();
+        let state = stop.clone();
         let thread = std::thread::Builder::new()
             .name("flow-prefetch".into())
             .spawn(move || {
                 let mut conn = Index::try_open_read_only(&path).ok()?;
-                *slot.lock().unwrap_or_else(|p| p.into_inner()) = Some(conn.get_interrupt_handle());
+                {
+                    let mut st = state.lock().unwrap_or_else(|p| p.into_inner());
+                    if matches!(*st, Stop::Stopped) {
+                        return None;
+                    }
+                    *st = Stop::Reading(conn.get_interrupt_handle());
+                }
                 match Snapshot::read(&mut conn) {
                     Ok(s) => s,
                     Err(e) => {
@@ -113,23 +127,19 @@ impl Prefetch {
                 }
             })
             .ok();
-        Prefetch { thread, interrupt }
+        Prefetch { thread, stop }
     }
 
     /// The snapshot, if it has been read by now. A read still going on is stopped, not
     /// waited for: the scan then reads the index itself, as it would without a prefetch
     /// (a cache much larger than the plan takes longer to walk than the plan to expand).
-    pub fn take(mut self) -> Option<Snapshot> {
-        let thread = self.thread.take()?;
+    pub fn take(self) -> Option<Snapshot> {
+        let thread = self.thread?;
         if thread.is_finished() {
             return thread.join().ok().flatten();
         }
-        if let Some(h) = self
-            .interrupt
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .take()
-        {
+        let mut st = self.stop.lock().unwrap_or_else(|p| p.into_inner());
+        if let Stop::Reading(h) = std::mem::replace(&mut *st, Stop::Stopped) {
             h.interrupt();
         }
         tracing::debug!("prefetch of the index not done: stopped");

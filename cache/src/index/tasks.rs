@@ -46,24 +46,24 @@ impl Index {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             {
                 // Many keys (a plan): which are known, in one walk of the table (or none,
-                // when a prefetch read it while nothing was written since).
-                let walked: Option<crate::KeySet<TaskKey>> = if snapshot.is_some() {
-                    None
-                } else if walk_pays(&tx, "tasks", keys.len())? {
-                    Some(super::key_set(&tx, "SELECT key FROM tasks", keys.len())?)
-                } else {
-                    None
-                };
+                // when a prefetch read it while nothing was written since); few, a lookup
+                // each.
+                let walked: Option<crate::KeySet<TaskKey>> =
+                    if snapshot.is_none() && walk_pays(&tx, "tasks", keys.len())? {
+                        Some(super::key_set(&tx, "SELECT key FROM tasks", keys.len())?)
+                    } else {
+                        None
+                    };
+                let known_set = snapshot.as_deref().map(|s| s.tasks()).or(walked.as_ref());
                 let mut known = tx.prepare_cached("SELECT 1 FROM tasks WHERE key = ?1")?;
                 let mut st = tx.prepare_cached(
                     "INSERT OR IGNORE INTO tasks (key, stage, label, ah, fingerprint) VALUES (?1, ?2, ?3, ?4, ?5)",
                 )?;
                 for (i, k) in keys.iter().enumerate() {
                     let hex = k.to_hex();
-                    let is_known = match (&snapshot, &walked) {
-                        (Some(s), _) => s.registered(k),
-                        (None, Some(w)) => w.contains(k),
-                        (None, None) => known.exists([&hex])?,
+                    let is_known = match known_set {
+                        Some(set) => set.contains(k),
+                        None => known.exists([&hex])?,
                     };
                     if !is_known {
                         let r = row(i);

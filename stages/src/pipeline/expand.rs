@@ -565,20 +565,11 @@ impl Pipeline {
             .map(|ah| self.pair_tasks(ah, jobs, &shared))
             .collect();
         let built = built.into_iter().collect::<flow_engine::Result<Vec<_>>>()?;
-        let (tasks, inputs) = built.iter().flatten().fold((0, 0), |(n, i), t| {
-            let specs = [
-                t.pretrain.as_ref().map(|x| x.spec()),
-                Some(t.train.spec()),
-                t.evaluate.as_ref().map(|x| x.spec()),
-                t.bca.as_ref().map(|x| x.spec()),
-                t.truth.as_ref().map(|x| x.spec()),
-            ];
-            specs
-                .iter()
-                .flatten()
-                .fold((n, i), |(n, i), s| (n + 1, i + s.fingerprint.inputs.len()))
-        });
-        dag.reserve(tasks, inputs);
+        let specs = || built.iter().flatten().flat_map(PairTasks::specs);
+        dag.reserve(
+            specs().count(),
+            specs().map(|s| s.fingerprint.inputs.len()).sum(),
+        );
         let mut trainings = Vec::with_capacity(built.iter().map(Vec::len).sum());
         let split0 = Role::Rrs {
             split: 0,
@@ -709,6 +700,21 @@ struct PairTasks {
     bca: Option<Task<BcaStage>>,
     truth: Option<Task<TruthStage>>,
     entry: Entry,
+}
+
+impl PairTasks {
+    /// The tasks it holds, for sizing the graph they are added to.
+    fn specs(&self) -> impl Iterator<Item = &flow_engine::TaskSpec> {
+        [
+            self.pretrain.as_ref().map(Task::spec),
+            Some(self.train.spec()),
+            self.evaluate.as_ref().map(Task::spec),
+            self.bca.as_ref().map(Task::spec),
+            self.truth.as_ref().map(Task::spec),
+        ]
+        .into_iter()
+        .flatten()
+    }
 }
 
 #[cfg(test)]
