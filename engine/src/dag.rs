@@ -93,15 +93,6 @@ impl Dag {
         }
     }
 
-    /// Makes room for `tasks` more tasks with `inputs` more edges between them, so that
-    /// adding a grid's tens of thousands of tasks does not copy the graph a dozen times
-    /// as it grows.
-    pub fn reserve(&mut self, tasks: usize, inputs: usize) {
-        self.graph.reserve_nodes(tasks);
-        self.graph.reserve_edges(inputs);
-        self.by_key.reserve(tasks);
-    }
-
     /// Adds an untyped task (its inputs must already be in the graph, or be tasks of an
     /// earlier wave) and returns its key.
     pub fn add(&mut self, task: TaskSpec) -> Result<TaskKey> {

@@ -565,11 +565,6 @@ impl Pipeline {
             .map(|ah| self.pair_tasks(ah, jobs, &shared))
             .collect();
         let built = built.into_iter().collect::<flow_engine::Result<Vec<_>>>()?;
-        let specs = || built.iter().flatten().flat_map(PairTasks::specs);
-        dag.reserve(
-            specs().count(),
-            specs().map(|s| s.fingerprint.inputs.len()).sum(),
-        );
         let mut trainings = Vec::with_capacity(built.iter().map(Vec::len).sum());
         let split0 = Role::Rrs {
             split: 0,
@@ -700,21 +695,6 @@ struct PairTasks {
     bca: Option<Task<BcaStage>>,
     truth: Option<Task<TruthStage>>,
     entry: Entry,
-}
-
-impl PairTasks {
-    /// The tasks it holds, for sizing the graph they are added to.
-    fn specs(&self) -> impl Iterator<Item = &flow_engine::TaskSpec> {
-        [
-            self.pretrain.as_ref().map(Task::spec),
-            Some(self.train.spec()),
-            self.evaluate.as_ref().map(Task::spec),
-            self.bca.as_ref().map(Task::spec),
-            self.truth.as_ref().map(Task::spec),
-        ]
-        .into_iter()
-        .flatten()
-    }
 }
 
 #[cfg(test)]
